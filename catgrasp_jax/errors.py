@@ -1,0 +1,19 @@
+"""The project's exception types.
+
+Every error that bad input can cause is a :class:`CatgraspInputError`, a
+subclass of :class:`ValueError`, whose message says what was wrong and what to
+do about it.  The ``catgrasp`` command prints that message (no traceback) and
+exits with status 2.
+"""
+
+from __future__ import annotations
+
+__all__ = ["CatgraspError", "CatgraspInputError"]
+
+
+class CatgraspError(Exception):
+    """Base class of the errors this package raises on purpose."""
+
+
+class CatgraspInputError(CatgraspError, ValueError):
+    """Bad input: wrong shape, non-finite values, unknown names, wrong units."""

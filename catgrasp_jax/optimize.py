@@ -1,0 +1,755 @@
+"""Maximising the objective: bounds, batched multistart solvers, and the simplex baseline.
+
+The paper (§3.3, §6.2) maximises Eq. (2) with Matlab's ``fminsearch``
+(Nelder-Mead), once from each training model's locally optimal grasp, keeps
+the best result, and removes the table bound ``z >= z_min`` by a
+transformation.  We do the same, but
+
+* the default solver is a gradient method (L-BFGS) on the log objective, all
+  starts of all scenes in one ``jax.jit(jax.vmap(...))`` call;
+* Nelder-Mead (scipy, float64, fminsearch-like settings) stays available as
+  ``solver="nelder_mead"``, one start at a time, so that the two compare on
+  the same objective in the same coordinates.
+
+Coordinates.  Every solver works on an unconstrained, scaled vector ``v``
+with ``X = from_unconstrained(v, bounds, scale)``:
+
+* unbounded DOF: ``X_j = scale_j · v_j``;
+* lower bound only (the table, ``z >= z_min``): ``X_j = lo + scale_j · softplus(v_j)``;
+* upper bound only: ``X_j = hi - scale_j · softplus(-v_j)``;
+* both: ``X_j = lo + (hi - lo) · sigmoid(v_j)``.
+
+Angles are never bounded: they are wrapped to ``[-π, π)`` in the density
+(its argument is the wrapped difference) and in the returned pose.  ``scale``
+(a diagonal preconditioner) is the density's own per-DOF spread: ``b`` for
+the Laplace density, the RMS of ``sqrt(Σ_ik (+ S))`` over the active
+components for the Gaussians.  Positions (m) and angles (rad) then have
+comparable curvature, which a gradient tolerance needs and which gives
+fminsearch's relative initial simplex a sensible size.
+
+Results.  :func:`solve` returns a :class:`MultistartResult` holding the best
+start's pose and exact log objective per scene, and every start's result,
+start pose, evaluation count and convergence flag.  A scene whose weights all
+vanish (every grasp unstable, ``ψ = 0``) still returns a pose: the search then
+runs on the unweighted mixture of its task's components, ``degenerate`` is
+True and the (true) log objective is ``-inf``; no NaN leaves :func:`solve`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import warnings
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import scipy.optimize
+from jax import Array
+from jax.typing import ArrayLike
+
+from .errors import CatgraspInputError
+from .geometry import wrap_angle
+from .objective import (
+    Mixture,
+    ObjectiveConfig,
+    Scene,
+    max_task_components,
+    mixture_log_value,
+    resolve_task,
+    task_mixture,
+    validate_scene,
+)
+
+with warnings.catch_warnings():
+    # jaxopt is archived and warns on import ("JAXopt is no longer
+    # maintained"); its L-BFGS is still the most complete in JAX.  Keep the
+    # warning out of users' faces; `solver="optax_lbfgs"` is the maintained
+    # alternative.
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import jaxopt
+
+__all__ = [
+    "SOLVERS",
+    "Bounds",
+    "SolverOptions",
+    "MultistartResult",
+    "from_unconstrained",
+    "to_unconstrained",
+    "initial_poses",
+    "search_scale",
+    "laplace_polish",
+    "multistart",
+    "solve",
+]
+
+SOLVERS = ("lbfgs", "optax_lbfgs", "adam", "nelder_mead")
+"""Solver names: jaxopt L-BFGS (default), optax L-BFGS, optax Adam ascent, scipy Nelder-Mead."""
+
+_ROT = slice(3, 6)
+
+
+# --------------------------------------------------------------------------- bounds
+
+
+@dataclasses.dataclass(frozen=True)
+class Bounds:
+    """Box bounds on the position part of a pose (metres); ``±inf`` = unbounded.
+
+    Attributes:
+      lower: ``(6,)`` (or ``(..., 6)`` per scene) lower bounds.
+      upper: ``(6,)`` upper bounds.  Entries 3-5 (angles) must stay ``∓inf``:
+        angles are wrapped, not bounded.
+    """
+
+    lower: Array
+    upper: Array
+
+    @classmethod
+    def unbounded(cls) -> Bounds:
+        """No bounds (the paper's simulation study, §4.2)."""
+        return cls(jnp.full(6, -jnp.inf), jnp.full(6, jnp.inf))
+
+    @classmethod
+    def table(cls, z_min: float = 0.05) -> Bounds:
+        """The table bound ``z >= z_min`` (m) of the paper's robot (50 mm, §6.2)."""
+        return cls.box(lower=(-math.inf, -math.inf, z_min))
+
+    @classmethod
+    def box(
+        cls,
+        lower: tuple[float, float, float] = (-math.inf,) * 3,
+        upper: tuple[float, float, float] = (math.inf,) * 3,
+    ) -> Bounds:
+        """Bounds on ``(x, y, z)`` in metres; angles unbounded."""
+        lo = jnp.concatenate([jnp.asarray(lower, float), jnp.full(3, -jnp.inf)])
+        hi = jnp.concatenate([jnp.asarray(upper, float), jnp.full(3, jnp.inf)])
+        bounds = cls(lo, hi)
+        bounds.validate()
+        return bounds
+
+    def validate(self) -> None:
+        """Raise :class:`CatgraspInputError` unless the bounds are usable."""
+        lo, hi = np.asarray(self.lower, float), np.asarray(self.upper, float)
+        if lo.shape[-1:] != (6,) or hi.shape[-1:] != (6,):
+            raise CatgraspInputError(f"bounds must have shape (..., 6), got {lo.shape} and {hi.shape}")
+        if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
+            raise CatgraspInputError("bounds contain NaN: use ±inf for an unbounded coordinate")
+        if np.any(np.isfinite(lo[..., _ROT])) or np.any(np.isfinite(hi[..., _ROT])):
+            raise CatgraspInputError("angles cannot be bounded (they are wrapped to [-π, π)); bound x, y, z only")
+        if np.any(lo >= hi):
+            raise CatgraspInputError(f"every lower bound must be below its upper bound: {lo} vs {hi}")
+
+
+jax.tree_util.register_dataclass(Bounds, data_fields=["lower", "upper"], meta_fields=[])
+
+
+def from_unconstrained(v: ArrayLike, bounds: Bounds, scale: ArrayLike) -> Array:
+    """Solver coordinates ``v (..., 6)`` -> pose ``X (..., 6)`` inside ``bounds`` (module doc)."""
+    v = jnp.asarray(v)
+    lo, hi = bounds.lower, bounds.upper
+    has_lo, has_hi = jnp.isfinite(lo), jnp.isfinite(hi)
+    lo_f = jnp.where(has_lo, lo, 0.0)
+    hi_f = jnp.where(has_hi, hi, 1.0)
+    both = lo_f + (hi_f - lo_f) * jax.nn.sigmoid(v)
+    lower = lo_f + scale * jax.nn.softplus(v)
+    upper = hi_f - scale * jax.nn.softplus(-v)
+    free = scale * v
+    x = jnp.where(has_lo & has_hi, both, jnp.where(has_lo, lower, jnp.where(has_hi, upper, free)))
+    # softplus >= 0 makes the bound hold mathematically; clip for float rounding.
+    return jnp.clip(x, lo, hi)
+
+
+def to_unconstrained(x: ArrayLike, bounds: Bounds, scale: ArrayLike) -> Array:
+    """Inverse of :func:`from_unconstrained`; points on or past a bound move just inside."""
+    x = jnp.asarray(x)
+    lo, hi = bounds.lower, bounds.upper
+    has_lo, has_hi = jnp.isfinite(lo), jnp.isfinite(hi)
+    lo_f = jnp.where(has_lo, lo, 0.0)
+    hi_f = jnp.where(has_hi, hi, 1.0)
+    eps = 1e-4
+
+    def inv_softplus(y: Array) -> Array:
+        y = jnp.maximum(y, eps)
+        return y + jnp.log(-jnp.expm1(-y))
+
+    p = jnp.clip((x - lo_f) / (hi_f - lo_f), eps, 1.0 - eps)
+    both = jnp.log(p) - jnp.log1p(-p)
+    lower = inv_softplus((x - lo_f) / scale)
+    upper = -inv_softplus((hi_f - x) / scale)
+    free = x / scale
+    return jnp.where(has_lo & has_hi, both, jnp.where(has_lo, lower, jnp.where(has_hi, upper, free)))
+
+
+# --------------------------------------------------------------------------- options and results
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverOptions:
+    """Settings shared by the solvers (hashable: a static argument of the jitted solve).
+
+    Attributes:
+      maxiter: iteration cap per start (gradient solvers).
+      tol: stop when the gradient norm in the scaled coordinates falls below it.
+      maxls: line-search steps per L-BFGS iteration (jaxopt backtracking).
+      laplace_smoothing: ``δ`` (relative to ``b``) used *during the search*
+        when the density is Laplace and the config has none; the reported
+        objective is always the exact one.  ``0`` searches the exact kinked
+        objective.
+      laplace_polish: sweeps of exact coordinate ascent over the Laplace
+        mixture's kinks after the gradient search (:func:`laplace_polish`);
+        0 turns it off.  Gradient solvers only; Nelder-Mead runs as the paper ran it.
+      learning_rate: initial step of the Adam ascent (scaled units), decayed
+        by a cosine schedule to 1/1000 of it over ``maxiter``.
+      history: record every iterate (solver coordinates mapped to poses),
+        its objective and the cumulative evaluation count, for convergence
+        plots.  Nelder-Mead records every function evaluation instead.
+      nm_maxiter, nm_maxfev: Nelder-Mead caps; ``None`` = fminsearch's
+        ``200 · n`` (n = 6: 1200 each).
+      nm_xatol, nm_fatol: Nelder-Mead tolerances, fminsearch's ``TolX`` and
+        ``TolFun`` defaults (1e-4 each).
+    """
+
+    maxiter: int = 50
+    tol: float = 1e-5
+    maxls: int = 10
+    laplace_smoothing: float = 1e-2
+    learning_rate: float = 0.1
+    laplace_polish: int = 2
+    history: bool = False
+    nm_maxiter: int | None = None
+    nm_maxfev: int | None = None
+    nm_xatol: float = 1e-4
+    nm_fatol: float = 1e-4
+
+
+class MultistartResult(NamedTuple):
+    """What :func:`solve` returns; leading axes ``...`` are the scenes' batch shape.
+
+    ``M`` is the number of (padded) training models: one start per model.
+    """
+
+    pose: Array
+    """``(..., 6)`` best pose over the starts (m, rad; angles in ``[-π, π)``)."""
+    log_objective: Array
+    """``(...)`` exact ``log f`` at ``pose`` (``-inf`` only for degenerate scenes)."""
+    best_start: Array
+    """``(...)`` index of the winning start (= training model)."""
+    degenerate: Array
+    """``(...)`` True when every weight vanished and the unweighted mixture was searched."""
+    start_pose: Array
+    """``(..., M, 6)`` every start's result."""
+    start_log_objective: Array
+    """``(..., M)`` exact ``log f`` at each start's result; ``-inf`` for invalid starts."""
+    start_valid: Array
+    """``(..., M)`` False where the model has no component of the task (no start)."""
+    init_pose: Array
+    """``(..., M, 6)`` the start poses: each model's highest-weight task component."""
+    num_evals: Array
+    """``(..., M)`` objective (and gradient) evaluations per start."""
+    num_iters: Array
+    """``(..., M)`` solver iterations per start."""
+    converged: Array
+    """``(..., M)`` the solver's own convergence test passed."""
+    path: Array | None = None
+    """``(..., M, T, 6)`` iterates (history only; padded by repeating the last)."""
+    path_log_objective: Array | None = None
+    """``(..., M, T)`` search objective along ``path``."""
+    path_evals: Array | None = None
+    """``(..., M, T)`` cumulative evaluations along ``path``."""
+
+
+class _Run(NamedTuple):
+    v: Array
+    num_evals: Array
+    num_iters: Array
+    converged: Array
+    path_v: Array
+    path_value: Array
+    path_evals: Array
+
+
+# --------------------------------------------------------------------------- starts and scaling
+
+
+def initial_poses(mixture: Mixture, num_models: int) -> tuple[Array, Array]:
+    """Starts of the paper's multistart (§3.3): per model, its highest-weight component.
+
+    Args:
+      mixture: one scene's task mixture (:func:`~catgrasp_jax.objective.task_mixture`).
+      num_models: ``M``, the number of (padded) training models.
+
+    Returns:
+      ``(M, 6)`` start poses and ``(M,)`` validity (the model has a component
+      of the task with a non-zero weight).  An invalid model's start repeats
+      the first valid one, so that every start is finite.
+    """
+    log_w = mixture.log_coeff - mixture.log_norm  # log ψ + log φ
+    owned = mixture.model[None, :] == jnp.arange(num_models)[:, None]  # (M, C)
+    scores = jnp.where(owned & jnp.isfinite(log_w)[None, :], log_w[None, :], -jnp.inf)
+    best = jnp.argmax(scores, axis=-1)
+    valid = jnp.any(jnp.isfinite(scores), axis=-1)
+    starts = mixture.means[best]
+    first = starts[jnp.argmax(valid)]
+    return jnp.where(valid[:, None], starts, first), valid
+
+
+def search_scale(mixture: Mixture, config: ObjectiveConfig) -> Array:
+    """``(6,)`` diagonal preconditioner: the density's spread per DOF (module doc)."""
+    if config.density == "laplace":
+        return config.laplace_scale
+    active = mixture.active[:, None]
+    mean_var = jnp.sum(jnp.where(active, 1.0 / mixture.precision, 0.0), axis=0) / jnp.maximum(
+        jnp.sum(active), 1
+    )
+    return jnp.sqrt(jnp.where(mean_var > 0, mean_var, 1.0))
+
+
+# --------------------------------------------------------------------------- JAX solvers (one start)
+
+
+def _iterate(
+    step: Callable[[Array, Any], tuple[Array, Any]],
+    v0: Array,
+    state0: Any,
+    value_of: Callable[[Any], Array],
+    error_of: Callable[[Any], Array],
+    evals_of: Callable[[Any], Array],
+    stalled_of: Callable[[Any], Array],
+    options: SolverOptions,
+) -> _Run:
+    """Run ``step`` until the gradient norm < tol, a stall, or ``maxiter`` (jit-able)."""
+    length = options.maxiter + 1 if options.history else 1
+    path_v = jnp.zeros((length, v0.shape[-1]), v0.dtype).at[0].set(v0)
+    path_value = jnp.zeros((length,), v0.dtype).at[0].set(value_of(state0))
+    path_evals = jnp.zeros((length,), jnp.int32).at[0].set(evals_of(state0))
+
+    def cond(carry: tuple) -> Array:
+        i, _, state, *_ = carry
+        keep_going = (error_of(state) > options.tol) & ~stalled_of(state)
+        return (i < options.maxiter) & ((i == 0) | keep_going)
+
+    def body(carry: tuple) -> tuple:
+        i, v, state, pv, pf, pe = carry
+        v, state = step(v, state)
+        if options.history:
+            pv, pf, pe = pv.at[i + 1].set(v), pf.at[i + 1].set(value_of(state)), pe.at[i + 1].set(evals_of(state))
+        return i + 1, v, state, pv, pf, pe
+
+    n, v, state, path_v, path_value, path_evals = jax.lax.while_loop(
+        cond, body, (jnp.asarray(0), v0, state0, path_v, path_value, path_evals)
+    )
+    if options.history:  # repeat the last iterate after the stop, for plotting
+        idx = jnp.minimum(jnp.arange(length), n)
+        path_v, path_value, path_evals = path_v[idx], path_value[idx], path_evals[idx]
+    return _Run(
+        v=v,
+        num_evals=evals_of(state),
+        num_iters=n,
+        converged=error_of(state) <= options.tol,
+        path_v=path_v,
+        path_value=-path_value,
+        path_evals=path_evals,
+    )
+
+
+def _run_jaxopt_lbfgs(fun: Callable[[Array], Array], v0: Array, options: SolverOptions) -> _Run:
+    # jaxopt's backtracking line search (strong Wolfe, step x0.8 per trial)
+    # from the unit quasi-Newton step, never stopping on a failed search.
+    # Under vmap every iteration waits for the slowest start; zoom's extra
+    # evaluations made it 3-5x slower here with slightly *worse* results (it
+    # stalled on failed searches): see benchmarks/README.md.
+    solver = jaxopt.LBFGS(
+        fun=fun,
+        maxiter=options.maxiter,
+        tol=options.tol,
+        linesearch="backtracking",
+        linesearch_init="max",
+        maxls=options.maxls,
+    )
+    return _iterate(
+        solver.update,
+        v0,
+        solver.init_state(v0),
+        value_of=lambda s: s.value,
+        error_of=lambda s: s.error,
+        evals_of=lambda s: jnp.asarray(s.num_fun_eval, jnp.int32),
+        stalled_of=lambda s: jnp.asarray(False),
+        options=options,
+    )
+
+
+class _OptaxState(NamedTuple):
+    opt_state: Any
+    value: Array
+    grad: Array
+    evals: Array
+    stalled: Array
+
+
+def _run_optax_lbfgs(fun: Callable[[Array], Array], v0: Array, options: SolverOptions) -> _Run:
+    opt = optax.lbfgs()
+    value_and_grad = jax.value_and_grad(fun)
+
+    def step(v: Array, s: _OptaxState) -> tuple[Array, _OptaxState]:
+        updates, opt_state = opt.update(s.grad, s.opt_state, v, value=s.value, grad=s.grad, value_fn=fun)
+        v_new = v + updates
+        value = optax.tree_utils.tree_get(opt_state, "value")
+        grad = optax.tree_utils.tree_get(opt_state, "grad")
+        steps = optax.tree_utils.tree_get(opt_state, "num_linesearch_steps")
+        stalled = jnp.all(updates == 0)
+        return v_new, _OptaxState(opt_state, value, grad, s.evals + steps, stalled)
+
+    value, grad = value_and_grad(v0)
+    state0 = _OptaxState(opt.init(v0), value, grad, jnp.asarray(1, jnp.int32), jnp.asarray(False))
+    return _iterate(
+        step,
+        v0,
+        state0,
+        value_of=lambda s: s.value,
+        error_of=lambda s: jnp.linalg.norm(s.grad),
+        evals_of=lambda s: s.evals,
+        stalled_of=lambda s: s.stalled,
+        options=options,
+    )
+
+
+def _run_adam(fun: Callable[[Array], Array], v0: Array, options: SolverOptions) -> _Run:
+    schedule = optax.cosine_decay_schedule(options.learning_rate, options.maxiter, alpha=1e-3)
+    opt = optax.adam(schedule)
+    value_and_grad = jax.value_and_grad(fun)
+
+    def step(v: Array, s: _OptaxState) -> tuple[Array, _OptaxState]:
+        updates, opt_state = opt.update(s.grad, s.opt_state, v)
+        v_new = v + updates
+        value, grad = value_and_grad(v_new)
+        return v_new, _OptaxState(opt_state, value, grad, s.evals + 1, jnp.asarray(False))
+
+    value, grad = value_and_grad(v0)
+    state0 = _OptaxState(opt.init(v0), value, grad, jnp.asarray(1, jnp.int32), jnp.asarray(False))
+    return _iterate(
+        step,
+        v0,
+        state0,
+        value_of=lambda s: s.value,
+        error_of=lambda s: jnp.linalg.norm(s.grad),
+        evals_of=lambda s: s.evals,
+        stalled_of=lambda s: s.stalled,
+        options=options,
+    )
+
+
+_JAX_SOLVERS = {"lbfgs": _run_jaxopt_lbfgs, "optax_lbfgs": _run_optax_lbfgs, "adam": _run_adam}
+
+
+# --------------------------------------------------------------------------- multistart (one scene)
+
+
+class _Problem(NamedTuple):
+    """What every solver needs for one scene and task, reduced to arrays."""
+
+    exact: Mixture  # the true weights
+    search: Mixture  # the searched weights (unweighted when degenerate)
+    degenerate: Array  # ()
+    init: Array  # (M, 6)
+    start_valid: Array  # (M,)
+    scale: Array  # (6,)
+
+
+def _problem(scene: Scene, config: ObjectiveConfig, task: int | Array, size: int | None) -> _Problem:
+    exact = task_mixture(scene, config, task, size)
+    degenerate = ~jnp.any(jnp.isfinite(exact.log_coeff))
+    fallback = jnp.where(exact.active, exact.log_norm, -jnp.inf)
+    search = exact._replace(log_coeff=jnp.where(degenerate, fallback, exact.log_coeff))
+    init, start_valid = initial_poses(search, scene.num_models)
+    return _Problem(exact, search, degenerate, init, start_valid, search_scale(exact, config))
+
+
+def _search_config(config: ObjectiveConfig, options: SolverOptions) -> ObjectiveConfig:
+    """The objective the gradient solvers search: Laplace smoothed if the config is exact."""
+    if config.density != "laplace":
+        return config
+    smoothing = jnp.asarray(config.laplace_smoothing)
+    return dataclasses.replace(
+        config, laplace_smoothing=jnp.where(smoothing > 0, smoothing, options.laplace_smoothing)
+    )
+
+
+def laplace_polish(
+    pose: ArrayLike, mixture: Mixture, config: ObjectiveConfig, bounds: Bounds, sweeps: int = 2
+) -> Array:
+    """Exact coordinate ascent on the (unsmoothed) Laplace mixture, from ``pose (6,)``.
+
+    Along one coordinate, with the others fixed, the Laplace mixture is a sum
+    of ``exp(±x / b)`` pieces between consecutive component means: convex on
+    each piece, so its maximum lies on a kink, i.e. at some component's
+    coordinate (clipped to the bounds) or on a bound.  Each step evaluates
+    all ``C`` candidates in parallel and keeps the best if it beats the
+    current value, so the exact objective never decreases.  This lands the
+    smoothed search exactly on the kink that the exact optimum sits on.
+    """
+    pose = jnp.asarray(pose)
+    exact = dataclasses.replace(config, laplace_smoothing=jnp.zeros_like(jnp.asarray(config.laplace_smoothing)))
+    value = functools.partial(mixture_log_value, mixture=mixture, config=exact)
+    for _ in range(sweeps):
+        for j in range(6):
+            candidates = jnp.where(mixture.active, mixture.means[:, j], pose[j])
+            candidates = jnp.clip(candidates, bounds.lower[j], bounds.upper[j])
+            trial = jnp.broadcast_to(pose, candidates.shape + (6,)).at[:, j].set(candidates)
+            values = jax.vmap(value)(trial)
+            best = jnp.argmax(values)
+            pose = jnp.where(values[best] > value(pose), trial[best], pose)
+    return pose
+
+
+def _finish(
+    problem: _Problem,
+    config: ObjectiveConfig,
+    start_pose: Array,
+    num_evals: Array,
+    num_iters: Array,
+    converged: Array,
+    path: Array | None,
+    path_value: Array | None,
+    path_evals: Array | None,
+) -> MultistartResult:
+    """Pick the best start by the exact objective (of the searched weights)."""
+    start_pose = jnp.concatenate([start_pose[..., :3], wrap_angle(start_pose[..., 3:])], axis=-1)
+
+    def exact(mixture: Mixture) -> Array:
+        return jax.vmap(lambda x: mixture_log_value(x, mixture, config))(start_pose)
+
+    ranked = jnp.where(problem.start_valid, exact(problem.search), -jnp.inf)
+    best = jnp.argmax(ranked)
+    values = jnp.where(problem.start_valid, exact(problem.exact), -jnp.inf)
+    return MultistartResult(
+        pose=start_pose[best],
+        log_objective=values[best],
+        best_start=best,
+        degenerate=problem.degenerate,
+        start_pose=start_pose,
+        start_log_objective=values,
+        start_valid=problem.start_valid,
+        init_pose=problem.init,
+        num_evals=num_evals,
+        num_iters=num_iters,
+        converged=converged,
+        path=path,
+        path_log_objective=path_value,
+        path_evals=path_evals,
+    )
+
+
+def multistart(
+    scene: Scene,
+    config: ObjectiveConfig,
+    task: int | Array,
+    bounds: Bounds,
+    solver: str = "lbfgs",
+    options: SolverOptions = SolverOptions(),
+    size: int | None = None,
+) -> MultistartResult:
+    """Multistart maximisation for one (unbatched) scene with a JAX solver; jit/vmap-able.
+
+    One start per training model at its highest-weight component of ``task``
+    (paper §3.3); all starts run in one ``vmap``.  ``size`` (static) compacts
+    the mixture to that many task components (:func:`~catgrasp_jax.objective.task_mixture`).
+    Use :func:`solve` for input checks, task names, batches and the
+    Nelder-Mead baseline.
+    """
+    if solver not in _JAX_SOLVERS:
+        raise CatgraspInputError(f"multistart runs the JAX solvers {tuple(_JAX_SOLVERS)}, not {solver!r}")
+    problem = _problem(scene, config, task, size)
+    search = _search_config(config, options)
+
+    def negative(v: Array) -> Array:
+        x = from_unconstrained(v, bounds, problem.scale)
+        return -mixture_log_value(x, problem.search, search)
+
+    v0 = to_unconstrained(problem.init, bounds, problem.scale)
+    run = jax.vmap(lambda v: _JAX_SOLVERS[solver](negative, v, options))(v0)
+    to_pose = functools.partial(from_unconstrained, bounds=bounds, scale=problem.scale)
+    start_pose = to_pose(run.v)
+    evals = run.num_evals
+    if config.density == "laplace" and options.laplace_polish > 0:
+        polish = functools.partial(
+            laplace_polish, mixture=problem.search, config=config, bounds=bounds, sweeps=options.laplace_polish
+        )
+        start_pose = jax.vmap(polish)(start_pose)
+        evals = evals + options.laplace_polish * 6 * problem.search.means.shape[0]
+    return _finish(
+        problem, config, start_pose, evals, run.num_iters, run.converged,
+        to_pose(run.path_v) if options.history else None,
+        run.path_value if options.history else None,
+        run.path_evals if options.history else None,
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _batched_multistart(solver: str, options: SolverOptions, bounds_batched: bool, size: int) -> Callable:
+    fn = functools.partial(multistart, solver=solver, options=options, size=size)
+    return jax.jit(jax.vmap(fn, in_axes=(0, None, None, 0 if bounds_batched else None)))
+
+
+# --------------------------------------------------------------------------- Nelder-Mead baseline
+
+
+@functools.lru_cache(maxsize=8)
+def _nm_value_fn() -> Callable:
+    """float64 ``-log f(v)`` for Nelder-Mead, jitted once per shape (under x64)."""
+
+    def negative(v: Array, problem: _Problem, bounds: Bounds, config: ObjectiveConfig) -> Array:
+        x = from_unconstrained(v, bounds, problem.scale)
+        return -mixture_log_value(x, problem.search, config)
+
+    return jax.jit(negative)
+
+
+def _as_float64(tree: Any) -> Any:
+    def convert(a: Any) -> Any:
+        a = np.asarray(a)
+        return jnp.asarray(a, jnp.float64) if np.issubdtype(a.dtype, np.floating) else jnp.asarray(a)
+
+    return jax.tree.map(convert, tree)
+
+
+def _nelder_mead(
+    scene: Scene, config: ObjectiveConfig, task: int, bounds: Bounds, options: SolverOptions, size: int
+) -> MultistartResult:
+    """The paper's baseline for one scene: scipy Nelder-Mead from each start, float64.
+
+    fminsearch-like settings (MATLAB defaults, Lagarias et al. 1998):
+    ``TolX = TolFun = 1e-4`` (scipy ``xatol``/``fatol``), ``MaxIter =
+    MaxFunEvals = 200 · n`` with n = 6, the initial simplex of fminsearch
+    (each non-zero coordinate of the start perturbed by 5 %, a zero one by
+    0.00025 -- scipy's default), non-adaptive coefficients.  It runs in the
+    same scaled unconstrained coordinates as the gradient solvers, on the
+    exact (unsmoothed) objective, with no polish.
+    """
+    n = 6
+    maxiter = options.nm_maxiter or 200 * n
+    maxfev = options.nm_maxfev or 200 * n
+    with jax.enable_x64(True):
+        scene64, config64, bounds64 = _as_float64(scene), _as_float64(config), _as_float64(bounds)
+        problem = _problem(scene64, config64, task, size)
+        value_fn = _nm_value_fn()
+
+        def value(v: np.ndarray) -> float:
+            return float(value_fn(jnp.asarray(v), problem, bounds64, config64))
+
+        v0 = np.asarray(to_unconstrained(problem.init, bounds64, problem.scale))
+        results, evals, iters, success, paths, path_values = [], [], [], [], [], []
+        for m in range(v0.shape[0]):
+            trace_v: list[np.ndarray] = [v0[m]]
+            trace_f: list[float] = [value(v0[m])]
+
+            def fun(v: np.ndarray, trace_v: list = trace_v, trace_f: list = trace_f) -> float:
+                f = value(v)
+                if options.history:  # best point so far, after each evaluation
+                    improved = f < trace_f[-1]
+                    trace_v.append(np.array(v) if improved else trace_v[-1])
+                    trace_f.append(f if improved else trace_f[-1])
+                return f
+
+            if bool(problem.start_valid[m]):
+                res = scipy.optimize.minimize(
+                    fun, v0[m], method="Nelder-Mead",
+                    options={"maxiter": maxiter, "maxfev": maxfev, "xatol": options.nm_xatol,
+                             "fatol": options.nm_fatol, "adaptive": False},
+                )
+                res_x, nfev, nit, ok = res.x, res.nfev, res.nit, bool(res.success)
+            else:
+                res_x, nfev, nit, ok = v0[m], 0, 0, False
+            results.append(res_x)
+            evals.append(nfev)
+            iters.append(nit)
+            success.append(ok)
+            paths.append(trace_v)
+            path_values.append(trace_f)
+        start_pose = from_unconstrained(jnp.asarray(np.stack(results)), bounds64, problem.scale)
+        path = path_value = path_count = None
+        if options.history:
+            length = max(len(p) for p in path_values)
+            padded_v = np.stack([np.stack(p + [p[-1]] * (length - len(p))) for p in paths])
+            padded_f = np.stack([np.asarray(p + [p[-1]] * (length - len(p))) for p in path_values])
+            counts = np.stack([np.minimum(np.arange(length), len(p) - 1) for p in path_values])
+            path = from_unconstrained(jnp.asarray(padded_v), bounds64, problem.scale)
+            path_value, path_count = jnp.asarray(-padded_f), jnp.asarray(counts, jnp.int32)
+        result = _finish(
+            problem, config64, start_pose,
+            jnp.asarray(evals, jnp.int32), jnp.asarray(iters, jnp.int32), jnp.asarray(success),
+            path, path_value, path_count,
+        )
+        return jax.tree.map(np.asarray, result)
+
+
+# --------------------------------------------------------------------------- public entry point
+
+
+def solve(
+    scene: Scene,
+    config: ObjectiveConfig | None = None,
+    task: str | int = 0,
+    *,
+    solver: str = "lbfgs",
+    bounds: Bounds | None = None,
+    options: SolverOptions | None = None,
+) -> MultistartResult:
+    """Maximise Eq. (2) for one scene or a batch of scenes.
+
+    Args:
+      scene: a :class:`~catgrasp_jax.objective.Scene`, unbatched
+        (``means (M, K, 6)``) or with any leading batch shape.
+      config: density and weights (default: Laplace, Eq. 4b).
+      task: a task name from ``scene.tasks`` or an integer label; only that
+        task's components count.
+      solver: ``"lbfgs"`` (jaxopt, default), ``"optax_lbfgs"``, ``"adam"``
+        (optax gradient ascent) -- all scenes and starts in one
+        ``jit(vmap)`` call -- or ``"nelder_mead"`` (scipy, float64, one start
+        at a time: the paper's baseline).
+      bounds: position bounds (default: none); e.g. ``Bounds.table(0.05)``.
+        ``(6,)`` for all scenes or ``(..., 6)`` per scene.
+      options: :class:`SolverOptions`.
+
+    Returns:
+      :class:`MultistartResult` with the scenes' batch shape.  Units: metres
+      and radians.
+
+    Raises:
+      CatgraspInputError: bad scene (shapes, NaN, Σ <= 0), unknown solver,
+        density or task, or a task that no component has.
+    """
+    config = ObjectiveConfig() if config is None else config
+    options = SolverOptions() if options is None else options
+    bounds = Bounds.unbounded() if bounds is None else bounds
+    if solver not in SOLVERS:
+        raise CatgraspInputError(f"unknown solver {solver!r}: choose one of {', '.join(SOLVERS)}")
+    if not isinstance(config, ObjectiveConfig):
+        raise CatgraspInputError(f"config must be an ObjectiveConfig, got {type(config).__name__}")
+    validate_scene(scene)
+    bounds.validate()
+    label = resolve_task(scene, task)
+    size = max_task_components(scene, label)
+    batch_shape = scene.batch_shape
+    flat = jax.tree.map(lambda a: jnp.reshape(a, (-1,) + a.shape[len(batch_shape):]), scene)
+    bounds_batched = jnp.ndim(bounds.lower) > 1
+    if bounds_batched:
+        if tuple(jnp.shape(bounds.lower)[:-1]) != batch_shape:
+            raise CatgraspInputError(
+                f"per-scene bounds must have shape {batch_shape + (6,)}, got {jnp.shape(bounds.lower)}"
+            )
+        bounds = jax.tree.map(lambda a: jnp.reshape(a, (-1, 6)), bounds)
+    if solver == "nelder_mead":
+        rows = []
+        for b in range(jnp.shape(flat.means)[0]):
+            scene_b = jax.tree.map(lambda a, b=b: a[b], flat)
+            bounds_b = jax.tree.map(lambda a, b=b: a[b], bounds) if bounds_batched else bounds
+            rows.append(_nelder_mead(scene_b, config, label, bounds_b, options, size))
+        out = jax.tree.map(lambda *xs: np.stack(xs), *rows)
+    else:
+        out = _batched_multistart(solver, options, bounds_batched, size)(flat, config, label, bounds)
+    return jax.tree.map(lambda a: jnp.reshape(jnp.asarray(a), batch_shape + a.shape[1:]), out)
