@@ -21,11 +21,10 @@ with ``X = from_unconstrained(v, bounds, scale)``:
 
 Angles are never bounded: they are wrapped to ``[-π, π)`` in the density
 (its argument is the wrapped difference) and in the returned pose.  ``scale``
-(a diagonal preconditioner) is the density's own per-DOF spread: ``b`` for
-the Laplace density, the RMS of ``sqrt(Σ_ik (+ S))`` over the active
-components for the Gaussians.  Positions (m) and angles (rad) then have
-comparable curvature, which a gradient tolerance needs and which gives
-fminsearch's relative initial simplex a sensible size.
+(a diagonal preconditioner) is the RMS of ``sqrt(Σ_ik (+ S))`` over the
+task's components (:func:`search_scale`).  Positions (m) and angles (rad)
+then have comparable curvature, which a gradient tolerance needs and which
+gives fminsearch's relative initial simplex a sensible size.
 
 Results.  :func:`solve` returns a :class:`MultistartResult` holding the best
 start's pose and exact log objective per scene, and every start's result,
@@ -214,7 +213,7 @@ class SolverOptions:
         ``TolFun`` defaults (1e-4 each).
     """
 
-    maxiter: int = 50
+    maxiter: int = 30
     tol: float = 1e-5
     maxls: int = 10
     laplace_smoothing: float = 1e-2
@@ -298,13 +297,17 @@ def initial_poses(mixture: Mixture, num_models: int) -> tuple[Array, Array]:
     return jnp.where(valid[:, None], starts, first), valid
 
 
-def search_scale(mixture: Mixture, config: ObjectiveConfig) -> Array:
-    """``(6,)`` diagonal preconditioner: the density's spread per DOF (module doc)."""
-    if config.density == "laplace":
-        return config.laplace_scale
-    active = mixture.active[:, None]
-    mean_var = jnp.sum(jnp.where(active, 1.0 / mixture.precision, 0.0), axis=0) / jnp.maximum(
-        jnp.sum(active), 1
+def search_scale(scene: Scene, config: ObjectiveConfig, task: int | Array) -> Array:
+    """``(6,)`` diagonal preconditioner: the RMS spread ``sqrt(Σ_ik (+ S))`` of the task's components.
+
+    The same for every density, Laplace included: its own scale ``b`` is
+    far wider than a grasp's stable region, and a first gradient step of
+    one ``b`` (5 cm, 50°) jumps out of the start's basin.
+    """
+    active = (scene.mask & (scene.task == task))[..., None]
+    variances = scene.variances + (config.regulariser if config.density == "gaussian_r" else 0.0)
+    mean_var = jnp.sum(jnp.where(active, variances, 0.0), axis=(-3, -2)) / jnp.maximum(
+        jnp.sum(active, axis=(-3, -2)), 1
     )
     return jnp.sqrt(jnp.where(mean_var > 0, mean_var, 1.0))
 
@@ -466,7 +469,7 @@ def _problem(scene: Scene, config: ObjectiveConfig, task: int | Array, size: int
     fallback = jnp.where(exact.active, exact.log_norm, -jnp.inf)
     search = exact._replace(log_coeff=jnp.where(degenerate, fallback, exact.log_coeff))
     init, start_valid = initial_poses(search, scene.num_models)
-    return _Problem(exact, search, degenerate, init, start_valid, search_scale(exact, config))
+    return _Problem(exact, search, degenerate, init, start_valid, search_scale(scene, config, task))
 
 
 def _search_config(config: ObjectiveConfig, options: SolverOptions) -> ObjectiveConfig:

@@ -1,0 +1,65 @@
+"""The command line: help, the demo (small), and clean errors."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from catgrasp_jax.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_help_lists_the_demo(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--help"])
+    assert exit_info.value.code == 0
+    assert "demo" in capsys.readouterr().out
+
+
+def test_python_dash_m_is_the_same_command():
+    out = subprocess.run([sys.executable, "-m", "catgrasp_jax", "--help"], capture_output=True, text=True, check=True)
+    assert "usage: catgrasp" in out.stdout and "demo" in out.stdout
+
+
+def test_demo_prints_every_density_and_solver_and_writes_a_png(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--quick", "--no-progress", "--task", "side"]) == 0
+    text = capsys.readouterr().out
+    for name in ("gaussian ", "gaussian_r", "laplace", "lbfgs", "optax_lbfgs", "adam", "nelder_mead"):
+        assert name in text
+    png = tmp_path / "landscape.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    rows = [line.split() for line in (tmp_path / "demo.txt").read_text().splitlines()[2:]]
+    assert len(rows) == 12
+    # for each density the gradient solver's optimum is at least as good as Nelder-Mead's (within 1e-3)
+    by = {(r[0], r[1]): float(r[2]) for r in rows}
+    for density in ("gaussian_r", "laplace"):
+        assert by[(density, "lbfgs")] >= by[(density, "nelder_mead")] - 1e-3
+
+
+def test_bad_input_prints_one_line_and_exits_2(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", "--task", "pour"])
+    assert exit_info.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_benchmark_scripts_write_their_stable_keys(tmp_path):
+    opt = tmp_path / "opt.json"
+    subprocess.run([sys.executable, str(ROOT / "benchmarks/bench_optimizers.py"), "--scenes", "3", "--json", str(opt),
+                    "--densities", "gaussian_r", "--no-figure"], check=True, capture_output=True, cwd=ROOT)
+    report = json.loads(opt.read_text())
+    assert report["scenes"] == 3
+    for name in ("lbfgs", "optax_lbfgs", "nelder_mead"):
+        row = report["solvers"][name]
+        assert 0.0 <= row["frac_within_1e-3"] <= 1.0
+        assert row["evals_per_start"] > 0 and row["seconds_per_scene"] > 0
+    plan = tmp_path / "plan.json"
+    subprocess.run([sys.executable, str(ROOT / "benchmarks/bench_planning.py"), "--sizes", "1,4", "--repeats", "1",
+                    "--json", str(plan)], check=True, capture_output=True, cwd=ROOT)
+    report = json.loads(plan.read_text())
+    assert isinstance(report["device"], str)
+    assert [r["scenes"] for r in report["runs"]] == [1, 4]
+    assert all(r["scenes_per_s"] > 0 and r["compile_s"] >= 0 for r in report["runs"])
