@@ -52,7 +52,7 @@ from jax import Array
 from jax.typing import ArrayLike
 
 from .errors import CatgraspInputError
-from .geometry import wrap_angle
+from .geometry import pose_difference, wrap_angle
 from .objective import (
     Mixture,
     ObjectiveConfig,
@@ -202,8 +202,12 @@ class SolverOptions:
       laplace_polish: sweeps of exact coordinate ascent over the Laplace
         mixture's kinks after the gradient search (:func:`laplace_polish`);
         0 turns it off.  Gradient solvers only; Nelder-Mead runs as the paper ran it.
+        ``num_evals`` counts a sweep as ``C`` full evaluations (6 steps of ``C``
+        candidates in one coordinate each).
       learning_rate: initial step of the Adam ascent (scaled units), decayed
-        by a cosine schedule to 1/1000 of it over ``maxiter``.
+        by a cosine schedule to 1/1000 of it over ``adam_steps``.
+      adam_steps: iteration cap of the Adam ascent (first-order: it needs
+        several times L-BFGS's ``maxiter``).
       history: record every iterate (solver coordinates mapped to poses),
         its objective and the cumulative evaluation count, for convergence
         plots.  Nelder-Mead records every function evaluation instead.
@@ -218,6 +222,7 @@ class SolverOptions:
     maxls: int = 10
     laplace_smoothing: float = 1e-2
     learning_rate: float = 0.1
+    adam_steps: int = 150
     laplace_polish: int = 2
     history: bool = False
     nm_maxiter: int | None = None
@@ -422,6 +427,7 @@ def _run_optax_lbfgs(fun: Callable[[Array], Array], v0: Array, options: SolverOp
 
 
 def _run_adam(fun: Callable[[Array], Array], v0: Array, options: SolverOptions) -> _Run:
+    options = dataclasses.replace(options, maxiter=options.adam_steps)
     schedule = optax.cosine_decay_schedule(options.learning_rate, options.maxiter, alpha=1e-3)
     opt = optax.adam(schedule)
     value_and_grad = jax.value_and_grad(fun)
@@ -482,30 +488,41 @@ def _search_config(config: ObjectiveConfig, options: SolverOptions) -> Objective
     )
 
 
-def laplace_polish(
-    pose: ArrayLike, mixture: Mixture, config: ObjectiveConfig, bounds: Bounds, sweeps: int = 2
-) -> Array:
+def laplace_polish(pose: ArrayLike, mixture: Mixture, bounds: Bounds, sweeps: int = 2) -> Array:
     """Exact coordinate ascent on the (unsmoothed) Laplace mixture, from ``pose (6,)``.
 
     Along one coordinate, with the others fixed, the Laplace mixture is a sum
     of ``exp(±x / b)`` pieces between consecutive component means: convex on
     each piece, so its maximum lies on a kink, i.e. at some component's
-    coordinate (clipped to the bounds) or on a bound.  Each step evaluates
-    all ``C`` candidates in parallel and keeps the best if it beats the
-    current value, so the exact objective never decreases.  This lands the
-    smoothed search exactly on the kink that the exact optimum sits on.
+    coordinate (clipped to the bounds) or on a bound.  Each step scores all
+    ``C`` candidates at once -- only coordinate ``j``'s term changes, so a
+    step costs ``C²`` one-dimensional terms -- and moves only if the best
+    beats the current value: the exact objective never decreases.  This
+    lands the smoothed search on the kink where the exact optimum sits.
     """
     pose = jnp.asarray(pose)
-    exact = dataclasses.replace(config, laplace_smoothing=jnp.zeros_like(jnp.asarray(config.laplace_smoothing)))
-    value = functools.partial(mixture_log_value, mixture=mixture, config=exact)
+    on = jnp.isfinite(mixture.log_coeff)
+    log_coeff = jnp.where(on, mixture.log_coeff, 0.0)
+
+    def logsumexp(terms: Array) -> Array:
+        terms = jnp.where(on, terms, -jnp.inf)
+        top = jnp.max(terms, axis=-1, keepdims=True)
+        top = jnp.where(jnp.isfinite(top), top, 0.0)
+        return (top + jnp.log(jnp.sum(jnp.exp(terms - top), axis=-1, keepdims=True)))[..., 0]
+
     for _ in range(sweeps):
         for j in range(6):
+            penalty = jnp.abs(pose_difference(pose, mixture.means)) * mixture.precision  # (C, 6)
+            rest = log_coeff - jnp.sum(penalty, axis=-1) + penalty[:, j]  # every term but coordinate j's
             candidates = jnp.where(mixture.active, mixture.means[:, j], pose[j])
-            candidates = jnp.clip(candidates, bounds.lower[j], bounds.upper[j])
-            trial = jnp.broadcast_to(pose, candidates.shape + (6,)).at[:, j].set(candidates)
-            values = jax.vmap(value)(trial)
+            candidates = jnp.clip(candidates, bounds.lower[j], bounds.upper[j])  # (T,)
+            delta = candidates[:, None] - mixture.means[None, :, j]  # (T, C)
+            if j >= 3:
+                delta = wrap_angle(delta)
+            values = logsumexp(rest[None, :] - jnp.abs(delta) * mixture.precision[None, :, j])
+            current = logsumexp(rest - penalty[:, j])
             best = jnp.argmax(values)
-            pose = jnp.where(values[best] > value(pose), trial[best], pose)
+            pose = jnp.where(values[best] > current, pose.at[j].set(candidates[best]), pose)
     return pose
 
 
@@ -580,10 +597,11 @@ def multistart(
     evals = run.num_evals
     if config.density == "laplace" and options.laplace_polish > 0:
         polish = functools.partial(
-            laplace_polish, mixture=problem.search, config=config, bounds=bounds, sweeps=options.laplace_polish
+            laplace_polish, mixture=problem.search, bounds=bounds, sweeps=options.laplace_polish
         )
         start_pose = jax.vmap(polish)(start_pose)
-        evals = evals + options.laplace_polish * 6 * problem.search.means.shape[0]
+        # a step scores C candidates in one coordinate: C/6 full evaluations' worth of terms
+        evals = evals + options.laplace_polish * problem.search.means.shape[0]
     return _finish(
         problem, config, start_pose, evals, run.num_iters, run.converged,
         to_pose(run.path_v) if options.history else None,
