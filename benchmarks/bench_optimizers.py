@@ -86,7 +86,13 @@ def run_density(density: str, scenes_by_task: dict, solvers: list[str], bounds: 
 
 
 def convergence_figure(scenes, density: str, bounds: Bounds, path: Path, count: int = 4) -> None:
-    """Objective gap vs evaluations, winning start of L-BFGS and Nelder-Mead per scene."""
+    """Objective gap vs evaluations, winning start of L-BFGS and Nelder-Mead per scene.
+
+    Drawn for a smooth density (Gaussian-R by default): there every solver
+    searches the exact objective, so the curves compare like with like (with
+    the Laplace the gradient solvers search a smoothed objective and finish
+    with a polish that no path shows).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -109,10 +115,10 @@ def convergence_figure(scenes, density: str, bounds: Bounds, path: Path, count: 
                         marker="." if name != "nelder_mead" else None, ms=3)
         ax.set_xlabel("objective evaluations (winning start)")
         ax.set_ylabel("best log f - log f")
-        ax.set_title(f"scene {b}, task {task}, {density}", fontsize=9)
+        ax.set_title(f"scene {b}, task {task}", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Convergence: gradient solvers vs Nelder-Mead (search objective; L-BFGS on the smoothed Laplace)")
+    fig.suptitle(f"Convergence from the same starts: L-BFGS (jaxopt, optax) vs Nelder-Mead, {density} density")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -152,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--smoothing", type=float, default=SolverOptions.laplace_smoothing,
                         help="Laplace smoothing during the gradient search (relative to b)")
     parser.add_argument("--polish", type=int, default=SolverOptions.laplace_polish, help="Laplace kink-polish sweeps")
+    parser.add_argument("--convergence-density", default="gaussian_r",
+                        help="density of the convergence figure (smooth, so every solver sees the same objective)")
     parser.add_argument("--no-figure", action="store_true")
     args = parser.parse_args(argv)
     options = SolverOptions(maxiter=args.maxiter, laplace_smoothing=args.smoothing, laplace_polish=args.polish)
@@ -188,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     args.json.with_suffix(".md").write_text(md + "\n")
     if not args.no_figure:
         png = args.json.with_name(args.json.stem + "_convergence.png")
-        convergence_figure(scenes, densities[0], bounds, png, count=min(4, args.scenes))
+        convergence_figure(scenes, args.convergence_density, bounds, png, count=min(4, args.scenes))
         print(f"wrote {png}")
     print(md)
     print(f"wrote {args.json} and {args.json.with_suffix('.md')}")

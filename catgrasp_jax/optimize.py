@@ -399,6 +399,28 @@ class _OptaxState(NamedTuple):
     stalled: Array
 
 
+def _iterate_optax(
+    step: Callable[[Array, _OptaxState], tuple[Array, _OptaxState]],
+    value_and_grad: Callable[[Array], tuple[Array, Array]],
+    opt: optax.GradientTransformation,
+    v0: Array,
+    options: SolverOptions,
+) -> _Run:
+    """:func:`_iterate` for an optax optimiser whose state carries value and gradient."""
+    value, grad = value_and_grad(v0)
+    state0 = _OptaxState(opt.init(v0), value, grad, jnp.asarray(1, jnp.int32), jnp.asarray(False))
+    return _iterate(
+        step,
+        v0,
+        state0,
+        value_of=lambda s: s.value,
+        error_of=lambda s: jnp.linalg.norm(s.grad),
+        evals_of=lambda s: s.evals,
+        stalled_of=lambda s: s.stalled,
+        options=options,
+    )
+
+
 def _run_optax_lbfgs(fun: Callable[[Array], Array], v0: Array, options: SolverOptions) -> _Run:
     opt = optax.lbfgs()
     value_and_grad = jax.value_and_grad(fun)
@@ -412,18 +434,7 @@ def _run_optax_lbfgs(fun: Callable[[Array], Array], v0: Array, options: SolverOp
         stalled = jnp.all(updates == 0)
         return v_new, _OptaxState(opt_state, value, grad, s.evals + steps, stalled)
 
-    value, grad = value_and_grad(v0)
-    state0 = _OptaxState(opt.init(v0), value, grad, jnp.asarray(1, jnp.int32), jnp.asarray(False))
-    return _iterate(
-        step,
-        v0,
-        state0,
-        value_of=lambda s: s.value,
-        error_of=lambda s: jnp.linalg.norm(s.grad),
-        evals_of=lambda s: s.evals,
-        stalled_of=lambda s: s.stalled,
-        options=options,
-    )
+    return _iterate_optax(step, value_and_grad, opt, v0, options)
 
 
 def _run_adam(fun: Callable[[Array], Array], v0: Array, options: SolverOptions) -> _Run:
@@ -438,18 +449,7 @@ def _run_adam(fun: Callable[[Array], Array], v0: Array, options: SolverOptions) 
         value, grad = value_and_grad(v_new)
         return v_new, _OptaxState(opt_state, value, grad, s.evals + 1, jnp.asarray(False))
 
-    value, grad = value_and_grad(v0)
-    state0 = _OptaxState(opt.init(v0), value, grad, jnp.asarray(1, jnp.int32), jnp.asarray(False))
-    return _iterate(
-        step,
-        v0,
-        state0,
-        value_of=lambda s: s.value,
-        error_of=lambda s: jnp.linalg.norm(s.grad),
-        evals_of=lambda s: s.evals,
-        stalled_of=lambda s: s.stalled,
-        options=options,
-    )
+    return _iterate_optax(step, value_and_grad, opt, v0, options)
 
 
 _JAX_SOLVERS = {"lbfgs": _run_jaxopt_lbfgs, "optax_lbfgs": _run_optax_lbfgs, "adam": _run_adam}

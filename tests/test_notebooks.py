@@ -1,6 +1,7 @@
 """The notebooks run top to bottom (small sizes) and their committed copies show pictures."""
 
 import os
+import sys
 from pathlib import Path
 
 import nbformat
@@ -16,6 +17,8 @@ def test_notebook_runs_top_to_bottom(path, monkeypatch):
 
     monkeypatch.setenv("CATGRASP_NOTEBOOK_SMALL", "1")
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
+    # the kernel is this interpreter (the venv's), whatever PATH says
+    monkeypatch.setenv("PATH", os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
     nb = nbformat.read(path, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
