@@ -754,7 +754,9 @@ def solve(
     validate_scene(scene)
     bounds.validate()
     label = resolve_task(scene, task)
-    size = max_task_components(scene, label)
+    # compact to the task's components, rounded up to a multiple of 4 so that
+    # batches of similar scenes share one compiled program
+    size = min(-(-max_task_components(scene, label) // 4) * 4, scene.num_models * scene.num_grasps)
     batch_shape = scene.batch_shape
     flat = jax.tree.map(lambda a: jnp.reshape(a, (-1,) + a.shape[len(batch_shape):]), scene)
     bounds_batched = jnp.ndim(bounds.lower) > 1
