@@ -155,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--solvers", default=",".join(SOLVERS))
     parser.add_argument("--z-min", type=float, default=0.05)
     parser.add_argument("--maxiter", type=int, default=SolverOptions.maxiter, help="gradient solvers' iteration cap")
+    parser.add_argument("--maxls", type=int, default=SolverOptions.maxls, help="L-BFGS line-search trials")
     parser.add_argument("--smoothing", type=float, default=SolverOptions.laplace_smoothing,
                         help="Laplace smoothing during the gradient search (relative to b)")
     parser.add_argument("--polish", type=int, default=SolverOptions.laplace_polish, help="Laplace kink-polish sweeps")
@@ -162,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="density of the convergence figure (smooth, so every solver sees the same objective)")
     parser.add_argument("--no-figure", action="store_true")
     args = parser.parse_args(argv)
-    options = SolverOptions(maxiter=args.maxiter, laplace_smoothing=args.smoothing, laplace_polish=args.polish)
+    options = SolverOptions(maxiter=args.maxiter, maxls=args.maxls, laplace_smoothing=args.smoothing,
+                            laplace_polish=args.polish)
     densities = [d for d in args.densities.split(",") if d]
     solvers = [s for s in args.solvers.split(",") if s]
     for d in densities:

@@ -12,6 +12,7 @@ replace the synthetic scene with registered training models.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,15 +44,15 @@ class DemoRow:
 
 def _timed(scene: Scene, config: ObjectiveConfig, task: str, solver: str, bounds: Bounds,
            options: SolverOptions) -> tuple[MultistartResult, float, float]:
+    """Solve twice (JAX solvers) or warm up with a 2-evaluation run (Nelder-Mead); return run and compile s."""
+    warm = dataclasses.replace(options, nm_maxiter=1, nm_maxfev=2) if solver == "nelder_mead" else options
     start = time.perf_counter()
-    result = jax.block_until_ready(solve(scene, config, task, solver=solver, bounds=bounds, options=options))
+    jax.block_until_ready(solve(scene, config, task, solver=solver, bounds=bounds, options=warm))
     first = time.perf_counter() - start
-    if solver == "nelder_mead":
-        return result, first, 0.0
     start = time.perf_counter()
     result = jax.block_until_ready(solve(scene, config, task, solver=solver, bounds=bounds, options=options))
     again = time.perf_counter() - start
-    return result, again, max(first - again, 0.0)
+    return result, again, max(first - (0.0 if solver == "nelder_mead" else again), 0.0)
 
 
 def format_table(rows: list[DemoRow]) -> str:

@@ -217,9 +217,9 @@ class SolverOptions:
         ``TolFun`` defaults (1e-4 each).
     """
 
-    maxiter: int = 30
+    maxiter: int = 15
     tol: float = 1e-5
-    maxls: int = 10
+    maxls: int = 5
     laplace_smoothing: float = 1e-2
     learning_rate: float = 0.1
     adam_steps: int = 150

@@ -187,3 +187,19 @@ def test_bad_names_raise_clear_errors():
                            scene.task, scene.mask & (scene.task != 2), scene.tasks)
     with pytest.raises(CatgraspInputError, match="no component of the scene has task 'handle'"):
         resolve_task(no_handle, "handle")
+
+
+def test_compacted_mixture_gives_the_same_objective():
+    from catgrasp_jax.objective import max_task_components, mixture_log_value, task_mixture
+
+    scene = jax.tree.map(lambda a: a[0], synthetic_scenes(1, seed=9))
+    cfg = ObjectiveConfig(density="gaussian_r")
+    label = resolve_task(scene, "handle")
+    size = max_task_components(scene, label)
+    assert size < scene.num_models * scene.num_grasps
+    full, small = task_mixture(scene, cfg, label), task_mixture(scene, cfg, label, size)
+    assert int(small.active.sum()) == size == int(full.active.sum())
+    for pose in np.asarray(full.means)[np.asarray(full.active)][:5]:
+        assert float(mixture_log_value(pose, small, cfg)) == pytest.approx(
+            float(mixture_log_value(pose, full, cfg)), rel=1e-6
+        )
