@@ -208,9 +208,10 @@ class SolverOptions:
         by a cosine schedule to 1/1000 of it over ``adam_steps``.
       adam_steps: iteration cap of the Adam ascent (first-order: it needs
         several times L-BFGS's ``maxiter``).
-      history: record every iterate (solver coordinates mapped to poses),
-        its objective and the cumulative evaluation count, for convergence
-        plots.  Nelder-Mead records every function evaluation instead.
+      history: record, after every iteration, the best point so far (mapped
+        to a pose), its search objective and the cumulative evaluation
+        count, for convergence plots.  Nelder-Mead records the same after
+        every function evaluation.
       nm_maxiter, nm_maxfev: Nelder-Mead caps; ``None`` = fminsearch's
         ``200 · n`` (n = 6: 1200 each).
       nm_xatol, nm_fatol: Nelder-Mead tolerances, fminsearch's ``TolX`` and
@@ -260,7 +261,7 @@ class MultistartResult(NamedTuple):
     converged: Array
     """``(..., M)`` the solver's own convergence test passed."""
     path: Array | None = None
-    """``(..., M, T, 6)`` iterates (history only; padded by repeating the last)."""
+    """``(..., M, T, 6)`` best point so far after each iteration (history only; padded with the last)."""
     path_log_objective: Array | None = None
     """``(..., M, T)`` search objective along ``path``."""
     path_evals: Array | None = None
@@ -330,10 +331,16 @@ def _iterate(
     stalled_of: Callable[[Any], Array],
     options: SolverOptions,
 ) -> _Run:
-    """Run ``step`` until the gradient norm < tol, a stall, or ``maxiter`` (jit-able)."""
+    """Run ``step`` until the gradient norm < tol, a stall, or ``maxiter`` (jit-able).
+
+    Returns the best iterate seen, not the last: a line search that runs out
+    of trials (``maxls``) can accept a worse point, and the result must never
+    be worse than the start.  The recorded path is that best-so-far point.
+    """
     length = options.maxiter + 1 if options.history else 1
+    f0 = value_of(state0)
     path_v = jnp.zeros((length, v0.shape[-1]), v0.dtype).at[0].set(v0)
-    path_value = jnp.zeros((length,), v0.dtype).at[0].set(value_of(state0))
+    path_value = jnp.zeros((length,), v0.dtype).at[0].set(f0)
     path_evals = jnp.zeros((length,), jnp.int32).at[0].set(evals_of(state0))
 
     def cond(carry: tuple) -> Array:
@@ -342,20 +349,24 @@ def _iterate(
         return (i < options.maxiter) & ((i == 0) | keep_going)
 
     def body(carry: tuple) -> tuple:
-        i, v, state, pv, pf, pe = carry
+        i, v, state, best_v, best_f, pv, pf, pe = carry
         v, state = step(v, state)
+        f = value_of(state)
+        improved = f < best_f  # False for NaN
+        best_v = jnp.where(improved, v, best_v)
+        best_f = jnp.where(improved, f, best_f)
         if options.history:
-            pv, pf, pe = pv.at[i + 1].set(v), pf.at[i + 1].set(value_of(state)), pe.at[i + 1].set(evals_of(state))
-        return i + 1, v, state, pv, pf, pe
+            pv, pf, pe = pv.at[i + 1].set(best_v), pf.at[i + 1].set(best_f), pe.at[i + 1].set(evals_of(state))
+        return i + 1, v, state, best_v, best_f, pv, pf, pe
 
-    n, v, state, path_v, path_value, path_evals = jax.lax.while_loop(
-        cond, body, (jnp.asarray(0), v0, state0, path_v, path_value, path_evals)
+    n, _, state, best_v, _, path_v, path_value, path_evals = jax.lax.while_loop(
+        cond, body, (jnp.asarray(0), v0, state0, v0, f0, path_v, path_value, path_evals)
     )
-    if options.history:  # repeat the last iterate after the stop, for plotting
+    if options.history:  # repeat the last entry after the stop, for plotting
         idx = jnp.minimum(jnp.arange(length), n)
         path_v, path_value, path_evals = path_v[idx], path_value[idx], path_evals[idx]
     return _Run(
-        v=v,
+        v=best_v,
         num_evals=evals_of(state),
         num_iters=n,
         converged=error_of(state) <= options.tol,
