@@ -42,7 +42,7 @@ echo "setup: installing pinned dependencies into $VENV (first time: about a minu
 # (the grep drops pip-configuration noise and setuptools' editable-install banner)
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e ".[dev]" 2>&1 \
   | grep -v -E -e '^WARNING: Location' -e 'BuildBackendWarning' \
-      -e '^\s*(!!|\*+|Please be careful|name as your package|with strategy.*)?\s*$' || true
+      -e 'Please be careful' -e 'name as your package' -e 'with strategy' -e '^\s*(!!|\*+)?\s*$' || true
 "$VENV/bin/python" -c "import catgrasp_jax, jax, jaxopt, optax, mujoco, open3d" 2>/dev/null || {
   echo "setup: error: the environment in $VENV does not import; see the pip output above" >&2
   exit 1
