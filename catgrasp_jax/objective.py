@@ -90,6 +90,7 @@ __all__ = [
     "task_mixture",
     "max_task_components",
     "mixture_log_value",
+    "masked_logsumexp",
     "log_objective",
     "objective",
 ]
@@ -570,11 +571,20 @@ def mixture_log_value(pose: ArrayLike, mixture: Mixture, config: ObjectiveConfig
     components contribute neither value nor gradient.
     """
     terms = mixture.log_coeff - _penalty(pose_difference(pose, mixture.means), mixture.precision, config)
-    on = jnp.isfinite(mixture.log_coeff)
+    return masked_logsumexp(terms, jnp.isfinite(mixture.log_coeff))
+
+
+def masked_logsumexp(terms: ArrayLike, on: ArrayLike) -> Array:
+    """``log Σ_c exp(terms_c)`` over the last axis, counting only where ``on``.
+
+    ``-inf`` where nothing is on; entries that are off contribute neither
+    value nor gradient, whatever they hold (NaN and inf included).
+    """
     terms = jnp.where(on, terms, -jnp.inf)
-    top = jnp.max(terms)
+    top = jnp.max(terms, axis=-1, keepdims=True)
     safe_top = jnp.where(jnp.isfinite(top), jax.lax.stop_gradient(top), 0.0)
-    total = jnp.sum(jnp.where(on, jnp.exp(terms - safe_top), 0.0))
+    total = jnp.sum(jnp.where(on, jnp.exp(terms - safe_top), 0.0), axis=-1)
+    safe_top = safe_top[..., 0]
     return jnp.where(total > 0, safe_top + jnp.log(jnp.where(total > 0, total, 1.0)), -jnp.inf)
 
 

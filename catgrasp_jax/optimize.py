@@ -57,6 +57,7 @@ from .objective import (
     Mixture,
     ObjectiveConfig,
     Scene,
+    masked_logsumexp,
     max_task_components,
     mixture_log_value,
     resolve_task,
@@ -518,12 +519,7 @@ def laplace_polish(pose: ArrayLike, mixture: Mixture, bounds: Bounds, sweeps: in
     pose = jnp.asarray(pose)
     on = jnp.isfinite(mixture.log_coeff)
     log_coeff = jnp.where(on, mixture.log_coeff, 0.0)
-
-    def logsumexp(terms: Array) -> Array:
-        terms = jnp.where(on, terms, -jnp.inf)
-        top = jnp.max(terms, axis=-1, keepdims=True)
-        top = jnp.where(jnp.isfinite(top), top, 0.0)
-        return (top + jnp.log(jnp.sum(jnp.exp(terms - top), axis=-1, keepdims=True)))[..., 0]
+    logsumexp = functools.partial(masked_logsumexp, on=on)
 
     for _ in range(sweeps):
         for j in range(6):
