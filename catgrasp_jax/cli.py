@@ -19,8 +19,9 @@ __all__ = ["main", "build_parser"]
 def _cmd_demo(args: argparse.Namespace) -> int:
     from .demo import format_table, run_demo
 
-    rows, png = run_demo(args.out, seed=args.seed, task=args.task, z_min=args.z_min, quick=args.quick,
-                         show_progress=not args.no_progress)
+    rows, png = run_demo(
+        args.out, seed=args.seed, task=args.task, z_min=args.z_min, quick=args.quick, show_progress=not args.no_progress
+    )
     print(format_table(rows))
     print(f"\nwrote {png} and {png.with_name('demo.txt')}")
     return 0

@@ -42,8 +42,9 @@ class DemoRow:
     compile_seconds: float
 
 
-def _timed(scene: Scene, config: ObjectiveConfig, task: str, solver: str, bounds: Bounds,
-           options: SolverOptions) -> tuple[MultistartResult, float, float]:
+def _timed(
+    scene: Scene, config: ObjectiveConfig, task: str, solver: str, bounds: Bounds, options: SolverOptions
+) -> tuple[MultistartResult, float, float]:
     """Solve twice (JAX solvers) or warm up with a 2-evaluation run (Nelder-Mead); return run and compile s."""
     warm = dataclasses.replace(options, nm_maxiter=1, nm_maxfev=2) if solver == "nelder_mead" else options
     start = time.perf_counter()
@@ -57,8 +58,10 @@ def _timed(scene: Scene, config: ObjectiveConfig, task: str, solver: str, bounds
 
 def format_table(rows: list[DemoRow]) -> str:
     """A fixed-width table of the demo's results (positions in mm, angles in degrees)."""
-    head = (f"{'density':<11} {'solver':<12} {'log f':>9} {'x mm':>7} {'y mm':>7} {'z mm':>7} "
-            f"{'αx °':>7} {'αy °':>7} {'αz °':>7} {'evals':>6} {'run s':>7} {'compile s':>9}")
+    head = (
+        f"{'density':<11} {'solver':<12} {'log f':>9} {'x mm':>7} {'y mm':>7} {'z mm':>7} "
+        f"{'αx °':>7} {'αy °':>7} {'αz °':>7} {'evals':>6} {'run s':>7} {'compile s':>9}"
+    )
     lines = [head, "-" * len(head)]
     for r in rows:
         pos = r.pose[:3] * 1000.0
@@ -70,8 +73,14 @@ def format_table(rows: list[DemoRow]) -> str:
     return "\n".join(lines)
 
 
-def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, task: str = "top", z_min: float = 0.05,
-             quick: bool = False, show_progress: bool = True) -> tuple[list[DemoRow], Path]:
+def run_demo(
+    out_dir: str | Path = "out/demo",
+    seed: int = 0,
+    task: str = "top",
+    z_min: float = 0.05,
+    quick: bool = False,
+    show_progress: bool = True,
+) -> tuple[list[DemoRow], Path]:
     """Run the demo; return its rows and the PNG's path.
 
     Args:
@@ -99,8 +108,17 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, task: str = "top",
         config = ObjectiveConfig(density=density)
         result, seconds, compile_s = _timed(scene, config, task, solver, bounds, options)
         results[(density, solver)] = result
-        rows.append(DemoRow(density, solver, float(result.log_objective), np.asarray(result.pose),
-                            int(np.sum(result.num_evals)), seconds, compile_s))
+        rows.append(
+            DemoRow(
+                density,
+                solver,
+                float(result.log_objective),
+                np.asarray(result.pose),
+                int(np.sum(result.num_evals)),
+                seconds,
+                compile_s,
+            )
+        )
 
     fig, axes = plt.subplots(1, len(DENSITIES), figsize=(6.2 * len(DENSITIES), 5.2))
     resolution = 41 if quick else 121
@@ -113,12 +131,22 @@ def run_demo(out_dir: str | Path = "out/demo", seed: int = 0, task: str = "top",
         valid = np.asarray(best.start_valid)
         paths = {
             "L-BFGS": [p for p, ok in zip(np.asarray(best.path), valid, strict=True) if ok],
-            "Nelder-Mead": [p for p, ok in zip(np.asarray(results[(density, "nelder_mead")].path), valid,
-                                               strict=True) if ok],
+            "Nelder-Mead": [
+                p for p, ok in zip(np.asarray(results[(density, "nelder_mead")].path), valid, strict=True) if ok
+            ],
         }
         markers = {f"{s} optimum": results[(density, s)].pose for s in ("lbfgs", "nelder_mead", "adam")}
-        plot_slice(ax, a, b, values, (0, 1), components, markers, paths,
-                   title=f"{density}: log f, x-y slice through the L-BFGS optimum (task {task})")
+        plot_slice(
+            ax,
+            a,
+            b,
+            values,
+            (0, 1),
+            components,
+            markers,
+            paths,
+            title=f"{density}: log f, x-y slice through the L-BFGS optimum (task {task})",
+        )
     fig.suptitle(f"catgrasp demo: synthetic mug scene (seed {seed}), 7 training models, multistart from each")
     fig.tight_layout()
     png = out / "landscape.png"

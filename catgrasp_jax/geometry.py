@@ -110,9 +110,7 @@ def pose_to_matrix(pose: ArrayLike) -> Array:
     pose = jnp.asarray(pose)
     rot = euler_to_matrix(pose[..., 3:])
     top = jnp.concatenate([rot, pose[..., :3, None]], axis=-1)
-    bottom = jnp.broadcast_to(
-        jnp.array([0.0, 0.0, 0.0, 1.0], dtype=top.dtype), top.shape[:-2] + (1, 4)
-    )
+    bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], dtype=top.dtype), top.shape[:-2] + (1, 4))
     return jnp.concatenate([top, bottom], axis=-2)
 
 

@@ -104,20 +104,43 @@ def plot_slice(
     plt.colorbar(mesh, ax=ax, fraction=0.046, pad=0.04, label="log f(X)")
     if components is not None:
         comp = np.asarray(components)
-        ax.scatter(dof_to_display(comp[:, dims[0]], dims[0]), dof_to_display(comp[:, dims[1]], dims[1]),
-                   s=14, c="white", edgecolors="k", linewidths=0.5, label="components X_ik", zorder=3)
+        ax.scatter(
+            dof_to_display(comp[:, dims[0]], dims[0]),
+            dof_to_display(comp[:, dims[1]], dims[1]),
+            s=14,
+            c="white",
+            edgecolors="k",
+            linewidths=0.5,
+            label="components X_ik",
+            zorder=3,
+        )
     styles = ["*", "X", "P", "D", "s"]
     colors = ["red", "orange", "magenta", "cyan", "white"]
     for n, (label, path_list) in enumerate((paths or {}).items()):
         for p, path in enumerate(path_list):
             path = np.asarray(path)
-            ax.plot(dof_to_display(path[:, dims[0]], dims[0]), dof_to_display(path[:, dims[1]], dims[1]),
-                    "-", color=colors[n % len(colors)], lw=0.9, alpha=0.8, label=f"{label} paths" if p == 0 else None)
+            ax.plot(
+                dof_to_display(path[:, dims[0]], dims[0]),
+                dof_to_display(path[:, dims[1]], dims[1]),
+                "-",
+                color=colors[n % len(colors)],
+                lw=0.9,
+                alpha=0.8,
+                label=f"{label} paths" if p == 0 else None,
+            )
     for n, (label, pose) in enumerate((markers or {}).items()):
         pose = np.asarray(pose)
-        ax.scatter(dof_to_display(pose[dims[0]], dims[0]), dof_to_display(pose[dims[1]], dims[1]),
-                   marker=styles[n % len(styles)], s=140, c=colors[n % len(colors)], edgecolors="k",
-                   linewidths=0.8, label=label, zorder=4)
+        ax.scatter(
+            dof_to_display(pose[dims[0]], dims[0]),
+            dof_to_display(pose[dims[1]], dims[1]),
+            marker=styles[n % len(styles)],
+            s=140,
+            c=colors[n % len(colors)],
+            edgecolors="k",
+            linewidths=0.8,
+            label=label,
+            zorder=4,
+        )
     ax.set_xlim(da[0], da[-1])
     ax.set_ylim(db[0], db[-1])
     ax.set_xlabel(f"{DOF_NAMES[dims[0]]} [{_DISPLAY_UNIT[dims[0]]}]")

@@ -139,13 +139,10 @@ class ObjectiveConfig:
 
     def __post_init__(self) -> None:
         if self.density not in DENSITIES:
-            raise CatgraspInputError(
-                f"unknown density {self.density!r}: choose one of {', '.join(DENSITIES)}"
-            )
+            raise CatgraspInputError(f"unknown density {self.density!r}: choose one of {', '.join(DENSITIES)}")
         if self.fit_weight not in FIT_WEIGHTS:
             raise CatgraspInputError(
-                f"unknown fit weight {self.fit_weight!r}: choose 'eps' (Eq. 4a) or "
-                "'eps_sigma' (Eq. 4b)"
+                f"unknown fit weight {self.fit_weight!r}: choose 'eps' (Eq. 4a) or 'eps_sigma' (Eq. 4b)"
             )
         for name in ("lambda_psi", "lambda_eps", "s_pos", "s_rot", "b_pos", "b_rot"):
             value = getattr(self, name)
@@ -306,9 +303,7 @@ def validate_scene(scene: Scene) -> None:
     for name, shape in expected.items():
         got = np.shape(getattr(scene, name))
         if got != shape:
-            raise CatgraspInputError(
-                f"scene.{name} has shape {got} but scene.means {means.shape} needs {shape}"
-            )
+            raise CatgraspInputError(f"scene.{name} has shape {got} but scene.means {means.shape} needs {shape}")
     for name in ("means", "variances", "quality", "fit_error", "fit_std"):
         values = np.asarray(getattr(scene, name))
         if not np.all(np.isfinite(values)):
@@ -318,8 +313,7 @@ def validate_scene(scene: Scene) -> None:
     variances = np.asarray(scene.variances)
     if np.any(variances[mask] <= 0):
         raise CatgraspInputError(
-            "scene.variances must be > 0 (diagonal of Σ_ik, m² and rad²); "
-            f"smallest given is {variances[mask].min():g}"
+            f"scene.variances must be > 0 (diagonal of Σ_ik, m² and rad²); smallest given is {variances[mask].min():g}"
         )
     model_mask = mask.any(axis=-1)
     for name in ("fit_error", "fit_std"):
@@ -349,16 +343,12 @@ def resolve_task(scene: Scene, task: str | int) -> int:
     else:
         label = int(task)
     labels = np.asarray(scene.task)
-    has_task = (np.asarray(scene.mask, bool) & (labels == label)).reshape(
-        (-1,) + labels.shape[-2:]
-    ).any(axis=(-1, -2))
+    has_task = (np.asarray(scene.mask, bool) & (labels == label)).reshape((-1,) + labels.shape[-2:]).any(axis=(-1, -2))
     if not np.any(has_task):
         raise CatgraspInputError(f"no component of the scene has task {task!r}: nothing to optimise")
     if not np.all(has_task):
         missing = np.flatnonzero(~has_task)
-        raise CatgraspInputError(
-            f"task {task!r} has no component in scene(s) {missing[:10].tolist()} of the batch"
-        )
+        raise CatgraspInputError(f"task {task!r} has no component in scene(s) {missing[:10].tolist()} of the batch")
     return label
 
 
@@ -405,9 +395,7 @@ def stack_scenes(scenes: Sequence[Scene]) -> Scene:
 # --------------------------------------------------------------------------- weights
 
 
-def fit_score(
-    squared_distances: ArrayLike, valid: ArrayLike | None = None, mode: str = "sum"
-) -> tuple[Array, Array]:
+def fit_score(squared_distances: ArrayLike, valid: ArrayLike | None = None, mode: str = "sum") -> tuple[Array, Array]:
     """Registration fitting score ``ε`` and spread ``σ`` (paper §3.2, Eq. 4).
 
     Args:
@@ -441,9 +429,7 @@ def log_psi(quality: ArrayLike, lambda_psi: ArrayLike) -> Array:
     return jnp.where(q > 0, value, -jnp.inf)
 
 
-def log_phi(
-    fit_error: ArrayLike, fit_std: ArrayLike, lambda_eps: ArrayLike, form: str = "eps_sigma"
-) -> Array:
+def log_phi(fit_error: ArrayLike, fit_std: ArrayLike, lambda_eps: ArrayLike, form: str = "eps_sigma") -> Array:
     """``log φ``: Eq. (4a) ``-λε ε`` or Eq. (4b) ``-λε (ε + σ)``."""
     if form not in FIT_WEIGHTS:
         raise CatgraspInputError(f"unknown fit weight {form!r}: choose 'eps' (4a) or 'eps_sigma' (4b)")
@@ -501,9 +487,10 @@ def log_component_weights(scene: Scene, config: ObjectiveConfig, task: int | Arr
     grasps (``q <= 0``).  ``task`` is an integer label (see :func:`resolve_task`).
     """
     active = scene.mask & (scene.task == task)
-    log_w = log_psi(scene.quality, config.lambda_psi) + log_phi(
-        scene.fit_error, scene.fit_std, config.lambda_eps, config.fit_weight
-    )[..., None]
+    log_w = (
+        log_psi(scene.quality, config.lambda_psi)
+        + log_phi(scene.fit_error, scene.fit_std, config.lambda_eps, config.fit_weight)[..., None]
+    )
     return jnp.where(active, log_w, -jnp.inf)
 
 
@@ -529,9 +516,7 @@ class Mixture(NamedTuple):
     """``(C,)`` bool: a real component of the task (even if its weight is 0)."""
 
 
-def task_mixture(
-    scene: Scene, config: ObjectiveConfig, task: int | Array, size: int | None = None
-) -> Mixture:
+def task_mixture(scene: Scene, config: ObjectiveConfig, task: int | Array, size: int | None = None) -> Mixture:
     """Flatten one scene's ``(M, K)`` components of ``task`` into a :class:`Mixture`.
 
     Args:

@@ -499,9 +499,7 @@ def _search_config(config: ObjectiveConfig, options: SolverOptions) -> Objective
     if config.density != "laplace":
         return config
     smoothing = jnp.asarray(config.laplace_smoothing)
-    return dataclasses.replace(
-        config, laplace_smoothing=jnp.where(smoothing > 0, smoothing, options.laplace_smoothing)
-    )
+    return dataclasses.replace(config, laplace_smoothing=jnp.where(smoothing > 0, smoothing, options.laplace_smoothing))
 
 
 def laplace_polish(pose: ArrayLike, mixture: Mixture, bounds: Bounds, sweeps: int = 2) -> Array:
@@ -607,14 +605,17 @@ def multistart(
     start_pose = to_pose(run.v)
     evals = run.num_evals
     if config.density == "laplace" and options.laplace_polish > 0:
-        polish = functools.partial(
-            laplace_polish, mixture=problem.search, bounds=bounds, sweeps=options.laplace_polish
-        )
+        polish = functools.partial(laplace_polish, mixture=problem.search, bounds=bounds, sweeps=options.laplace_polish)
         start_pose = jax.vmap(polish)(start_pose)
         # a step scores C candidates in one coordinate: C/6 full evaluations' worth of terms
         evals = evals + options.laplace_polish * problem.search.means.shape[0]
     return _finish(
-        problem, config, start_pose, evals, run.num_iters, run.converged,
+        problem,
+        config,
+        start_pose,
+        evals,
+        run.num_iters,
+        run.converged,
         to_pose(run.path_v) if options.history else None,
         run.path_value if options.history else None,
         run.path_evals if options.history else None,
@@ -689,9 +690,16 @@ def _nelder_mead(
 
             if bool(problem.start_valid[m]):
                 res = scipy.optimize.minimize(
-                    fun, v0[m], method="Nelder-Mead",
-                    options={"maxiter": maxiter, "maxfev": maxfev, "xatol": options.nm_xatol,
-                             "fatol": options.nm_fatol, "adaptive": False},
+                    fun,
+                    v0[m],
+                    method="Nelder-Mead",
+                    options={
+                        "maxiter": maxiter,
+                        "maxfev": maxfev,
+                        "xatol": options.nm_xatol,
+                        "fatol": options.nm_fatol,
+                        "adaptive": False,
+                    },
                 )
                 res_x, nfev, nit, ok = res.x, res.nfev, res.nit, bool(res.success)
             else:
@@ -712,9 +720,15 @@ def _nelder_mead(
             path = from_unconstrained(jnp.asarray(padded_v), bounds64, problem.scale)
             path_value, path_count = jnp.asarray(-padded_f), jnp.asarray(counts, jnp.int32)
         result = _finish(
-            problem, config64, start_pose,
-            jnp.asarray(evals, jnp.int32), jnp.asarray(iters, jnp.int32), jnp.asarray(success),
-            path, path_value, path_count,
+            problem,
+            config64,
+            start_pose,
+            jnp.asarray(evals, jnp.int32),
+            jnp.asarray(iters, jnp.int32),
+            jnp.asarray(success),
+            path,
+            path_value,
+            path_count,
         )
         return jax.tree.map(np.asarray, result)
 
@@ -769,7 +783,7 @@ def solve(
     # batches of similar scenes share one compiled program
     size = min(-(-max_task_components(scene, label) // 4) * 4, scene.num_models * scene.num_grasps)
     batch_shape = scene.batch_shape
-    flat = jax.tree.map(lambda a: jnp.reshape(a, (-1,) + a.shape[len(batch_shape):]), scene)
+    flat = jax.tree.map(lambda a: jnp.reshape(a, (-1,) + a.shape[len(batch_shape) :]), scene)
     bounds_batched = jnp.ndim(bounds.lower) > 1
     if bounds_batched:
         if tuple(jnp.shape(bounds.lower)[:-1]) != batch_shape:

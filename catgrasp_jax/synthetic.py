@@ -52,8 +52,14 @@ __all__ = ["MUG_TASKS", "synthetic_scenes"]
 MUG_TASKS = ("top", "side", "handle")
 
 
-def _model_frame_grasps(rng: np.random.Generator, shape: tuple[int, ...], radius: np.ndarray,
-                        height: np.ndarray, reach: np.ndarray, task: int) -> np.ndarray:
+def _model_frame_grasps(
+    rng: np.random.Generator,
+    shape: tuple[int, ...],
+    radius: np.ndarray,
+    height: np.ndarray,
+    reach: np.ndarray,
+    task: int,
+) -> np.ndarray:
     """``shape + (6,)`` task grasps in the model frame (before jitter)."""
     seed = np.zeros(shape + (6,))
     if task == 0:  # top

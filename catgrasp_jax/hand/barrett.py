@@ -1,0 +1,325 @@
+"""Barrett BH8-282 hand, built programmatically with ``mujoco.MjSpec``.
+
+Dimensions follow GraspIt!'s Barrett model (DESIGN.md, "The hand"), in metres:
+
+* fingers 1 and 2 have their spread axes at x = +0.025 and x = -0.025, z = -0.001 in the palm frame;
+  a 0.050 m link runs from each spread axis to the knuckle; finger 3 (the thumb) has its knuckle at
+  y = -0.050 and no spread;
+* every finger has a proximal link of 0.070 m (flexion 0-144 deg, mounted 5 deg raised) and a distal
+  link of 0.055 m coupled to it: theta_distal = theta_proximal / 3 + 40 deg (an equality constraint);
+* spread 0-180 deg: fingers 1 and 2 turn in opposite senses about the palm normal. At 0 they lie side
+  by side opposite the thumb (cylindrical grasp), at 90 deg they face each other across x (T shape),
+  at 180 deg they sit beside the thumb (hook).
+
+Frames. The palm frame (the pose ``X`` everything in this project plans) has its origin at the palm
+centre on the finger-mount plane, +z is the approach direction, and flexion turns each finger from
+lying flat in the palm plane (pointing radially out) toward +z and over the palm. The palm plate is a
+box whose face is 1 cm below the origin, so that the open fingers clear it.
+
+Actuation: four position servos (spread, three flexions) with force limits; the thumb gets twice the
+stiffness and torque of the other fingers (GraspIt's Barrett model also gives it twice the effort, and
+two fingers against one need it; DESIGN.md's prototype measured this). The second spread joint and the
+distal joints follow through equality constraints, not actuators.
+
+Base: the palm is a free body tied by a stiff weld (solref 0.01) to a mocap body, with gravity
+compensation on every hand body. Setting the mocap pose moves the hand to any 6-DOF pose and lifts it;
+a purely kinematic (mocap) palm made every grasp slip (friction saw no slip velocity), this does not.
+
+Collision geometry is one box (palm) and six capsules (proximal and distal links) only: MJX has no
+cylinder-box or cylinder-mesh collision. The 50 mm spread links are visual only (they sit over the
+palm and never reach an object before the palm does).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+__all__ = ["BARRETT", "BarrettDims", "HandNames", "add_barrett", "barrett_spec", "coupled_distal"]
+
+
+@dataclass(frozen=True)
+class BarrettDims:
+    """Geometry, masses and servo settings of the hand (SI units: m, kg, N·m, rad)."""
+
+    finger_mount_x: float = 0.025
+    mount_z: float = -0.001
+    spread_link: float = 0.050
+    thumb_y: float = -0.050
+    proximal: float = 0.070
+    distal: float = 0.055
+    proximal_offset: float = np.deg2rad(5.0)
+    distal_offset: float = np.deg2rad(40.0)
+    distal_ratio: float = 1.0 / 3.0
+    flex_max: float = np.deg2rad(144.0)
+    spread_max: float = np.pi
+    proximal_radius: float = 0.0095
+    distal_radius: float = 0.0085
+    palm_half: tuple[float, float, float] = (0.045, 0.045, 0.035)
+    palm_gap: float = 0.010
+    palm_mass: float = 0.80
+    link_mass: float = 0.08
+    # Servos: position gain [N·m/rad], torque limit [N·m], joint damping [N·m·s/rad].
+    flex_kp: float = 8.0
+    flex_force: float = 1.5
+    thumb_factor: float = 2.0
+    spread_kp: float = 10.0
+    spread_force: float = 3.0
+    joint_damping: float = 0.05
+    armature: float = 0.002
+    # Weld of the palm to its mocap target: time constant [s] and damping ratio.
+    weld_solref: tuple[float, float] = (0.01, 1.0)
+    friction: float = 1.0
+
+
+BARRETT = BarrettDims()
+
+
+@dataclass(frozen=True)
+class HandNames:
+    """Names of the elements ``add_barrett`` created (all carry its prefix)."""
+
+    prefix: str
+    target: str
+    palm: str
+    free_joint: str
+    spread_joints: tuple[str, str]
+    proximal_joints: tuple[str, str, str]
+    distal_joints: tuple[str, str, str]
+    actuators: tuple[str, str, str, str]
+    collision_geoms: tuple[str, ...]
+    bodies: tuple[str, ...]
+
+
+def coupled_distal(proximal: np.ndarray | float, dims: BarrettDims = BARRETT) -> np.ndarray:
+    """Distal joint angle [rad] for a proximal flexion [rad]: ``theta3 = theta2 / 3 + 40 deg``."""
+    return dims.distal_offset + dims.distal_ratio * np.asarray(proximal, dtype=float)
+
+
+def _axis_angle_quat(axis: np.ndarray, angle: float) -> np.ndarray:
+    axis = np.asarray(axis, dtype=float)
+    axis = axis / np.linalg.norm(axis)
+    return np.concatenate([[np.cos(angle / 2.0)], np.sin(angle / 2.0) * axis])
+
+
+def _angle_unit(spec: mujoco.MjSpec) -> float:
+    """Factor from radians to the spec's angle unit (MJCF reads joint angles in degrees by default)."""
+    return float(np.rad2deg(1.0)) if spec.compiler.degree else 1.0
+
+
+def _add_finger(
+    spec: mujoco.MjSpec,
+    parent: mujoco.MjsBody,
+    prefix: str,
+    index: int,
+    knuckle: np.ndarray,
+    direction: np.ndarray,
+    dims: BarrettDims,
+    rgba: list[float],
+) -> tuple[str, str, list[str], list[str]]:
+    """Proximal + distal link of one finger; ``direction`` points radially out in ``parent``'s frame."""
+    axis = np.cross(direction, [0.0, 0.0, 1.0])  # positive flexion turns ``direction`` toward +z
+    unit = _angle_unit(spec)
+    prox = parent.add_body(
+        name=f"{prefix}proximal{index}",
+        pos=knuckle,
+        quat=_axis_angle_quat(axis, dims.proximal_offset),
+        gravcomp=1.0,
+        mass=dims.link_mass,
+        inertia=[2e-5, 2e-5, 2e-5],
+    )
+    prox.explicitinertial = True
+    prox.add_joint(
+        name=f"{prefix}prox{index}",
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=axis,
+        range=[0.0, dims.flex_max * unit],
+        damping=dims.joint_damping,
+        armature=dims.armature,
+    )
+    prox.add_geom(
+        name=f"{prefix}prox{index}_geom",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=np.concatenate([0.012 * direction, dims.proximal * direction]),
+        size=[dims.proximal_radius, 0, 0],
+        rgba=rgba,
+        friction=[dims.friction, 0.005, 0.0001],
+    )
+    dist = prox.add_body(
+        name=f"{prefix}distal{index}",
+        pos=dims.proximal * direction,
+        quat=_axis_angle_quat(axis, dims.distal_offset),
+        gravcomp=1.0,
+        mass=0.6 * dims.link_mass,
+        inertia=[1e-5, 1e-5, 1e-5],
+    )
+    dist.explicitinertial = True
+    dist.add_joint(
+        name=f"{prefix}dist{index}",
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=axis,
+        ref=dims.distal_offset * unit,
+        range=[dims.distal_offset * unit, float(coupled_distal(dims.flex_max, dims)) * unit],
+        damping=dims.joint_damping,
+        armature=dims.armature,
+    )
+    dist.add_geom(
+        name=f"{prefix}dist{index}_geom",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=np.concatenate([0.010 * direction, dims.distal * direction]),
+        size=[dims.distal_radius, 0, 0],
+        rgba=rgba,
+        friction=[dims.friction, 0.005, 0.0001],
+    )
+    return (
+        f"{prefix}prox{index}",
+        f"{prefix}dist{index}",
+        [f"{prefix}prox{index}_geom", f"{prefix}dist{index}_geom"],
+        [f"{prefix}proximal{index}", f"{prefix}distal{index}"],
+    )
+
+
+def add_barrett(spec: mujoco.MjSpec, prefix: str = "hand/", dims: BarrettDims = BARRETT) -> HandNames:
+    """Add the hand (mocap target + welded free palm + fingers) to ``spec``'s world body.
+
+    The hand starts at the world origin; set the mocap target pose (and the palm's free joint to the
+    same pose) to place it. Collision geoms get ``contype = conaffinity = 0``: the scene declares
+    explicit contact pairs (``catgrasp_jax.sim.scene``), so nothing collides unless a pair says so.
+
+    Returns:
+      The names of the joints, actuators, geoms and bodies it created.
+    """
+    grey, dark = [0.75, 0.75, 0.78, 1.0], [0.25, 0.25, 0.28, 1.0]
+    target = spec.worldbody.add_body(name=f"{prefix}target", mocap=True)
+    target.add_site(name=f"{prefix}target_site", size=[0.004, 0, 0], rgba=[1, 0, 0, 0.5], group=4)
+    palm = spec.worldbody.add_body(name=f"{prefix}palm", gravcomp=1.0, mass=dims.palm_mass)
+    palm.inertia = [2.5e-3, 2.5e-3, 2.0e-3]
+    palm.explicitinertial = True
+    palm.add_freejoint(name=f"{prefix}root")
+    hx, hy, hz = dims.palm_half
+    palm.add_geom(
+        name=f"{prefix}palm_geom",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[hx, hy, hz],
+        pos=[0.0, 0.0, -dims.palm_gap - hz],
+        rgba=dark,
+        friction=[dims.friction, 0.005, 0.0001],
+    )
+    palm.add_site(name=f"{prefix}palm_site", size=[0.005, 0, 0], rgba=[0, 1, 0, 1])
+
+    spread_names, prox_names, dist_names, geoms, bodies = [], [], [], [f"{prefix}palm_geom"], [f"{prefix}palm"]
+    out = np.array([0.0, 1.0, 0.0])  # fingers 1 and 2 point along +y at zero spread
+    for index, (sx, sense) in enumerate([(dims.finger_mount_x, -1.0), (-dims.finger_mount_x, 1.0)], start=1):
+        base = palm.add_body(
+            name=f"{prefix}knuckle{index}",
+            pos=[sx, 0.0, dims.mount_z],
+            gravcomp=1.0,
+            mass=0.5 * dims.link_mass,
+            inertia=[1e-5, 1e-5, 1e-5],
+        )
+        base.explicitinertial = True
+        base.add_joint(
+            name=f"{prefix}spread{index}",
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=[0.0, 0.0, sense],
+            range=[0.0, dims.spread_max * _angle_unit(spec)],
+            damping=dims.joint_damping,
+            armature=dims.armature,
+        )
+        base.add_geom(
+            name=f"{prefix}spread_link{index}",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            fromto=np.concatenate([[0, 0, 0], dims.spread_link * out]),
+            size=[0.008, 0, 0],
+            rgba=dark,
+            contype=0,
+            conaffinity=0,
+            group=1,
+        )
+        spread_names.append(f"{prefix}spread{index}")
+        p, d, g, b = _add_finger(spec, base, prefix, index, dims.spread_link * out, out, dims, grey)
+        prox_names.append(p)
+        dist_names.append(d)
+        geoms += g
+        bodies += [f"{prefix}knuckle{index}", *b]
+    p, d, g, b = _add_finger(
+        spec, palm, prefix, 3, np.array([0.0, dims.thumb_y, dims.mount_z]), np.array([0.0, -1.0, 0.0]), dims, grey
+    )
+    prox_names.append(p)
+    dist_names.append(d)
+    geoms += g
+    bodies += b
+    for geom in spec.geoms:
+        if geom.name.startswith(prefix):
+            geom.contype = 0
+            geom.conaffinity = 0
+
+    weld = spec.add_equality(
+        name=f"{prefix}weld",
+        type=mujoco.mjtEq.mjEQ_WELD,
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        name1=f"{prefix}palm",
+        name2=f"{prefix}target",
+        solref=list(dims.weld_solref),
+    )
+    weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)  # anchor, relpose (identity), torquescale
+    spec.add_equality(
+        name=f"{prefix}spread_coupling",
+        type=mujoco.mjtEq.mjEQ_JOINT,
+        objtype=mujoco.mjtObj.mjOBJ_JOINT,
+        name1=spread_names[1],
+        name2=spread_names[0],
+    ).data = np.array([0, 1, 0, 0, 0] + [0] * 7, dtype=float)
+    for prox, dist in zip(prox_names, dist_names, strict=False):
+        # y - y0 = a0 + a1 (x - x0) with y0 = 40 deg (the distal joint's ref) and x0 = 0.
+        spec.add_equality(
+            name=f"{dist}_coupling",
+            type=mujoco.mjtEq.mjEQ_JOINT,
+            objtype=mujoco.mjtObj.mjOBJ_JOINT,
+            name1=dist,
+            name2=prox,
+        ).data = np.array([0, dims.distal_ratio, 0, 0, 0] + [0] * 7, dtype=float)
+
+    actuators = [f"{prefix}spread", f"{prefix}flex1", f"{prefix}flex2", f"{prefix}flex3"]
+    servo = [
+        (actuators[0], spread_names[0], dims.spread_kp, dims.spread_force, dims.spread_max),
+        (actuators[1], prox_names[0], dims.flex_kp, dims.flex_force, dims.flex_max),
+        (actuators[2], prox_names[1], dims.flex_kp, dims.flex_force, dims.flex_max),
+        (
+            actuators[3],
+            prox_names[2],
+            dims.thumb_factor * dims.flex_kp,
+            dims.thumb_factor * dims.flex_force,
+            dims.flex_max,
+        ),
+    ]
+    for name, joint, kp, force, upper in servo:
+        act = spec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=kp, kv=0.0)
+        act.ctrlrange = [0.0, upper]
+        act.ctrllimited = True
+        act.forcerange = [-force, force]
+        act.forcelimited = True
+
+    return HandNames(
+        prefix=prefix,
+        target=f"{prefix}target",
+        palm=f"{prefix}palm",
+        free_joint=f"{prefix}root",
+        spread_joints=(spread_names[0], spread_names[1]),
+        proximal_joints=tuple(prox_names),  # type: ignore[arg-type]
+        distal_joints=tuple(dist_names),  # type: ignore[arg-type]
+        actuators=tuple(actuators),  # type: ignore[arg-type]
+        collision_geoms=tuple(geoms),
+        bodies=tuple(bodies),
+    )
+
+
+def barrett_spec(dims: BarrettDims = BARRETT) -> tuple[mujoco.MjSpec, HandNames]:
+    """A spec holding only the hand (no gravity on it: every body is gravity-compensated)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "barrett_bh8_282"
+    names = add_barrett(spec, dims=dims)
+    return spec, names

@@ -1,0 +1,6 @@
+"""Graspable objects: procedural category generators and mesh import."""
+
+from catgrasp_jax.objects.base import GraspObject, Part, Primitive
+from catgrasp_jax.objects.categories import CATEGORIES, DEFAULT_SET_SIZES, default_set, make_object
+
+__all__ = ["CATEGORIES", "DEFAULT_SET_SIZES", "GraspObject", "Part", "Primitive", "default_set", "make_object"]

@@ -1,0 +1,196 @@
+"""The grasp trial in MJX: ``jit(vmap(trial))`` over poses and over objects of one category.
+
+Built the Brax / MuJoCo Playground way: the model is put on the device once (``mjx.put_model``), one
+trial is a pure function of (hand pose, object pose, spread, object index) with two ``lax.scan``
+rollouts (closing; lift + disturbances) and the contact read-out between, and the batch is a
+``jax.vmap`` of it under one ``jax.jit``. Objects of one category share their collision topology
+(``GraspObject.topology``), so a batch over objects swaps only the fields that differ (geom sizes,
+positions, orientations, bounding radii; body mass and inertia) inside the vmap.
+
+The schedule, classification and quality are ``catgrasp_jax.sim.trial``'s, the same as the C path.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import io
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back end prints when absent
+    from mujoco import mjx
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
+from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.trial import (
+    TrialConfig,
+    TrialResult,
+    batch_inputs,
+    classify,
+    contact_readout,
+    initial_qpos,
+    make_schedule,
+)
+
+__all__ = ["OBJECT_FIELDS", "object_fields", "run_trials_mjx", "trial_function"]
+
+OBJECT_FIELDS = (
+    "geom_size",
+    "geom_pos",
+    "geom_quat",
+    "geom_rbound",
+    "geom_aabb",
+    "body_mass",
+    "body_inertia",
+    "body_ipos",
+    "body_iquat",
+    "body_subtreemass",
+    "body_invweight0",
+    "dof_invweight0",
+)
+
+
+def object_fields(scenes: Sequence[SceneModel]) -> dict[str, jnp.ndarray]:
+    """Stack the model fields that differ between objects of one category: (num_objects, ...) each.
+
+    Raises:
+      CatgraspInputError: if the scenes do not share their topology (different primitive types or
+        counts), which MJX cannot batch.
+    """
+    base = scenes[0]
+    for sc in scenes[1:]:
+        if sc.obj.topology != base.obj.topology or sc.model.nq != base.model.nq:
+            raise CatgraspInputError(
+                f"objects {base.obj.name!r} and {sc.obj.name!r} have different collision topologies; "
+                "MJX batches only objects of one procedural category (run them in separate calls)"
+            )
+    fields = {f: jnp.asarray(np.stack([getattr(sc.model, f) for sc in scenes])) for f in OBJECT_FIELDS}
+    fields["mass"] = jnp.asarray([sc.obj.mass for sc in scenes], jnp.float32)
+    fields["max_radius"] = jnp.asarray([sc.obj.max_radius for sc in scenes], jnp.float32)
+    return fields
+
+
+def _contacts(d):
+    c = d._impl.contact
+    return c.dist, c.pos, c.frame[..., 0, :], c.geom1, c.geom2
+
+
+@functools.lru_cache(maxsize=16)
+def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptions):
+    scene = scene_key.scene
+    model = mjx.put_model(scene.model)
+    sched = make_schedule(scene, config)
+    unit_force = jnp.asarray(sched.force / scene.obj.mass)
+    inputs = (jnp.asarray(sched.flex), jnp.asarray(sched.lift), unit_force, jnp.asarray(sched.hold))
+    close = sched.close_steps
+    carried = sched.close_steps + sched.lift_steps
+    hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
+
+    def trial(hand7, obj7, spread, fields):
+        m = model.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
+        qpos = initial_qpos(scene, hand7, obj7, spread)
+        d = mjx.make_data(m)
+        mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
+        mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
+        ctrl0 = jnp.zeros(m.nu).at[0].set(spread)
+        d = d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
+        d = mjx.forward(m, d)
+        _, _, _, depth0 = contact_readout(hand_geoms, object_geoms, *_contacts(d))
+
+        def step(d, inp):
+            flex, lift, force, hold = inp
+            ctrl = jnp.stack([spread, flex, flex, flex])
+            mpos = d.mocap_pos.at[scene.mocap, 2].set(hand7[2] + lift)
+            xfrc = jnp.zeros_like(d.xfrc_applied).at[scene.object_body, :3].set(force * fields["mass"])
+            eq = d.eq_active.at[scene.hold_eq].set(hold > 0.5)
+            d = d.replace(ctrl=ctrl, mocap_pos=mpos, xfrc_applied=xfrc, eq_active=eq)
+            return mjx.step(m, d), None
+
+        d, _ = jax.lax.scan(step, d, jax.tree_util.tree_map(lambda x: x[:close], inputs))
+        d = mjx.forward(m, d)
+        dist, pos, normal, g1, g2 = _contacts(d)
+        mask, inward, count, _ = contact_readout(hand_geoms, object_geoms, dist, pos, normal, g1, g2)
+        com = d.xipos[scene.object_body]
+        eps = epsilon_quality(pos, inward, mask, com, fields["max_radius"], options=quality)
+        finite_a = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        d, _ = jax.lax.scan(step, d, jax.tree_util.tree_map(lambda x: x[close:carried], inputs))
+        qpos_carried = d.qpos
+        d, _ = jax.lax.scan(step, d, jax.tree_util.tree_map(lambda x: x[carried:], inputs))
+        finite = finite_a & jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        return classify(
+            scene.palm_qpos, scene.object_qpos, config, qpos, qpos_carried, d.qpos, depth0, eps, count, finite
+        )
+
+    def batched(hand7, obj7, spread, object_index, fields):
+        per_trial = jax.tree_util.tree_map(lambda x: x[object_index], fields)
+        return jax.vmap(trial)(hand7, obj7, spread, per_trial)
+
+    return jax.jit(batched)
+
+
+class _SceneKey:
+    """Hashable by identity: the cache keeps one compiled trial per scene object."""
+
+    def __init__(self, scene: SceneModel):
+        self.scene = scene
+
+    def __hash__(self) -> int:
+        return id(self.scene)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _SceneKey) and other.scene is self.scene
+
+
+_KEYS: dict[int, _SceneKey] = {}
+
+
+def trial_function(scene: SceneModel, config: TrialConfig = TrialConfig(), quality: QualityOptions = QualityOptions()):
+    """The jitted batched trial ``f(hand7 (N,7), obj7 (N,7), spread (N,), object_index (N,), fields)``.
+
+    Compiled once per (scene, config, quality); ``fields`` comes from ``object_fields``.
+    """
+    key = _KEYS.setdefault(id(scene), _SceneKey(scene))
+    return _trial_function_cached(key, config, quality)
+
+
+def run_trials_mjx(
+    scene: SceneModel | Sequence[SceneModel],
+    poses: np.ndarray,
+    object_poses: np.ndarray | None = None,
+    spread: np.ndarray | float | None = None,
+    config: TrialConfig = TrialConfig(),
+    object_index: np.ndarray | None = None,
+    quality: QualityOptions = QualityOptions(),
+) -> TrialResult:
+    """Grasp trials of ``poses`` (N, 6) [m, rad] in MJX, one ``jit(vmap)`` call.
+
+    Args:
+      scene: one scene, or several scenes of one category (same topology); then ``object_index``
+        (N,) says which object each trial grasps (default: all the first).
+      poses, object_poses, spread, config: as ``run_trials_mujoco``.
+
+    Returns:
+      ``TrialResult`` with leading axis N (NumPy arrays).
+    """
+    scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
+    base = scenes[0]
+    hand7, obj7, spread = batch_inputs(base, poses, object_poses, spread, config)
+    n = hand7.shape[0]
+    index = np.zeros(n, dtype=np.int32) if object_index is None else np.asarray(object_index, dtype=np.int32)
+    if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
+        raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
+    fields = object_fields(scenes)
+    fn = trial_function(base, config, quality)
+    res = fn(
+        jnp.asarray(hand7, jnp.float32),
+        jnp.asarray(obj7, jnp.float32),
+        jnp.asarray(spread, jnp.float32),
+        jnp.asarray(index),
+        fields,
+    )
+    return jax.tree_util.tree_map(np.asarray, res)

@@ -1,0 +1,289 @@
+"""The grasp trial in C MuJoCo: the reference implementation, and the fast path on CPU-only machines.
+
+``run_trials_mujoco`` runs a batch with the multithreaded ``mujoco.rollout`` (one chunk of trials at a
+time, two rollouts per chunk: closing, then lift + disturbances, with the contact read-out between);
+``run_trial_steps`` runs one trial with a plain ``mj_step`` loop and can record the trajectory (for
+pictures and debugging). Both follow ``catgrasp_jax.sim.trial`` step for step. The mocap pose travels
+as a rollout control, not in the initial state: ``mujoco.rollout`` does not carry it in the state.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from catgrasp_jax.sim.quality import QualityOptions
+from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.trial import (
+    Schedule,
+    TrialConfig,
+    TrialResult,
+    batch_inputs,
+    classify_batch,
+    grasp_metrics,
+    initial_qpos,
+    make_schedule,
+)
+
+__all__ = ["ContactSet", "read_contacts", "run_trial_steps", "run_trials_mujoco"]
+
+_CONTROL_SPEC = int(
+    mujoco.mjtState.mjSTATE_CTRL.value
+    | mujoco.mjtState.mjSTATE_XFRC_APPLIED.value
+    | mujoco.mjtState.mjSTATE_EQ_ACTIVE.value
+    | mujoco.mjtState.mjSTATE_MOCAP_POS.value
+    | mujoco.mjtState.mjSTATE_MOCAP_QUAT.value
+)
+_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+
+
+class ContactSet(NamedTuple):
+    """A padded contact list (K slots) in the MJX layout: dist (K,), pos (K, 3), normal (K, 3), geoms."""
+
+    dist: np.ndarray
+    pos: np.ndarray
+    normal: np.ndarray
+    geom1: np.ndarray
+    geom2: np.ndarray
+
+
+def read_contacts(data: mujoco.MjData, slots: int) -> ContactSet:
+    """The deepest ``slots`` contacts of ``data`` (after ``mj_forward``), padded with dist = +1."""
+    n = data.ncon
+    con = data.contact
+    dist = np.array(con.dist[:n])
+    order = np.argsort(dist)[:slots]
+    k = len(order)
+    out = ContactSet(
+        np.ones(slots),
+        np.zeros((slots, 3)),
+        np.tile([0.0, 0.0, 1.0], (slots, 1)),
+        np.full(slots, -1, dtype=np.int32),
+        np.full(slots, -1, dtype=np.int32),
+    )
+    out.dist[:k] = dist[order]
+    out.pos[:k] = np.asarray(con.pos[:n])[order]
+    out.normal[:k] = np.asarray(con.frame[:n])[order, :3]
+    out.geom1[:k] = np.asarray(con.geom1[:n])[order]
+    out.geom2[:k] = np.asarray(con.geom2[:n])[order]
+    return out
+
+
+def _controls(
+    scene: SceneModel,
+    sched: Schedule,
+    hand7: np.ndarray,
+    obj7: np.ndarray,
+    spread: np.ndarray,
+    start: int,
+    stop: int,
+) -> np.ndarray:
+    """Rollout controls (N, stop - start, nctrl) laid out as mj_getState orders them:
+    ctrl, xfrc_applied, eq_active, mocap_pos, mocap_quat."""
+    m = scene.model
+    n, t = hand7.shape[0], stop - start
+    ctrl = np.empty((n, t, m.nu))
+    ctrl[:, :, 0] = spread[:, None]
+    ctrl[:, :, 1:4] = sched.flex[start:stop, None]
+    xfrc = np.zeros((n, t, m.nbody, 6))
+    xfrc[:, :, scene.object_body, :3] = sched.force[start:stop]
+    eq = np.ones((n, t, m.neq))
+    eq[:, :, scene.hold_eq] = sched.hold[None, start:stop]
+    mpos = np.zeros((n, t, m.nmocap, 3))
+    mpos[:, :, scene.mocap] = hand7[:, None, :3]
+    mpos[:, :, scene.anchor_mocap] = obj7[:, None, :3]
+    mpos[:, :, scene.mocap, 2] += sched.lift[None, start:stop]
+    mquat = np.zeros((n, t, m.nmocap, 4))
+    mquat[:, :, :, 0] = 1.0
+    mquat[:, :, scene.mocap] = hand7[:, None, 3:]
+    mquat[:, :, scene.anchor_mocap] = obj7[:, None, 3:]
+    return np.concatenate([ctrl, xfrc.reshape(n, t, -1), eq, mpos.reshape(n, t, -1), mquat.reshape(n, t, -1)], axis=-1)
+
+
+def _set_initial(
+    scene: SceneModel, data: mujoco.MjData, qpos: np.ndarray, hand7: np.ndarray, obj7: np.ndarray, spread: float
+) -> None:
+    mujoco.mj_resetData(scene.model, data)
+    data.qpos[:] = qpos
+    data.mocap_pos[scene.mocap] = hand7[:3]
+    data.mocap_quat[scene.mocap] = hand7[3:]
+    data.mocap_pos[scene.anchor_mocap] = obj7[:3]
+    data.mocap_quat[scene.anchor_mocap] = obj7[3:]
+    data.eq_active[:] = 1
+    data.ctrl[0] = spread
+    data.ctrl[1:4] = 0.0
+    mujoco.mj_forward(scene.model, data)
+
+
+def _slots(scene: SceneModel) -> int:
+    return int(scene.physics.max_contact_points)
+
+
+def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
+    with jax.default_device(jax.devices("cpu")[0]):
+        out = grasp_metrics(
+            jnp.asarray(scene.hand_geoms),
+            jnp.asarray(scene.object_geoms),
+            jnp.asarray(np.stack([c.dist for c in contacts]), jnp.float32),
+            jnp.asarray(np.stack([c.pos for c in contacts]), jnp.float32),
+            jnp.asarray(np.stack([c.normal for c in contacts]), jnp.float32),
+            jnp.asarray(np.stack([c.geom1 for c in contacts])),
+            jnp.asarray(np.stack([c.geom2 for c in contacts])),
+            jnp.asarray(com, jnp.float32),
+            jnp.float32(scene.max_radius),
+            options=options,
+        )
+    return tuple(np.asarray(x) for x in out)
+
+
+def _classify(scene, config, *arrays) -> TrialResult:
+    with jax.default_device(jax.devices("cpu")[0]):
+        args = [jnp.asarray(a, jnp.float32) if np.asarray(a).dtype.kind == "f" else jnp.asarray(a) for a in arrays]
+        res = classify_batch(scene.palm_qpos, scene.object_qpos, config, *args)
+    return jax.tree_util.tree_map(np.asarray, res)
+
+
+def run_trials_mujoco(
+    scene: SceneModel,
+    poses: np.ndarray,
+    object_poses: np.ndarray | None = None,
+    spread: np.ndarray | float | None = None,
+    config: TrialConfig = TrialConfig(),
+    nthread: int | None = None,
+    chunk: int = 64,
+    quality: QualityOptions = QualityOptions(),
+    progress: bool = False,
+) -> TrialResult:
+    """Grasp trials of ``poses`` (N, 6) [m, rad] in C MuJoCo, batched with ``mujoco.rollout``.
+
+    Args:
+      scene: the compiled scene (``build_scene``).
+      poses: palm poses in the world frame. object_poses: optional (N, 6) or (6,) object placements
+        (default: upright at the origin). spread: finger spread [rad], scalar or (N,) (default
+        ``config.spread``). nthread: rollout threads (default: the CPUs this process may use).
+      chunk: trials per rollout call (bounds the control arrays' memory).
+
+    Returns:
+      ``TrialResult`` with leading axis N (NumPy arrays).
+    """
+    hand7, obj7, spread = batch_inputs(scene, poses, object_poses, spread, config)
+    sched = make_schedule(scene, config)
+    m = scene.model
+    nthread = nthread or len(os.sched_getaffinity(0))
+    datas = [mujoco.MjData(m) for _ in range(nthread)]
+    probe = mujoco.MjData(m)
+    nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
+    results = []
+    chunks = range(0, hand7.shape[0], chunk)
+    if progress:
+        from tqdm.auto import tqdm
+
+        chunks = tqdm(chunks, desc="trials (C MuJoCo)", unit="chunk")
+    with rollout.Rollout(nthread=nthread) as runner:
+        for lo in chunks:
+            hi = min(lo + chunk, hand7.shape[0])
+            h7, o7, sp = hand7[lo:hi], obj7[lo:hi], spread[lo:hi]
+            n = hi - lo
+            with jax.default_device(jax.devices("cpu")[0]):
+                q0 = np.asarray(
+                    jax.vmap(lambda a, b, c: initial_qpos(scene, a, b, c))(
+                        jnp.asarray(h7), jnp.asarray(o7), jnp.asarray(sp)
+                    ),
+                    dtype=np.float64,
+                )
+            state0 = np.empty((n, nstate))
+            start_contacts = []
+            for i in range(n):
+                _set_initial(scene, probe, q0[i], h7[i], o7[i], sp[i])
+                start_contacts.append(read_contacts(probe, _slots(scene)))
+                mujoco.mj_getState(m, probe, state0[i], _STATE_SPEC)
+            ctrl_a = _controls(scene, sched, h7, o7, sp, 0, sched.close_steps)
+            states_a, _ = runner.rollout(m, datas, state0, ctrl_a, control_spec=_CONTROL_SPEC)
+            state_grasp = states_a[:, -1]
+            grasp_contacts, warm, com = [], np.empty((n, m.nv)), np.empty((n, 3))
+            for i in range(n):
+                mujoco.mj_setState(m, probe, state_grasp[i], _STATE_SPEC)
+                mujoco.mj_setState(m, probe, ctrl_a[i, -1], _CONTROL_SPEC)
+                mujoco.mj_forward(m, probe)
+                grasp_contacts.append(read_contacts(probe, _slots(scene)))
+                warm[i] = probe.qacc
+                com[i] = probe.xipos[scene.object_body]
+            carried = sched.close_steps + sched.lift_steps
+            ctrl_b = _controls(scene, sched, h7, o7, sp, sched.close_steps, carried)
+            states_b, _ = runner.rollout(
+                m, datas, state_grasp, ctrl_b, control_spec=_CONTROL_SPEC, initial_warmstart=warm
+            )
+            ctrl_c = _controls(scene, sched, h7, o7, sp, carried, sched.steps)
+            states_c, _ = runner.rollout(m, datas, states_b[:, -1], ctrl_c, control_spec=_CONTROL_SPEC)
+            qpos_carried = states_b[:, -1, 1 : 1 + m.nq]
+            qpos_end = states_c[:, -1, 1 : 1 + m.nq]
+            finite = np.all(np.isfinite(states_a), axis=(1, 2)) & np.all(np.isfinite(states_b), axis=(1, 2))
+            finite &= np.all(np.isfinite(states_c), axis=(1, 2))
+            _, _, depth0 = _quality_batch(scene, start_contacts, com, QualityOptions(starts=12, iterations=1))
+            eps, count, _ = _quality_batch(scene, grasp_contacts, com, quality)
+            res = _classify(scene, config, q0, qpos_carried, qpos_end, depth0, eps, count, finite)
+            results.append(res)
+    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *results)
+
+
+class Trajectory(NamedTuple):
+    """Recorded single trial: qpos (T, nq) and the contact sets at the start and at the grasp."""
+
+    qpos: np.ndarray
+    start_contacts: ContactSet
+    grasp_contacts: ContactSet
+
+
+def run_trial_steps(
+    scene: SceneModel,
+    pose: np.ndarray,
+    object_pose: np.ndarray | None = None,
+    spread: float | None = None,
+    config: TrialConfig = TrialConfig(),
+    quality: QualityOptions = QualityOptions(),
+    record_every: int = 0,
+) -> tuple[TrialResult, Trajectory]:
+    """One trial with an ``mj_step`` loop (the plainest form of the reference); optionally records qpos."""
+    hand7, obj7, sp = batch_inputs(scene, pose, object_pose, spread, config)
+    h7, o7, sp = hand7[0], obj7[0], float(sp[0])
+    sched = make_schedule(scene, config)
+    m = scene.model
+    data = mujoco.MjData(m)
+    with jax.default_device(jax.devices("cpu")[0]):
+        q0 = np.asarray(initial_qpos(scene, jnp.asarray(h7), jnp.asarray(o7), jnp.asarray(sp)), dtype=np.float64)
+    _set_initial(scene, data, q0, h7, o7, sp)
+    start = read_contacts(data, _slots(scene))
+    frames = []
+    finite = True
+    grasp, qpos_carried, com = None, None, None
+    for t in range(sched.steps):
+        if t == sched.close_steps + sched.lift_steps:
+            qpos_carried = data.qpos.copy()
+        if t == sched.close_steps:
+            mujoco.mj_forward(m, data)
+            grasp = read_contacts(data, _slots(scene))
+            com = data.xipos[scene.object_body].copy()
+        data.ctrl[0] = sp
+        data.ctrl[1:4] = sched.flex[t]
+        data.xfrc_applied[scene.object_body, :3] = sched.force[t]
+        data.mocap_pos[scene.mocap] = h7[:3] + np.array([0.0, 0.0, sched.lift[t]])
+        data.mocap_quat[scene.mocap] = h7[3:]
+        data.eq_active[scene.hold_eq] = bool(sched.hold[t])
+        mujoco.mj_step(m, data)
+        if record_every and t % record_every == 0:
+            frames.append(data.qpos.copy())
+        finite = finite and bool(np.all(np.isfinite(data.qpos)))
+    _, _, depth0 = _quality_batch(scene, [start], com[None], QualityOptions(starts=12, iterations=1))
+    eps, count, _ = _quality_batch(scene, [grasp], com[None], quality)
+    res = _classify(
+        scene, config, q0[None], qpos_carried[None], data.qpos[None], depth0, eps, count, np.array([finite])
+    )
+    res = jax.tree_util.tree_map(lambda x: x[0], res)
+    traj = Trajectory(np.array(frames) if frames else np.empty((0, m.nq)), start, grasp)
+    return res, traj

@@ -1,0 +1,185 @@
+"""Grasp scene assembly: table plane, one object resting on it, the Barrett hand, explicit contact pairs.
+
+Physics settings and why (tuned on the default mugs' top and side grasps; DESIGN.md's feasibility
+prototype found the same):
+
+* ``timestep`` 2 ms, ``implicitfast`` integrator: stable with stiff position servos and the 10 ms weld.
+* Newton solver, 10 iterations, 10 line-search iterations: 4 iterations changed outcomes.
+* pyramidal friction cones, condim 3, impratio 1: elliptic cones with impratio 10 gave NaN
+  accelerations in MJX and cost 4.5x per step.
+* friction: hand-object 1.0 (rubber finger pads on ceramic/plastic; GraspIt's rubber-plastic value),
+  object-table and hand-table 0.5 (a wooden or laminate table).
+* contacts only through explicit ``<pair>`` elements (hand geoms x object geoms, object x table,
+  hand x table): every geom has contype = conaffinity = 0, so MJX tests no other pair. The MJCF custom
+  numerics ``max_geom_pairs`` and ``max_contact_points`` cap what MJX allocates (it reserves a slot for
+  every candidate pair whether or not it touches); C MuJoCo ignores them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from catgrasp_jax.hand.barrett import BARRETT, BarrettDims, HandNames, add_barrett
+from catgrasp_jax.objects.base import GraspObject
+
+__all__ = ["PhysicsConfig", "SceneModel", "build_scene", "scene_spec"]
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Solver and contact settings of the grasp scene (see the module docstring for the reasons)."""
+
+    timestep: float = 0.002
+    iterations: int = 10
+    ls_iterations: int = 10
+    hand_friction: float = 1.0
+    table_friction: float = 0.5
+    hand_condim: int = 3  # condim 4 (torsional friction) was tried: side grasps turned partial
+    torsional_friction: float = 0.005
+    max_geom_pairs: int = 24
+    max_contact_points: int = 40
+    table_size: float = 1.0
+
+
+@dataclass(frozen=True)
+class SceneModel:
+    """A compiled grasp scene and the indices the trial needs.
+
+    Attributes:
+      model: the C MuJoCo model (``mjx.put_model`` makes the MJX one).
+      obj: the object in the scene.
+      hand: names of the hand's elements.
+      palm_qpos, object_qpos: first qpos address of the palm's and the object's free joints.
+      object_body, palm_body, mocap: ids. anchor_mocap: mocap id of the object's anchor; hold_eq: the
+        weld that holds the object at its anchor while the fingers close (GraspIt's static object).
+      hand_geoms, object_geoms: geom ids. table_geom: id.
+      finger_qpos: qpos addresses of (spread1, spread2, prox1, prox2, prox3, dist1, dist2, dist3).
+      max_radius: the object's largest centre-of-mass-to-surface distance [m] (epsilon's torque scale).
+    """
+
+    model: mujoco.MjModel
+    obj: GraspObject
+    hand: HandNames
+    physics: PhysicsConfig
+    palm_qpos: int
+    object_qpos: int
+    object_body: int
+    palm_body: int
+    mocap: int
+    anchor_mocap: int
+    hold_eq: int
+    hand_geoms: np.ndarray
+    object_geoms: np.ndarray
+    table_geom: int
+    finger_qpos: np.ndarray
+    max_radius: float
+
+
+def _add_object(spec: mujoco.MjSpec, obj: GraspObject) -> list[str]:
+    spec.worldbody.add_body(name="object/anchor", mocap=True)
+    body = spec.worldbody.add_body(name="object", pos=[0.0, 0.0, 0.0])
+    body.add_freejoint(name="object_root")
+    body.mass = obj.mass
+    body.ipos = obj.com
+    i = obj.inertia
+    body.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
+    body.explicitinertial = True
+    names = []
+    for k, prim in enumerate(obj.primitives):
+        name = f"object/{k}"
+        kwargs = dict(name=name, pos=prim.pos, quat=prim.quat, contype=0, conaffinity=0, rgba=[0.85, 0.55, 0.3, 1])
+        if prim.type == "capsule":
+            geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[prim.size[0], prim.size[1], 0], **kwargs)
+        elif prim.type == "box":
+            geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=prim.size, **kwargs)
+        elif prim.type == "mesh":
+            mesh = spec.add_mesh(name=f"object_mesh_{k}", uservert=np.asarray(prim.vertices, dtype=float).ravel())
+            geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name, **kwargs)
+        else:
+            raise ValueError(f"unknown primitive type {prim.type!r}")
+        geom.mass = 0.0
+        names.append(name)
+    hold = spec.add_equality(
+        name="object/hold",
+        type=mujoco.mjtEq.mjEQ_WELD,
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        name1="object",
+        name2="object/anchor",
+        solref=[0.005, 1.0],
+    )
+    hold.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
+    return names
+
+
+def scene_spec(
+    obj: GraspObject, physics: PhysicsConfig = PhysicsConfig(), dims: BarrettDims = BARRETT
+) -> tuple[mujoco.MjSpec, HandNames, list[str]]:
+    """The scene as an editable ``MjSpec`` (hand, object, table, pairs, options)."""
+    spec = mujoco.MjSpec()
+    spec.modelname = f"grasp_{obj.name}"
+    spec.compiler.degree = False
+    opt = spec.option
+    opt.timestep = physics.timestep
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.iterations = physics.iterations
+    opt.ls_iterations = physics.ls_iterations
+    opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.impratio = 1.0
+    opt.gravity = [0.0, 0.0, -9.81]
+    spec.add_numeric(name="max_geom_pairs", data=[float(physics.max_geom_pairs)])
+    spec.add_numeric(name="max_contact_points", data=[float(physics.max_contact_points)])
+    spec.worldbody.add_geom(
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[physics.table_size, physics.table_size, 0.01],
+        contype=0,
+        conaffinity=0,
+        rgba=[0.6, 0.6, 0.6, 1],
+    )
+    spec.worldbody.add_light(name="light", pos=[0, 0, 1.5], dir=[0, 0, -1])
+    hand = add_barrett(spec, dims=dims)
+    object_geoms = _add_object(spec, obj)
+    mu_h, mu_t, tors = physics.hand_friction, physics.table_friction, physics.torsional_friction
+    for g in hand.collision_geoms:
+        for o in object_geoms:
+            spec.add_pair(
+                geomname1=g, geomname2=o, condim=physics.hand_condim, friction=[mu_h, mu_h, tors, 0.0001, 0.0001]
+            )
+    for o in object_geoms:
+        spec.add_pair(geomname1=o, geomname2="table", condim=3, friction=[mu_t, mu_t, 0.005, 0.0001, 0.0001])
+    for g in hand.collision_geoms:
+        spec.add_pair(geomname1=g, geomname2="table", condim=3, friction=[mu_t, mu_t, 0.005, 0.0001, 0.0001])
+    return spec, hand, object_geoms
+
+
+def build_scene(obj: GraspObject, physics: PhysicsConfig = PhysicsConfig(), dims: BarrettDims = BARRETT) -> SceneModel:
+    """Compile the grasp scene for ``obj`` (resting at the world origin, upright)."""
+    spec, hand, object_geoms = scene_spec(obj, physics, dims)
+    model = spec.compile()
+
+    def jadr(name: str) -> int:
+        return int(model.jnt_qposadr[model.joint(name).id])
+
+    fingers = [*hand.spread_joints, *hand.proximal_joints, *hand.distal_joints]
+    return SceneModel(
+        model=model,
+        obj=obj,
+        hand=hand,
+        physics=physics,
+        palm_qpos=jadr(hand.free_joint),
+        object_qpos=jadr("object_root"),
+        object_body=int(model.body("object").id),
+        palm_body=int(model.body(hand.palm).id),
+        mocap=int(model.body_mocapid[model.body(hand.target).id]),
+        anchor_mocap=int(model.body_mocapid[model.body("object/anchor").id]),
+        hold_eq=int(model.equality("object/hold").id),
+        hand_geoms=np.array([model.geom(g).id for g in hand.collision_geoms]),
+        object_geoms=np.array([model.geom(g).id for g in object_geoms]),
+        table_geom=int(model.geom("table").id),
+        finger_qpos=np.array([jadr(j) for j in fingers]),
+        max_radius=obj.max_radius,
+    )

@@ -1,0 +1,352 @@
+"""The grasp trial, defined once: schedule, initial state, contact read-out and classification.
+
+Both back ends (``mjx_backend``: batched MJX; ``mujoco_backend``: C MuJoCo) run exactly this trial:
+
+1. place: the palm (and its mocap target) at the pose X, fingers open (flexion 0, distal 40 deg,
+   the given spread), the object resting on the table; ``mj_forward`` reads the initial penetration
+   (deepest hand-object or hand-table contact); deeper than ``collision_depth`` => outcome COLLISION.
+2. close: the object is held in place by a stiff weld to its anchor (GraspIt's autoGrasp closes on a
+   static object; a free object is shoved and tipped by whichever finger arrives first); every flexion
+   target ramps from 0 to 144 deg at a constant rate (GraspIt's autoGrasp closes
+   at constant speed until contact); the force-limited position servos stall on the object. Then
+   ``settle_time`` with the targets at the limit (the servos keep squeezing at their torque limit).
+3. contacts and epsilon (``quality.epsilon_quality``) at the end of the closing phase.
+4. release the object (the weld switches off) and lift: the mocap target rises ``lift_height`` (0.10 m) on a
+   smooth (cosine) profile, then holds.
+   Gravity acts on the object throughout; lifting takes the table's support away.
+5. disturb (DexGraspBench style): a force of ``disturb_accel x mass`` (10 m/s^2: about the object's own
+   weight) on the object's centre of mass along +x, -x, +y, -y, +z, -z, each held ``disturb_time``.
+6. classify (paper §6.2): FAILURE if the object is not lifted at the end (it rose less than half the
+   lift height: dropped); otherwise SUCCESS if its pose relative to the palm moved less than 2 cm and
+   15 deg between the end of the lift's hold (the grasp as carried, after the release has settled)
+   and the end of the disturbances, else PARTIAL (moved, still held). A non-finite state
+   anywhere counts as FAILURE and sets ``nonfinite``; it never raises.
+
+Units: metres, radians, seconds, newtons.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from catgrasp_jax.geometry import euler_to_matrix
+from catgrasp_jax.hand.barrett import BARRETT
+from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
+from catgrasp_jax.sim.scene import SceneModel
+
+__all__ = [
+    "COLLISION",
+    "FAILURE",
+    "OUTCOME_NAMES",
+    "PARTIAL",
+    "SUCCESS",
+    "Schedule",
+    "TrialConfig",
+    "TrialResult",
+    "classify",
+    "classify_batch",
+    "contact_readout",
+    "grasp_metrics",
+    "initial_qpos",
+    "make_schedule",
+    "pose_to_qpos7",
+]
+
+SUCCESS, PARTIAL, FAILURE, COLLISION = 0, 1, 2, 3
+OUTCOME_NAMES = ("success", "partial", "failure", "collision")
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """Timing and thresholds of the grasp trial (seconds, metres, radians)."""
+
+    close_time: float = 0.6
+    settle_time: float = 0.2
+    lift_time: float = 0.5
+    lift_height: float = 0.10
+    hold_time: float = 0.3
+    disturb_time: float = 1.0
+    disturb_accel: float = 10.0
+    collision_depth: float = 0.003
+    success_shift: float = 0.02
+    success_angle: float = float(np.deg2rad(15.0))
+    spread: float = 0.0
+
+    @classmethod
+    def quick(cls) -> TrialConfig:
+        """A shorter schedule (0.25 s disturbances) for tests and quick looks; same classification."""
+        return cls(close_time=0.5, settle_time=0.1, lift_time=0.3, hold_time=0.1, disturb_time=0.25)
+
+
+class Schedule(NamedTuple):
+    """Per-step inputs shared by both back ends (T = steps of the whole trial).
+
+    Attributes:
+      flex: (T,) flexion target [rad] of all three fingers. lift: (T,) mocap height offset [m].
+      force: (T, 3) world force on the object's centre of mass [N].
+      hold: (T,) 1 while the object is welded in place (closing), 0 after.
+      close_steps: steps of phase 2 (close + settle); lift_steps: steps of the lift and its hold; the
+      rest are the disturbances.
+    """
+
+    flex: np.ndarray
+    lift: np.ndarray
+    force: np.ndarray
+    hold: np.ndarray
+    close_steps: int
+    lift_steps: int
+
+    @property
+    def steps(self) -> int:
+        return int(self.flex.shape[0])
+
+
+def make_schedule(scene: SceneModel, config: TrialConfig = TrialConfig()) -> Schedule:
+    """The trial's per-step targets for ``scene`` (force scales with the object's mass)."""
+    dt = scene.model.opt.timestep
+
+    def n(t: float) -> int:
+        return int(round(t / dt))
+
+    fmax = BARRETT.flex_max
+    flex = [np.linspace(0.0, fmax, n(config.close_time)), np.full(n(config.settle_time), fmax)]
+    close_steps = sum(len(a) for a in flex)
+    ramp = 0.5 - 0.5 * np.cos(np.pi * np.linspace(0.0, 1.0, n(config.lift_time)))
+    lift = [np.zeros(close_steps), config.lift_height * ramp]
+    rest = n(config.hold_time) + 6 * n(config.disturb_time)
+    lift.append(np.full(rest, config.lift_height))
+    flex.append(np.full(n(config.lift_time) + rest, fmax))
+    force = np.zeros((close_steps + n(config.lift_time) + n(config.hold_time), 3))
+    magnitude = config.disturb_accel * scene.obj.mass
+    pulses = []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            pulse = np.zeros((n(config.disturb_time), 3))
+            pulse[:, axis] = sign * magnitude
+            pulses.append(pulse)
+    force = np.concatenate([force, *pulses])
+    flex, lift = np.concatenate(flex), np.concatenate(lift)
+    assert flex.shape[0] == lift.shape[0] == force.shape[0]
+    hold = (np.arange(flex.shape[0]) < close_steps).astype(np.float32)
+    lift_steps = n(config.lift_time) + n(config.hold_time)
+    return Schedule(
+        flex.astype(np.float32), lift.astype(np.float32), force.astype(np.float32), hold, close_steps, lift_steps
+    )
+
+
+def pose_to_qpos7(pose: jnp.ndarray) -> jnp.ndarray:
+    """(..., 6) pose [x, y, z, ax, ay, az] -> (..., 7) free-joint qpos [x, y, z, qw, qx, qy, qz]."""
+    rot = euler_to_matrix(pose[..., 3:])
+    return jnp.concatenate([pose[..., :3], _matrix_to_quat(rot)], axis=-1)
+
+
+def _matrix_to_quat(r: jnp.ndarray) -> jnp.ndarray:
+    """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4), w first, w >= 0 (branch-free)."""
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    w = 0.5 * jnp.sqrt(jnp.maximum(1.0 + m00 + m11 + m22, 0.0))
+    x = 0.5 * jnp.sqrt(jnp.maximum(1.0 + m00 - m11 - m22, 0.0)) * jnp.sign(r[..., 2, 1] - r[..., 1, 2] + 1e-30)
+    y = 0.5 * jnp.sqrt(jnp.maximum(1.0 - m00 + m11 - m22, 0.0)) * jnp.sign(r[..., 0, 2] - r[..., 2, 0] + 1e-30)
+    z = 0.5 * jnp.sqrt(jnp.maximum(1.0 - m00 - m11 + m22, 0.0)) * jnp.sign(r[..., 1, 0] - r[..., 0, 1] + 1e-30)
+    q = jnp.stack([w, x, y, z], axis=-1)
+    return q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def initial_qpos(scene: SceneModel, hand7: jnp.ndarray, object7: jnp.ndarray, spread: jnp.ndarray) -> jnp.ndarray:
+    """Full qpos (nq,) for one trial: palm free joint, open fingers at ``spread`` [rad], object."""
+    qpos = jnp.asarray(scene.model.qpos0, dtype=hand7.dtype)
+    qpos = qpos.at[scene.palm_qpos : scene.palm_qpos + 7].set(hand7)
+    qpos = qpos.at[scene.object_qpos : scene.object_qpos + 7].set(object7)
+    f = scene.finger_qpos
+    qpos = qpos.at[f[0]].set(spread).at[f[1]].set(spread)
+    qpos = qpos.at[f[2:5]].set(0.0).at[f[5:8]].set(BARRETT.distal_offset)
+    return qpos
+
+
+class TrialResult(NamedTuple):
+    """Per-trial results (a pytree; every field has a leading batch axis in batched calls).
+
+    Attributes:
+      outcome: int, SUCCESS / PARTIAL / FAILURE / COLLISION (``OUTCOME_NAMES``).
+      epsilon: Ferrari-Canny epsilon of the closed hand's contacts (-1: no force closure).
+      contacts: number of hand-object contacts when the hand has closed.
+      shift [m], rotation [rad]: the object's displacement relative to the palm during the
+        disturbances (end of the lift's hold to the end).
+      lifted: the object ended at least half the lift height above where it started.
+      penetration [m]: deepest initial hand-object or hand-table penetration (0 if none).
+      nonfinite: a NaN or inf appeared in the state (the outcome is then FAILURE).
+    """
+
+    outcome: jnp.ndarray
+    epsilon: jnp.ndarray
+    contacts: jnp.ndarray
+    shift: jnp.ndarray
+    rotation: jnp.ndarray
+    lifted: jnp.ndarray
+    penetration: jnp.ndarray
+    nonfinite: jnp.ndarray
+
+
+def _quat_conj(q):
+    return q * jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
+
+
+def _quat_mul(a, b):
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return jnp.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def _rotate(q, v):
+    qv = jnp.concatenate([jnp.zeros(v.shape[:-1] + (1,), v.dtype), v], axis=-1)
+    return _quat_mul(_quat_mul(q, qv), _quat_conj(q))[..., 1:]
+
+
+def relative_pose(palm7: jnp.ndarray, object7: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """The object's position (3,) and orientation (4,) in the palm frame, from free-joint qpos."""
+    qp = palm7[3:] / jnp.linalg.norm(palm7[3:])
+    qo = object7[3:] / jnp.linalg.norm(object7[3:])
+    return _rotate(_quat_conj(qp), object7[:3] - palm7[:3]), _quat_mul(_quat_conj(qp), qo)
+
+
+def classify(
+    palm_qpos: int,
+    object_qpos: int,
+    config: TrialConfig,
+    qpos_start: jnp.ndarray,
+    qpos_carried: jnp.ndarray,
+    qpos_end: jnp.ndarray,
+    penetration: jnp.ndarray,
+    epsilon: jnp.ndarray,
+    contacts: jnp.ndarray,
+    finite: jnp.ndarray,
+) -> TrialResult:
+    """Outcome of one trial from three qpos snapshots (start, end of the lift's hold, end); rules above.
+
+    ``palm_qpos`` and ``object_qpos`` are the free joints' qpos addresses (``SceneModel``).
+    """
+    p, o = palm_qpos, object_qpos
+    pos0, rot0 = relative_pose(qpos_carried[p : p + 7], qpos_carried[o : o + 7])
+    pos1, rot1 = relative_pose(qpos_end[p : p + 7], qpos_end[o : o + 7])
+    shift = jnp.linalg.norm(pos1 - pos0)
+    dq = _quat_mul(_quat_conj(rot0), rot1)
+    rotation = 2.0 * jnp.arctan2(jnp.linalg.norm(dq[1:]), jnp.abs(dq[0]))
+    lifted = (qpos_end[o + 2] - qpos_start[o + 2]) > 0.5 * config.lift_height
+    finite = finite & jnp.all(jnp.isfinite(qpos_end)) & jnp.isfinite(epsilon)
+    held_still = (shift < config.success_shift) & (rotation < config.success_angle)
+    outcome = jnp.where(lifted, jnp.where(held_still, SUCCESS, PARTIAL), FAILURE)
+    outcome = jnp.where(penetration > config.collision_depth, COLLISION, outcome)
+    outcome = jnp.where(finite, outcome, FAILURE)
+    clean = lambda x: jnp.where(finite, x, jnp.nan_to_num(x, nan=-1.0, posinf=-1.0, neginf=-1.0))  # noqa: E731
+    return TrialResult(
+        outcome=outcome.astype(jnp.int32),
+        epsilon=clean(epsilon),
+        contacts=contacts.astype(jnp.int32),
+        shift=clean(shift),
+        rotation=clean(rotation),
+        lifted=lifted & finite,
+        penetration=jnp.maximum(clean(penetration), 0.0),
+        nonfinite=~finite,
+    )
+
+
+def contact_readout(
+    hand_geoms: jnp.ndarray,
+    object_geoms: jnp.ndarray,
+    dist: jnp.ndarray,
+    pos: jnp.ndarray,
+    normal: jnp.ndarray,
+    geom1: jnp.ndarray,
+    geom2: jnp.ndarray,
+) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """From a padded contact list (K slots) to the hand-object set and the penetration.
+
+    Returns:
+      (mask (K,), inward normals (K, 3), hand-object count, deepest hand penetration [m] >= 0).
+    MuJoCo's contact normal points from geom1 to geom2; it is flipped where geom1 is the object's,
+    so that it always points from the hand into the object.
+    """
+    hand = jnp.asarray(hand_geoms)
+    obj = jnp.asarray(object_geoms)
+    is_hand1 = jnp.isin(geom1, hand)
+    is_hand2 = jnp.isin(geom2, hand)
+    is_obj1 = jnp.isin(geom1, obj)
+    is_obj2 = jnp.isin(geom2, obj)
+    touching = dist < 0.0
+    hand_obj = touching & ((is_hand1 & is_obj2) | (is_obj1 & is_hand2))
+    hand_any = touching & (is_hand1 | is_hand2)
+    inward = jnp.where(is_obj1[:, None], -normal, normal)
+    depth = jnp.max(jnp.where(hand_any, -dist, 0.0), initial=0.0)
+    return hand_obj, inward, jnp.sum(hand_obj), depth
+
+
+def batch_inputs(
+    scene: SceneModel,
+    poses: np.ndarray,
+    object_poses: np.ndarray | None,
+    spread: np.ndarray | float | None,
+    config: TrialConfig,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Validate and broadcast trial inputs: hand qpos7 (N, 7), object qpos7 (N, 7), spread (N,)."""
+    from catgrasp_jax.errors import CatgraspInputError
+
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim == 1:
+        poses = poses[None]
+    if poses.ndim != 2 or poses.shape[1] != 6:
+        raise CatgraspInputError(f"poses must have shape (N, 6) [x, y, z, ax, ay, az]; got {poses.shape}")
+    if not np.all(np.isfinite(poses)):
+        raise CatgraspInputError("poses contain NaN or inf")
+    n = poses.shape[0]
+    with jax.default_device(jax.devices("cpu")[0]):
+        hand7 = np.asarray(pose_to_qpos7(jnp.asarray(poses)), dtype=np.float64)
+        if object_poses is None:
+            obj7 = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (n, 1))
+        else:
+            object_poses = np.broadcast_to(np.asarray(object_poses, dtype=np.float64), (n, 6))
+            obj7 = np.asarray(pose_to_qpos7(jnp.asarray(object_poses)), dtype=np.float64)
+    spread = np.broadcast_to(np.asarray(config.spread if spread is None else spread, dtype=np.float64), (n,))
+    if np.any((spread < 0) | (spread > BARRETT.spread_max)):
+        raise CatgraspInputError(f"spread must lie in [0, pi] rad; got {spread.min()}..{spread.max()}")
+    return hand7, obj7, np.array(spread)
+
+
+@functools.partial(jax.jit, static_argnames=("options",))
+def grasp_metrics(
+    hand_geoms: jnp.ndarray,
+    object_geoms: jnp.ndarray,
+    dist: jnp.ndarray,
+    pos: jnp.ndarray,
+    normal: jnp.ndarray,
+    geom1: jnp.ndarray,
+    geom2: jnp.ndarray,
+    com: jnp.ndarray,
+    max_radius: jnp.ndarray,
+    options: QualityOptions = QualityOptions(),
+) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """Batched (N, K) contact lists -> (epsilon (N,), hand-object contacts (N,), penetration (N,) [m])."""
+
+    def one(d, p, n, g1, g2, c):
+        mask, inward, count, depth = contact_readout(hand_geoms, object_geoms, d, p, n, g1, g2)
+        return epsilon_quality(p, inward, mask, c, max_radius, options=options), count, depth
+
+    return jax.vmap(one)(dist, pos, normal, geom1, geom2, com)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def classify_batch(palm_qpos: int, object_qpos: int, config: TrialConfig, *args: jnp.ndarray) -> TrialResult:
+    """``classify`` over a leading batch axis of every array argument."""
+    return jax.vmap(lambda *a: classify(palm_qpos, object_qpos, config, *a))(*args)
