@@ -48,8 +48,22 @@ def test_bad_input_prints_one_line_and_exits_2(capsys):
 
 def test_benchmark_scripts_write_their_stable_keys(tmp_path):
     opt = tmp_path / "opt.json"
-    subprocess.run([sys.executable, str(ROOT / "benchmarks/bench_optimizers.py"), "--scenes", "3", "--json", str(opt),
-                    "--densities", "gaussian_r", "--no-figure"], check=True, capture_output=True, cwd=ROOT)
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks/bench_optimizers.py"),
+            "--scenes",
+            "3",
+            "--json",
+            str(opt),
+            "--densities",
+            "gaussian_r",
+            "--no-figure",
+        ],
+        check=True,
+        capture_output=True,
+        cwd=ROOT,
+    )
     report = json.loads(opt.read_text())
     assert report["scenes"] == 3
     for name in ("lbfgs", "optax_lbfgs", "nelder_mead"):
@@ -57,8 +71,21 @@ def test_benchmark_scripts_write_their_stable_keys(tmp_path):
         assert 0.0 <= row["frac_within_1e-3"] <= 1.0
         assert row["evals_per_start"] > 0 and row["seconds_per_scene"] > 0
     plan = tmp_path / "plan.json"
-    subprocess.run([sys.executable, str(ROOT / "benchmarks/bench_planning.py"), "--sizes", "1,4", "--repeats", "1",
-                    "--json", str(plan)], check=True, capture_output=True, cwd=ROOT)
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks/bench_planning.py"),
+            "--sizes",
+            "1,4",
+            "--repeats",
+            "1",
+            "--json",
+            str(plan),
+        ],
+        check=True,
+        capture_output=True,
+        cwd=ROOT,
+    )
     report = json.loads(plan.read_text())
     assert isinstance(report["device"], str)
     assert [r["scenes"] for r in report["runs"]] == [1, 4]

@@ -28,8 +28,7 @@ def small_scene(seed=0, m=3, k=2, spread=0.02):
     rng = np.random.default_rng(seed)
     means = np.concatenate([rng.normal(0.0, spread, (m, k, 3)), rng.normal(0.0, 0.2, (m, k, 3))], axis=-1)
     var = np.concatenate([rng.uniform(1e-4, 4e-4, (m, k, 3)), rng.uniform(0.01, 0.04, (m, k, 3))], axis=-1)
-    return make_scene(means, var, rng.uniform(0.02, 0.1, (m, k)), rng.uniform(1e-3, 1e-2, m),
-                      rng.uniform(0, 1e-4, m))
+    return make_scene(means, var, rng.uniform(0.02, 0.1, (m, k)), rng.uniform(1e-3, 1e-2, m), rng.uniform(0, 1e-4, m))
 
 
 def test_psi_and_phi_follow_eq3_eq4():
@@ -138,8 +137,7 @@ def test_task_selection_and_padding():
     pose = one.means[0][np.asarray(one.task[0]) == label][0]
     # only the side components count: switching every other task off changes nothing
     keep = one.mask & (one.task == label)
-    only_side = make_scene(one.means, one.variances, one.quality, one.fit_error, one.fit_std,
-                           one.task, keep, one.tasks)
+    only_side = make_scene(one.means, one.variances, one.quality, one.fit_error, one.fit_std, one.task, keep, one.tasks)
     assert float(log_objective(pose, one, cfg, label)) == pytest.approx(
         float(log_objective(pose, only_side, cfg, label)), rel=1e-6
     )
@@ -183,8 +181,16 @@ def test_bad_names_raise_clear_errors():
     scene = synthetic_scenes(1, seed=0)
     with pytest.raises(CatgraspInputError, match="unknown task 'pour'"):
         resolve_task(scene, "pour")
-    no_handle = make_scene(scene.means, scene.variances, scene.quality, scene.fit_error, scene.fit_std,
-                           scene.task, scene.mask & (scene.task != 2), scene.tasks)
+    no_handle = make_scene(
+        scene.means,
+        scene.variances,
+        scene.quality,
+        scene.fit_error,
+        scene.fit_std,
+        scene.task,
+        scene.mask & (scene.task != 2),
+        scene.tasks,
+    )
     with pytest.raises(CatgraspInputError, match="no component of the scene has task 'handle'"):
         resolve_task(no_handle, "handle")
 

@@ -104,8 +104,9 @@ def test_bound_transform_round_trips_and_respects_bounds():
     bounds = Bounds.box(lower=(0.0, -np.inf, 0.05), upper=(1.0, 0.3, np.inf))
     scale = jnp.array([0.01, 0.01, 0.01, 0.1, 0.1, 0.1])
     x = jnp.array([[0.4, 0.1, 0.2, 0.5, -0.5, 3.0], [0.9, -2.0, 0.051, 0.0, 0.0, 0.0]])
-    np.testing.assert_allclose(np.asarray(from_unconstrained(to_unconstrained(x, bounds, scale), bounds, scale)),
-                               np.asarray(x), atol=2e-5)
+    np.testing.assert_allclose(
+        np.asarray(from_unconstrained(to_unconstrained(x, bounds, scale), bounds, scale)), np.asarray(x), atol=2e-5
+    )
     v = jnp.linspace(-1e3, 1e3, 101)[:, None] * jnp.ones(6)
     y = np.asarray(from_unconstrained(v, bounds, scale))
     assert np.all(y[:, 0] >= 0.0) and np.all(y[:, 0] <= 1.0)
@@ -157,8 +158,9 @@ def test_degenerate_scene_returns_a_pose_and_a_flag(solver):
 def test_history_records_improving_paths():
     scenes = synthetic_scenes(1, seed=3)
     for solver in ("lbfgs", "nelder_mead"):
-        r = solve(scenes, ObjectiveConfig(density="gaussian_r"), "top", solver=solver,
-                  options=SolverOptions(history=True))
+        r = solve(
+            scenes, ObjectiveConfig(density="gaussian_r"), "top", solver=solver, options=SolverOptions(history=True)
+        )
         values = np.asarray(r.path_log_objective)[0]
         assert values.shape[0] == 7 and np.asarray(r.path).shape[:2] == (1, 7)
         valid = np.asarray(r.start_valid)[0]

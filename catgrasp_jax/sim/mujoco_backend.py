@@ -41,6 +41,7 @@ _CONTROL_SPEC = int(
     | mujoco.mjtState.mjSTATE_MOCAP_QUAT.value
 )
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+_DEPTH_ONLY = QualityOptions(starts=12, iterations=1)  # the start's read-out needs the penetration only
 
 
 class ContactSet(NamedTuple):
@@ -125,21 +126,34 @@ def _slots(scene: SceneModel) -> int:
     return int(scene.physics.max_contact_points)
 
 
-def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
+def _quality_batch(
+    scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions, pad_to: int = 64
+):
+    """Hand-object epsilon, count and penetration of each contact set (padded to ``pad_to`` sets so
+    that the jitted read-out compiles once per chunk size)."""
+    n = len(contacts)
+    size = max(pad_to, n)
+
+    def stack(attr, dtype=None):
+        a = np.stack([getattr(c, attr) for c in contacts])
+        a = np.concatenate([a, np.repeat(a[:1], size - n, axis=0)]) if size > n else a
+        return jnp.asarray(a, dtype) if dtype else jnp.asarray(a)
+
+    com = np.concatenate([com, np.repeat(com[:1], size - n, axis=0)]) if size > n else com
     with jax.default_device(jax.devices("cpu")[0]):
         out = grasp_metrics(
             jnp.asarray(scene.hand_geoms),
             jnp.asarray(scene.object_geoms),
-            jnp.asarray(np.stack([c.dist for c in contacts]), jnp.float32),
-            jnp.asarray(np.stack([c.pos for c in contacts]), jnp.float32),
-            jnp.asarray(np.stack([c.normal for c in contacts]), jnp.float32),
-            jnp.asarray(np.stack([c.geom1 for c in contacts])),
-            jnp.asarray(np.stack([c.geom2 for c in contacts])),
+            stack("dist", jnp.float32),
+            stack("pos", jnp.float32),
+            stack("normal", jnp.float32),
+            stack("geom1"),
+            stack("geom2"),
             jnp.asarray(com, jnp.float32),
             jnp.float32(scene.max_radius),
             options=options,
         )
-    return tuple(np.asarray(x) for x in out)
+    return tuple(np.asarray(x)[:n] for x in out)
 
 
 def _classify(scene, config, *arrays) -> TrialResult:
@@ -225,8 +239,8 @@ def run_trials_mujoco(
             qpos_end = states_c[:, -1, 1 : 1 + m.nq]
             finite = np.all(np.isfinite(states_a), axis=(1, 2)) & np.all(np.isfinite(states_b), axis=(1, 2))
             finite &= np.all(np.isfinite(states_c), axis=(1, 2))
-            _, _, depth0 = _quality_batch(scene, start_contacts, com, QualityOptions(starts=12, iterations=1))
-            eps, count, _ = _quality_batch(scene, grasp_contacts, com, quality)
+            _, _, depth0 = _quality_batch(scene, start_contacts, com, _DEPTH_ONLY, pad_to=chunk)
+            eps, count, _ = _quality_batch(scene, grasp_contacts, com, quality, pad_to=chunk)
             res = _classify(scene, config, q0, qpos_carried, qpos_end, depth0, eps, count, finite)
             results.append(res)
     return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *results)
@@ -279,8 +293,8 @@ def run_trial_steps(
         if record_every and t % record_every == 0:
             frames.append(data.qpos.copy())
         finite = finite and bool(np.all(np.isfinite(data.qpos)))
-    _, _, depth0 = _quality_batch(scene, [start], com[None], QualityOptions(starts=12, iterations=1))
-    eps, count, _ = _quality_batch(scene, [grasp], com[None], quality)
+    _, _, depth0 = _quality_batch(scene, [start], com[None], _DEPTH_ONLY, pad_to=1)
+    eps, count, _ = _quality_batch(scene, [grasp], com[None], quality, pad_to=1)
     res = _classify(
         scene, config, q0[None], qpos_carried[None], data.qpos[None], depth0, eps, count, np.array([finite])
     )

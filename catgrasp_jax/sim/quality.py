@@ -42,7 +42,7 @@ class QualityOptions(NamedTuple):
     """Settings of the JAX epsilon search (hashable, static under jit)."""
 
     edges: int = 8
-    starts: int = 96
+    starts: int = 192
     iterations: int = 120
     seed: int = 0
 

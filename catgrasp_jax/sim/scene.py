@@ -39,8 +39,8 @@ class PhysicsConfig:
     table_friction: float = 0.5
     hand_condim: int = 3  # condim 4 (torsional friction) was tried: side grasps turned partial
     torsional_friction: float = 0.005
-    max_geom_pairs: int = 24
-    max_contact_points: int = 40
+    max_geom_pairs: int = 64
+    max_contact_points: int = 48
     table_size: float = 1.0
 
 

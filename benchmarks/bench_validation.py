@@ -1,0 +1,216 @@
+"""Grasp-trial throughput (MJX batched; C MuJoCo serial and threaded) and MJX/C parity.
+
+    python benchmarks/bench_validation.py                  # full: default trial schedule
+    python benchmarks/bench_validation.py --quick --json out.json   # <= 5 min on a 2-core CPU
+
+Scene: default mug 0 (``catgrasp_jax.objects.make_mug(0)``), probe poses from
+``catgrasp_jax.sim.probes.probe_poses`` (good and bad). Throughput counts whole trials of the chosen
+schedule (default: 3.8 s simulated, 1 900 steps of 2 ms) after compilation. Parity: the share of
+probe poses on which both back ends give the same outcome; the disagreements are listed.
+
+Writes ``benchmarks/results/validation_<device>.json`` + ``.md`` (and ``--json PATH``) with at least
+``{"device", "parity": {"n", "agreement"}, "runs": [{"backend", "batch", "trials_per_s"}]}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from catgrasp_jax.objects import make_object  # noqa: E402
+from catgrasp_jax.sim.mjx_backend import run_trials_mjx  # noqa: E402
+from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
+from catgrasp_jax.sim.probes import probe_poses  # noqa: E402
+from catgrasp_jax.sim.scene import build_scene  # noqa: E402
+from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig  # noqa: E402
+
+
+def device_name() -> str:
+    dev = jax.devices()[0]
+    if dev.platform == "gpu":
+        return dev.device_kind
+    return f"cpu ({platform.processor() or platform.machine()}, {len(os.sched_getaffinity(0))} cores)"
+
+
+def tiled(poses, spreads, batch):
+    reps = int(np.ceil(batch / len(poses)))
+    return np.tile(poses, (reps, 1))[:batch], np.tile(spreads, reps)[:batch]
+
+
+def time_mjx(scene, poses, spreads, batch, config, repeats=2):
+    p, s = tiled(poses, spreads, batch)
+    t0 = time.perf_counter()
+    res = run_trials_mjx(scene, p, spread=s, config=config)
+    compile_s = time.perf_counter() - t0
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = run_trials_mjx(scene, p, spread=s, config=config)
+        best = min(best, time.perf_counter() - t0)
+    return {
+        "backend": "mjx",
+        "batch": batch,
+        "seconds": best,
+        "trials_per_s": batch / best,
+        "first_call_s": compile_s,
+        "nonfinite": int(np.sum(res.nonfinite)),
+    }
+
+
+def time_mujoco(scene, poses, spreads, batch, config, nthread):
+    p, s = tiled(poses, spreads, batch)
+    run_trials_mujoco(scene, p[:2], spread=s[:2], config=config, nthread=nthread)  # warm the JAX read-out
+    t0 = time.perf_counter()
+    run_trials_mujoco(scene, p, spread=s, config=config, nthread=nthread)
+    dt = time.perf_counter() - t0
+    return {"backend": "mujoco", "batch": batch, "threads": nthread, "seconds": dt, "trials_per_s": batch / dt}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="small CPU run (<= 5 min): parity 32, batch 32")
+    ap.add_argument("--json", type=Path, help="also write the results here")
+    ap.add_argument("--batches", type=int, nargs="*", help="MJX batch sizes (default 1 8 32 on CPU; up to 4096 on GPU)")
+    ap.add_argument("--parity", type=int, default=None, help="number of probe poses for parity (>= 32)")
+    ap.add_argument(
+        "--schedule",
+        choices=["default", "quick"],
+        default=None,
+        help="trial schedule (default: 'default'; --quick uses 'quick')",
+    )
+    ap.add_argument("--mujoco-batch", type=int, default=None, help="trials for the C MuJoCo timing")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    args = ap.parse_args(argv)
+
+    on_gpu = jax.devices()[0].platform == "gpu"
+    schedule = args.schedule or ("quick" if args.quick else "default")
+    config = TrialConfig.quick() if schedule == "quick" else TrialConfig()
+    n_parity = args.parity or (32 if args.quick else 64)
+    if args.batches is not None:
+        batches = args.batches
+    elif args.quick:
+        batches = [n_parity]
+    else:
+        batches = [1, 64, 512, 4096] if on_gpu else [1, 8, 32]
+    mujoco_batch = args.mujoco_batch or (16 if args.quick else 64)
+
+    obj = make_object("mug", 0)
+    scene = build_scene(obj)
+    poses, spreads, labels = probe_poses(obj, n_parity, seed=0)
+    out = {
+        "device": device_name(),
+        "jax": jax.__version__,
+        "schedule": schedule,
+        "steps_per_trial": int(
+            round(
+                (config.close_time + config.settle_time + config.lift_time + config.hold_time + 6 * config.disturb_time)
+                / scene.model.opt.timestep
+            )
+        ),
+        "scene": obj.name,
+        "runs": [],
+    }
+    print(f"device: {out['device']}; schedule {schedule}: {out['steps_per_trial']} steps per trial", flush=True)
+
+    # Parity (also compiles the MJX trial for batch n_parity).
+    t0 = time.perf_counter()
+    ref = run_trials_mujoco(scene, poses, spread=spreads, config=config)
+    t_ref = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    mjx_res = run_trials_mjx(scene, poses, spread=spreads, config=config)
+    t_mjx = time.perf_counter() - t0
+    agree = ref.outcome == mjx_res.outcome
+    disagreements = [
+        {
+            "pose": int(i),
+            "kind": labels[i],
+            "mujoco": OUTCOME_NAMES[ref.outcome[i]],
+            "mjx": OUTCOME_NAMES[mjx_res.outcome[i]],
+            "shift_mm": [round(1000 * float(ref.shift[i]), 1), round(1000 * float(mjx_res.shift[i]), 1)],
+            "epsilon": [round(float(ref.epsilon[i]), 3), round(float(mjx_res.epsilon[i]), 3)],
+        }
+        for i in np.flatnonzero(~agree)
+    ]
+    both_pos = (ref.epsilon > 0) & (mjx_res.epsilon > 0)
+    eps_rel = np.abs(ref.epsilon - mjx_res.epsilon)[both_pos] / ref.epsilon[both_pos]
+    out["parity"] = {
+        "n": int(len(poses)),
+        "agreement": float(np.mean(agree)),
+        "outcomes_mujoco": {name: int(np.sum(ref.outcome == k)) for k, name in enumerate(OUTCOME_NAMES)},
+        "outcomes_mjx": {name: int(np.sum(mjx_res.outcome == k)) for k, name in enumerate(OUTCOME_NAMES)},
+        "epsilon_sign_agreement": float(np.mean((ref.epsilon > 0) == (mjx_res.epsilon > 0))),
+        "epsilon_median_rel_diff": float(np.median(eps_rel)) if eps_rel.size else None,
+        "disagreements": disagreements,
+        "first_call_s": {"mujoco": t_ref, "mjx": t_mjx},
+    }
+    print(
+        f"parity: {np.sum(agree)}/{len(agree)} outcomes agree; C {t_ref:.1f} s, MJX first call {t_mjx:.1f} s",
+        flush=True,
+    )
+    for d in disagreements:
+        print("  disagree:", d, flush=True)
+
+    for batch in batches:
+        run = time_mjx(scene, poses, spreads, batch, config)
+        out["runs"].append(run)
+        print(
+            f"mjx    batch {batch:6d}: {run['trials_per_s']:10.1f} trials/s (first call {run['first_call_s']:.1f} s)",
+            flush=True,
+        )
+    for nthread in sorted({1, len(os.sched_getaffinity(0))}):
+        run = time_mujoco(scene, poses, spreads, mujoco_batch, config, nthread)
+        out["runs"].append(run)
+        print(f"mujoco batch {mujoco_batch:6d}, {nthread} thread(s): {run['trials_per_s']:10.1f} trials/s", flush=True)
+    serial = next(r["trials_per_s"] for r in out["runs"] if r["backend"] == "mujoco" and r["threads"] == 1)
+    best_mjx = max(r["trials_per_s"] for r in out["runs"] if r["backend"] == "mjx")
+    out["mjx_best_over_mujoco_serial"] = best_mjx / serial
+    print(f"best MJX / C MuJoCo on one core: {out['mjx_best_over_mujoco_serial']:.1f}x", flush=True)
+
+    tag = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
+    tag = ("quick_" if args.quick else "") + tag
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / f"validation_{tag}.json").write_text(json.dumps(out, indent=2))
+    lines = [
+        f"# Grasp-trial throughput: {out['device']}",
+        "",
+        f"Schedule `{schedule}` ({out['steps_per_trial']} steps of 2 ms per trial), scene {obj.name}, JAX "
+        f"{jax.__version__}. Command: `python benchmarks/bench_validation.py {' '.join(argv or sys.argv[1:])}`.",
+        "",
+        "| backend | batch | threads | trials/s |",
+        "|---|---:|---:|---:|",
+    ]
+    for r in out["runs"]:
+        lines.append(f"| {r['backend']} | {r['batch']} | {r.get('threads', '')} | {r['trials_per_s']:.1f} |")
+    p = out["parity"]
+    lines += [
+        "",
+        f"Parity: {p['agreement']:.3f} of {p['n']} probe poses give the same outcome "
+        f"(C: {p['outcomes_mujoco']}, MJX: {p['outcomes_mjx']}).",
+        "",
+    ]
+    for d in p["disagreements"]:
+        lines.append(
+            f"- pose {d['pose']} ({d['kind']}): C {d['mujoco']}, MJX {d['mjx']}; shift mm {d['shift_mm']}, "
+            f"epsilon {d['epsilon']}"
+        )
+    (args.out / f"validation_{tag}.md").write_text("\n".join(lines) + "\n")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

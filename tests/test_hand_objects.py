@@ -1,0 +1,96 @@
+"""The Barrett hand model and the procedural objects."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.hand import BARRETT, barrett_spec, coupled_distal
+from catgrasp_jax.objects import DEFAULT_SET_SIZES, default_set, make_object
+from catgrasp_jax.objects.mug import make_mug
+
+
+@pytest.fixture(scope="module")
+def hand():
+    spec, names = barrett_spec()
+    return spec.compile(), names
+
+
+def test_hand_joint_ranges_and_dimensions(hand):
+    m, names = hand
+    for j in names.proximal_joints:
+        np.testing.assert_allclose(m.joint(j).range, [0.0, np.deg2rad(144.0)])
+    for j in names.spread_joints:
+        np.testing.assert_allclose(m.joint(j).range, [0.0, np.pi])
+    for j in names.distal_joints:
+        np.testing.assert_allclose(m.joint(j).range, [np.deg2rad(40.0), np.deg2rad(144.0 / 3 + 40.0)])
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    for i in (1, 2, 3):  # knuckle -> distal joint = the 70 mm proximal link
+        prox, dist = m.body(f"hand/proximal{i}").id, m.body(f"hand/distal{i}").id
+        assert np.linalg.norm(d.xpos[dist] - d.xpos[prox]) == pytest.approx(BARRETT.proximal, abs=1e-9)
+    for i in (1, 2):  # spread axis -> knuckle = 50 mm
+        base, prox = m.body(f"hand/knuckle{i}").id, m.body(f"hand/proximal{i}").id
+        assert np.linalg.norm(d.xpos[prox] - d.xpos[base]) == pytest.approx(0.050, abs=1e-9)
+    np.testing.assert_allclose(d.xpos[m.body("hand/knuckle1").id], [0.025, 0.0, -0.001], atol=1e-9)
+    np.testing.assert_allclose(d.xpos[m.body("hand/proximal3").id], [0.0, -0.050, -0.001], atol=1e-9)
+
+
+def test_hand_collision_geoms_are_capsules_and_boxes(hand):
+    m, names = hand
+    for g in names.collision_geoms:
+        assert int(m.geom_type[m.geom(g).id]) in (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_BOX))
+
+
+def test_hand_closes_with_coupling_and_mirrored_spread(hand):
+    m, names = hand
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    d.ctrl[:] = [np.deg2rad(60.0), np.deg2rad(90.0), np.deg2rad(90.0), np.deg2rad(90.0)]
+    d.mocap_pos[0] = [0, 0, 0]
+    for _ in range(1500):
+        mujoco.mj_step(m, d)
+    q = lambda j: d.qpos[m.jnt_qposadr[m.joint(j).id]]  # noqa: E731
+    for p, dj in zip(names.proximal_joints, names.distal_joints, strict=True):
+        assert q(p) == pytest.approx(np.deg2rad(90.0), abs=np.deg2rad(3.0))
+        assert q(dj) == pytest.approx(coupled_distal(q(p)), abs=np.deg2rad(1.0))
+    assert q(names.spread_joints[0]) == pytest.approx(np.deg2rad(60.0), abs=np.deg2rad(3.0))
+    assert q(names.spread_joints[1]) == pytest.approx(q(names.spread_joints[0]), abs=np.deg2rad(1.0))
+    # The two spreading fingers turn in opposite senses: mirror images about x = 0.
+    x1 = d.xpos[m.body("hand/distal1").id]
+    x2 = d.xpos[m.body("hand/distal2").id]
+    np.testing.assert_allclose([x1[0], x1[1]], [-x2[0], x2[1]], atol=2e-3)
+
+
+def test_default_sets_sizes_topology_and_meshes():
+    for category, size in DEFAULT_SET_SIZES.items():
+        objects = default_set(category)
+        assert len(objects) == size
+        assert len({o.topology for o in objects}) == 1, category
+        assert len({o.name for o in objects}) == size
+        for o in objects:
+            assert set(o.topology) <= {"capsule", "box"}
+            assert o.mass > 0 and np.all(np.linalg.eigvalsh(o.inertia) > 0)
+            assert all(p.mesh.is_watertight for p in o.parts)
+            lo, hi = o.mesh.bounds
+            assert lo[2] == pytest.approx(0.0, abs=1e-9), "object frame: resting on z = 0"
+            assert abs(lo[0] + hi[0]) < 0.2 and o.max_radius > 0
+    assert DEFAULT_SET_SIZES == {"mug": 7, "bottle": 11, "hammer": 4, "knife": 2}
+
+
+def test_generators_are_deterministic_and_vary():
+    a, b = make_mug(3), make_mug(3)
+    assert a.params == b.params
+    np.testing.assert_array_equal(a.mesh.vertices, b.mesh.vertices)
+    radii = {round(m.params["radius"], 4) for m in default_set("mug")}
+    assert len(radii) == 7
+    plain = make_mug(3, handle=False)
+    assert plain.topology == a.topology  # the handle-less mug still batches with the others
+    assert plain.mass < a.mass and len(plain.parts) == 1
+
+
+def test_object_errors():
+    with pytest.raises(CatgraspInputError, match="unknown category"):
+        make_object("teapot")
+    with pytest.raises(ValueError, match="unknown mug parameters"):
+        make_mug(0, spout=1.0)

@@ -1,0 +1,101 @@
+"""The grasp trial: the C MuJoCo reference, the MJX batch, their parity, pictures, errors."""
+
+import numpy as np
+import pytest
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objects import make_object
+from catgrasp_jax.sim import resolve_backend, run_trials
+from catgrasp_jax.sim.mujoco_backend import run_trial_steps, run_trials_mujoco
+from catgrasp_jax.sim.probes import probe_poses
+from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.trial import COLLISION, FAILURE, SUCCESS, TrialConfig
+
+
+@pytest.fixture(scope="module")
+def mug_scene():
+    return build_scene(make_object("mug", 0))
+
+
+def side_pose(obj, gap=0.025, height=0.55):
+    return [-(obj.params["radius"] + gap), 0.0, height * obj.params["height"], 0.0, np.pi / 2, 0.0]
+
+
+def test_side_grasp_succeeds_and_bad_poses_fail(mug_scene):
+    obj = mug_scene.obj
+    h = obj.params["height"]
+    poses = np.array(
+        [
+            side_pose(obj),
+            side_pose(obj, gap=0.015, height=0.6),
+            [0.0, 0.0, 0.5 * h, 0.0, np.pi / 2, 0.0],  # palm inside the mug
+            [0.0, 0.0, -0.03, np.pi, 0.0, 0.0],  # below the table
+            [0.35, 0.2, 0.15, np.pi, 0.0, 0.0],  # nowhere near it
+        ]
+    )
+    res = run_trials_mujoco(mug_scene, poses, spread=0.0)
+    assert res.outcome.tolist() == [SUCCESS, SUCCESS, COLLISION, COLLISION, FAILURE]
+    assert np.any(res.epsilon[:2] > 0) and np.all(res.contacts[:2] >= 4)  # epsilon alone is a weak judge
+    assert res.contacts[4] == 0 and res.epsilon[4] == -1.0
+    assert res.penetration[2] > 0.003 and res.penetration[0] < 0.003
+    assert np.all(res.shift[:2] < 0.02) and not np.any(res.nonfinite)
+
+
+def test_step_loop_matches_rollout(mug_scene):
+    pose = np.array(side_pose(mug_scene.obj))
+    batch = run_trials_mujoco(mug_scene, pose[None], spread=0.0, config=TrialConfig.quick())
+    single, traj = run_trial_steps(mug_scene, pose, spread=0.0, config=TrialConfig.quick(), record_every=50)
+    assert int(single.outcome) == int(batch.outcome[0])
+    assert float(single.epsilon) == pytest.approx(float(batch.epsilon[0]), abs=0.02)
+    assert float(single.shift) == pytest.approx(float(batch.shift[0]), abs=2e-3)
+    assert traj.qpos.shape[1] == mug_scene.model.nq
+
+
+def test_object_placement_moves_the_grasp_with_it(mug_scene):
+    """A side grasp expressed relative to a moved, turned mug gives the same outcome."""
+    from catgrasp_jax.geometry import compose_poses
+
+    place = np.array([0.12, -0.05, 0.0, 0.0, 0.0, 0.7])
+    local = np.array(side_pose(mug_scene.obj))
+    world = np.asarray(compose_poses(place, local))
+    res = run_trials_mujoco(
+        mug_scene, np.stack([local, world]), object_poses=np.stack([np.zeros(6), place]), spread=0.0
+    )
+    assert res.outcome.tolist() == [SUCCESS, SUCCESS]
+
+
+def test_bad_inputs_raise(mug_scene):
+    with pytest.raises(CatgraspInputError, match="shape"):
+        run_trials_mujoco(mug_scene, np.zeros((3, 5)))
+    with pytest.raises(CatgraspInputError, match="NaN"):
+        run_trials_mujoco(mug_scene, np.full((1, 6), np.nan))
+    with pytest.raises(CatgraspInputError, match="spread"):
+        run_trials_mujoco(mug_scene, np.zeros((1, 6)), spread=4.0)
+    with pytest.raises(CatgraspInputError, match="backend"):
+        resolve_backend("cuda")
+    assert resolve_backend("auto") == "mujoco"  # the tests run on a CPU
+
+
+def test_render_writes_png(mug_scene, tmp_path):
+    from catgrasp_jax.sim.render import render_trial
+
+    path = render_trial(
+        mug_scene, np.array(side_pose(mug_scene.obj)), tmp_path / "grasp.png", spread=0.0, config=TrialConfig.quick()
+    )
+    assert path.stat().st_size > 20_000
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.timeout(900)
+def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene):
+    """Parity: >= 90 % equal outcomes on 32 good and bad probe poses (short schedule)."""
+    poses, spreads, _ = probe_poses(mug_scene.obj, 32, seed=0)
+    config = TrialConfig.quick()
+    ref = run_trials(mug_scene, poses, spread=spreads, config=config, backend="mujoco")
+    mjx = run_trials(mug_scene, poses, spread=spreads, config=config, backend="mjx")
+    agree = np.mean(ref.outcome == mjx.outcome)
+    assert agree >= 0.9, (ref.outcome, mjx.outcome)
+    assert len(set(ref.outcome.tolist())) >= 3  # the probe set holds successes and failures
+    both = (ref.epsilon > 0) & (mjx.epsilon > 0)
+    assert np.median(np.abs(ref.epsilon[both] - mjx.epsilon[both]) / ref.epsilon[both]) < 0.1
+    assert not np.any(mjx.nonfinite)
