@@ -62,8 +62,8 @@ class BarrettDims:
     palm_mass: float = 0.80
     link_mass: float = 0.08
     # Servos: position gain [N·m/rad], torque limit [N·m], joint damping [N·m·s/rad].
-    flex_kp: float = 8.0
-    flex_force: float = 1.5
+    flex_kp: float = 15.0
+    flex_force: float = 2.5
     thumb_factor: float = 2.0
     spread_kp: float = 10.0
     spread_force: float = 3.0
