@@ -27,6 +27,39 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .objects import make_object
+    from .sim.render import render_hand, render_trial
+    from .sim.scene import build_scene
+    from .sim.trial import OUTCOME_NAMES, TrialConfig
+
+    if args.hand_only:
+        path = render_hand(args.out, spread=args.spread)
+        print(f"wrote {path}")
+        return 0
+    if args.mesh:
+        from .objects.mesh_import import import_mesh
+
+        obj = import_mesh(args.mesh, scale=args.scale)
+    else:
+        obj = make_object(args.category, args.seed)
+    if args.pose is None:
+        lo, hi = obj.mesh.bounds
+        r = 0.5 * min(hi[0] - lo[0], hi[1] - lo[1])
+        pose = np.array([-(r + 0.025), 0.0, 0.55 * hi[2], 0.0, np.pi / 2, 0.0])  # a side grasp
+    else:
+        pose = np.asarray(args.pose, dtype=float)
+    config = TrialConfig.quick() if args.quick else TrialConfig()
+    scene = build_scene(obj)
+    path = render_trial(scene, pose, args.out, spread=args.spread, config=config)
+    print(f"{obj.name}: pose {np.round(pose, 4).tolist()} spread {args.spread:.3f} rad")
+    print(f"wrote {path}")
+    del OUTCOME_NAMES
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``catgrasp`` (one sub-command per job)."""
     parser = argparse.ArgumentParser(
@@ -51,6 +84,24 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--quick", action="store_true", help="coarser picture (faster)")
     demo.add_argument("--no-progress", action="store_true", help="no progress bar")
     demo.set_defaults(func=_cmd_demo)
+
+    render = sub.add_parser(
+        "render",
+        help="run one grasp trial (C MuJoCo) and write a PNG of its start, grasp and end",
+        description="Place the Barrett hand at a palm pose X = [x y z ax ay az] (m, rad; world = table frame, "
+        "the object upright at the origin), run the grasp trial and draw the hand, object and contacts. "
+        "Without --pose: a side grasp. --hand-only draws the hand alone.",
+    )
+    render.add_argument("--category", default="mug", help="procedural category (default: mug)")
+    render.add_argument("--seed", type=int, default=0, help="object seed (default: 0)")
+    render.add_argument("--mesh", help="an OBJ/STL/PLY file to grasp instead (metres, or give --scale)")
+    render.add_argument("--scale", type=float, help="mesh units to metres (0.001 for millimetres)")
+    render.add_argument("--pose", type=float, nargs=6, metavar=("X", "Y", "Z", "AX", "AY", "AZ"), help="palm pose")
+    render.add_argument("--spread", type=float, default=0.0, help="finger spread, rad in [0, pi] (default: 0)")
+    render.add_argument("--quick", action="store_true", help="short trial schedule")
+    render.add_argument("--hand-only", action="store_true", help="draw the hand alone (open and closed)")
+    render.add_argument("--out", default="out/render.png", help="PNG path (default: out/render.png)")
+    render.set_defaults(func=_cmd_render)
     return parser
 
 

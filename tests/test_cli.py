@@ -90,3 +90,11 @@ def test_benchmark_scripts_write_their_stable_keys(tmp_path):
     assert isinstance(report["device"], str)
     assert [r["scenes"] for r in report["runs"]] == [1, 4]
     assert all(r["scenes_per_s"] > 0 and r["compile_s"] >= 0 for r in report["runs"])
+
+
+def test_render_command_writes_pngs(tmp_path):
+    assert main(["render", "--hand-only", "--out", str(tmp_path / "hand.png")]) == 0
+    assert (tmp_path / "hand.png").stat().st_size > 10_000
+    assert main(["render", "--quick", "--out", str(tmp_path / "grasp.png")]) == 0
+    assert (tmp_path / "grasp.png").stat().st_size > 10_000
+    assert main(["render", "--category", "teapot", "--out", str(tmp_path / "x.png")]) == 2

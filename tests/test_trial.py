@@ -41,6 +41,16 @@ def test_side_grasp_succeeds_and_bad_poses_fail(mug_scene):
     assert np.all(res.shift[:2] < 0.02) and not np.any(res.nonfinite)
 
 
+def test_centred_top_grasp_succeeds_on_a_straight_mug():
+    """Default mug 2 (slightly narrowing to the top): the palm above its axis, high enough that the
+    125 mm fingers sweep clear of the table, holds through lift and disturbances from two yaws."""
+    scene = build_scene(make_object("mug", 2))
+    poses = np.array([[0.0, 0.0, 0.122, np.pi, 0.0, 0.0], [0.0, 0.0, 0.126, np.pi, 0.0, np.pi / 2]])
+    res = run_trials_mujoco(scene, poses, spread=0.0)
+    assert res.outcome.tolist() == [SUCCESS, SUCCESS], res
+    assert np.all(res.contacts >= 3) and np.all(res.shift < 0.02)
+
+
 def test_step_loop_matches_rollout(mug_scene):
     pose = np.array(side_pose(mug_scene.obj))
     batch = run_trials_mujoco(mug_scene, pose[None], spread=0.0, config=TrialConfig.quick())

@@ -17,7 +17,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from catgrasp_jax.sim.scene import SceneModel
 
-__all__ = ["draw_state", "render_trial"]
+__all__ = ["draw_state", "render_hand", "render_trial"]
 
 del matplotlib
 
@@ -138,6 +138,49 @@ def render_trial(
         f"{scene.obj.name}: {OUTCOME_NAMES[int(res.outcome)]}, epsilon {float(res.epsilon):.3f}, "
         f"{int(res.contacts)} contacts, shift {1000 * float(res.shift):.1f} mm"
     )
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def render_hand(path: str | Path, spread: float = 0.0, flexions: tuple[float, ...] = (0.0, 1.2, 2.2)) -> Path:
+    """Draw the Barrett hand alone at several flexions (deg: 0, ~70, ~125) to check its kinematics."""
+    from catgrasp_jax.hand import barrett_spec, coupled_distal
+
+    spec, names = barrett_spec()
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    fig = plt.figure(figsize=(4.2 * len(flexions), 4.4))
+    for k, flex in enumerate(flexions):
+        d.qpos[:] = m.qpos0
+        for j in names.spread_joints:
+            d.qpos[m.jnt_qposadr[m.joint(j).id]] = spread
+        for p, dj in zip(names.proximal_joints, names.distal_joints, strict=True):
+            d.qpos[m.jnt_qposadr[m.joint(p).id]] = flex
+            d.qpos[m.jnt_qposadr[m.joint(dj).id]] = coupled_distal(flex)
+        mujoco.mj_forward(m, d)
+        quads = []
+        for gid in range(m.ngeom):
+            c, r, size = d.geom_xpos[gid], d.geom_xmat[gid].reshape(3, 3), m.geom_size[gid]
+            if m.geom_type[gid] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                half = size[1] * r[:, 2]
+                quads += _capsule_mesh(c - half, c + half, size[0])
+            elif m.geom_type[gid] == mujoco.mjtGeom.mjGEOM_BOX:
+                quads += _box_faces(c, r, size)
+        ax = fig.add_subplot(1, len(flexions), k + 1, projection="3d")
+        ax.add_collection3d(Poly3DCollection(quads, facecolor=(0.4, 0.45, 0.55, 0.85), edgecolor=(0.2, 0.2, 0.2, 0.3)))
+        ax.quiver(0, 0, 0, 0, 0, 0.05, color="crimson")
+        lim = 0.19
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_zlim(-0.1, 0.2)
+        ax.set_box_aspect((1, 1, 0.8))
+        ax.view_init(22, -55)
+        ax.set_title(f"flexion {np.rad2deg(flex):.0f} deg, spread {np.rad2deg(spread):.0f} deg", fontsize=9)
+    fig.suptitle("Barrett BH8-282 (collision geometry; red arrow: approach +z)")
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
