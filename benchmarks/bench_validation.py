@@ -15,6 +15,7 @@ Writes ``benchmarks/results/validation_<device>.json`` + ``.md`` (and ``--json P
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -33,7 +34,7 @@ from catgrasp_jax.objects import make_object  # noqa: E402
 from catgrasp_jax.sim.mjx_backend import run_trials_mjx  # noqa: E402
 from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
 from catgrasp_jax.sim.probes import probe_poses  # noqa: E402
-from catgrasp_jax.sim.scene import build_scene  # noqa: E402
+from catgrasp_jax.sim.scene import PhysicsConfig, build_scene  # noqa: E402
 from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig  # noqa: E402
 
 
@@ -91,6 +92,10 @@ def main(argv=None) -> int:
         help="trial schedule (default: 'default'; --quick uses 'quick')",
     )
     ap.add_argument("--mujoco-batch", type=int, default=None, help="trials for the C MuJoCo timing")
+    ap.add_argument("--iterations", type=int, help="solver iterations (default: PhysicsConfig's 10)")
+    ap.add_argument("--ls-iterations", type=int, help="line-search iterations (default 10)")
+    ap.add_argument("--max-contacts", type=int, help="MJX contact slots (max_contact_points, default 48)")
+    ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
 
@@ -107,7 +112,14 @@ def main(argv=None) -> int:
     mujoco_batch = args.mujoco_batch or (16 if args.quick else 64)
 
     obj = make_object("mug", 0)
-    scene = build_scene(obj)
+    physics = PhysicsConfig()
+    overrides = {
+        "iterations": args.iterations,
+        "ls_iterations": args.ls_iterations,
+        "max_contact_points": args.max_contacts,
+    }
+    physics = dataclasses.replace(physics, **{k: v for k, v in overrides.items() if v is not None})
+    scene = build_scene(obj, physics=physics)
     poses, spreads, labels = probe_poses(obj, n_parity, seed=0)
     out = {
         "device": device_name(),
@@ -179,7 +191,7 @@ def main(argv=None) -> int:
     print(f"best MJX / C MuJoCo on one core: {out['mjx_best_over_mujoco_serial']:.1f}x", flush=True)
 
     tag = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
-    tag = ("quick_" if args.quick else "") + tag
+    tag = ("quick_" if args.quick else "") + tag + (f"_{args.tag}" if args.tag else "")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"validation_{tag}.json").write_text(json.dumps(out, indent=2))
     lines = [

@@ -98,14 +98,53 @@ def test_render_writes_png(mug_scene, tmp_path):
 
 @pytest.mark.timeout(900)
 def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene):
-    """Parity: >= 90 % equal outcomes on 32 good and bad probe poses (short schedule)."""
+    """Parity: >= 90 % equal outcomes on 32 good and bad probe poses (short schedule), batched in
+    MJX over poses and over two mugs of the category at once (swapped geom sizes and masses)."""
+    scenes = [mug_scene, build_scene(make_object("mug", 2))]
     poses, spreads, _ = probe_poses(mug_scene.obj, 32, seed=0)
+    index = np.arange(32) % 2
     config = TrialConfig.quick()
-    ref = run_trials(mug_scene, poses, spread=spreads, config=config, backend="mujoco")
-    mjx = run_trials(mug_scene, poses, spread=spreads, config=config, backend="mjx")
+    ref = run_trials(scenes, poses, spread=spreads, config=config, backend="mujoco", object_index=index)
+    mjx = run_trials(scenes, poses, spread=spreads, config=config, backend="mjx", object_index=index)
     agree = np.mean(ref.outcome == mjx.outcome)
     assert agree >= 0.9, (ref.outcome, mjx.outcome)
     assert len(set(ref.outcome.tolist())) >= 3  # the probe set holds successes and failures
     both = (ref.epsilon > 0) & (mjx.epsilon > 0)
     assert np.median(np.abs(ref.epsilon[both] - mjx.epsilon[both]) / ref.epsilon[both]) < 0.1
     assert not np.any(mjx.nonfinite)
+
+
+def test_object_batch_needs_one_topology(mug_scene):
+    from catgrasp_jax.sim.mjx_backend import object_fields
+
+    with pytest.raises(CatgraspInputError, match="topolog"):
+        object_fields([mug_scene, build_scene(make_object("bottle", 0))])
+    fields = object_fields([mug_scene, build_scene(make_object("mug", 2))])
+    assert fields["geom_size"].shape[0] == 2 and float(fields["mass"][0]) != float(fields["mass"][1])
+
+
+def test_epsilon_of_simulated_contacts_matches_qhull(mug_scene):
+    """The JAX epsilon of a real closed grasp equals qhull's on the same contacts (within 5 %)."""
+    from catgrasp_jax.sim.quality import epsilon_qhull
+
+    obj = mug_scene.obj
+    checked = 0
+    for pose in (side_pose(obj), side_pose(obj, gap=0.015, height=0.65), side_pose(obj, gap=0.035, height=0.5)):
+        res, traj = run_trial_steps(mug_scene, np.array(pose), spread=0.0, config=TrialConfig.quick())
+        c = traj.grasp_contacts
+        hand, body = set(mug_scene.hand_geoms.tolist()), set(mug_scene.object_geoms.tolist())
+        sel = [
+            k
+            for k in range(len(c.dist))
+            if c.dist[k] < 0 and {int(c.geom1[k]), int(c.geom2[k])} & hand and {int(c.geom1[k]), int(c.geom2[k])} & body
+        ]
+        inward = np.array([c.normal[k] * (-1.0 if int(c.geom1[k]) in body else 1.0) for k in sel])
+        com = traj.grasp_com
+        ref = epsilon_qhull(c.pos[sel], inward, com, mug_scene.max_radius)
+        assert len(sel) == int(res.contacts)
+        if ref > 0:
+            assert float(res.epsilon) == pytest.approx(ref, rel=0.05)
+            checked += 1
+        else:
+            assert float(res.epsilon) == -1.0
+    assert checked >= 1

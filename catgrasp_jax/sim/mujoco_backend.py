@@ -247,11 +247,13 @@ def run_trials_mujoco(
 
 
 class Trajectory(NamedTuple):
-    """Recorded single trial: qpos (T, nq) and the contact sets at the start and at the grasp."""
+    """Recorded single trial: qpos (T, nq), the contact sets at the start and at the grasp, and the
+    object's centre of mass at the grasp (world frame, m)."""
 
     qpos: np.ndarray
     start_contacts: ContactSet
     grasp_contacts: ContactSet
+    grasp_com: np.ndarray
 
 
 def run_trial_steps(
@@ -299,5 +301,5 @@ def run_trial_steps(
         scene, config, q0[None], qpos_carried[None], data.qpos[None], depth0, eps, count, np.array([finite])
     )
     res = jax.tree_util.tree_map(lambda x: x[0], res)
-    traj = Trajectory(np.array(frames) if frames else np.empty((0, m.nq)), start, grasp)
+    traj = Trajectory(np.array(frames) if frames else np.empty((0, m.nq)), start, grasp, com)
     return res, traj
