@@ -46,47 +46,23 @@ def test_bad_input_prints_one_line_and_exits_2(capsys):
     assert "invalid choice" in capsys.readouterr().err
 
 
+def _run_benchmark(script: str, out: Path, *args: str) -> dict:
+    """Run ``benchmarks/<script>`` with ``--json out`` and return the JSON it wrote."""
+    cmd = [sys.executable, str(ROOT / "benchmarks" / script), *args, "--json", str(out)]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+    return json.loads(out.read_text())
+
+
 def test_benchmark_scripts_write_their_stable_keys(tmp_path):
-    opt = tmp_path / "opt.json"
-    subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "benchmarks/bench_optimizers.py"),
-            "--scenes",
-            "3",
-            "--json",
-            str(opt),
-            "--densities",
-            "gaussian_r",
-            "--no-figure",
-        ],
-        check=True,
-        capture_output=True,
-        cwd=ROOT,
+    report = _run_benchmark(
+        "bench_optimizers.py", tmp_path / "opt.json", "--scenes", "3", "--densities", "gaussian_r", "--no-figure"
     )
-    report = json.loads(opt.read_text())
     assert report["scenes"] == 3
     for name in ("lbfgs", "optax_lbfgs", "nelder_mead"):
         row = report["solvers"][name]
         assert 0.0 <= row["frac_within_1e-3"] <= 1.0
         assert row["evals_per_start"] > 0 and row["seconds_per_scene"] > 0
-    plan = tmp_path / "plan.json"
-    subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "benchmarks/bench_planning.py"),
-            "--sizes",
-            "1,4",
-            "--repeats",
-            "1",
-            "--json",
-            str(plan),
-        ],
-        check=True,
-        capture_output=True,
-        cwd=ROOT,
-    )
-    report = json.loads(plan.read_text())
+    report = _run_benchmark("bench_planning.py", tmp_path / "plan.json", "--sizes", "1,4", "--repeats", "1")
     assert isinstance(report["device"], str)
     assert [r["scenes"] for r in report["runs"]] == [1, 4]
     assert all(r["scenes_per_s"] > 0 and r["compile_s"] >= 0 for r in report["runs"])
@@ -98,3 +74,13 @@ def test_render_command_writes_pngs(tmp_path):
     assert main(["render", "--quick", "--out", str(tmp_path / "grasp.png")]) == 0
     assert (tmp_path / "grasp.png").stat().st_size > 10_000
     assert main(["render", "--category", "teapot", "--out", str(tmp_path / "x.png")]) == 2
+
+
+@pytest.mark.timeout(900)
+def test_validation_benchmark_quick_writes_its_stable_keys(tmp_path):
+    report = _run_benchmark("bench_validation.py", tmp_path / "validation.json", "--quick", "--out", str(tmp_path))
+    assert isinstance(report["device"], str)
+    assert report["parity"]["n"] >= 32 and 0.0 <= report["parity"]["agreement"] <= 1.0
+    backends = {run["backend"] for run in report["runs"]}
+    assert backends == {"mjx", "mujoco"}
+    assert all(run["batch"] >= 1 and run["trials_per_s"] > 0 for run in report["runs"])

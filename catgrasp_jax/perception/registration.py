@@ -1,0 +1,283 @@
+"""Register a partial cloud to a training model: FPFH + RANSAC global alignment, then bounded ICP.
+
+Paper §3.4: initial alignment by matching FPFH descriptors, refined by ICP with outlier rejection
+(the models are not the target, so only close correspondences count). Here with open3d, parameters
+scaled to the model's size (its bounding-box diagonal D):
+
+* voxel down-sampling at ``voxel = voxel_fraction * D`` (default 0.035 D: 5 mm for a mug);
+* normals from ``2 voxel`` neighbourhoods, FPFH from ``5 voxel`` ones;
+* RANSAC on FPFH matches (3 points, edge-length and distance checkers, ``1.5 voxel`` inlier
+  distance), run for ``hypotheses`` seeds; every hypothesis is refined and the best fit kept;
+* point-to-plane ICP with correspondences bounded at ``icp_distance = 1.5 voxel``.
+
+Beyond the paper: ``upright=True`` restricts the pose to table-top placements (a rotation about the
+table normal and a translation on the table, the model resting on z = 0) and tries ``yaw_hypotheses``
+initial yaws with a 4-DOF ICP; it does not need features at all and never flips an object over.
+
+Fit scores (Eq. 4a/4b inputs), over the down-sampled observed points p_j with d_j the distance to the
+registered model, truncated at the ICP bound (an unexplained point costs the most a point can):
+``epsilon = sum_j min(d_j, d_max)^2`` [m^2] (``epsilon_mean`` the mean), ``sigma`` = the standard
+deviation of those squared distances, ``inlier_fraction`` = share of points with d_j < d_max.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import open3d as o3d
+from scipy.spatial import cKDTree
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.geometry import matrix_to_pose
+from catgrasp_jax.perception.cloud_io import validate_cloud
+
+__all__ = [
+    "Fit",
+    "Prepared",
+    "RegistrationParams",
+    "model_voxel",
+    "prepare",
+    "register",
+    "register_all",
+    "register_prepared",
+]
+
+o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+
+
+@dataclass(frozen=True)
+class RegistrationParams:
+    """Registration settings (fractions of the model's bounding-box diagonal, counts)."""
+
+    voxel_fraction: float = 0.035
+    normal_factor: float = 2.0
+    feature_factor: float = 5.0
+    ransac_factor: float = 1.5
+    icp_factor: float = 1.5
+    ransac_iterations: int = 20000
+    hypotheses: int = 3
+    icp_iterations: int = 30
+    upright: bool = False
+    yaw_hypotheses: int = 12
+    icp_points: int = 300
+    deterministic: bool = True
+
+
+class Fit(NamedTuple):
+    """One model's registration to the observed cloud (what the planner and best single consume).
+
+    Attributes:
+      transform: (4, 4) model frame -> world. pose: (6,) the same as [x, y, z, ax, ay, az].
+      epsilon: sum of truncated squared distances [m^2]; epsilon_mean: their mean [m^2].
+      sigma: standard deviation of the squared distances [m^2]. inlier_fraction: in [0, 1].
+      seconds: wall time of this registration.
+    """
+
+    transform: np.ndarray
+    pose: np.ndarray
+    epsilon: float
+    epsilon_mean: float
+    sigma: float
+    inlier_fraction: float
+    seconds: float
+
+
+def _pcd(points: np.ndarray) -> o3d.geometry.PointCloud:
+    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+
+
+def _scores(observed: np.ndarray, model_tree: cKDTree, transform: np.ndarray, d_max: float):
+    """Fit scores of ``observed`` (N, 3) world points against the model at ``transform``."""
+    inv = np.linalg.inv(transform)
+    local = observed @ inv[:3, :3].T + inv[:3, 3]
+    d, _ = model_tree.query(local)
+    sq = np.minimum(d, d_max) ** 2
+    return float(np.sum(sq)), float(np.mean(sq)), float(np.std(sq)), float(np.mean(d < d_max))
+
+
+def _yaw_matrix(yaw: float, t: np.ndarray) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.eye(4)
+    out[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    out[:3, 3] = t
+    return out
+
+
+def _upright_icp(
+    observed: np.ndarray,
+    model: np.ndarray,
+    tree: cKDTree,
+    yaws: np.ndarray,
+    d_max: float,
+    iters: int,
+    starts: list[np.ndarray] | None = None,
+) -> list[np.ndarray]:
+    """4-DOF ICP (yaw, x, y; z = 0: resting on the table) from every initial yaw at once.
+
+    Each iteration matches all hypotheses' points in one KD-tree query and solves each hypothesis'
+    planar Procrustes problem in closed form; correspondences are bounded at 3 d_max for the first
+    third of the iterations, then at d_max.
+    """
+    h, n = len(yaws), len(observed)
+    centre = np.array([observed[:, 0].mean(), observed[:, 1].mean()])
+    offset = model[:, :2].mean(axis=0)
+    yaw = np.asarray(yaws, dtype=float).copy()
+    c, s = np.cos(yaw), np.sin(yaw)
+    t = centre[None] - np.stack([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]], axis=1)
+    if starts is not None:  # continue from given transforms
+        t = np.array([tr[:2, 3] for tr in starts])
+    o_xy, o_z = observed[:, :2], observed[:, 2]
+    for k in range(iters):
+        bound = d_max * (3.0 if k < iters // 3 else 1.0)
+        c, s = np.cos(yaw), np.sin(yaw)
+        # world -> model frame for every hypothesis: R^T (p - t)
+        dx, dy = o_xy[None, :, 0] - t[:, None, 0], o_xy[None, :, 1] - t[:, None, 1]
+        local = np.stack(
+            [c[:, None] * dx + s[:, None] * dy, -s[:, None] * dx + c[:, None] * dy, np.broadcast_to(o_z, (h, n))],
+            axis=-1,
+        )
+        d, idx = tree.query(local.reshape(-1, 3), workers=-1)
+        d, idx = d.reshape(h, n), idx.reshape(h, n)
+        w = (d < bound).astype(float)
+        cnt = np.maximum(w.sum(axis=1), 1.0)
+        m_xy = model[idx, :2]
+        mc = np.einsum("hn,hnk->hk", w, m_xy) / cnt[:, None]
+        oc = (w @ o_xy) / cnt[:, None]
+        a_ = m_xy - mc[:, None]
+        b_ = o_xy[None] - oc[:, None]
+        num = np.sum(w * (a_[..., 0] * b_[..., 1] - a_[..., 1] * b_[..., 0]), axis=1)
+        den = np.sum(w * (a_[..., 0] * b_[..., 0] + a_[..., 1] * b_[..., 1]), axis=1)
+        new_yaw = np.arctan2(num, den)
+        c, s = np.cos(new_yaw), np.sin(new_yaw)
+        new_t = oc - np.stack([c * mc[:, 0] - s * mc[:, 1], s * mc[:, 0] + c * mc[:, 1]], axis=1)
+        keep = w.sum(axis=1) >= 10
+        moved = np.max(np.abs(np.where(keep, new_yaw - yaw, 0.0)))
+        yaw, t = np.where(keep, new_yaw, yaw), np.where(keep[:, None], new_t, t)
+        if k > iters // 3 and moved < 1e-5:
+            break
+    return [_yaw_matrix(float(y), np.array([tt[0], tt[1], 0.0])) for y, tt in zip(yaw, t, strict=True)]
+
+
+class Prepared(NamedTuple):
+    """A down-sampled cloud with normals, FPFH features (None in upright mode) and a KD-tree."""
+
+    pcd: o3d.geometry.PointCloud
+    feature: o3d.pipelines.registration.Feature | None
+    points: np.ndarray
+    tree: cKDTree
+
+
+def prepare(points: np.ndarray, voxel: float, params: RegistrationParams, source: str = "cloud") -> Prepared:
+    """Validate, down-sample at ``voxel`` [m], estimate normals and (unless upright) FPFH features."""
+    points = validate_cloud(points, source)
+    pcd = _pcd(points).voxel_down_sample(voxel)
+    if len(pcd.points) < 10:
+        raise CatgraspInputError(f"{source}: {len(pcd.points)} points left after {voxel:.4f} m down-sampling")
+    feat = None
+    if not params.upright:
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=params.normal_factor * voxel, max_nn=30))
+        feat = o3d.pipelines.registration.compute_fpfh_feature(
+            pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=params.feature_factor * voxel, max_nn=100)
+        )
+    pts = np.asarray(pcd.points)
+    return Prepared(pcd, feat, pts, cKDTree(pts))
+
+
+def model_voxel(models: list[np.ndarray], params: RegistrationParams) -> float:
+    """One voxel size [m] for a category: ``voxel_fraction`` x the median bounding-box diagonal."""
+    diags = [float(np.linalg.norm(np.max(m, axis=0) - np.min(m, axis=0))) for m in models]
+    return params.voxel_fraction * float(np.median(diags))
+
+
+def register_prepared(
+    observed: Prepared, model: Prepared, voxel: float, params: RegistrationParams = RegistrationParams(), seed: int = 0
+) -> Fit:
+    """``register`` on prepared clouds (reuse them across models and scenes)."""
+    t0 = time.perf_counter()
+    d_max = params.icp_factor * voxel
+    candidates = []
+    if params.upright:
+        # Coarse to fine: every yaw for a few iterations on a fixed subset of the observed points, then
+        # the best three to convergence (all scores below use every observed point).
+        rng = np.random.default_rng([13, int(seed)])
+        pts = observed.points
+        sub = pts[rng.choice(len(pts), size=min(len(pts), params.icp_points), replace=False)]
+        yaws = 2.0 * np.pi * np.arange(params.yaw_hypotheses) / params.yaw_hypotheses
+        coarse = _upright_icp(sub, model.points, model.tree, yaws, d_max, 6)
+        ranked = sorted(coarse, key=lambda tr: _scores(sub, model.tree, tr, d_max)[0])[:3]
+        start = np.array([np.arctan2(tr[1, 0], tr[0, 0]) for tr in ranked])
+        candidates += _upright_icp(sub, model.points, model.tree, start, d_max, params.icp_iterations, ranked)
+    else:
+        reg = o3d.pipelines.registration
+        checkers = [
+            reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+            reg.CorrespondenceCheckerBasedOnDistance(params.ransac_factor * voxel),
+        ]
+        threads = o3d.utility.get_max_threads()
+        if params.deterministic:  # open3d's parallel RANSAC repeats only on one thread
+            o3d.utility.set_max_threads(1)
+        for h in range(params.hypotheses):
+            o3d.utility.random.seed(int(seed) * 1000 + h)
+            glob = reg.registration_ransac_based_on_feature_matching(
+                model.pcd,
+                observed.pcd,
+                model.feature,
+                observed.feature,
+                False,
+                params.ransac_factor * voxel,
+                reg.TransformationEstimationPointToPoint(False),
+                3,
+                checkers,
+                reg.RANSACConvergenceCriteria(params.ransac_iterations, 0.999),
+            )
+            icp = reg.registration_icp(
+                model.pcd,
+                observed.pcd,
+                d_max,
+                glob.transformation,
+                reg.TransformationEstimationPointToPlane(),
+                reg.ICPConvergenceCriteria(max_iteration=params.icp_iterations),
+            )
+            candidates.append(np.asarray(icp.transformation))
+        o3d.utility.set_max_threads(threads)
+    best, best_scores = None, None
+    for transform in candidates:
+        scores = _scores(observed.points, model.tree, transform, d_max)
+        if best_scores is None or scores[0] < best_scores[0]:
+            best, best_scores = transform, scores
+    eps, eps_mean, sigma, inliers = best_scores
+    pose = np.asarray(matrix_to_pose(best), dtype=float)
+    return Fit(best, pose, eps, eps_mean, sigma, inliers, time.perf_counter() - t0)
+
+
+def register(
+    cloud: np.ndarray, model: np.ndarray, params: RegistrationParams = RegistrationParams(), seed: int = 0
+) -> Fit:
+    """Register ``model`` (M, 3) points in its object frame [m] to the observed ``cloud`` (N, 3) [m].
+
+    Returns the best ``Fit`` over the hypotheses (deterministic for a fixed seed: open3d's global
+    seed is set before every RANSAC run, which runs on one thread unless ``deterministic=False``).
+    """
+    t0 = time.perf_counter()
+    voxel = model_voxel([validate_cloud(model, "model cloud")], params)
+    fit = register_prepared(
+        prepare(cloud, voxel, params, "observed cloud"),
+        prepare(model, voxel, params, "model cloud"),
+        voxel,
+        params,
+        seed,
+    )
+    return fit._replace(seconds=time.perf_counter() - t0)
+
+
+def register_all(
+    cloud: np.ndarray, models: list[np.ndarray], params: RegistrationParams = RegistrationParams(), seed: int = 0
+) -> list[Fit]:
+    """Register the cloud to every model (one voxel size for the category; the cloud prepared once)."""
+    voxel = model_voxel(models, params)
+    observed = prepare(cloud, voxel, params, "observed cloud")
+    prepared = [prepare(m, voxel, params, f"model cloud {i}") for i, m in enumerate(models)]
+    return [register_prepared(observed, m, voxel, params, seed) for m in prepared]

@@ -1,0 +1,159 @@
+"""Perception: camera, sensor model, ray-cast views, segmentation, cloud files, registration."""
+
+import numpy as np
+import pytest
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objects import default_set, make_object
+from catgrasp_jax.perception import (
+    RegistrationParams,
+    SensorModel,
+    kinect_camera,
+    load_cloud,
+    look_at,
+    partial_view,
+    register,
+    register_all,
+    segment_object,
+    validate_cloud,
+)
+from catgrasp_jax.perception.evaluation import pose_error, random_table_view
+from catgrasp_jax.perception.sensor import apply_sensor
+
+
+def test_camera_defaults_and_look_at():
+    cam = kinect_camera()
+    assert (cam.width, cam.height) == (640, 480)
+    assert 2 * np.rad2deg(np.arctan(cam.width / 2 / cam.fx)) == pytest.approx(57.0)
+    r = cam.pose[:3, :3]
+    np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-12)
+    assert np.linalg.det(r) == pytest.approx(1.0)
+    assert np.linalg.norm(cam.position - np.array([0, 0, 0.05])) == pytest.approx(0.8)
+    pose = look_at(np.array([1.0, 0, 1.0]), np.zeros(3))
+    np.testing.assert_allclose(pose[:3, 2], -np.array([1.0, 0, 1.0]) / np.sqrt(2))
+    with pytest.raises(CatgraspInputError):
+        look_at(np.zeros(3), np.zeros(3))
+
+
+def test_sensor_noise_grows_with_distance_and_is_seeded():
+    sensor = SensorModel()
+    assert sensor.axial_sigma(1.5) > sensor.axial_sigma(1.0) > sensor.axial_sigma(0.5)
+    depth = np.full((60, 80), 0.8)
+    cos = np.ones_like(depth)
+    a, b = apply_sensor(depth, cos, sensor, seed=3), apply_sensor(depth, cos, sensor, seed=3)
+    np.testing.assert_array_equal(a, b)
+    assert 0.0 < np.std(a[a > 0] - 0.8) < 0.01
+    np.testing.assert_array_equal(apply_sensor(depth, cos, SensorModel.ideal()), depth)
+    grazing = apply_sensor(depth, np.full_like(depth, np.cos(np.deg2rad(85.0))), sensor)
+    assert np.all(grazing == 0.0)  # beyond 80 deg nothing returns
+
+
+def test_noise_free_view_lies_on_the_surfaces():
+    mug = make_object("mug", 0)
+    pose = np.array([0.05, -0.03, 0.0, 0.0, 0.0, 0.6])
+    view = partial_view(mug, pose, sensor=SensorModel.ideal())
+    on = view.points[view.on_object]
+    mesh = mug.mesh.copy()
+    from catgrasp_jax.geometry import pose_to_matrix
+
+    mesh.apply_transform(np.asarray(pose_to_matrix(pose), dtype=float))
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    tmesh = o3d.t.geometry.TriangleMesh()
+    tmesh.vertex.positions = o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32))
+    tmesh.triangle.indices = o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.int32))
+    scene.add_triangles(tmesh)
+    dist = scene.compute_distance(o3d.core.Tensor(on.astype(np.float32))).numpy()
+    assert np.max(dist) < 1e-3
+    assert np.max(np.abs(view.points[~view.on_object][:, 2])) < 1e-4  # the rest is the table top
+    assert 1000 < len(on) < len(view.points)
+
+
+def test_segmentation_recovers_the_object():
+    view = partial_view(make_object("mug", 1), np.zeros(6), seed=1)
+    seg = segment_object(view.points, seed=1)
+    truth = view.points[view.on_object]
+    assert len(seg) == pytest.approx(len(truth), rel=0.1)
+    assert np.min(seg[:, 2]) > 0.004 and np.max(seg[:, 2]) < 0.12
+
+
+@pytest.fixture(scope="module")
+def mug_models():
+    return [m.sample_surface(3000, seed=0) for m in default_set("mug")]
+
+
+def test_self_registration_within_1cm_10deg(mug_models):
+    """Each default mug registered to its own noisy partial view (20 views) lands within 1 cm and 10
+    degrees in >= 90 % of the views, and its epsilon is the lowest of the category in most."""
+    rng = np.random.default_rng(2024)
+    mugs = default_set("mug")
+    good, lowest = 0, 0
+    for view_id in range(20):
+        k = view_id % len(mugs)
+        pose, cam = random_table_view(rng, float(mugs[k].mesh.bounds[1][2]))
+        view = partial_view(mugs[k], pose, cam, seed=view_id)
+        fits = register_all(segment_object(view.points, seed=view_id), mug_models, RegistrationParams(upright=True))
+        dpos, ang = pose_error(fits[k].transform, pose)
+        good += dpos < 0.01 and ang < np.deg2rad(10.0)
+        lowest += int(np.argmin([f.epsilon for f in fits])) == k
+    assert good >= 18, good
+    assert lowest >= 12, lowest
+
+
+def test_other_mugs_register_upright_on_the_table(mug_models):
+    rng = np.random.default_rng(5)
+    target = make_object("mug", 3)
+    pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
+    seg = segment_object(partial_view(target, pose, cam, seed=5).points)
+    for fit in register_all(seg, mug_models, RegistrationParams(upright=True)):
+        np.testing.assert_allclose(fit.transform[:3, 2], [0, 0, 1], atol=1e-9)  # axis vertical
+        assert abs(fit.transform[2, 3]) < 1e-9  # bottom on the table
+        assert np.linalg.norm(fit.transform[:2, 3] - pose[:2]) < 0.02
+        assert 0.0 < fit.epsilon_mean < fit.epsilon and fit.sigma > 0 and 0.5 < fit.inlier_fraction <= 1.0
+
+
+def test_full_6dof_registration_is_deterministic(mug_models):
+    view = partial_view(make_object("mug", 0), np.zeros(6), seed=0)
+    seg = segment_object(view.points)
+    a = register(seg, mug_models[0], seed=7)
+    b = register(seg, mug_models[0], seed=7)
+    np.testing.assert_allclose(a.transform, b.transform, atol=1e-9)
+    assert a.epsilon == pytest.approx(b.epsilon, rel=1e-9)
+
+
+def test_cloud_files_round_trip(tmp_path):
+    import open3d as o3d
+
+    pts = np.random.default_rng(0).uniform(-0.1, 0.1, size=(500, 3))
+    np.save(tmp_path / "c.npy", pts)
+    np.savetxt(tmp_path / "c.xyz", pts)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    o3d.io.write_point_cloud(str(tmp_path / "c.ply"), pcd)
+    o3d.io.write_point_cloud(str(tmp_path / "c.pcd"), pcd)
+    for name in ("c.npy", "c.xyz", "c.ply", "c.pcd"):
+        np.testing.assert_allclose(load_cloud(tmp_path / name), pts, atol=1e-6)
+
+
+def test_bad_clouds_fail_clearly(tmp_path):
+    with pytest.raises(CatgraspInputError, match="at least"):
+        validate_cloud(np.zeros((0, 3)))
+    with pytest.raises(CatgraspInputError, match="at least"):
+        validate_cloud(np.random.default_rng(0).normal(size=(3, 3)))
+    nan = np.random.default_rng(0).normal(scale=0.05, size=(100, 3))
+    nan[:60] = np.nan
+    with pytest.raises(CatgraspInputError, match="non-finite"):
+        validate_cloud(nan)
+    assert len(validate_cloud(nan[20:], min_points=30)) == 40  # NaNs dropped, the rest kept
+    with pytest.raises(CatgraspInputError, match="millimetres"):
+        validate_cloud(np.random.default_rng(0).uniform(0, 100, size=(200, 3)))
+    with pytest.raises(CatgraspInputError, match=r"\(N, 3\)"):
+        validate_cloud(np.zeros((10, 2)))
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        load_cloud(tmp_path / "none.ply")
+    (tmp_path / "junk.npy").write_text("not numpy")
+    with pytest.raises(CatgraspInputError, match="junk.npy"):
+        load_cloud(tmp_path / "junk.npy")
+    (tmp_path / "c.obj").write_text("v 0 0 0\n")
+    with pytest.raises(CatgraspInputError, match="unknown cloud format"):
+        load_cloud(tmp_path / "c.obj")
