@@ -51,8 +51,7 @@ def cpu_name() -> str:
     return f"{platform.processor() or platform.machine()} x{os.cpu_count()}"
 
 
-def run_density(density: str, scenes_by_task: dict, solvers: list[str], bounds: Bounds,
-                options: SolverOptions) -> dict:
+def run_density(density: str, scenes_by_task: dict, solvers: list[str], bounds: Bounds, options: SolverOptions) -> dict:
     """Every solver on every task group; per-scene values and timings."""
     config = ObjectiveConfig(density=density)
     values = {s: [] for s in solvers}
@@ -104,15 +103,23 @@ def convergence_figure(scenes, density: str, bounds: Bounds, path: Path, count: 
     for b in range(count):
         one = jax.tree.map(lambda a, b=b: a[b : b + 1], scenes)
         task = MUG_TASKS[b % len(MUG_TASKS)]
-        runs = {s: solve(one, config, task, solver=s, bounds=bounds, options=options)
-                for s in ("lbfgs", "optax_lbfgs", "nelder_mead")}
+        runs = {
+            s: solve(one, config, task, solver=s, bounds=bounds, options=options)
+            for s in ("lbfgs", "optax_lbfgs", "nelder_mead")
+        }
         best = max(float(r.log_objective[0]) for r in runs.values())
         ax = axes[0, b]
         for (name, r), color in zip(runs.items(), ("C0", "C2", "C1"), strict=True):
             k = int(r.best_start[0])
             gap = np.maximum(best - np.asarray(r.path_log_objective[0, k], np.float64), 1e-7)
-            ax.semilogy(np.asarray(r.path_evals[0, k]), gap, color=color, label=name,
-                        marker="." if name != "nelder_mead" else None, ms=3)
+            ax.semilogy(
+                np.asarray(r.path_evals[0, k]),
+                gap,
+                color=color,
+                label=name,
+                marker="." if name != "nelder_mead" else None,
+                ms=3,
+            )
         ax.set_xlabel("objective evaluations (winning start)")
         ax.set_ylabel("best log f - log f")
         ax.set_title(f"scene {b}, task {task}", fontsize=9)
@@ -132,12 +139,17 @@ def markdown(report: dict) -> str:
         "",
     ]
     for density, table in report["by_density"].items():
-        lines += [f"## {density}", "",
-                  "| solver | frac within 1e-3 | evals / start | s / scene | median gap | max gap |",
-                  "|---|---:|---:|---:|---:|---:|"]
+        lines += [
+            f"## {density}",
+            "",
+            "| solver | frac within 1e-3 | evals / start | s / scene | median gap | max gap |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
         for s, row in table.items():
-            lines.append(f"| {s} | {row['frac_within_1e-3']:.3f} | {row['evals_per_start']:.0f} | "
-                         f"{row['seconds_per_scene']:.2e} | {row['median_gap']:.1e} | {row['max_gap']:.2e} |")
+            lines.append(
+                f"| {s} | {row['frac_within_1e-3']:.3f} | {row['evals_per_start']:.0f} | "
+                f"{row['seconds_per_scene']:.2e} | {row['median_gap']:.1e} | {row['max_gap']:.2e} |"
+            )
         if "nelder_mead" in table and "lbfgs" in table:
             speed = table["nelder_mead"]["seconds_per_scene"] / table["lbfgs"]["seconds_per_scene"]
             lines += ["", f"L-BFGS is {speed:.0f}x faster per scene than Nelder-Mead."]
@@ -150,21 +162,32 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path, default=RESULTS / "optimizers.json")
-    parser.add_argument("--densities", default=",".join(("laplace", "gaussian_r", "gaussian")),
-                        help="comma-separated; the first fills the top-level 'solvers' entry")
+    parser.add_argument(
+        "--densities",
+        default=",".join(("laplace", "gaussian_r", "gaussian")),
+        help="comma-separated; the first fills the top-level 'solvers' entry",
+    )
     parser.add_argument("--solvers", default=",".join(SOLVERS))
     parser.add_argument("--z-min", type=float, default=0.05)
     parser.add_argument("--maxiter", type=int, default=SolverOptions.maxiter, help="gradient solvers' iteration cap")
     parser.add_argument("--maxls", type=int, default=SolverOptions.maxls, help="L-BFGS line-search trials")
-    parser.add_argument("--smoothing", type=float, default=SolverOptions.laplace_smoothing,
-                        help="Laplace smoothing during the gradient search (relative to b)")
+    parser.add_argument(
+        "--smoothing",
+        type=float,
+        default=SolverOptions.laplace_smoothing,
+        help="Laplace smoothing during the gradient search (relative to b)",
+    )
     parser.add_argument("--polish", type=int, default=SolverOptions.laplace_polish, help="Laplace kink-polish sweeps")
-    parser.add_argument("--convergence-density", default="gaussian_r",
-                        help="density of the convergence figure (smooth, so every solver sees the same objective)")
+    parser.add_argument(
+        "--convergence-density",
+        default="gaussian_r",
+        help="density of the convergence figure (smooth, so every solver sees the same objective)",
+    )
     parser.add_argument("--no-figure", action="store_true")
     args = parser.parse_args(argv)
-    options = SolverOptions(maxiter=args.maxiter, maxls=args.maxls, laplace_smoothing=args.smoothing,
-                            laplace_polish=args.polish)
+    options = SolverOptions(
+        maxiter=args.maxiter, maxls=args.maxls, laplace_smoothing=args.smoothing, laplace_polish=args.polish
+    )
     densities = [d for d in args.densities.split(",") if d]
     solvers = [s for s in args.solvers.split(",") if s]
     for d in densities:
@@ -175,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     idx = np.arange(args.scenes)
     scenes_by_task = {
         t: jax.tree.map(lambda a, i=i: a[idx % len(MUG_TASKS) == i], scenes)
-        for i, t in enumerate(MUG_TASKS) if np.any(idx % len(MUG_TASKS) == i)
+        for i, t in enumerate(MUG_TASKS)
+        if np.any(idx % len(MUG_TASKS) == i)
     }
     by_density = {}
     for d in densities:
@@ -189,8 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": "python benchmarks/bench_optimizers.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "solvers": by_density[densities[0]],
         "by_density": by_density,
-        "options": {k: getattr(options, k) for k in ("maxiter", "tol", "maxls", "laplace_smoothing",
-                                                               "laplace_polish")},
+        "options": {k: getattr(options, k) for k in ("maxiter", "tol", "maxls", "laplace_smoothing", "laplace_polish")},
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(report, indent=2) + "\n")

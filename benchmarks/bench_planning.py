@@ -78,17 +78,31 @@ def main(argv: list[str] | None = None) -> int:
             "finite": bool(np.all(np.isfinite(np.asarray(result.pose)))),
         }
         runs.append(row)
-        print(f"  N={n:>6}: {row['scenes_per_s']:>12.1f} scenes/s  ({run:.4f} s/batch, "
-              f"compile {row['compile_s']:.2f} s)", flush=True)
+        print(
+            f"  N={n:>6}: {row['scenes_per_s']:>12.1f} scenes/s  ({run:.4f} s/batch, compile {row['compile_s']:.2f} s)",
+            flush=True,
+        )
     tag = re.sub(r"[^A-Za-z0-9]+", "_", dev.device_kind if dev.platform != "cpu" else "cpu").strip("_").lower()
     path = args.json or RESULTS / f"planning_{tag}.json"
-    report = {"device": device, "solver": args.solver, "density": args.density, "task": args.task,
-              "jax": jax.__version__, "runs": runs,
-              "command": "python benchmarks/bench_planning.py " + " ".join(argv if argv is not None else sys.argv[1:])}
+    report = {
+        "device": device,
+        "solver": args.solver,
+        "density": args.density,
+        "task": args.task,
+        "jax": jax.__version__,
+        "runs": runs,
+        "command": "python benchmarks/bench_planning.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+    }
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2) + "\n")
-    lines = [f"# Planning throughput on {device}", "", f"`{report['command']}` ({args.solver}, {args.density})", "",
-             "| scenes | scenes/s | s / batch | compile s |", "|---:|---:|---:|---:|"]
+    lines = [
+        f"# Planning throughput on {device}",
+        "",
+        f"`{report['command']}` ({args.solver}, {args.density})",
+        "",
+        "| scenes | scenes/s | s / batch | compile s |",
+        "|---:|---:|---:|---:|",
+    ]
     lines += [f"| {r['scenes']} | {r['scenes_per_s']:.1f} | {r['seconds']:.4f} | {r['compile_s']:.2f} |" for r in runs]
     path.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print(f"wrote {path}")

@@ -84,3 +84,10 @@ def test_validation_benchmark_quick_writes_its_stable_keys(tmp_path):
     backends = {run["backend"] for run in report["runs"]}
     assert backends == {"mjx", "mujoco"}
     assert all(run["batch"] >= 1 and run["trials_per_s"] > 0 for run in report["runs"])
+
+
+def test_registration_benchmark_quick_writes_its_stable_keys(tmp_path):
+    report = _run_benchmark("bench_registration.py", tmp_path / "registration.json", "--quick")
+    assert report["models"] == 7
+    assert report["seconds_per_scene"] > 0
+    assert 0.0 <= report["self_within_1cm_10deg"] <= 1.0

@@ -116,8 +116,9 @@ def test_other_mugs_register_upright_on_the_table(mug_models):
 def test_full_6dof_registration_is_deterministic(mug_models):
     view = partial_view(make_object("mug", 0), np.zeros(6), seed=0)
     seg = segment_object(view.points)
-    a = register(seg, mug_models[0], seed=7)
-    b = register(seg, mug_models[0], seed=7)
+    params = RegistrationParams(upright=False)
+    a = register(seg, mug_models[0], params, seed=7)
+    b = register(seg, mug_models[0], params, seed=7)
     np.testing.assert_allclose(a.transform, b.transform, atol=1e-9)
     assert a.epsilon == pytest.approx(b.epsilon, rel=1e-9)
 
