@@ -10,9 +10,10 @@ scaled to the model's size (its bounding-box diagonal D):
   distance), run for ``hypotheses`` seeds; every hypothesis is refined and the best fit kept;
 * point-to-plane ICP with correspondences bounded at ``icp_distance = 1.5 voxel``.
 
-Beyond the paper, and the default for table-top scenes: ``upright=True`` restricts the pose to table-top placements (a rotation about the
-table normal and a translation on the table, the model resting on z = 0) and tries ``yaw_hypotheses``
-initial yaws with a 4-DOF ICP; it does not need features at all and never flips an object over.
+Beyond the paper, and the default for table-top scenes: ``upright=True`` restricts the pose to
+table-top placements (a rotation about the table normal and a translation on the table, the model
+resting on z = 0) and tries ``yaw_hypotheses`` initial yaws with a 4-DOF ICP; it needs no features
+and never flips an object over.
 ``upright=False`` is the paper's full 6-DOF pipeline (FPFH + RANSAC + ICP); ``bench_registration.py``
 reports both (the 6-DOF one flips mugs upside down in some views).
 

@@ -1,0 +1,250 @@
+"""Category model files: what training produces and the planner loads.
+
+A ``CategoryModel`` holds, per training object, its registration cloud (sampled from its mesh), its
+mesh and collision primitives (for validating candidates in physics), its mass properties, and its
+demonstrated task grasps (theta_ik in the object frame, quality q_ik, per-DOF sigma of Eq. 6, task);
+plus the psi/phi parameters used. On disk it is one directory:
+
+* ``model.json``: schema version, category, hand, objective parameters, objects (names, params,
+  primitives, mass properties), demonstrations;
+* ``arrays.npz``: the registration clouds, mesh vertices and faces, mesh-primitive vertices.
+
+Both are written to a temporary directory next to the target and renamed into place (atomic on one
+file system); loading checks the schema version and every array, and a truncated, corrupted or
+future-version store raises ``CatgraspInputError`` that says which file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objects.base import GraspObject, Part, Primitive
+
+__all__ = ["SCHEMA_VERSION", "CategoryModel", "Demonstration", "load_model", "save_model"]
+
+SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """One demonstrated task grasp of one training object (object frame; metres, radians).
+
+    Attributes:
+      object_index: which training object. task: the task label.
+      theta: (6,) palm pose in the object frame. spread: finger spread [rad].
+      quality: q_ik, the grasp's epsilon (> 0 for a stable grasp). outcome: its trial outcome code.
+      sigma: (6,) per-DOF standard deviations of Eq. 6 (Sigma_ik = diag(sigma^2)); NaN until explored.
+      resolution: (6,) the bisection resolution reached per DOF (same units as theta).
+      source: "search" (found automatically) or "file" (a user's demonstration).
+    """
+
+    object_index: int
+    task: str
+    theta: np.ndarray
+    spread: float
+    quality: float
+    outcome: int
+    sigma: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
+    resolution: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
+    source: str = "search"
+
+    def to_json(self) -> dict:
+        return {
+            "object_index": int(self.object_index),
+            "task": self.task,
+            "theta": [float(x) for x in self.theta],
+            "spread": float(self.spread),
+            "quality": float(self.quality),
+            "outcome": int(self.outcome),
+            "sigma": [float(x) for x in self.sigma],
+            "resolution": [float(x) for x in self.resolution],
+            "source": self.source,
+        }
+
+    @classmethod
+    def from_json(cls, d: dict) -> Demonstration:
+        return cls(
+            object_index=int(d["object_index"]),
+            task=str(d["task"]),
+            theta=np.asarray(d["theta"], dtype=float),
+            spread=float(d["spread"]),
+            quality=float(d["quality"]),
+            outcome=int(d["outcome"]),
+            sigma=np.asarray(d["sigma"], dtype=float),
+            resolution=np.asarray(d["resolution"], dtype=float),
+            source=str(d.get("source", "search")),
+        )
+
+
+@dataclass(frozen=True)
+class CategoryModel:
+    """A trained category: training objects, their registration clouds and demonstrations."""
+
+    category: str
+    objects: tuple[GraspObject, ...]
+    clouds: tuple[np.ndarray, ...]
+    demonstrations: tuple[Demonstration, ...]
+    objective: dict[str, float | str]
+    hand: str = "barrett_bh8_282"
+    tasks: tuple[str, ...] = ()
+    info: dict[str, str | float] = field(default_factory=dict)
+
+    def demos_for(self, task: str) -> list[Demonstration]:
+        return [d for d in self.demonstrations if d.task == task]
+
+
+def _object_json(obj: GraspObject, k: int, arrays: dict[str, np.ndarray]) -> dict:
+    prims = []
+    for j, p in enumerate(obj.primitives):
+        rec = {"type": p.type, "size": p.size.tolist(), "pos": p.pos.tolist(), "quat": p.quat.tolist()}
+        if p.vertices is not None:
+            arrays[f"o{k}_prim{j}_vertices"] = np.asarray(p.vertices, dtype=np.float64)
+            rec["vertices"] = f"o{k}_prim{j}_vertices"
+        prims.append(rec)
+    parts = []
+    for j, part in enumerate(obj.parts):
+        arrays[f"o{k}_part{j}_vertices"] = np.asarray(part.mesh.vertices, dtype=np.float64)
+        arrays[f"o{k}_part{j}_faces"] = np.asarray(part.mesh.faces, dtype=np.int64)
+        parts.append({"density": part.density, "vertices": f"o{k}_part{j}_vertices", "faces": f"o{k}_part{j}_faces"})
+    return {
+        "name": obj.name,
+        "category": obj.category,
+        "params": {k_: float(v) for k_, v in obj.params.items()},
+        "primitives": prims,
+        "parts": parts,
+        "mass": obj.mass,
+        "com": obj.com.tolist(),
+        "inertia": obj.inertia.tolist(),
+    }
+
+
+def save_model(model: CategoryModel, path: str | Path) -> Path:
+    """Write ``model`` to the directory ``path`` atomically (replacing an older store there)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays: dict[str, np.ndarray] = {}
+    objects = [_object_json(o, k, arrays) for k, o in enumerate(model.objects)]
+    for k, cloud in enumerate(model.clouds):
+        arrays[f"cloud{k}"] = np.asarray(cloud, dtype=np.float64)
+    meta = {
+        "schema_version": SCHEMA_VERSION,
+        "category": model.category,
+        "hand": model.hand,
+        "tasks": list(model.tasks),
+        "objective": model.objective,
+        "info": model.info,
+        "objects": objects,
+        "demonstrations": [d.to_json() for d in model.demonstrations],
+    }
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        (tmp / "model.json").write_text(json.dumps(meta, indent=1))
+        np.savez_compressed(tmp / "arrays.npz", **arrays)
+        if path.exists():
+            old = path.with_name(f".{path.name}.old")
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(path, old)
+            os.replace(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return path
+
+
+def _need(d: dict, key: str, where: str):
+    if key not in d:
+        raise CatgraspInputError(f"{where}: missing field {key!r} (a truncated or hand-edited store?)")
+    return d[key]
+
+
+def load_model(path: str | Path) -> CategoryModel:
+    """Read a store written by ``save_model``; clear errors for missing, corrupt or future files."""
+    path = Path(path)
+    meta_path, arr_path = path / "model.json", path / "arrays.npz"
+    if not path.is_dir():
+        raise FileNotFoundError(f"category model {path} does not exist (train one with `catgrasp train`)")
+    for p in (meta_path, arr_path):
+        if not p.exists():
+            raise CatgraspInputError(f"{path}: {p.name} is missing; the store is incomplete")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CatgraspInputError(f"{meta_path}: not valid JSON ({exc}); the store is corrupted") from exc
+    version = _need(meta, "schema_version", str(meta_path))
+    if not isinstance(version, int) or version > SCHEMA_VERSION:
+        raise CatgraspInputError(
+            f"{meta_path}: schema version {version} is newer than this catgrasp-jax reads ({SCHEMA_VERSION}); "
+            "upgrade catgrasp-jax"
+        )
+    if version < 1:
+        raise CatgraspInputError(f"{meta_path}: schema version {version} is not a catgrasp-jax store")
+    try:
+        with np.load(arr_path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise CatgraspInputError(
+            f"{arr_path}: unreadable ({type(exc).__name__}: {exc}); the store is corrupted"
+        ) from exc
+
+    def array(key: str) -> np.ndarray:
+        if key not in arrays:
+            raise CatgraspInputError(f"{arr_path}: array {key!r} is missing; the store is corrupted")
+        a = arrays[key]
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            raise CatgraspInputError(f"{arr_path}: array {key!r} holds NaN or inf")
+        return a
+
+    objects = []
+    for k, rec in enumerate(_need(meta, "objects", str(meta_path))):
+        where = f"{meta_path} object {k}"
+        prims = []
+        for p in _need(rec, "primitives", where):
+            verts = array(p["vertices"]) if "vertices" in p else None
+            prims.append(
+                Primitive(p["type"], np.asarray(p["size"]), np.asarray(p["pos"]), np.asarray(p["quat"]), verts)
+            )
+        parts = [
+            Part(trimesh.Trimesh(array(p["vertices"]), array(p["faces"]), process=False), float(p["density"]))
+            for p in _need(rec, "parts", where)
+        ]
+        objects.append(
+            GraspObject(
+                name=_need(rec, "name", where),
+                category=_need(rec, "category", where),
+                params=dict(_need(rec, "params", where)),
+                primitives=tuple(prims),
+                parts=tuple(parts),
+                mass=float(_need(rec, "mass", where)),
+                com=np.asarray(_need(rec, "com", where), dtype=float),
+                inertia=np.asarray(_need(rec, "inertia", where), dtype=float),
+            )
+        )
+    clouds = tuple(array(f"cloud{k}") for k in range(len(objects)))
+    demos = tuple(Demonstration.from_json(d) for d in _need(meta, "demonstrations", str(meta_path)))
+    for d in demos:
+        if not 0 <= d.object_index < len(objects):
+            raise CatgraspInputError(
+                f"{meta_path}: a demonstration refers to object {d.object_index} of {len(objects)}"
+            )
+    return CategoryModel(
+        category=_need(meta, "category", str(meta_path)),
+        objects=tuple(objects),
+        clouds=clouds,
+        demonstrations=demos,
+        objective=dict(_need(meta, "objective", str(meta_path))),
+        hand=meta.get("hand", "barrett_bh8_282"),
+        tasks=tuple(meta.get("tasks", [])),
+        info=dict(meta.get("info", {})),
+    )

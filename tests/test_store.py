@@ -1,0 +1,138 @@
+"""Category model files: exact round trips, atomic replacement, clear errors on bad stores."""
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objects import make_object
+from catgrasp_jax.objects.mesh_import import import_mesh
+from catgrasp_jax.training import SCHEMA_VERSION, CategoryModel, Demonstration, load_model, save_model
+
+
+def _model(objects=None):
+    objects = objects or [make_object("mug", 0), make_object("mug", 1, handle=False)]
+    last = len(objects) - 1
+    demos = [
+        Demonstration(
+            0,
+            "side",
+            np.array([-0.06, 0.0, 0.05, 0.0, np.pi / 2, 0.0]),
+            0.0,
+            0.12,
+            0,
+            np.array([0.01, 0.012, 0.008, 0.1, 0.12, 0.2]),
+            np.full(6, 0.001),
+        ),
+        Demonstration(last, "top", np.array([0.0, 0.0, 0.12, np.pi, 0.0, 0.3]), 0.5, 0.08, 0),
+    ]
+    clouds = tuple(o.sample_surface(500, seed=1) for o in objects)
+    return CategoryModel(
+        "mug",
+        tuple(objects),
+        clouds,
+        tuple(demos),
+        {"lambda_psi": 20.0, "fit_weight": "eps_sigma"},
+        tasks=("top", "side"),
+        info={"command": "test"},
+    )
+
+
+def _assert_same(a: CategoryModel, b: CategoryModel):
+    assert (a.category, a.hand, a.tasks, a.objective, a.info) == (b.category, b.hand, b.tasks, b.objective, b.info)
+    for oa, ob in zip(a.objects, b.objects, strict=True):
+        assert (oa.name, oa.category, oa.params, oa.mass, oa.topology) == (
+            ob.name,
+            ob.category,
+            ob.params,
+            ob.mass,
+            ob.topology,
+        )
+        np.testing.assert_array_equal(oa.com, ob.com)
+        np.testing.assert_array_equal(oa.inertia, ob.inertia)
+        for pa, pb in zip(oa.primitives, ob.primitives, strict=True):
+            np.testing.assert_array_equal(pa.size, pb.size)
+            np.testing.assert_array_equal(pa.pos, pb.pos)
+            np.testing.assert_array_equal(pa.quat, pb.quat)
+            if pa.vertices is not None:
+                np.testing.assert_array_equal(pa.vertices, pb.vertices)
+        np.testing.assert_array_equal(oa.mesh.vertices, ob.mesh.vertices)
+        np.testing.assert_array_equal(oa.mesh.faces, ob.mesh.faces)
+    for ca, cb in zip(a.clouds, b.clouds, strict=True):
+        np.testing.assert_array_equal(ca, cb)
+    for da, db in zip(a.demonstrations, b.demonstrations, strict=True):
+        assert (da.object_index, da.task, da.spread, da.quality, da.outcome, da.source) == (
+            db.object_index,
+            db.task,
+            db.spread,
+            db.quality,
+            db.outcome,
+            db.source,
+        )
+        for field in ("theta", "sigma", "resolution"):
+            np.testing.assert_array_equal(getattr(da, field), getattr(db, field))  # NaN == NaN here
+
+
+def test_round_trip_is_exact_and_replaces_atomically(tmp_path):
+    model = _model()
+    path = save_model(model, tmp_path / "mug_model")
+    _assert_same(model, load_model(path))
+    assert load_model(path).demos_for("top")[0].object_index == 1
+    with pytest.raises(CatgraspInputError, match="refers to object"):
+        bad = CategoryModel("mug", model.objects[:1], model.clouds[:1], model.demonstrations, model.objective)
+        load_model(save_model(bad, tmp_path / "bad"))
+    smaller = CategoryModel("mug", model.objects[:1], model.clouds[:1], model.demonstrations[:1], model.objective)
+    save_model(smaller, path)  # overwrite in place
+    assert len(load_model(path).objects) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad", "mug_model"]  # no temporary left behind
+
+
+def test_round_trip_of_an_imported_mesh_object(tmp_path):
+    mesh = make_object("mug", 2).mesh
+    obj = import_mesh(mesh, name="scan", fast=True)
+    model = _model([obj])
+    _assert_same(model, load_model(save_model(model, tmp_path / "m")))
+
+
+def test_bad_stores_fail_clearly(tmp_path):
+    with pytest.raises(FileNotFoundError, match="catgrasp train"):
+        load_model(tmp_path / "nothing")
+    path = save_model(_model(), tmp_path / "m")
+    meta = json.loads((path / "model.json").read_text())
+
+    meta["schema_version"] = SCHEMA_VERSION + 1
+    (path / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(CatgraspInputError, match="newer"):
+        load_model(path)
+
+    (path / "model.json").write_text(json.dumps(meta)[:200])
+    with pytest.raises(CatgraspInputError, match="not valid JSON"):
+        load_model(path)
+
+    meta["schema_version"] = SCHEMA_VERSION
+    del meta["demonstrations"]
+    (path / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(CatgraspInputError, match="demonstrations"):
+        load_model(path)
+
+    path = save_model(_model(), tmp_path / "m2")
+    data = (path / "arrays.npz").read_bytes()
+    (path / "arrays.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(CatgraspInputError, match="arrays.npz"):
+        load_model(path)
+
+    path = save_model(_model(), tmp_path / "m3")
+    with zipfile.ZipFile(path / "arrays.npz") as z:
+        keep = {n: z.read(n) for n in z.namelist() if not n.startswith("cloud1")}
+    with zipfile.ZipFile(path / "arrays.npz", "w") as z:
+        for n, b in keep.items():
+            z.writestr(n, b)
+    with pytest.raises(CatgraspInputError, match="cloud1"):
+        load_model(path)
+
+    path = save_model(_model(), tmp_path / "m4")
+    (path / "arrays.npz").unlink()
+    with pytest.raises(CatgraspInputError, match="incomplete"):
+        load_model(path)
