@@ -171,14 +171,15 @@ def main(argv=None) -> int:
             "",
             f"{views} views (`python benchmarks/bench_registration.py`); 2-core CPU, open3d.",
             "",
-            "| variant | s / scene (7 models, median) | within 1 cm & 10° | own model lowest ε | median error |",
-            "|---|---:|---:|---:|---:|",
+            "| variant | s / scene (7 models, median) | within 1 cm & 10° | own model lowest ε | median error "
+            "| every model upright on the table |",
+            "|---|---:|---:|---:|---:|---:|",
         ]
         for k, v in out.items():
             lines.append(
                 f"| {k} | {v['seconds_per_scene']:.3f} | {v['self_within_1cm_10deg']:.2f} | "
                 f"{v['own_model_lowest_epsilon']:.2f} | {v['median_position_error_mm']:.1f} mm / "
-                f"{v['median_angle_error_deg']:.1f}° |"
+                f"{v['median_angle_error_deg']:.1f}° | {v['all_models_upright_on_table']:.2f} |"
             )
         (args.out / "registration.md").write_text("\n".join(lines) + "\n")
         figure(args.out / "registration.png", scenes[3], models, default)
