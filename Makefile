@@ -18,6 +18,8 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(VENV)/bin/python benchmarks/bench_optimizers.py
 	$(VENV)/bin/python benchmarks/bench_planning.py
+	$(VENV)/bin/python benchmarks/bench_validation.py --batches 32 --parity 32 --mujoco-batch 32
+	$(VENV)/bin/python benchmarks/bench_registration.py
 
 notebooks: $(STAMP)
 	$(VENV)/bin/python notebooks/build_notebooks.py --execute
