@@ -60,6 +60,55 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .objects import CATEGORIES
+    from .sim.trial import TrialConfig
+    from .training.store import save_model
+    from .training.train import train_category
+
+    categories = [args.category] if args.category else list(CATEGORIES)
+    out = Path(args.out)
+    config = TrialConfig.quick() if args.quick else TrialConfig()
+    for category in categories:
+        report: list[str] = []
+        model = train_category(
+            category,
+            num_objects=args.objects,
+            seed=args.seed,
+            demonstrations=args.demos,
+            samples=args.samples,
+            config=config,
+            backend=args.backend,
+            progress=not args.no_progress,
+            report=report,
+        )
+        target = out if args.category else out / category
+        save_model(model, target)
+        print(
+            f"{category}: {len(model.demonstrations)} demonstrations on {len(model.objects)} objects in "
+            f"{model.info['seconds']} s -> {target}"
+        )
+        for line in report:
+            print(f"  left out: {line}")
+    return 0
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .training.inspect import summary_table, write_pictures
+    from .training.store import load_model
+
+    model = load_model(args.model)
+    print(summary_table(model))
+    if not args.no_pictures:
+        paths = write_pictures(model, Path(args.png_dir) if args.png_dir else Path(args.model) / "pictures")
+        print(f"\nwrote {len(paths)} pictures to {paths[0].parent if paths else '-'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``catgrasp`` (one sub-command per job)."""
     parser = argparse.ArgumentParser(
@@ -102,6 +151,31 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--hand-only", action="store_true", help="draw the hand alone (open and closed)")
     render.add_argument("--out", default="out/render.png", help="PNG path (default: out/render.png)")
     render.set_defaults(func=_cmd_render)
+
+    train = sub.add_parser(
+        "train",
+        help="find demonstrated task grasps, explore their covariances (Eq. 6) and save a category model",
+        description="For every training object and task: search the task's region for the most stable grasp "
+        "(batched grasp trials), explore each DOF both ways until it turns unstable (Eq. 6), sample the "
+        "object's registration cloud, and save the category model directory. Without --category: all four "
+        "default categories into OUT/<category>.",
+    )
+    train.add_argument("--category", help="mug, bottle, hammer or knife (default: all four)")
+    train.add_argument("--objects", type=int, help="use the first N objects of the default set")
+    train.add_argument("--seed", type=int, default=0, help="search seed (default: 0)")
+    train.add_argument("--demos", help="JSON file of demonstrations to use instead of the search")
+    train.add_argument("--samples", type=int, default=32, help="trials per task in the search (default: 32)")
+    train.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
+    train.add_argument("--quick", action="store_true", help="the short trial schedule (faster, for trying out)")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.add_argument("--out", required=True, help="output directory")
+    train.set_defaults(func=_cmd_train)
+
+    inspect = sub.add_parser("inspect", help="summarise a category model and draw its demonstrated grasps")
+    inspect.add_argument("model", help="a directory written by `catgrasp train`")
+    inspect.add_argument("--png-dir", help="where the PNGs go (default: MODEL/pictures)")
+    inspect.add_argument("--no-pictures", action="store_true", help="print the table only")
+    inspect.set_defaults(func=_cmd_inspect)
     return parser
 
 

@@ -1,0 +1,83 @@
+"""Summaries and pictures of a trained category model (``catgrasp inspect DIR``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from catgrasp_jax.training.store import CategoryModel
+
+__all__ = ["summary_table", "write_pictures"]
+
+
+def summary_table(model: CategoryModel) -> str:
+    """One row per demonstration: object, task, theta (mm, deg), q, Eq. 6 sigma (mm, deg), source."""
+    head = (
+        f"category {model.category}: {len(model.objects)} objects, {len(model.demonstrations)} demonstrations, "
+        f"tasks {', '.join(model.tasks)}"
+    )
+    rows = [
+        head,
+        "",
+        f"{'object':14s} {'task':7s} {'x y z [mm]':>20s} {'ax ay az [deg]':>20s} {'q':>6s} "
+        f"{'sigma xyz [mm]':>17s} {'sigma angles [deg]':>19s} source",
+    ]
+    for d in model.demonstrations:
+        t, s = d.theta, d.sigma
+        rows.append(
+            f"{model.objects[d.object_index].name:14s} {d.task:7s} "
+            f"{' '.join(f'{1000 * v:6.1f}' for v in t[:3]):>20s} "
+            f"{' '.join(f'{np.rad2deg(v):6.1f}' for v in t[3:]):>20s} "
+            f"{d.quality:6.3f} {' '.join(f'{1000 * v:5.1f}' for v in s[:3]):>17s} "
+            f"{' '.join(f'{np.rad2deg(v):5.1f}' for v in s[3:]):>19s} {d.source}"
+        )
+    missing = [
+        (o.name, t)
+        for k, o in enumerate(model.objects)
+        for t in model.tasks
+        if not any(d.object_index == k and d.task == t for d in model.demonstrations)
+    ]
+    if missing:
+        rows += ["", "no stable demonstration: " + ", ".join(f"{n} / {t}" for n, t in missing)]
+    return "\n".join(rows)
+
+
+def write_pictures(model: CategoryModel, out: str | Path) -> list[Path]:
+    """A PNG per training object with the hand (open) at each of its demonstrated grasps."""
+    import jax.numpy as jnp
+    import matplotlib.pyplot as plt
+
+    from catgrasp_jax.sim.render import draw_state
+    from catgrasp_jax.sim.scene import build_scene
+    from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for k, obj in enumerate(model.objects):
+        demos = [d for d in model.demonstrations if d.object_index == k]
+        if not demos:
+            continue
+        scene = build_scene(obj)
+        fig = plt.figure(figsize=(4.2 * len(demos), 4.4))
+        for j, d in enumerate(demos):
+            hand7 = pose_to_qpos7(jnp.asarray(d.theta, jnp.float32))
+            obj7 = jnp.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+            qpos = np.asarray(initial_qpos(scene, hand7, obj7, jnp.float32(d.spread)), dtype=float)
+            ax = fig.add_subplot(1, len(demos), j + 1, projection="3d")
+            draw_state(
+                ax,
+                scene,
+                qpos,
+                title=f"{d.task}: q {d.quality:.3f}",
+                contacts=False,
+                mocap_pose=np.asarray(hand7, dtype=float),
+            )
+        fig.suptitle(f"{obj.name}: demonstrated grasps (hand open at the grasp pose)")
+        fig.tight_layout()
+        path = out / f"{obj.name}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths

@@ -1,0 +1,95 @@
+"""Task definitions per category (paper §4.1, §5): a seed pose rule in the object frame + a search region.
+
+Object frame (DESIGN.md): origin at the footprint centre on the table, z up; a mug's handle points
+along +x; tools lie along x with the head at +x. Poses are palm poses X = [x, y, z, ax, ay, az] (m, rad,
+R = Rz Ry Rx); the palm approaches along its +z.
+
+* mug / top: the palm above the axis, approaching straight down (R = Rx(pi)), at least 0.117 m above
+  the table so that the 125 mm fingers sweep clear of it (see ``sim.trial``), spread 0 (two fingers
+  against the thumb).
+* mug / side: from the side opposite the handle (approach +x, R = Ry(pi/2)) at 55 % of the height.
+* mug / handle: from the handle side (approach -x, R = Rz(pi) Ry(pi/2)) at the handle's mid height.
+* bottle / side: like the mug's side grasp, at 40 % of the body height.
+* hammer / use, knife / use: from above onto the grip (the handle's end away from the head), the
+  fingers closing across it.
+
+``TaskRule.sample`` draws candidate poses uniformly in the search region around the seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objects.base import GraspObject
+
+__all__ = ["CATEGORY_TASKS", "TaskRule", "task_rule"]
+
+TOP_CLEARANCE = 0.117
+
+
+@dataclass(frozen=True)
+class TaskRule:
+    """A task's seed pose and search region (half-widths per DOF: m, m, m, rad, rad, rad)."""
+
+    category: str
+    task: str
+    half_width: tuple[float, float, float, float, float, float]
+    spreads: tuple[float, ...] = (0.0,)
+
+    def seed(self, obj: GraspObject) -> np.ndarray:
+        """The seed pose (6,) for ``obj`` in its object frame."""
+        lo, hi = obj.mesh.bounds
+        h = float(hi[2])
+        r = 0.5 * float(min(hi[0] - lo[0], hi[1] - lo[1]))
+        if self.category == "mug" and "radius" in obj.params:
+            r = obj.params["radius"]
+        key = (self.category, self.task)
+        if key == ("mug", "top"):
+            return np.array([0.0, 0.0, max(h + 0.01, TOP_CLEARANCE), np.pi, 0.0, 0.0])
+        if key == ("mug", "side"):
+            return np.array([-(r + 0.025), 0.0, 0.55 * h, 0.0, np.pi / 2, 0.0])
+        if key == ("mug", "handle"):
+            return np.array([float(hi[0]) + 0.025, 0.0, 0.5 * h, 0.0, np.pi / 2, np.pi])
+        if key == ("bottle", "side"):
+            hb = obj.params.get("body_height", h)
+            return np.array([-(r + 0.025), 0.0, 0.4 * hb, 0.0, np.pi / 2, 0.0])
+        if self.category in ("hammer", "knife") and self.task == "use":
+            grip = obj.primitives[1].pos  # the grip capsule (``objects.tools``)
+            return np.array([float(grip[0]), 0.0, TOP_CLEARANCE, np.pi, 0.0, 0.0])
+        raise CatgraspInputError(f"no seed rule for task {self.task!r} of {self.category!r}")
+
+    def sample(self, obj: GraspObject, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` candidate poses (n, 6) around the seed (the first is the seed) and spreads (n,)."""
+        seed = self.seed(obj)
+        poses = seed + rng.uniform(-1.0, 1.0, size=(n, 6)) * np.asarray(self.half_width)
+        poses[0] = seed
+        if self.task == "top" or self.task == "use":
+            poses[:, 2] = np.maximum(poses[:, 2], TOP_CLEARANCE - 0.002)
+        spreads = rng.choice(np.asarray(self.spreads), size=n)
+        spreads[0] = self.spreads[0]
+        return poses, spreads
+
+
+CATEGORY_TASKS: dict[str, dict[str, TaskRule]] = {
+    "mug": {
+        "top": TaskRule("mug", "top", (0.01, 0.01, 0.015, 0.12, 0.12, np.pi)),
+        "side": TaskRule("mug", "side", (0.01, 0.012, 0.015, 0.1, 0.1, 0.25)),
+        "handle": TaskRule("mug", "handle", (0.012, 0.012, 0.015, 0.1, 0.1, 0.25)),
+    },
+    "bottle": {"side": TaskRule("bottle", "side", (0.01, 0.012, 0.02, 0.1, 0.1, 0.25))},
+    "hammer": {"use": TaskRule("hammer", "use", (0.02, 0.01, 0.02, 0.1, 0.1, 0.3))},
+    "knife": {"use": TaskRule("knife", "use", (0.015, 0.008, 0.02, 0.1, 0.1, 0.3))},
+}
+
+
+def task_rule(category: str, task: str) -> TaskRule:
+    """The rule of ``task`` for ``category`` (clear error for unknown ones)."""
+    if category not in CATEGORY_TASKS:
+        raise CatgraspInputError(f"no tasks for category {category!r}; known: {sorted(CATEGORY_TASKS)}")
+    tasks = CATEGORY_TASKS[category]
+    if task not in tasks:
+        raise CatgraspInputError(f"unknown task {task!r} for {category!r}; choose one of {sorted(tasks)}")
+    return tasks[task]

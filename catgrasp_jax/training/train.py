@@ -1,0 +1,155 @@
+"""Train a category model: demonstrations for every object and task, Eq. 6 covariances, one store.
+
+``train_category("mug")`` runs the paper's offline phase on the embedded default set (or any list of
+objects): for each object, ``find_demonstration`` per task, then ``explore_covariance`` for all its
+demonstrations in batched calls; samples each object's registration cloud (3 000 surface points);
+returns a ``CategoryModel`` (save it with ``store.save_model``). Demonstrations from a JSON file
+(``load_demonstrations``) are validated the same way: replayed in the trial, kept only if stable
+(outcome SUCCESS) with a positive epsilon (q <= 0 would give the grasp zero weight, psi(q) = 0, Eq. 3).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objective import ObjectiveConfig
+from catgrasp_jax.objects import default_set
+from catgrasp_jax.objects.base import GraspObject
+from catgrasp_jax.sim import run_trials
+from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
+from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstration
+from catgrasp_jax.training.store import CategoryModel, Demonstration
+from catgrasp_jax.training.tasks import CATEGORY_TASKS
+
+__all__ = ["CLOUD_POINTS", "load_demonstrations", "train_category"]
+
+CLOUD_POINTS = 3000
+
+
+def load_demonstrations(path: str | Path, objects: list[GraspObject], tasks: dict) -> list[Demonstration]:
+    """Read user demonstrations: a JSON list of {"object": index or name, "task", "theta" (6), "spread"}.
+
+    The trial and the quality come later (``train_category`` replays each in the physics).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"demonstration file {path} does not exist")
+    try:
+        records = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise CatgraspInputError(f"{path}: not valid JSON ({exc})") from exc
+    if not isinstance(records, list):
+        raise CatgraspInputError(f"{path}: expected a list of demonstrations")
+    names = {o.name: i for i, o in enumerate(objects)}
+    out = []
+    for n, rec in enumerate(records):
+        where = f"{path} entry {n}"
+        try:
+            obj = rec["object"]
+            index = names[obj] if isinstance(obj, str) else int(obj)
+            theta = np.asarray(rec["theta"], dtype=float)
+            task = str(rec["task"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CatgraspInputError(f"{where}: needs 'object', 'task' and 'theta' ({exc})") from exc
+        if not 0 <= index < len(objects):
+            raise CatgraspInputError(f"{where}: object {obj!r} is not one of the {len(objects)} training objects")
+        if theta.shape != (6,) or not np.all(np.isfinite(theta)):
+            raise CatgraspInputError(f"{where}: theta must be 6 finite numbers [x, y, z, ax, ay, az] (m, rad)")
+        if task not in tasks:
+            raise CatgraspInputError(f"{where}: unknown task {task!r}; choose one of {sorted(tasks)}")
+        out.append(Demonstration(index, task, theta, float(rec.get("spread", 0.0)), np.nan, -1, source="file"))
+    return out
+
+
+def train_category(
+    category: str,
+    objects: list[GraspObject] | None = None,
+    num_objects: int | None = None,
+    seed: int = 0,
+    demonstrations: str | Path | None = None,
+    samples: int = 32,
+    refine: int = 8,
+    exploration: ExplorationConfig = ExplorationConfig(),
+    config: TrialConfig = TrialConfig(),
+    backend: str = "auto",
+    progress: bool = True,
+    report: list[str] | None = None,
+) -> CategoryModel:
+    """The category model of ``category`` trained on ``objects`` (default: its embedded default set).
+
+    Args:
+      num_objects: use only the first N objects. seed: the search's seed (deterministic).
+      demonstrations: optional JSON file of user demonstrations, replacing the automatic search for
+        the (object, task) pairs it covers.
+      samples, refine: trials per task in the search and its refinement. exploration: Eq. 6 grids.
+      report: a list that receives one line per (object, task) with no stable demonstration.
+    """
+    if category not in CATEGORY_TASKS:
+        raise CatgraspInputError(f"no tasks for category {category!r}; known: {sorted(CATEGORY_TASKS)}")
+    objects = list(objects) if objects is not None else default_set(category)
+    if num_objects is not None:
+        if num_objects < 1:
+            raise CatgraspInputError("num_objects must be at least 1")
+        objects = objects[:num_objects]
+    tasks = CATEGORY_TASKS[category]
+    given = load_demonstrations(demonstrations, objects, tasks) if demonstrations else []
+    report = report if report is not None else []
+    t0 = time.perf_counter()
+    steps = [(k, task) for k in range(len(objects)) for task in tasks]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(steps) + len(objects), desc=f"training {category}", unit="step")
+    demos: list[Demonstration] = []
+    for k, obj in enumerate(objects):
+        scene = build_scene(obj)
+        mine = []
+        for task, rule in tasks.items():
+            user = [d for d in given if d.object_index == k and d.task == task]
+            if user:
+                res = run_trials(
+                    scene,
+                    np.stack([d.theta for d in user]),
+                    spread=np.array([d.spread for d in user]),
+                    config=config,
+                    backend=backend,
+                )
+                for d, out, eps in zip(user, res.outcome, res.epsilon, strict=True):
+                    if out == SUCCESS and eps > 0:
+                        mine.append(Demonstration(k, task, d.theta, d.spread, float(eps), SUCCESS, source="file"))
+                    else:
+                        report.append(
+                            f"{obj.name} / {task}: the demonstration from the file is not stable "
+                            f"(outcome {int(out)}, epsilon {float(eps):.3f}); left out"
+                        )
+            else:
+                d = find_demonstration(scene, rule, k, samples, refine, seed, config, backend)
+                if d is None:
+                    report.append(f"{obj.name} / {task}: no stable grasp among {samples} samples; left out")
+                else:
+                    mine.append(d)
+            if bar:
+                bar.update(1)
+        demos += explore_covariance(scene, mine, exploration, config, backend)
+        if bar:
+            bar.update(1)
+    if bar:
+        bar.close()
+    clouds = tuple(o.sample_surface(CLOUD_POINTS, seed=seed + k) for k, o in enumerate(objects))
+    cfg = ObjectiveConfig()
+    objective = {"lambda_psi": cfg.lambda_psi, "lambda_eps": cfg.lambda_eps, "fit_weight": cfg.fit_weight}
+    info = {
+        "seconds": round(time.perf_counter() - t0, 1),
+        "seed": seed,
+        "samples": samples,
+        "refine": refine,
+        "skipped": " | ".join(report),
+    }
+    return CategoryModel(category, tuple(objects), clouds, tuple(demos), objective, tasks=tuple(tasks), info=info)

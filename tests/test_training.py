@@ -1,0 +1,138 @@
+"""Training: task rules, automatic demonstrations, and the Eq. 6 covariance exploration."""
+
+import numpy as np
+import pytest
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objects import make_object
+from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
+from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
+from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstration
+from catgrasp_jax.training.tasks import CATEGORY_TASKS, task_rule
+
+QUICK = TrialConfig.quick()
+
+
+def test_task_rules_cover_the_papers_tasks():
+    assert set(CATEGORY_TASKS["mug"]) == {"top", "side", "handle"}
+    assert set(CATEGORY_TASKS["bottle"]) == {"side"}
+    assert set(CATEGORY_TASKS["hammer"]) == set(CATEGORY_TASKS["knife"]) == {"use"}
+    mug = make_object("mug", 0)
+    side = task_rule("mug", "side").seed(mug)
+    handle = task_rule("mug", "handle").seed(mug)
+    assert side[0] < 0 < handle[0]  # side grasp opposite the handle (+x), handle grasp from its side
+    rng = np.random.default_rng(0)
+    poses, spreads = task_rule("mug", "top").sample(mug, 20, rng)
+    assert poses.shape == (20, 6) and np.all(poses[:, 2] >= 0.115)
+    np.testing.assert_array_equal(poses[0], task_rule("mug", "top").seed(mug))
+    with pytest.raises(CatgraspInputError, match="unknown task"):
+        task_rule("mug", "pour")
+    with pytest.raises(CatgraspInputError, match="no tasks"):
+        task_rule("teapot", "top")
+
+
+@pytest.fixture(scope="module")
+def mug_scene():
+    return build_scene(make_object("mug", 0))
+
+
+def test_found_demonstration_is_stable_in_the_reference(mug_scene):
+    demo = find_demonstration(mug_scene, task_rule("mug", "side"), samples=12, refine=4, config=QUICK, backend="mujoco")
+    assert demo is not None and demo.quality > 0 and demo.outcome == SUCCESS
+    again = run_trials_mujoco(mug_scene, demo.theta[None], spread=demo.spread, config=QUICK)
+    assert again.outcome[0] == SUCCESS
+
+
+def test_covariance_exploration_brackets_the_stable_region(mug_scene):
+    obj = mug_scene.obj
+    theta = np.array([-(obj.params["radius"] + 0.025), 0.0, 0.55 * obj.params["height"], 0.0, np.pi / 2, 0.0])
+    from catgrasp_jax.training.store import Demonstration
+
+    demo = Demonstration(0, "side", theta, 0.0, 0.1, SUCCESS)
+    cfg = ExplorationConfig(bisections=1)
+    (out,) = explore_covariance(mug_scene, [demo], cfg, config=QUICK, backend="mujoco")
+    assert np.all(out.sigma > 0) and np.all(np.isfinite(out.sigma))
+    assert np.all(out.resolution > 0)
+    # The z DOF: half a palm's height down the palm box meets the table, so z is bounded below.
+    assert out.sigma[2] * cfg.c < 0.05
+
+
+def test_demonstrations_from_a_file_are_validated(tmp_path, mug_scene):
+    import json
+
+    from catgrasp_jax.training.train import load_demonstrations, train_category
+
+    obj = mug_scene.obj
+    good = [-(obj.params["radius"] + 0.015), 0.0, 0.55 * obj.params["height"], 0.0, np.pi / 2, 0.0]
+    bad = [0.3, 0.3, 0.2, np.pi, 0.0, 0.0]  # nowhere near the mug
+    path = tmp_path / "demos.json"
+    path.write_text(
+        json.dumps([{"object": "mug_0", "task": "side", "theta": good}, {"object": 0, "task": "top", "theta": bad}])
+    )
+    report: list[str] = []
+    model = train_category(
+        "mug",
+        objects=[obj],
+        demonstrations=path,
+        samples=4,
+        refine=0,
+        config=TrialConfig(),
+        backend="mujoco",
+        progress=False,
+        report=report,
+        exploration=ExplorationConfig(bisections=0),
+    )
+    sources = {(d.task, d.source) for d in model.demonstrations}
+    assert ("side", "file") in sources and not any(t == "top" for t, _ in sources), report
+    assert any("top" in line and "not stable" in line for line in report)
+    assert all(np.all(d.sigma > 0) for d in model.demonstrations)
+    assert len(model.clouds) == 1 and model.clouds[0].shape == (3000, 3)
+    for text, match in [
+        ("{", "not valid JSON"),
+        ('[{"object": 5, "task": "side", "theta": [0,0,0,0,0,0]}]', "not one of"),
+        ('[{"object": 0, "task": "pour", "theta": [0,0,0,0,0,0]}]', "unknown task"),
+        ('[{"object": 0, "task": "side", "theta": [0,0,0]}]', "6 finite"),
+    ]:
+        path.write_text(text)
+        with pytest.raises(CatgraspInputError, match=match):
+            load_demonstrations(path, [obj], CATEGORY_TASKS["mug"])
+
+
+def test_train_and_inspect_commands(tmp_path, capsys):
+    from catgrasp_jax.cli import main
+    from catgrasp_jax.training import load_model
+
+    out = tmp_path / "mug"
+    assert (
+        main(
+            [
+                "train",
+                "--category",
+                "mug",
+                "--objects",
+                "1",
+                "--samples",
+                "8",
+                "--quick",
+                "--no-progress",
+                "--backend",
+                "mujoco",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    model = load_model(out)
+    assert model.category == "mug" and len(model.objects) == 1
+    for d in model.demonstrations:  # every stored demonstration is stable again in the C reference
+        res = run_trials_mujoco(
+            build_scene(model.objects[d.object_index]), d.theta[None], spread=d.spread, config=QUICK
+        )
+        assert res.outcome[0] == SUCCESS
+    assert main(["inspect", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "category mug" in text and "mug_0" in text
+    assert any((out / "pictures").glob("*.png")) or not model.demonstrations
+    assert main(["inspect", str(tmp_path / "missing")]) == 2
