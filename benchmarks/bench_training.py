@@ -1,0 +1,112 @@
+"""Wall time to train a category model, and the covariance exploration's trials per second.
+
+    python benchmarks/bench_training.py                          # the default mug model, this machine
+    python benchmarks/bench_training.py --objects 2 --quick --json out.json
+
+Trains with ``catgrasp_jax.training.train_category`` (``backend="auto"``: C MuJoCo on a CPU, MJX on a
+GPU), then times one more ``explore_covariance`` call on the first object's demonstrations alone for
+the exploration's trials/s. Writes ``benchmarks/results/training_<device>.json`` + ``.md`` (and
+``--json PATH``) with ``{"device", "category", "objects", "demonstrations", "seconds",
+"exploration_trials_per_s", "left_out"}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from catgrasp_jax.sim import resolve_backend  # noqa: E402
+from catgrasp_jax.sim.scene import build_scene  # noqa: E402
+from catgrasp_jax.sim.trial import TrialConfig  # noqa: E402
+from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance  # noqa: E402
+from catgrasp_jax.training.train import train_category  # noqa: E402
+
+
+def device_name() -> str:
+    dev = jax.devices()[0]
+    if dev.platform == "gpu":
+        return dev.device_kind
+    return f"cpu ({platform.machine()}, {len(os.sched_getaffinity(0))} cores)"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--category", default="mug")
+    ap.add_argument("--objects", type=int, default=None, help="first N objects of the default set (default: all)")
+    ap.add_argument("--samples", type=int, default=32)
+    ap.add_argument("--quick", action="store_true", help="short trial schedule")
+    ap.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"])
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    args = ap.parse_args(argv)
+    config = TrialConfig.quick() if args.quick else TrialConfig()
+    report: list[str] = []
+    t0 = time.perf_counter()
+    model = train_category(
+        args.category,
+        num_objects=args.objects,
+        samples=args.samples,
+        config=config,
+        backend=args.backend,
+        progress=False,
+        report=report,
+    )
+    seconds = time.perf_counter() - t0
+    first = [d for d in model.demonstrations if d.object_index == 0]
+    cfg = ExplorationConfig()
+    explore_trials = len(first) * (6 * 2 * len(cfg.position_steps) + cfg.bisections * 12)
+    scene = build_scene(model.objects[0])
+    t1 = time.perf_counter()
+    explore_covariance(scene, first, cfg, config, args.backend)
+    t_explore = time.perf_counter() - t1
+    out = {
+        "device": device_name(),
+        "backend": resolve_backend(args.backend),
+        "category": args.category,
+        "objects": len(model.objects),
+        "demonstrations": len(model.demonstrations),
+        "seconds": seconds,
+        "schedule": "quick" if args.quick else "default",
+        "exploration_trials": explore_trials,
+        "exploration_trials_per_s": explore_trials / t_explore if t_explore > 0 else None,
+        "left_out": report,
+    }
+    print(json.dumps({k: v for k, v in out.items() if k != "left_out"}, indent=1))
+    for line in report:
+        print("left out:", line)
+    if not args.quick and args.objects is None:
+        tag = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / f"training_{tag}.json").write_text(json.dumps(out, indent=2))
+        md = [
+            f"# Training the default {args.category} model: {out['device']}",
+            "",
+            f"`python benchmarks/bench_training.py` ({out['backend']} back end, {out['schedule']} schedule).",
+            "",
+            f"- wall time: {seconds:.1f} s for {out['objects']} objects, {out['demonstrations']} demonstrations",
+            f"- covariance exploration: {out['exploration_trials_per_s']:.1f} trials/s "
+            f"({explore_trials} trials for object 0)",
+            "",
+            "Left out:",
+            "",
+        ] + [f"- {line}" for line in report]
+        (args.out / f"training_{tag}.md").write_text("\n".join(md) + "\n")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
