@@ -57,3 +57,19 @@ def test_imported_mug_decomposes_and_grasps(tmp_path):
     poses = np.array([[-(r + 0.025), 0, 0.55 * h, 0, np.pi / 2, 0], [0, 0, 0.5 * h, 0, np.pi / 2, 0]])
     res = run_trials_mujoco(scene, poses, spread=0.0)
     assert res.outcome.tolist() == [0, 3]  # side grasp holds; a palm inside the mug is a collision
+
+
+def test_open3d_still_imports_after_a_decomposition():
+    """coacd loaded before open3d breaks open3d's import (std::bad_cast); decompose guards the order."""
+    import subprocess
+    import sys
+
+    code = (
+        "import trimesh\n"
+        "from catgrasp_jax.objects.mesh_import import decompose\n"
+        "decompose(trimesh.creation.box(extents=[0.05, 0.05, 0.08]), fast=True)\n"
+        "import open3d\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-500:]

@@ -103,6 +103,7 @@ def decompose(
     minute, for a mug).
     """
     import coacd
+    import open3d  # noqa: F401  (open3d must load before coacd: the other order breaks open3d's import)
 
     coacd.set_log_level("error")
     parts = coacd.run_coacd(
