@@ -14,30 +14,22 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import re
 import sys
 import time
 from pathlib import Path
 
-import jax
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from machine import device_name  # noqa: E402
 
 from catgrasp_jax.sim import resolve_backend  # noqa: E402
 from catgrasp_jax.sim.scene import build_scene  # noqa: E402
 from catgrasp_jax.sim.trial import TrialConfig  # noqa: E402
 from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance  # noqa: E402
 from catgrasp_jax.training.train import train_category  # noqa: E402
-
-
-def device_name() -> str:
-    dev = jax.devices()[0]
-    if dev.platform == "gpu":
-        return dev.device_kind
-    return f"cpu ({platform.machine()}, {len(os.sched_getaffinity(0))} cores)"
 
 
 def main(argv=None) -> int:

@@ -18,7 +18,6 @@ import argparse
 import dataclasses
 import json
 import os
-import platform
 import re
 import sys
 import time
@@ -29,6 +28,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from machine import device_name  # noqa: E402
 
 from catgrasp_jax.objects import make_object  # noqa: E402
 from catgrasp_jax.sim.mjx_backend import run_trials_mjx  # noqa: E402
@@ -36,13 +38,6 @@ from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
 from catgrasp_jax.sim.probes import probe_poses  # noqa: E402
 from catgrasp_jax.sim.scene import PhysicsConfig, build_scene  # noqa: E402
 from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig  # noqa: E402
-
-
-def device_name() -> str:
-    dev = jax.devices()[0]
-    if dev.platform == "gpu":
-        return dev.device_kind
-    return f"cpu ({platform.processor() or platform.machine()}, {len(os.sched_getaffinity(0))} cores)"
 
 
 def tiled(poses, spreads, batch):
