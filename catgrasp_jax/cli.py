@@ -33,7 +33,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from .objects import make_object
     from .sim.render import render_hand, render_trial
     from .sim.scene import build_scene
-    from .sim.trial import OUTCOME_NAMES, TrialConfig
+    from .sim.trial import TrialConfig
 
     if args.hand_only:
         path = render_hand(args.out, spread=args.spread)
@@ -56,7 +56,6 @@ def _cmd_render(args: argparse.Namespace) -> int:
     path = render_trial(scene, pose, args.out, spread=args.spread, config=config)
     print(f"{obj.name}: pose {np.round(pose, 4).tolist()} spread {args.spread:.3f} rad")
     print(f"wrote {path}")
-    del OUTCOME_NAMES
     return 0
 
 

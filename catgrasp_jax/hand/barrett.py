@@ -109,6 +109,50 @@ def _angle_unit(spec: mujoco.MjSpec) -> float:
     return float(np.rad2deg(1.0)) if spec.compiler.degree else 1.0
 
 
+def _add_link(
+    parent: mujoco.MjsBody,
+    name: str,
+    joint: str,
+    pos: np.ndarray,
+    axis: np.ndarray,
+    offset: float,
+    joint_range: tuple[float, float],
+    ref: float,
+    length: float,
+    radius: float,
+    start: float,
+    mass: float,
+    inertia: float,
+    dims: BarrettDims,
+    direction: np.ndarray,
+    rgba: list[float],
+) -> mujoco.MjsBody:
+    """One finger link: a body turned ``offset`` about its hinge, the hinge, and its capsule along
+    ``direction`` from ``start`` to ``length`` (angles already in the spec's unit where they go to MJCF)."""
+    body = parent.add_body(
+        name=name, pos=pos, quat=_axis_angle_quat(axis, offset), gravcomp=1.0, mass=mass, inertia=[inertia] * 3
+    )
+    body.explicitinertial = True
+    body.add_joint(
+        name=joint,
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=axis,
+        ref=ref,
+        range=list(joint_range),
+        damping=dims.joint_damping,
+        armature=dims.armature,
+    )
+    body.add_geom(
+        name=f"{joint}_geom",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=np.concatenate([start * direction, length * direction]),
+        size=[radius, 0, 0],
+        rgba=rgba,
+        friction=[dims.friction, 0.005, 0.0001],
+    )
+    return body
+
+
 def _add_finger(
     spec: mujoco.MjSpec,
     parent: mujoco.MjsBody,
@@ -122,63 +166,44 @@ def _add_finger(
     """Proximal + distal link of one finger; ``direction`` points radially out in ``parent``'s frame."""
     axis = np.cross(direction, [0.0, 0.0, 1.0])  # positive flexion turns ``direction`` toward +z
     unit = _angle_unit(spec)
-    prox = parent.add_body(
-        name=f"{prefix}proximal{index}",
-        pos=knuckle,
-        quat=_axis_angle_quat(axis, dims.proximal_offset),
-        gravcomp=1.0,
-        mass=dims.link_mass,
-        inertia=[2e-5, 2e-5, 2e-5],
+    prox, dist = f"{prefix}prox{index}", f"{prefix}dist{index}"
+    proximal = _add_link(
+        parent,
+        f"{prefix}proximal{index}",
+        prox,
+        knuckle,
+        axis,
+        dims.proximal_offset,
+        (0.0, dims.flex_max * unit),
+        0.0,
+        dims.proximal,
+        dims.proximal_radius,
+        0.012,
+        dims.link_mass,
+        2e-5,
+        dims,
+        direction,
+        rgba,
     )
-    prox.explicitinertial = True
-    prox.add_joint(
-        name=f"{prefix}prox{index}",
-        type=mujoco.mjtJoint.mjJNT_HINGE,
-        axis=axis,
-        range=[0.0, dims.flex_max * unit],
-        damping=dims.joint_damping,
-        armature=dims.armature,
+    _add_link(
+        proximal,
+        f"{prefix}distal{index}",
+        dist,
+        dims.proximal * direction,
+        axis,
+        dims.distal_offset,
+        (dims.distal_offset * unit, float(coupled_distal(dims.flex_max, dims)) * unit),
+        dims.distal_offset * unit,
+        dims.distal,
+        dims.distal_radius,
+        0.010,
+        0.6 * dims.link_mass,
+        1e-5,
+        dims,
+        direction,
+        rgba,
     )
-    prox.add_geom(
-        name=f"{prefix}prox{index}_geom",
-        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-        fromto=np.concatenate([0.012 * direction, dims.proximal * direction]),
-        size=[dims.proximal_radius, 0, 0],
-        rgba=rgba,
-        friction=[dims.friction, 0.005, 0.0001],
-    )
-    dist = prox.add_body(
-        name=f"{prefix}distal{index}",
-        pos=dims.proximal * direction,
-        quat=_axis_angle_quat(axis, dims.distal_offset),
-        gravcomp=1.0,
-        mass=0.6 * dims.link_mass,
-        inertia=[1e-5, 1e-5, 1e-5],
-    )
-    dist.explicitinertial = True
-    dist.add_joint(
-        name=f"{prefix}dist{index}",
-        type=mujoco.mjtJoint.mjJNT_HINGE,
-        axis=axis,
-        ref=dims.distal_offset * unit,
-        range=[dims.distal_offset * unit, float(coupled_distal(dims.flex_max, dims)) * unit],
-        damping=dims.joint_damping,
-        armature=dims.armature,
-    )
-    dist.add_geom(
-        name=f"{prefix}dist{index}_geom",
-        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-        fromto=np.concatenate([0.010 * direction, dims.distal * direction]),
-        size=[dims.distal_radius, 0, 0],
-        rgba=rgba,
-        friction=[dims.friction, 0.005, 0.0001],
-    )
-    return (
-        f"{prefix}prox{index}",
-        f"{prefix}dist{index}",
-        [f"{prefix}prox{index}_geom", f"{prefix}dist{index}_geom"],
-        [f"{prefix}proximal{index}", f"{prefix}distal{index}"],
-    )
+    return prox, dist, [f"{prox}_geom", f"{dist}_geom"], [f"{prefix}proximal{index}", f"{prefix}distal{index}"]
 
 
 def add_barrett(spec: mujoco.MjSpec, prefix: str = "hand/", dims: BarrettDims = BARRETT) -> HandNames:

@@ -134,7 +134,7 @@ def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptio
 
 
 class _SceneKey:
-    """Hashable by identity: the cache keeps one compiled trial per scene object."""
+    """Hashable by identity: the cache keeps one compiled trial per scene object (16 at most)."""
 
     def __init__(self, scene: SceneModel):
         self.scene = scene
@@ -146,16 +146,12 @@ class _SceneKey:
         return isinstance(other, _SceneKey) and other.scene is self.scene
 
 
-_KEYS: dict[int, _SceneKey] = {}
-
-
 def trial_function(scene: SceneModel, config: TrialConfig = TrialConfig(), quality: QualityOptions = QualityOptions()):
     """The jitted batched trial ``f(hand7 (N,7), obj7 (N,7), spread (N,), object_index (N,), fields)``.
 
     Compiled once per (scene, config, quality); ``fields`` comes from ``object_fields``.
     """
-    key = _KEYS.setdefault(id(scene), _SceneKey(scene))
-    return _trial_function_cached(key, config, quality)
+    return _trial_function_cached(_SceneKey(scene), config, quality)
 
 
 def run_trials_mjx(

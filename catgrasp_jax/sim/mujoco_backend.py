@@ -27,6 +27,7 @@ from catgrasp_jax.sim.trial import (
     batch_inputs,
     classify_batch,
     grasp_metrics,
+    hand_penetration,
     initial_qpos,
     make_schedule,
 )
@@ -41,7 +42,6 @@ _CONTROL_SPEC = int(
     | mujoco.mjtState.mjSTATE_MOCAP_QUAT.value
 )
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
-_DEPTH_ONLY = QualityOptions(starts=12, iterations=1)  # the start's read-out needs the penetration only
 
 
 class ContactSet(NamedTuple):
@@ -156,6 +156,19 @@ def _quality_batch(
     return tuple(np.asarray(x)[:n] for x in out)
 
 
+def _penetration(scene: SceneModel, contacts: list[ContactSet]) -> np.ndarray:
+    """Deepest initial hand penetration [m] of each contact set."""
+    with jax.default_device(jax.devices("cpu")[0]):
+        depth = hand_penetration(
+            jnp.asarray(scene.hand_geoms),
+            jnp.asarray(scene.object_geoms),
+            jnp.asarray(np.stack([c.dist for c in contacts]), jnp.float32),
+            jnp.asarray(np.stack([c.geom1 for c in contacts])),
+            jnp.asarray(np.stack([c.geom2 for c in contacts])),
+        )
+    return np.asarray(depth)
+
+
 def _classify(scene, config, *arrays) -> TrialResult:
     with jax.default_device(jax.devices("cpu")[0]):
         args = [jnp.asarray(a, jnp.float32) if np.asarray(a).dtype.kind == "f" else jnp.asarray(a) for a in arrays]
@@ -239,7 +252,7 @@ def run_trials_mujoco(
             qpos_end = states_c[:, -1, 1 : 1 + m.nq]
             finite = np.all(np.isfinite(states_a), axis=(1, 2)) & np.all(np.isfinite(states_b), axis=(1, 2))
             finite &= np.all(np.isfinite(states_c), axis=(1, 2))
-            _, _, depth0 = _quality_batch(scene, start_contacts, com, _DEPTH_ONLY, pad_to=chunk)
+            depth0 = _penetration(scene, start_contacts)
             eps, count, _ = _quality_batch(scene, grasp_contacts, com, quality, pad_to=chunk)
             res = _classify(scene, config, q0, qpos_carried, qpos_end, depth0, eps, count, finite)
             results.append(res)
@@ -295,7 +308,7 @@ def run_trial_steps(
         if record_every and t % record_every == 0:
             frames.append(data.qpos.copy())
         finite = finite and bool(np.all(np.isfinite(data.qpos)))
-    _, _, depth0 = _quality_batch(scene, [start], com[None], _DEPTH_ONLY, pad_to=1)
+    depth0 = _penetration(scene, [start])
     eps, count, _ = _quality_batch(scene, [grasp], com[None], quality, pad_to=1)
     res = _classify(
         scene, config, q0[None], qpos_carried[None], data.qpos[None], depth0, eps, count, np.array([finite])

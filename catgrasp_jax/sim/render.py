@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -18,8 +17,6 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from catgrasp_jax.sim.scene import SceneModel
 
 __all__ = ["draw_state", "render_hand", "render_trial"]
-
-del matplotlib
 
 
 def _capsule_mesh(p0, p1, radius, n=10):

@@ -53,6 +53,7 @@ __all__ = [
     "classify_batch",
     "contact_readout",
     "grasp_metrics",
+    "hand_penetration",
     "initial_qpos",
     "make_schedule",
     "pose_to_qpos7",
@@ -344,6 +345,19 @@ def grasp_metrics(
         return epsilon_quality(p, inward, mask, c, max_radius, options=options), count, depth
 
     return jax.vmap(one)(dist, pos, normal, geom1, geom2, com)
+
+
+@jax.jit
+def hand_penetration(
+    hand_geoms: jnp.ndarray, object_geoms: jnp.ndarray, dist: jnp.ndarray, geom1: jnp.ndarray, geom2: jnp.ndarray
+) -> jnp.ndarray:
+    """Batched (N, K) contact lists -> deepest hand-object or hand-table penetration (N,) [m] >= 0."""
+    unused = jnp.zeros(dist.shape[1:] + (3,), dist.dtype)  # positions and normals do not enter the depth
+
+    def one(d, g1, g2):
+        return contact_readout(hand_geoms, object_geoms, d, unused, unused, g1, g2)[3]
+
+    return jax.vmap(one)(dist, geom1, geom2)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
