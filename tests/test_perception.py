@@ -158,3 +158,41 @@ def test_bad_clouds_fail_clearly(tmp_path):
     (tmp_path / "c.obj").write_text("v 0 0 0\n")
     with pytest.raises(CatgraspInputError, match="unknown cloud format"):
         load_cloud(tmp_path / "c.obj")
+
+
+def test_numpy_voxel_down_sample_matches_open3d():
+    import open3d as o3d
+
+    from catgrasp_jax.perception.registration import voxel_down_sample
+
+    pts = make_object("mug", 0).sample_surface(4000, seed=1)
+    ours = voxel_down_sample(pts, 0.005)
+    ref = np.asarray(
+        o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(0.005).points
+    )
+    assert len(ours) == len(ref)
+    # Same centroids (as sets): every one of ours has a reference centroid at (numerically) zero distance.
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(ref).query(ours)
+    assert np.max(d) < 1e-9
+    # One point per voxel, inside the cloud's bounds.
+    assert np.all(ours >= pts.min(0) - 1e-12) and np.all(ours <= pts.max(0) + 1e-12)
+
+
+def test_upright_registration_needs_no_open3d():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['open3d'] = None\n"  # any import of open3d now fails
+        "import numpy as np\n"
+        "from catgrasp_jax.objects import make_object\n"
+        "from catgrasp_jax.perception.registration import register_all\n"
+        "m = make_object('mug', 1).sample_surface(2000, seed=0)\n"
+        "c = m[m[:, 0] < 0.0] + np.array([0.1, 0.05, 0.0])\n"
+        "f = register_all(c, [m])[0]\n"
+        "assert abs(f.pose[0] - 0.1) < 0.01 and abs(f.pose[1] - 0.05) < 0.01, f.pose\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr

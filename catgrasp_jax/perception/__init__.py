@@ -1,31 +1,37 @@
 """Perception: single-view partial clouds (open3d ray casting + a Kinect noise model), table
-segmentation, cloud files, and registration of a cloud to every training model (FPFH + RANSAC + ICP).
+segmentation, cloud files, and registration of a cloud to every training model (FPFH + RANSAC + ICP,
+or the default upright 4-DOF ICP).
 
-Only the CPU stages use open3d; nothing on the GPU path imports this package.
+Names load lazily (PEP 562): importing ``catgrasp_jax.perception.registration`` in upright mode
+needs no open3d, so the GPU machines (which lack it) can register clouds; the views and the
+table segmentation import open3d when first used.
 """
 
-from catgrasp_jax.perception.camera import Camera, kinect_camera, look_at
-from catgrasp_jax.perception.cloud_io import load_cloud, validate_cloud
-from catgrasp_jax.perception.registration import Fit, RegistrationParams, register, register_all
-from catgrasp_jax.perception.segment import fit_table_plane, segment_object
-from catgrasp_jax.perception.sensor import SensorModel, apply_sensor
-from catgrasp_jax.perception.views import PartialView, partial_view, raycast_depth
+from importlib import import_module
 
-__all__ = [
-    "Camera",
-    "Fit",
-    "PartialView",
-    "RegistrationParams",
-    "SensorModel",
-    "apply_sensor",
-    "fit_table_plane",
-    "kinect_camera",
-    "load_cloud",
-    "look_at",
-    "partial_view",
-    "raycast_depth",
-    "register",
-    "register_all",
-    "segment_object",
-    "validate_cloud",
-]
+_WHERE = {
+    "Camera": "camera",
+    "kinect_camera": "camera",
+    "look_at": "camera",
+    "load_cloud": "cloud_io",
+    "validate_cloud": "cloud_io",
+    "Fit": "registration",
+    "RegistrationParams": "registration",
+    "register": "registration",
+    "register_all": "registration",
+    "fit_table_plane": "segment",
+    "segment_object": "segment",
+    "SensorModel": "sensor",
+    "apply_sensor": "sensor",
+    "PartialView": "views",
+    "partial_view": "views",
+    "raycast_depth": "views",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(import_module(f"catgrasp_jax.perception.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'catgrasp_jax.perception' has no attribute {name!r}")

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-import open3d as o3d
 from scipy.spatial import cKDTree
 
 from catgrasp_jax.errors import CatgraspInputError
@@ -40,6 +39,7 @@ from catgrasp_jax.perception.cloud_io import validate_cloud
 __all__ = [
     "Fit",
     "Prepared",
+    "voxel_down_sample",
     "RegistrationParams",
     "model_voxel",
     "prepare",
@@ -48,7 +48,28 @@ __all__ = [
     "register_prepared",
 ]
 
-o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+
+
+def _o3d():
+    """open3d, imported only for the 6-DOF (FPFH + RANSAC) mode: the upright mode runs without it."""
+    import open3d as o3d
+
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    return o3d
+
+
+def voxel_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:
+    """The centroid of the points in each occupied cube of edge ``voxel`` [m], the grid anchored half a
+    voxel below the cloud's minimum corner as in open3d's ``voxel_down_sample`` (same cells, same
+    centroids), in the order of first occurrence."""
+    points = np.asarray(points, dtype=np.float64)
+    keys = np.floor((points - (points.min(axis=0) - 0.5 * voxel)) / voxel).astype(np.int64)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    counts = np.bincount(inverse)
+    sums = np.stack([np.bincount(inverse, weights=points[:, j]) for j in range(3)], axis=1)
+    order = np.argsort(first)
+    return (sums / counts[:, None])[order]
 
 
 @dataclass(frozen=True)
@@ -88,7 +109,8 @@ class Fit(NamedTuple):
     seconds: float
 
 
-def _pcd(points: np.ndarray) -> o3d.geometry.PointCloud:
+def _pcd(points: np.ndarray):
+    o3d = _o3d()
     return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
 
 
@@ -165,10 +187,11 @@ def _upright_icp(
 
 
 class Prepared(NamedTuple):
-    """A down-sampled cloud with normals, FPFH features (None in upright mode) and a KD-tree."""
+    """A down-sampled cloud: points, KD-tree and, in 6-DOF mode only, open3d's cloud with normals and
+    its FPFH features (both None in upright mode, which needs no open3d)."""
 
-    pcd: o3d.geometry.PointCloud
-    feature: o3d.pipelines.registration.Feature | None
+    pcd: object | None
+    feature: object | None
     points: np.ndarray
     tree: cKDTree
 
@@ -176,16 +199,17 @@ class Prepared(NamedTuple):
 def prepare(points: np.ndarray, voxel: float, params: RegistrationParams, source: str = "cloud") -> Prepared:
     """Validate, down-sample at ``voxel`` [m], estimate normals and (unless upright) FPFH features."""
     points = validate_cloud(points, source)
-    pcd = _pcd(points).voxel_down_sample(voxel)
-    if len(pcd.points) < 10:
-        raise CatgraspInputError(f"{source}: {len(pcd.points)} points left after {voxel:.4f} m down-sampling")
-    feat = None
+    pts = voxel_down_sample(points, voxel)
+    if len(pts) < 10:
+        raise CatgraspInputError(f"{source}: {len(pts)} points left after {voxel:.4f} m down-sampling")
+    pcd = feat = None
     if not params.upright:
+        o3d = _o3d()
+        pcd = _pcd(pts)
         pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=params.normal_factor * voxel, max_nn=30))
         feat = o3d.pipelines.registration.compute_fpfh_feature(
             pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=params.feature_factor * voxel, max_nn=100)
         )
-    pts = np.asarray(pcd.points)
     return Prepared(pcd, feat, pts, cKDTree(pts))
 
 
@@ -214,6 +238,7 @@ def register_prepared(
         start = np.array([np.arctan2(tr[1, 0], tr[0, 0]) for tr in ranked])
         candidates += _upright_icp(sub, model.points, model.tree, start, d_max, params.icp_iterations, ranked)
     else:
+        o3d = _o3d()
         reg = o3d.pipelines.registration
         checkers = [
             reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),

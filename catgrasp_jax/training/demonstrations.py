@@ -18,7 +18,7 @@ resolution reported. A step counts as stable when its trial outcome is SUCCESS.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -41,12 +41,23 @@ def find_demonstration(
     seed: int = 0,
     config: TrialConfig = TrialConfig(),
     backend: str = "auto",
+    retry: int = 2,
 ) -> Demonstration | None:
-    """The best stable grasp of ``rule``'s task on ``scene``'s object (object frame), or None."""
+    """The best stable grasp of ``rule``'s task on ``scene``'s object (object frame), or None.
+
+    ``samples`` poses are drawn uniformly in the task's region; where none is stable (outcome
+    SUCCESS with epsilon > 0) a second round draws ``retry x samples`` poses in a region 1.5 times as
+    wide (0 skips it). The best stable one is then refined by ``refine`` local samples.
+    """
     rng = np.random.default_rng([31, int(seed), object_index])
     poses, spreads = rule.sample(scene.obj, samples, rng)
     res = run_trials(scene, poses, spread=spreads, config=config, backend=backend)
     ok = (res.outcome == SUCCESS) & (res.epsilon > 0)
+    if not np.any(ok) and retry > 0:
+        wide = replace(rule, half_width=tuple(1.5 * np.asarray(rule.half_width)))
+        poses, spreads = wide.sample(scene.obj, retry * samples, rng)
+        res = run_trials(scene, poses, spread=spreads, config=config, backend=backend)
+        ok = (res.outcome == SUCCESS) & (res.epsilon > 0)
     if not np.any(ok):
         return None
     best = int(np.flatnonzero(ok)[np.argmax(res.epsilon[ok])])

@@ -132,7 +132,7 @@ def train_category(
             else:
                 d = find_demonstration(scene, rule, k, samples, refine, seed, config, backend)
                 if d is None:
-                    report.append(f"{obj.name} / {task}: no stable grasp among {samples} samples; left out")
+                    report.append(f"{obj.name} / {task}: no stable grasp among {samples} + {2 * samples} (wider) samples; left out")
                 else:
                     mine.append(d)
             if bar:
