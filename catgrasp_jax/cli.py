@@ -17,13 +17,88 @@ __all__ = ["main", "build_parser"]
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import format_table, run_demo
+    from .demo import run_demo
+
+    result = run_demo(
+        args.out,
+        seed=args.seed,
+        task=args.task,
+        density=args.density,
+        solver=args.solver,
+        quick=args.quick,
+        progress=not args.no_progress,
+    )
+    print(result.text)
+    print("\nwrote " + ", ".join(str(f) for f in result.files))
+    return 0
+
+
+def _cmd_landscape(args: argparse.Namespace) -> int:
+    from .landscape_demo import format_table, run_demo
 
     rows, png = run_demo(
         args.out, seed=args.seed, task=args.task, z_min=args.z_min, quick=args.quick, show_progress=not args.no_progress
     )
     print(format_table(rows))
     print(f"\nwrote {png} and {png.with_name('demo.txt')}")
+    return 0
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from .perception import load_cloud
+    from .planner import plan
+    from .training.store import load_model
+
+    model = load_model(args.model)
+    cloud = load_cloud(args.cloud)
+    if args.segment:
+        from .perception import segment_object
+
+        cloud = segment_object(cloud)
+    p = plan(
+        cloud,
+        model,
+        args.task,
+        density=args.density,
+        solver=args.solver,
+        validate=not args.no_validate,
+        backend=args.backend,
+    )
+    print(
+        f"{args.cloud}: {len(cloud)} points; {model.category} model of {len(model.objects)} objects; task {args.task}"
+    )
+    print(p.table())
+    print(f"\nchosen by: {p.rule}")
+    print(f"pose [m, rad]: {[round(float(x), 4) for x in p.pose]}, spread {p.spread:.3f} rad")
+    print("timings [s]: " + ", ".join(f"{k} {v:.3f}" for k, v in p.timings.items()))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(p.to_json(), indent=1))
+        print(f"wrote {args.json}")
+    if args.png:
+        from .plan_figure import plot_plan
+
+        print(f"wrote {plot_plan(p, cloud, model, args.png)}")
+    return 0
+
+
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    from .experiments import EXPERIMENTS, run_experiment
+    from .experiments.report import write_report
+
+    names = list(EXPERIMENTS) if args.name == "all" else [args.name]
+    for name in names:
+        result = run_experiment(name, quick=args.quick, seed=args.seed, progress=not args.no_progress)
+        command = (
+            f"catgrasp experiment {name}"
+            + (" --quick" if args.quick else "")
+            + (f" --seed {args.seed}" if args.seed else "")
+        )
+        paths = write_report(result, args.out, command)
+        print(f"{name}: " + ", ".join(str(p) for p in paths))
     return 0
 
 
@@ -120,18 +195,68 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser(
         "demo",
+        help="plan a grasp for a novel mug from one noisy view with the shipped mug model; score it in physics",
+        description="Load the shipped default mug model, make a mug that is in no training set, place it on the "
+        "table, render one noisy depth view, segment it, plan a grasp for the task (registration, Eq. 2, "
+        "multistart L-BFGS, validation on the registered models), then run the full grasp trial of the plan and "
+        "of the best-single baseline on the true mug. Prints the candidates and results; writes OUT/plan.png, "
+        "OUT/grasp.png, OUT/best_single.png, OUT/plan.json.",
+    )
+    demo.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
+    demo.add_argument("--seed", type=int, default=0, help="which novel mug and placement (default: 0)")
+    demo.add_argument("--task", default="top", choices=["top", "side", "handle"], help="task (default: top)")
+    demo.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
+    demo.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
+    demo.add_argument("--quick", action="store_true", help="short trial schedule for the evaluation")
+    demo.add_argument("--no-progress", action="store_true", help="no progress bar")
+    demo.set_defaults(func=_cmd_demo)
+
+    land = sub.add_parser(
+        "landscape",
         help="optimise a synthetic mug scene with every density and solver; print a table, write a PNG",
         description="Draw a synthetic mug scene (7 training models), maximise Eq. (2) with the Gaussian, "
         "Gaussian-R and Laplace densities and the lbfgs, optax_lbfgs, adam and nelder_mead solvers, print "
         "the results and write OUT/landscape.png (objective slices with the optima and multistart paths).",
     )
-    demo.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
-    demo.add_argument("--seed", type=int, default=0, help="seed of the synthetic scene (default: 0)")
-    demo.add_argument("--task", default="top", choices=["top", "side", "handle"], help="task (default: top)")
-    demo.add_argument("--z-min", type=float, default=0.05, help="table bound on the palm height, m (default: 0.05)")
-    demo.add_argument("--quick", action="store_true", help="coarser picture (faster)")
-    demo.add_argument("--no-progress", action="store_true", help="no progress bar")
-    demo.set_defaults(func=_cmd_demo)
+    land.add_argument("--out", default="out/landscape", help="output folder (default: out/landscape)")
+    land.add_argument("--seed", type=int, default=0, help="seed of the synthetic scene (default: 0)")
+    land.add_argument("--task", default="top", choices=["top", "side", "handle"], help="task (default: top)")
+    land.add_argument("--z-min", type=float, default=0.05, help="table bound on the palm height, m (default: 0.05)")
+    land.add_argument("--quick", action="store_true", help="coarser picture (faster)")
+    land.add_argument("--no-progress", action="store_true", help="no progress bar")
+    land.set_defaults(func=_cmd_landscape)
+
+    plan = sub.add_parser(
+        "plan",
+        help="plan a task grasp for an observed cloud with a category model",
+        description="Register the cloud (.ply/.pcd/.npy/.xyz, metres, world = table frame, z up) to every "
+        "training model, maximise Eq. (2), validate the candidates on the registered models and print the "
+        "chosen grasp with its checks.",
+    )
+    plan.add_argument("--model", required=True, help="a category model directory (`catgrasp train`)")
+    plan.add_argument("--cloud", required=True, help="the observed object cloud")
+    plan.add_argument("--task", required=True, help="a task of the model (e.g. top, side, handle, use)")
+    plan.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
+    plan.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
+    plan.add_argument("--segment", action="store_true", help="the cloud includes the table: remove it first")
+    plan.add_argument("--no-validate", action="store_true", help="skip the validation trials")
+    plan.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
+    plan.add_argument("--json", help="write the plan as JSON here")
+    plan.add_argument("--png", help="write a picture of the plan here")
+    plan.set_defaults(func=_cmd_plan)
+
+    exp = sub.add_parser(
+        "experiment",
+        help="reproduce one of the paper's experiments in simulation (JSON + markdown + PNG)",
+        description="loo_mug, loo_bottle: §4 leave-one-out; tools: §5 hammers to knives; placements: §6 novel "
+        "mugs x placements with failure causes; solvers: L-BFGS vs Nelder-Mead in the pipeline; all: every one.",
+    )
+    exp.add_argument("name", choices=["loo_mug", "loo_bottle", "tools", "placements", "solvers", "all"])
+    exp.add_argument("--out", default="benchmarks/results/experiments", help="output folder")
+    exp.add_argument("--quick", action="store_true", help="small sizes and the short trial schedule")
+    exp.add_argument("--seed", type=int, default=0, help="scene seed (default: 0)")
+    exp.add_argument("--no-progress", action="store_true", help="no progress bar")
+    exp.set_defaults(func=_cmd_experiment)
 
     render = sub.add_parser(
         "render",
@@ -180,6 +305,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``catgrasp``; returns the exit status."""
+    import os
+    from pathlib import Path
+
+    # JAX's persistent compilation cache: the second run of a command skips most compiles.
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path.home() / ".cache" / "catgrasp-jax" / "jax"))
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

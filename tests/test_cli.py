@@ -24,8 +24,8 @@ def test_python_dash_m_is_the_same_command():
     assert "usage: catgrasp" in out.stdout and "demo" in out.stdout
 
 
-def test_demo_prints_every_density_and_solver_and_writes_a_png(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path), "--quick", "--no-progress", "--task", "side"]) == 0
+def test_landscape_prints_every_density_and_solver_and_writes_a_png(tmp_path, capsys):
+    assert main(["landscape", "--out", str(tmp_path), "--quick", "--no-progress", "--task", "side"]) == 0
     text = capsys.readouterr().out
     for name in ("gaussian ", "gaussian_r", "laplace", "lbfgs", "optax_lbfgs", "adam", "nelder_mead"):
         assert name in text

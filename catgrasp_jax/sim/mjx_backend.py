@@ -37,7 +37,7 @@ from catgrasp_jax.sim.trial import (
     make_schedule,
 )
 
-__all__ = ["OBJECT_FIELDS", "object_fields", "run_trials_mjx", "trial_function"]
+__all__ = ["OBJECT_FIELDS", "object_fields", "padded_batch_size", "run_trials_mjx", "trial_function"]
 
 OBJECT_FIELDS = (
     "geom_size",
@@ -182,11 +182,25 @@ def run_trials_mjx(
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
     fields = object_fields(scenes)
     fn = trial_function(base, config, quality)
+    # Pad the batch to a bucket size (repeating trial 0) so that calls of nearby sizes share one
+    # compiled program: a compile costs a minute on a GPU, more than thousands of extra trials.
+    size = padded_batch_size(n)
+    pad = np.zeros(size - n, dtype=np.int64)
+    take = np.concatenate([np.arange(n), pad])
     res = fn(
-        jnp.asarray(hand7, jnp.float32),
-        jnp.asarray(obj7, jnp.float32),
-        jnp.asarray(spread, jnp.float32),
-        jnp.asarray(index),
+        jnp.asarray(np.asarray(hand7)[take], jnp.float32),
+        jnp.asarray(np.asarray(obj7)[take], jnp.float32),
+        jnp.asarray(np.asarray(spread)[take], jnp.float32),
+        jnp.asarray(index[take]),
         fields,
     )
-    return jax.tree_util.tree_map(np.asarray, res)
+    return jax.tree_util.tree_map(lambda a: np.asarray(a)[:n], res)
+
+
+def padded_batch_size(n: int) -> int:
+    """The compiled batch size for ``n`` trials: 8, 16, 32, ... up to 1024, then multiples of 1024."""
+    if n <= 8:
+        return 8
+    if n <= 1024:
+        return 1 << (n - 1).bit_length()
+    return -(-n // 1024) * 1024

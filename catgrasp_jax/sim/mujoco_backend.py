@@ -176,6 +176,25 @@ def _classify(scene, config, *arrays) -> TrialResult:
     return jax.tree_util.tree_map(np.asarray, res)
 
 
+_QPOS_FNS: dict[int, tuple[mujoco.MjModel, object]] = {}
+
+
+def _initial_qpos_batch(scene: SceneModel, h7: np.ndarray, o7: np.ndarray, sp: np.ndarray, size: int) -> np.ndarray:
+    """(n, nq) ``trial.initial_qpos`` rows by one jitted vmap over ``size`` (padded) rows: it compiles
+    once per scene model instead of once per primitive and batch size in eager mode."""
+    hit = _QPOS_FNS.get(id(scene.model))
+    if hit is None or hit[0] is not scene.model:
+        if len(_QPOS_FNS) > 32:
+            _QPOS_FNS.clear()
+        fn = jax.jit(jax.vmap(lambda a, b, c: initial_qpos(scene, a, b, c)))
+        hit = _QPOS_FNS[id(scene.model)] = (scene.model, fn)
+    n = len(h7)
+    pad = list(range(n)) + [0] * (size - n)
+    with jax.default_device(jax.devices("cpu")[0]):
+        q0 = hit[1](jnp.asarray(h7[pad]), jnp.asarray(o7[pad]), jnp.asarray(sp[pad]))
+    return np.asarray(q0, dtype=np.float64)[:n]
+
+
 def run_trials_mujoco(
     scene: SceneModel,
     poses: np.ndarray,
@@ -217,13 +236,7 @@ def run_trials_mujoco(
             hi = min(lo + chunk, hand7.shape[0])
             h7, o7, sp = hand7[lo:hi], obj7[lo:hi], spread[lo:hi]
             n = hi - lo
-            with jax.default_device(jax.devices("cpu")[0]):
-                q0 = np.asarray(
-                    jax.vmap(lambda a, b, c: initial_qpos(scene, a, b, c))(
-                        jnp.asarray(h7), jnp.asarray(o7), jnp.asarray(sp)
-                    ),
-                    dtype=np.float64,
-                )
+            q0 = _initial_qpos_batch(scene, h7, o7, sp, chunk)
             state0 = np.empty((n, nstate))
             start_contacts = []
             for i in range(n):
@@ -252,10 +265,18 @@ def run_trials_mujoco(
             qpos_end = states_c[:, -1, 1 : 1 + m.nq]
             finite = np.all(np.isfinite(states_a), axis=(1, 2)) & np.all(np.isfinite(states_b), axis=(1, 2))
             finite &= np.all(np.isfinite(states_c), axis=(1, 2))
-            depth0 = _penetration(scene, start_contacts)
-            eps, count, _ = _quality_batch(scene, grasp_contacts, com, quality, pad_to=chunk)
-            res = _classify(scene, config, q0, qpos_carried, qpos_end, depth0, eps, count, finite)
-            results.append(res)
+            # The jitted read-outs see a bucket size (8, 16, 32 ... chunk; padded by repeating the first
+            # trial) so that they compile once per bucket, not once per batch size: a planner validates
+            # a handful of trials per call, and the epsilon search costs per padded set.
+            size = min(chunk, max(8, 1 << (n - 1).bit_length()))
+            pad = list(range(n)) + [0] * (size - n)
+            depth0 = _penetration(scene, [start_contacts[i] for i in pad])
+            eps, count, _ = _quality_batch(scene, grasp_contacts, com, quality, pad_to=size)
+            eps, count = np.asarray(eps)[pad], np.asarray(count)[pad]
+            res = _classify(
+                scene, config, q0[pad], qpos_carried[pad], qpos_end[pad], depth0, eps, count, finite[pad]
+            )
+            results.append(jax.tree_util.tree_map(lambda a, n=n: np.asarray(a)[:n], res))
     return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *results)
 
 

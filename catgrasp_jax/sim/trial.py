@@ -57,6 +57,7 @@ __all__ = [
     "initial_qpos",
     "make_schedule",
     "pose_to_qpos7",
+    "pose_to_qpos7_numpy",
 ]
 
 SUCCESS, PARTIAL, FAILURE, COLLISION = 0, 1, 2, 3
@@ -145,6 +146,18 @@ def pose_to_qpos7(pose: jnp.ndarray) -> jnp.ndarray:
     """(..., 6) pose [x, y, z, ax, ay, az] -> (..., 7) free-joint qpos [x, y, z, qw, qx, qy, qz]."""
     rot = euler_to_matrix(pose[..., 3:])
     return jnp.concatenate([pose[..., :3], _matrix_to_quat(rot)], axis=-1)
+
+
+def pose_to_qpos7_numpy(pose: np.ndarray) -> np.ndarray:
+    """``pose_to_qpos7`` in float64 NumPy (SciPy's extrinsic "xyz" Euler angles, R = Rz Ry Rx; w >= 0):
+    the host-side input preparation of every batch, with no JAX dispatch or compile per batch size."""
+    from scipy.spatial.transform import Rotation
+
+    pose = np.asarray(pose, dtype=np.float64)
+    flat = pose.reshape(-1, 6)
+    q = Rotation.from_euler("xyz", flat[:, 3:]).as_quat()[:, [3, 0, 1, 2]]
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return np.concatenate([flat[:, :3], q], axis=-1).reshape(pose.shape[:-1] + (7,))
 
 
 def _matrix_to_quat(r: jnp.ndarray) -> jnp.ndarray:
@@ -312,13 +325,11 @@ def batch_inputs(
     if not np.all(np.isfinite(poses)):
         raise CatgraspInputError("poses contain NaN or inf")
     n = poses.shape[0]
-    with jax.default_device(jax.devices("cpu")[0]):
-        hand7 = np.asarray(pose_to_qpos7(jnp.asarray(poses)), dtype=np.float64)
-        if object_poses is None:
-            obj7 = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (n, 1))
-        else:
-            object_poses = np.broadcast_to(np.asarray(object_poses, dtype=np.float64), (n, 6))
-            obj7 = np.asarray(pose_to_qpos7(jnp.asarray(object_poses)), dtype=np.float64)
+    hand7 = pose_to_qpos7_numpy(poses)
+    if object_poses is None:
+        obj7 = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (n, 1))
+    else:
+        obj7 = pose_to_qpos7_numpy(np.broadcast_to(np.asarray(object_poses, dtype=np.float64), (n, 6)))
     spread = np.broadcast_to(np.asarray(config.spread if spread is None else spread, dtype=np.float64), (n,))
     if np.any((spread < 0) | (spread > BARRETT.spread_max)):
         raise CatgraspInputError(f"spread must lie in [0, pi] rad; got {spread.min()}..{spread.max()}")

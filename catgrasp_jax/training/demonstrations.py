@@ -18,6 +18,7 @@ resolution reported. A step counts as stable when its trial outcome is SUCCESS.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -29,7 +30,7 @@ from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.store import Demonstration
 from catgrasp_jax.training.tasks import TaskRule
 
-__all__ = ["ExplorationConfig", "explore_covariance", "find_demonstration"]
+__all__ = ["ExplorationConfig", "explore_covariance", "find_demonstration", "find_demonstrations"]
 
 
 def find_demonstration(
@@ -45,32 +46,96 @@ def find_demonstration(
 ) -> Demonstration | None:
     """The best stable grasp of ``rule``'s task on ``scene``'s object (object frame), or None.
 
-    ``samples`` poses are drawn uniformly in the task's region; where none is stable (outcome
-    SUCCESS with epsilon > 0) a second round draws ``retry x samples`` poses in a region 1.5 times as
-    wide (0 skips it). The best stable one is then refined by ``refine`` local samples.
+    One job of ``find_demonstrations`` (which see); ``object_index`` is stored in the demonstration
+    and seeds the search.
     """
-    rng = np.random.default_rng([31, int(seed), object_index])
-    poses, spreads = rule.sample(scene.obj, samples, rng)
-    res = run_trials(scene, poses, spread=spreads, config=config, backend=backend)
-    ok = (res.outcome == SUCCESS) & (res.epsilon > 0)
-    if not np.any(ok) and retry > 0:
-        wide = replace(rule, half_width=tuple(1.5 * np.asarray(rule.half_width)))
-        poses, spreads = wide.sample(scene.obj, retry * samples, rng)
-        res = run_trials(scene, poses, spread=spreads, config=config, backend=backend)
-        ok = (res.outcome == SUCCESS) & (res.epsilon > 0)
-    if not np.any(ok):
-        return None
-    best = int(np.flatnonzero(ok)[np.argmax(res.epsilon[ok])])
-    pose, spread, eps = poses[best], float(spreads[best]), float(res.epsilon[best])
-    if refine:
-        local = pose + rng.normal(size=(refine, 6)) * 0.25 * np.asarray(rule.half_width).clip(max=0.2)
-        local[:, 3:] = np.asarray(wrap_angle(local[:, 3:]))
-        res2 = run_trials(scene, local, spread=np.full(refine, spread), config=config, backend=backend)
-        ok2 = (res2.outcome == SUCCESS) & (res2.epsilon > eps)
-        if np.any(ok2):
-            k = int(np.flatnonzero(ok2)[np.argmax(res2.epsilon[ok2])])
-            pose, eps = local[k], float(res2.epsilon[k])
-    return Demonstration(object_index, rule.task, pose, spread, eps, SUCCESS)
+    (demo,) = find_demonstrations([scene], [(0, rule)], samples, refine, seed, config, backend, retry, [object_index])
+    return demo
+
+
+def _stable(res) -> np.ndarray:
+    return (np.asarray(res.outcome) == SUCCESS) & (np.asarray(res.epsilon) > 0)
+
+
+def find_demonstrations(
+    scenes: Sequence[SceneModel],
+    jobs: Sequence[tuple[int, TaskRule]],
+    samples: int = 48,
+    refine: int = 16,
+    seed: int = 0,
+    config: TrialConfig = TrialConfig(),
+    backend: str = "auto",
+    retry: int = 2,
+    object_indices: Sequence[int] | None = None,
+) -> list[Demonstration | None]:
+    """The best stable grasp for each job ``(k, rule)``: ``rule``'s task on ``scenes[k]``'s object.
+
+    For every job, ``samples`` poses are drawn uniformly in the task's region; where none is stable
+    (outcome SUCCESS with epsilon > 0) a second round draws ``retry x samples`` poses in a region
+    1.5 times as wide (0 skips it); the best stable pose is then refined by ``refine`` local samples.
+    Each round runs every job's trials in one batched ``run_trials`` call (objects batched through
+    ``object_index``: one MJX program for the whole category on a GPU). Each job draws from its own
+    generator seeded by (``seed``, object index), so a job's result does not depend on the others.
+    Returns one ``Demonstration`` (object frame) or None per job.
+    """
+    scenes = list(scenes)
+    index = [k for k, _ in jobs] if object_indices is None else list(object_indices)
+    rngs = [np.random.default_rng([31, int(seed), int(i)]) for i in index]
+
+    def trials(poses: list[np.ndarray], spreads: list[np.ndarray], which: list[int]):
+        obj = np.concatenate([np.full(len(p), jobs[j][0]) for p, j in zip(poses, which, strict=True)])
+        res = run_trials(
+            scenes,
+            np.concatenate(poses),
+            spread=np.concatenate(spreads),
+            config=config,
+            backend=backend,
+            object_index=obj,
+        )
+        bounds = np.cumsum([0] + [len(p) for p in poses])
+        return [_rows(res, bounds[n], bounds[n + 1]) for n in range(len(poses))]
+
+    drawn = [rule.sample(scenes[k].obj, samples, rngs[j]) for j, (k, rule) in enumerate(jobs)]
+    results = trials([d[0] for d in drawn], [d[1] for d in drawn], list(range(len(jobs))))
+    again = [j for j, r in enumerate(results) if not np.any(_stable(r))] if retry > 0 else []
+    if again:
+        for j in again:
+            k, rule = jobs[j]
+            wide = replace(rule, half_width=tuple(1.5 * np.asarray(rule.half_width)))
+            drawn[j] = wide.sample(scenes[k].obj, retry * samples, rngs[j])
+        for j, r in zip(again, trials([drawn[j][0] for j in again], [drawn[j][1] for j in again], again), strict=True):
+            results[j] = r
+    best: list[tuple[np.ndarray, float, float] | None] = []
+    for j, r in enumerate(results):
+        ok = _stable(r)
+        if not np.any(ok):
+            best.append(None)
+            continue
+        b = int(np.flatnonzero(ok)[np.argmax(np.asarray(r.epsilon)[ok])])
+        best.append((drawn[j][0][b], float(drawn[j][1][b]), float(r.epsilon[b])))
+    found = [j for j, b in enumerate(best) if b is not None]
+    if refine and found:
+        local = []
+        for j in found:
+            width = 0.25 * np.asarray(jobs[j][1].half_width).clip(max=0.2)
+            loc = best[j][0] + rngs[j].normal(size=(refine, 6)) * width
+            loc[:, 3:] = np.asarray(wrap_angle(loc[:, 3:]))
+            local.append(loc)
+        refined = trials(local, [np.full(refine, best[j][1]) for j in found], found)
+        for j, loc, r in zip(found, local, refined, strict=True):
+            ok = _stable(r) & (np.asarray(r.epsilon) > best[j][2])
+            if np.any(ok):
+                k = int(np.flatnonzero(ok)[np.argmax(np.asarray(r.epsilon)[ok])])
+                best[j] = (loc[k], best[j][1], float(r.epsilon[k]))
+    return [
+        None if b is None else Demonstration(int(index[j]), jobs[j][1].task, b[0], b[1], b[2], SUCCESS)
+        for j, b in enumerate(best)
+    ]
+
+
+def _rows(res, lo: int, hi: int):
+    """Rows ``lo:hi`` of a ``TrialResult`` of NumPy arrays."""
+    return type(res)(*[np.asarray(a)[lo:hi] for a in res])
 
 
 @dataclass(frozen=True)
@@ -92,19 +157,24 @@ def _steps(cfg: ExplorationConfig) -> np.ndarray:
 
 
 def explore_covariance(
-    scene: SceneModel,
+    scene: SceneModel | Sequence[SceneModel],
     demos: list[Demonstration],
     cfg: ExplorationConfig = ExplorationConfig(),
     config: TrialConfig = TrialConfig(),
     backend: str = "auto",
 ) -> list[Demonstration]:
-    """Eq. 6 for every demonstration of ``scene``'s object: returns them with ``sigma`` and ``resolution``.
+    """Eq. 6 for every demonstration: returns them with ``sigma`` and ``resolution``.
 
-    Batched: first one call with (demos x 6 DOF x 2 directions x S steps) trials, then ``bisections``
-    calls with (demos x 6 x 2) trials each.
+    ``scene`` is the demonstrations' object, or a list of scenes indexed by each demonstration's
+    ``object_index`` (a whole category at once). Batched: first one call with (demos x 6 DOF x 2
+    directions x S steps) trials, then ``bisections`` calls with (demos x 6 x 2) trials each.
     """
     if not demos:
         return []
+    if isinstance(scene, SceneModel):
+        scenes, owner = [scene], np.zeros(len(demos), dtype=int)
+    else:
+        scenes, owner = list(scene), np.array([d.object_index for d in demos])
     steps = _steps(cfg)
     n, s = len(demos), steps.shape[1]
     theta = np.stack([d.theta for d in demos])
@@ -116,7 +186,14 @@ def explore_covariance(
         offsets[:, j, :, :, j] = sign[None, :, None] * steps[j][None, None, :]
     poses = theta[:, None, None, None, :] + offsets
     sp = np.broadcast_to(spread[:, None, None, None], (n, 6, 2, s))
-    res = run_trials(scene, poses.reshape(-1, 6), spread=sp.reshape(-1), config=config, backend=backend)
+    res = run_trials(
+        scenes,
+        poses.reshape(-1, 6),
+        spread=sp.reshape(-1),
+        config=config,
+        backend=backend,
+        object_index=np.repeat(owner, 6 * 2 * s),
+    )
     stable = (res.outcome == SUCCESS).reshape(n, 6, 2, s)
     # Largest step before the first failure: lo (stable, 0 if the first step fails), hi (first failure).
     first_fail = np.where(~stable, np.arange(s), s).min(axis=-1)  # (n, 6, 2)
@@ -130,7 +207,14 @@ def explore_covariance(
         for j in range(6):
             probe[:, j, :, j] += sign[None, :] * mid[:, j, :]
         sp2 = np.broadcast_to(spread[:, None, None], (n, 6, 2))
-        r = run_trials(scene, probe.reshape(-1, 6), spread=sp2.reshape(-1), config=config, backend=backend)
+        r = run_trials(
+            scenes,
+            probe.reshape(-1, 6),
+            spread=sp2.reshape(-1),
+            config=config,
+            backend=backend,
+            object_index=np.repeat(owner, 6 * 2),
+        )
         ok = (r.outcome == SUCCESS).reshape(n, 6, 2)
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
     delta = 0.5 * (lo[..., 0] + lo[..., 1])  # (n, 6): Delta_j = (Delta+ + Delta-) / 2

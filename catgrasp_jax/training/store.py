@@ -21,7 +21,8 @@ import os
 import shutil
 import tempfile
 import zipfile
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -101,6 +102,22 @@ class CategoryModel:
 
     def demos_for(self, task: str) -> list[Demonstration]:
         return [d for d in self.demonstrations if d.task == task]
+
+    def subset(self, keep: Sequence[int]) -> CategoryModel:
+        """The model of the training objects ``keep`` only (e.g. leave-one-out), demonstrations re-indexed."""
+        keep = [int(i) for i in keep]
+        if not keep or any(not 0 <= i < len(self.objects) for i in keep) or len(set(keep)) != len(keep):
+            raise CatgraspInputError(f"keep must be distinct indices in [0, {len(self.objects)}), got {keep}")
+        new = {old: k for k, old in enumerate(keep)}
+        demos = tuple(
+            replace(d, object_index=new[d.object_index]) for d in self.demonstrations if d.object_index in new
+        )
+        return replace(
+            self,
+            objects=tuple(self.objects[i] for i in keep),
+            clouds=tuple(self.clouds[i] for i in keep),
+            demonstrations=demos,
+        )
 
 
 def _object_json(obj: GraspObject, k: int, arrays: dict[str, np.ndarray]) -> dict:

@@ -1,9 +1,10 @@
 """Train a category model: demonstrations for every object and task, Eq. 6 covariances, one store.
 
 ``train_category("mug")`` runs the paper's offline phase on the embedded default set (or any list of
-objects): for each object, ``find_demonstration`` per task, then ``explore_covariance`` for all its
-demonstrations in batched calls; samples each object's registration cloud (3 000 surface points);
-returns a ``CategoryModel`` (save it with ``store.save_model``). Demonstrations from a JSON file
+objects): ``find_demonstrations`` for every (object, task) pair, then ``explore_covariance`` for every
+demonstration, each round one batched trial call over the whole category (MJX batches the
+objects); samples each object's registration cloud (3 000 surface points); returns a
+``CategoryModel`` (save it with ``store.save_model``). Demonstrations from a JSON file
 (``load_demonstrations``) are validated the same way: replayed in the trial, kept only if stable
 (outcome SUCCESS) with a positive epsilon (q <= 0 would give the grasp zero weight, psi(q) = 0, Eq. 3).
 """
@@ -23,7 +24,7 @@ from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.sim import run_trials
 from catgrasp_jax.sim.scene import build_scene
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
-from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstration
+from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstrations
 from catgrasp_jax.training.store import CategoryModel, Demonstration
 from catgrasp_jax.training.tasks import CATEGORY_TASKS
 
@@ -101,46 +102,63 @@ def train_category(
     given = load_demonstrations(demonstrations, objects, tasks) if demonstrations else []
     report = report if report is not None else []
     t0 = time.perf_counter()
-    steps = [(k, task) for k in range(len(objects)) for task in tasks]
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(steps) + len(objects), desc=f"training {category}", unit="step")
-    demos: list[Demonstration] = []
-    for k, obj in enumerate(objects):
-        scene = build_scene(obj)
-        mine = []
-        for task, rule in tasks.items():
-            user = [d for d in given if d.object_index == k and d.task == task]
-            if user:
-                res = run_trials(
-                    scene,
-                    np.stack([d.theta for d in user]),
-                    spread=np.array([d.spread for d in user]),
-                    config=config,
-                    backend=backend,
-                )
-                for d, out, eps in zip(user, res.outcome, res.epsilon, strict=True):
-                    if out == SUCCESS and eps > 0:
-                        mine.append(Demonstration(k, task, d.theta, d.spread, float(eps), SUCCESS, source="file"))
-                    else:
-                        report.append(
-                            f"{obj.name} / {task}: the demonstration from the file is not stable "
-                            f"(outcome {int(out)}, epsilon {float(eps):.3f}); left out"
-                        )
-            else:
-                d = find_demonstration(scene, rule, k, samples, refine, seed, config, backend)
-                if d is None:
-                    report.append(f"{obj.name} / {task}: no stable grasp among {samples} + {2 * samples} (wider) samples; left out")
-                else:
-                    mine.append(d)
-            if bar:
-                bar.update(1)
-        demos += explore_covariance(scene, mine, exploration, config, backend)
+        bar = tqdm(total=4, desc=f"training {category}", unit="phase")
+    scenes = [build_scene(obj) for obj in objects]
+    pairs = [(k, task) for k in range(len(objects)) for task in tasks]
+    found: dict[tuple[int, str], Demonstration] = {}
+    # 1. User demonstrations: replayed all at once, kept only if stable.
+    user = [d for d in given if (d.object_index, d.task) in set(pairs)]
+    if user:
         if bar:
-            bar.update(1)
+            bar.set_postfix_str("replaying the file's demonstrations")
+        res = run_trials(
+            scenes,
+            np.stack([d.theta for d in user]),
+            spread=np.array([d.spread for d in user]),
+            config=config,
+            backend=backend,
+            object_index=np.array([d.object_index for d in user]),
+        )
+        for d, out, eps in zip(user, res.outcome, res.epsilon, strict=True):
+            name = objects[d.object_index].name
+            if out == SUCCESS and eps > 0:
+                key = (d.object_index, d.task)
+                if key not in found or eps > found[key].quality:
+                    found[key] = Demonstration(
+                        d.object_index, d.task, d.theta, d.spread, float(eps), SUCCESS, source="file"
+                    )
+            else:
+                report.append(
+                    f"{name} / {d.task}: the demonstration from the file is not stable "
+                    f"(outcome {int(out)}, epsilon {float(eps):.3f}); left out"
+                )
+    covered = {(d.object_index, d.task) for d in user}
     if bar:
+        bar.update(1)
+        bar.set_postfix_str("searching the task regions")
+    # 2. The automatic search for every other (object, task), one batched call per round.
+    jobs = [(k, tasks[task]) for k, task in pairs if (k, task) not in covered]
+    for (k, rule), d in zip(
+        jobs, find_demonstrations(scenes, jobs, samples, refine, seed, config, backend), strict=True
+    ):
+        if d is None:
+            report.append(
+                f"{objects[k].name} / {rule.task}: no stable grasp in {samples} + {2 * samples} wider samples; left out"
+            )
+        else:
+            found[(k, rule.task)] = d
+    if bar:
+        bar.update(1)
+        bar.set_postfix_str("exploring the covariances (Eq. 6)")
+    # 3. Eq. 6 for every demonstration of every object in one batched exploration.
+    ordered = [found[p] for p in pairs if p in found]
+    demos = explore_covariance(scenes, ordered, exploration, config, backend)
+    if bar:
+        bar.update(2)
         bar.close()
     clouds = tuple(o.sample_surface(CLOUD_POINTS, seed=seed + k) for k, o in enumerate(objects))
     cfg = ObjectiveConfig()

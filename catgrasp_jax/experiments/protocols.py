@@ -1,0 +1,289 @@
+"""The paper's protocols in simulation (§4, §5, §6) and gradient vs simplex inside the pipeline.
+
+Each ``run_*`` returns a JSON-ready dict: ``rows`` (one per case and method) and ``summary``; the
+``report`` module writes them as JSON, markdown and PNG. ``quick=True`` shrinks every protocol (fewer
+objects and placements, the short trial schedule) for tests and notebooks; the committed results use
+the full sizes.
+
+* ``leave_one_out`` (§4): for each training object i of the category's default model, the model of
+  the others plans from one noisy partial view of object i (random placement), for every task of the
+  category (mugs: top, side, handle; bottles: side); each method's grasp is scored on object i.
+* ``tool_transfer`` (§5): the default hammer model plans "use" grasps for the two default knives.
+* ``placements`` (§6): six novel mugs (seeds 100-105 of the generator, the last without a handle),
+  at 5 placements each (3 for the handle-less one): positions on a ±8 cm square and yaws spread over
+  the circle, with sensor noise; top task; success / partial / failure and Table-2 causes per method.
+* ``solver_comparison``: the leave-one-out mug scenes planned with Laplace by L-BFGS and by
+  Nelder-Mead (the paper's fminsearch): objective reached, evaluations, wall time, and the trial
+  outcome of the grasp each picks.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from catgrasp_jax.data import default_model
+from catgrasp_jax.experiments.methods import DENSITY_METHODS, METHODS, MethodRun, run_methods
+from catgrasp_jax.experiments.scenes import TestScene, make_test_scene
+from catgrasp_jax.experiments.scoring import CAUSES, compare, failure_cause
+from catgrasp_jax.objects import make_object
+from catgrasp_jax.perception.evaluation import pose_error
+from catgrasp_jax.planner import PlannerConfig
+from catgrasp_jax.sim.trial import OUTCOME_NAMES, SUCCESS, TrialConfig
+
+__all__ = ["leave_one_out", "placements", "solver_comparison", "tool_transfer"]
+
+
+def _trial(quick: bool) -> TrialConfig:
+    return TrialConfig.quick() if quick else TrialConfig()
+
+
+def _registration_errors(run: MethodRun) -> tuple[float, float]:
+    """Position and yaw error [m, rad] of the best-fitting registration (evaluation only)."""
+    fits = run.plan.fits if run.plan is not None else None
+    if fits is None:
+        return float("nan"), float("nan")
+    best = int(np.argmin([f.epsilon for f in fits]))
+    dpos = float(np.linalg.norm(fits[best].pose[:2] - run.scene.pose[:2]))
+    _, ang = pose_error(fits[best].transform, run.scene.pose)
+    return dpos, ang
+
+
+def _row(run: MethodRun, task: str, config: PlannerConfig, extra: dict | None = None) -> dict:
+    dpos, dang = np.nan, np.nan
+    if run.plan is not None:
+        dpos, dang = _registration_errors(run)
+    stability = run.plan.candidate.stability if run.plan is not None else float("nan")
+    row = {
+        "case": run.scene.name,
+        "object": run.scene.obj.name,
+        "task": task,
+        "method": run.method,
+        "outcome": OUTCOME_NAMES[run.score.outcome],
+        "epsilon": run.score.epsilon,
+        "table_epsilon": run.score.table_epsilon,
+        "contacts": run.score.contacts,
+        "pose": [float(x) for x in run.pose],
+        "rule": run.plan.rule if run.plan is not None else "best single",
+        "expected_stability": None if not np.isfinite(stability) else float(stability),
+        "registration_position_error": None if not np.isfinite(dpos) else dpos,
+        "registration_angle_error": None if not np.isfinite(dang) else dang,
+        "seconds": run.seconds,
+    }
+    if extra:
+        row.update(extra)
+    return row
+
+
+def _summary(runs_by_task: dict[str, list[MethodRun]]) -> dict:
+    """Success rates and the better/equal/worse shares against best single (Fig. 5/6)."""
+    out: dict = {"success_rate": {}, "vs_best_single": {}, "cases": 0}
+    flat = [r for runs in runs_by_task.values() for r in runs]
+    for m in METHODS:
+        mine = [r for r in flat if r.method == m]
+        if mine:
+            out["success_rate"][m] = float(np.mean([r.score.outcome == SUCCESS for r in mine]))
+    groups: dict[tuple[str, str], dict[str, MethodRun]] = {}
+    for task, runs in runs_by_task.items():
+        for r in runs:
+            groups.setdefault((task, r.scene.name), {})[r.method] = r
+    out["cases"] = len(groups)
+    for m in DENSITY_METHODS:
+        for by in ("outcome", "epsilon"):
+            c = [compare(g[m].score, g["best_single"].score, by) for g in groups.values() if m in g]
+            if c:
+                out["vs_best_single"][f"{m}/{by}"] = {
+                    "better": float(np.mean(np.equal(c, 1))),
+                    "equal": float(np.mean(np.equal(c, 0))),
+                    "worse": float(np.mean(np.equal(c, -1))),
+                }
+    return out
+
+
+def leave_one_out(
+    category: str = "mug",
+    quick: bool = False,
+    seed: int = 0,
+    progress: bool = True,
+    config: PlannerConfig = PlannerConfig(),
+) -> dict:
+    """§4: leave-one-out over the default model of ``category`` (module docstring)."""
+    from tqdm.auto import tqdm
+
+    model = default_model(category)
+    n = len(model.objects)
+    held = range(min(n, 3)) if quick else range(n)
+    tasks = list(model.tasks)[:1] if quick else list(model.tasks)
+    trial = _trial(quick)
+    runs_by_task: dict[str, list[MethodRun]] = {t: [] for t in tasks}
+    rows = []
+    t0 = time.perf_counter()
+    for i in tqdm(held, desc=f"leave-one-out {category}", disable=not progress):
+        sub = model.subset([k for k in range(n) if k != i])
+        scene = make_test_scene(model.objects[i], seed=1000 * seed + i, name=f"{model.objects[i].name}")
+        for task in tasks:
+            if not sub.demos_for(task):
+                continue
+            runs = run_methods([scene], sub, task, config, METHODS, trial)
+            runs_by_task[task] += runs
+            rows += [_row(r, task, config) for r in runs]
+    summary = _summary(runs_by_task)
+    summary["per_task_success"] = {
+        t: {m: float(np.mean([r.score.outcome == SUCCESS for r in rs if r.method == m])) for m in METHODS}
+        for t, rs in runs_by_task.items()
+        if rs
+    }
+    summary["seconds"] = time.perf_counter() - t0
+    return {
+        "experiment": f"leave_one_out_{category}",
+        "category": category,
+        "tasks": tasks,
+        "quick": quick,
+        "rows": rows,
+        "summary": summary,
+    }
+
+
+def tool_transfer(quick: bool = False, seed: int = 0, config: PlannerConfig = PlannerConfig()) -> dict:
+    """§5: the hammer model plans "use" grasps for the knives (Table 1)."""
+    from catgrasp_jax.objects import default_set
+
+    model = default_model("hammer")
+    knives = default_set("knife")
+    scenes = [make_test_scene(k, seed=500 + 1000 * seed + j, name=k.name) for j, k in enumerate(knives)]
+    t0 = time.perf_counter()
+    runs = run_methods(scenes, model, "use", config, METHODS, _trial(quick))
+    rows = [_row(r, "use", config) for r in runs]
+    table = {s.name: {r.method: r.score.table_epsilon for r in runs if r.scene is s} for s in scenes}
+    summary = _summary({"use": runs})
+    summary["table1"] = table
+    summary["seconds"] = time.perf_counter() - t0
+    return {"experiment": "tool_transfer", "rows": rows, "summary": summary, "quick": quick}
+
+
+def novel_mugs() -> list:
+    """The §6 test mugs: generator seeds 100-104 and a handle-less seed-105 mug (not in any training set)."""
+    return [make_object("mug", s) for s in range(100, 105)] + [make_object("mug", 105, handle=False)]
+
+
+def placement_poses(count: int, seed: int) -> np.ndarray:
+    """``count`` placements (count, 6): positions on a ±8 cm square, yaws spread over the circle."""
+    rng = np.random.default_rng([83, int(seed)])
+    out = np.zeros((count, 6))
+    out[:, 0:2] = rng.uniform(-0.08, 0.08, size=(count, 2))
+    out[:, 5] = (np.arange(count) / count) * 2 * np.pi - np.pi + rng.uniform(0, 2 * np.pi / count)
+    return out
+
+
+def placements(
+    quick: bool = False, seed: int = 0, progress: bool = True, config: PlannerConfig = PlannerConfig()
+) -> dict:
+    """§6: novel mugs x placements, top task, sensor noise; outcomes and Table-2 causes per method."""
+    from tqdm.auto import tqdm
+
+    model = default_model("mug")
+    mugs = novel_mugs()
+    if quick:
+        mugs = mugs[:1] + mugs[-1:]
+    scenes: list[TestScene] = []
+    for j, mug in enumerate(mugs):
+        count = (
+            (1 if quick else 3)
+            if mug.params.get("handle", 1.0) == 0.0 or "nohandle" in mug.name
+            else (2 if quick else 5)
+        )
+        for k, pose in enumerate(placement_poses(count, 100 * seed + j)):
+            scenes.append(make_test_scene(mug, seed=10_000 + 100 * j + k, pose=pose, name=f"{mug.name}#{k}"))
+    t0 = time.perf_counter()
+    runs: list[MethodRun] = []
+    for s in tqdm(scenes, desc="placements", disable=not progress):
+        runs += run_methods([s], model, "top", config, METHODS, _trial(quick))
+    rows = []
+    for r in runs:
+        dpos, dang = _registration_errors(r) if r.plan is not None else (np.nan, np.nan)
+        if r.plan is None:  # best single: registration error of its own model
+            pass
+        stab = r.plan.candidate.stability if r.plan is not None else float("nan")
+        cause = failure_cause(
+            r.score,
+            dpos if np.isfinite(dpos) else 0.0,
+            dang if np.isfinite(dang) else 0.0,
+            "top",
+            stab,
+            config.stability_threshold,
+            float(r.pose[2]),
+            config.z_min,
+        )
+        rows.append(_row(r, "top", config, {"cause": cause}))
+    counts = {}
+    for m in METHODS:
+        mine = [row for row in rows if row["method"] == m]
+        counts[m] = {o: int(sum(row["outcome"] == o for row in mine)) for o in OUTCOME_NAMES}
+        counts[m]["causes"] = {c: int(sum(row["cause"] == c for row in mine)) for c in CAUSES}
+        counts[m]["failure_rate"] = float(np.mean([row["outcome"] != "success" for row in mine]))
+    summary = {"counts": counts, "scenes": len(scenes), "seconds": time.perf_counter() - t0}
+    return {"experiment": "placements", "rows": rows, "summary": summary, "quick": quick}
+
+
+def solver_comparison(quick: bool = False, seed: int = 0, config: PlannerConfig = PlannerConfig()) -> dict:
+    """L-BFGS vs Nelder-Mead (Laplace) on the leave-one-out mug scenes (module docstring)."""
+    import dataclasses
+
+    from catgrasp_jax.experiments.scoring import score_grasps
+    from catgrasp_jax.planner import plan_batch, register_many
+
+    model = default_model("mug")
+    n = len(model.objects)
+    held = range(min(n, 2)) if quick else range(n)
+    tasks = ["top"] if quick else list(model.tasks)
+    rows = []
+    t0 = time.perf_counter()
+    for i in held:
+        sub = model.subset([k for k in range(n) if k != i])
+        scene = make_test_scene(model.objects[i], seed=1000 * seed + i, name=model.objects[i].name)
+        fits = register_many([scene.cloud], sub, config.registration, config.seed, 1)
+        for task in tasks:
+            if not sub.demos_for(task):
+                continue
+            for solver in ("lbfgs", "nelder_mead"):
+                cfg = dataclasses.replace(config, solver=solver, density="laplace")
+                plan_batch([scene.cloud], sub, task, cfg, fits=fits)  # warm-up (compile) outside the timing
+                t1 = time.perf_counter()
+                p = plan_batch([scene.cloud], sub, task, cfg, fits=fits)[0]
+                wall = time.perf_counter() - t1
+                score = score_grasps([scene], p.pose[None], np.array([p.spread]), _trial(quick))[0]
+                rows.append(
+                    {
+                        "case": scene.name,
+                        "task": task,
+                        "solver": solver,
+                        "log_objective": float(p.result.log_objective),
+                        "evaluations": int(np.sum(p.result.num_evals)),
+                        "optimisation_seconds": float(p.timings["optimisation"]),
+                        "plan_seconds": wall,
+                        "outcome": OUTCOME_NAMES[score.outcome],
+                        "epsilon": score.epsilon,
+                        "pose": [float(x) for x in p.pose],
+                    }
+                )
+    summary = {}
+    for solver in ("lbfgs", "nelder_mead"):
+        mine = [r for r in rows if r["solver"] == solver]
+        summary[solver] = {
+            "median_log_objective": float(np.median([r["log_objective"] for r in mine])),
+            "median_evaluations": float(np.median([r["evaluations"] for r in mine])),
+            "median_optimisation_seconds": float(np.median([r["optimisation_seconds"] for r in mine])),
+            "success_rate": float(np.mean([r["outcome"] == "success" for r in mine])),
+        }
+    lb = [r for r in rows if r["solver"] == "lbfgs"]
+    nm = [r for r in rows if r["solver"] == "nelder_mead"]
+    gap = [a["log_objective"] - b["log_objective"] for a, b in zip(lb, nm, strict=True)]
+    summary["lbfgs_minus_nm_log_objective"] = {
+        "median": float(np.median(gap)),
+        "min": float(np.min(gap)),
+        "max": float(np.max(gap)),
+    }
+    summary["same_outcome"] = float(np.mean([a["outcome"] == b["outcome"] for a, b in zip(lb, nm, strict=True)]))
+    summary["seconds"] = time.perf_counter() - t0
+    return {"experiment": "solver_comparison", "rows": rows, "summary": summary, "quick": quick}

@@ -1,0 +1,591 @@
+"""The online pipeline (paper §3, Fig. 1) and the best-single baseline (§4.1).
+
+``plan(cloud, model, task)`` takes the observed object cloud (world = table frame, metres; the table
+already removed, see ``perception.segment_object``), a trained ``CategoryModel`` and a task, and
+returns a ``Plan``:
+
+1. **Registration** of the cloud to every training model i (``perception.registration``): T_i, the
+   fit scores ε_i, σ_i (Eq. 4 inputs).
+2. **Mixture** (Eq. 2): components X_ik = T_i ∘ θ_ik with weights ψ(q_ik)·φ(ε_i, σ_i). Σ_ik is the
+   diagonal of Eq. 6 from training; its position block is rotated into the world by T_i's yaw and
+   kept diagonal (``diag(R Σ_pos Rᵀ)``, exact for the upright registrations' yaw-only rotations up to
+   the dropped x-y covariance); the angle block is used as trained, as in the paper.
+3. **Multistart** optimisation (§3.3): one start per model at its highest-weight component, solved by
+   ``optimize.solve`` (L-BFGS by default, Nelder-Mead as the paper's baseline), the palm kept above
+   ``z_min`` by the softplus bound (the paper's robot: 50 mm; here 30 mm by default because the mugs'
+   side grasps sit at 55 % of a 9-12 cm height; the fingers' reach below the palm is checked by the
+   trial's table contact instead).
+4. **Validation** (beyond the paper, which validated nothing online): the distinct start results are
+   the candidates; each is run through the grasp trial (``sim.run_trials``, MJX on a GPU, C MuJoCo on
+   a CPU; the short ``TrialConfig.quick`` schedule by default) on the ``validation_models`` best-fitting
+   registered training models (model i placed at T_i). Its *expected stability* is the φ-weighted
+   share of those models on which it succeeded. A candidate is rejected when the open hand contains
+   more than ``max_penetrating_points`` observed points (``sim.clearance``) or its palm is below
+   ``z_min``.
+5. **Choice**: the candidate with the highest objective among the unrejected ones whose expected
+   stability is at least ``stability_threshold``; when none passes, the most stable unrejected one;
+   when every candidate is rejected, the most stable of all. ``Plan.rule`` says which rule chose.
+
+The planner never sees the true object: it takes only the cloud, the model and the settings (a test
+runs it with every evaluation-only object absent from its inputs).
+
+``plan_batch(clouds, model, task)`` does the same for many scenes: registration fanned out over CPU
+processes, one batched ``solve`` for all scenes, one batched ``run_trials`` call for every candidate
+of every scene.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from typing import NamedTuple
+
+import numpy as np
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.geometry import compose_poses, euler_to_matrix, pose_difference
+from catgrasp_jax.objective import ObjectiveConfig, log_phi, make_scene, stack_scenes
+from catgrasp_jax.optimize import Bounds, MultistartResult, SolverOptions, solve
+from catgrasp_jax.perception.registration import Fit, RegistrationParams, register_all
+from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
+from catgrasp_jax.training.store import CategoryModel
+
+__all__ = [
+    "RULES",
+    "BestSingle",
+    "Candidate",
+    "Plan",
+    "PlannerConfig",
+    "best_single",
+    "build_scene_for",
+    "plan",
+    "plan_batch",
+    "register_many",
+]
+
+RULES = (
+    "objective among stable",
+    "most stable (none passed the threshold)",
+    "most stable (all rejected)",
+    "objective (not validated)",
+)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of ``plan`` (metres, radians).
+
+    Attributes:
+      density: ``"gaussian"`` (5a), ``"gaussian_r"`` (5b) or ``"laplace"`` (5c).
+      solver: ``"lbfgs"``, ``"optax_lbfgs"``, ``"adam"`` or ``"nelder_mead"`` (``optimize.SOLVERS``).
+      objective: further ``ObjectiveConfig`` fields (s, b, fit form); λψ and λε come from the model.
+      options: solver options. z_min: lowest palm height [m].
+      registration: registration settings (default: upright 4-DOF ICP).
+      validate: run the validation trials (False: choose by the objective alone).
+      validation_models: how many of the best-fitting models validate each candidate (0: all).
+      stability_threshold: least expected stability of an acceptable candidate.
+      merge_position, merge_angle: start results closer than these [m, rad] are one candidate.
+      max_penetrating_points, penetration_margin: the observed-cloud collision check.
+      trial: the validation trial's schedule. backend: ``"auto"``, ``"mjx"`` or ``"mujoco"``.
+      workers: registration processes in ``plan_batch`` (0: one per CPU core, at most 16).
+      seed: registration seed.
+    """
+
+    density: str = "laplace"
+    solver: str = "lbfgs"
+    objective: dict = field(default_factory=dict)
+    options: SolverOptions = SolverOptions()
+    z_min: float = 0.03
+    registration: RegistrationParams = RegistrationParams()
+    validate: bool = True
+    validation_models: int = 3
+    stability_threshold: float = 0.5
+    merge_position: float = 0.004
+    merge_angle: float = 0.05
+    max_penetrating_points: int = 3
+    penetration_margin: float = 0.003
+    trial: TrialConfig | None = None  # None: TrialConfig.quick()
+    backend: str = "auto"
+    workers: int = 0
+    seed: int = 0
+
+
+class Candidate(NamedTuple):
+    """One distinct start result and its checks.
+
+    Attributes:
+      pose: (6,) palm pose [m, rad]. spread: finger spread [rad] (that of the start's demonstration).
+      starts: the model indices whose starts converged here. log_objective: exact log f.
+      stability: φ-weighted share of the validation models on which the trial succeeded (NaN if not
+        validated). outcomes, epsilons: (V,) per validation model (``validated_on`` lists them).
+      penetrating_points: observed points inside the open hand. rejected: "" or the reason.
+    """
+
+    pose: np.ndarray
+    spread: float
+    starts: tuple[int, ...]
+    log_objective: float
+    stability: float
+    outcomes: np.ndarray
+    epsilons: np.ndarray
+    validated_on: tuple[int, ...]
+    penetrating_points: int
+    rejected: str
+
+
+class BestSingle(NamedTuple):
+    """The §4.1 baseline: the best-fitting model's grasp of the task through its registration."""
+
+    pose: np.ndarray
+    spread: float
+    model: int
+    quality: float
+
+
+@dataclass
+class Plan:
+    """What ``plan`` returns (one scene).
+
+    Attributes:
+      pose: (6,) the chosen palm pose [m, rad]; spread [rad]. task, density, solver: as asked.
+      rule: which choice rule picked it (``RULES``). chosen: its index in ``candidates``.
+      candidates: every distinct candidate with its checks. fits: the registration to every model.
+      fit_weights: (M,) φ_i normalised to sum 1. best_single: the baseline.
+      result: the solver's ``MultistartResult`` (one scene). timings: seconds per stage.
+    """
+
+    pose: np.ndarray
+    spread: float
+    task: str
+    density: str
+    solver: str
+    rule: str
+    chosen: int
+    candidates: list[Candidate]
+    fits: list[Fit]
+    fit_weights: np.ndarray
+    best_single: BestSingle
+    result: MultistartResult
+    timings: dict[str, float]
+
+    @property
+    def candidate(self) -> Candidate:
+        return self.candidates[self.chosen]
+
+    def table(self) -> str:
+        """The candidates and their checks as a text table (the chosen one marked ``*``)."""
+        cols = "".join(f"{c:>7}" for c in ("x", "y", "z", "ax", "ay", "az"))
+        head = f"{'':2}{cols}{'log f':>9}{'stab.':>7}{'pts':>5}  starts / note"
+        lines = [head, "-" * len(head)]
+        for k, c in enumerate(self.candidates):
+            p = c.pose
+            mark = "*" if k == self.chosen else ""
+            stab = "  -  " if np.isnan(c.stability) else f"{c.stability:5.2f}"
+            lines.append(
+                f"{mark:2}{p[0]:7.3f}{p[1]:7.3f}{p[2]:7.3f}{p[3]:7.2f}{p[4]:7.2f}{p[5]:7.2f}"
+                f"{c.log_objective:9.2f}{stab:>7}{c.penetrating_points:5d}  {list(c.starts)} {c.rejected}"
+            )
+        b = self.best_single.pose
+        lines.append(
+            f"{'bs':2}{b[0]:7.3f}{b[1]:7.3f}{b[2]:7.3f}{b[3]:7.2f}{b[4]:7.2f}{b[5]:7.2f}"
+            f"{'':9}{'':>7}{'':5}  best single: model {self.best_single.model}"
+        )
+        return "\n".join(lines)
+
+    def to_json(self) -> dict:
+        """A JSON-ready summary (poses, checks, fits, timings)."""
+        return {
+            "pose": [float(x) for x in self.pose],
+            "spread": float(self.spread),
+            "task": self.task,
+            "density": self.density,
+            "solver": self.solver,
+            "rule": self.rule,
+            "chosen": int(self.chosen),
+            "candidates": [
+                {
+                    "pose": [float(x) for x in c.pose],
+                    "spread": float(c.spread),
+                    "starts": [int(s) for s in c.starts],
+                    "log_objective": float(c.log_objective),
+                    "stability": None if np.isnan(c.stability) else float(c.stability),
+                    "outcomes": [int(o) for o in c.outcomes],
+                    "epsilons": [float(e) for e in c.epsilons],
+                    "validated_on": [int(v) for v in c.validated_on],
+                    "penetrating_points": int(c.penetrating_points),
+                    "rejected": c.rejected,
+                }
+                for c in self.candidates
+            ],
+            "fits": [
+                {
+                    "pose": [float(x) for x in f.pose],
+                    "epsilon": f.epsilon,
+                    "sigma": f.sigma,
+                    "inlier_fraction": f.inlier_fraction,
+                }
+                for f in self.fits
+            ],
+            "fit_weights": [float(w) for w in self.fit_weights],
+            "best_single": {
+                "pose": [float(x) for x in self.best_single.pose],
+                "spread": self.best_single.spread,
+                "model": int(self.best_single.model),
+                "quality": float(self.best_single.quality),
+            },
+            "timings": {k: round(float(v), 4) for k, v in self.timings.items()},
+        }
+
+
+# --------------------------------------------------------------------------- the mixture
+
+
+def _objective_config(model: CategoryModel, config: PlannerConfig) -> ObjectiveConfig:
+    base = {k: model.objective[k] for k in ("lambda_psi", "lambda_eps", "fit_weight") if k in model.objective}
+    return ObjectiveConfig(density=config.density, **{**base, **config.objective})
+
+
+def _check_task(model: CategoryModel, task: str) -> None:
+    if task not in model.tasks:
+        raise CatgraspInputError(f"task {task!r} is not one of the model's tasks {list(model.tasks)}")
+    if not model.demos_for(task):
+        raise CatgraspInputError(f"the {model.category} model has no demonstration of task {task!r}")
+
+
+def build_scene_for(model: CategoryModel, fits: list[Fit]):
+    """The Eq. 2 ``Scene`` of one observed cloud: components X_ik = T_i ∘ θ_ik (world), Σ_ik, q_ik, ε_i.
+
+    Returns ``(scene, spreads)`` with spreads (M, K) the demonstrations' finger spreads [rad].
+    """
+    m = len(model.objects)
+    if len(fits) != m:
+        raise CatgraspInputError(f"{len(fits)} fits for a model of {m} objects")
+    per = [[d for d in model.demonstrations if d.object_index == i] for i in range(m)]
+    k = max(1, max(len(p) for p in per))
+    theta = np.zeros((m, k, 6))
+    var = np.ones((m, k, 6))
+    q = np.zeros((m, k))
+    label = np.zeros((m, k), np.int32)
+    mask = np.zeros((m, k), bool)
+    spread = np.zeros((m, k))
+    for i, demos in enumerate(per):
+        for j, d in enumerate(demos):
+            theta[i, j], q[i, j], spread[i, j], mask[i, j] = d.theta, d.quality, d.spread, True
+            label[i, j] = model.tasks.index(d.task)
+            var[i, j] = np.square(d.sigma)
+    t = np.stack([f.pose for f in fits])  # (M, 6)
+    means = np.asarray(compose_poses(np.broadcast_to(t[:, None], (m, k, 6)), theta), dtype=np.float64)
+    # Rotate the position variances by each registration's rotation, keeping the diagonal.
+    rot = np.asarray(euler_to_matrix(t[:, 3:]), dtype=np.float64)  # (M, 3, 3)
+    var[..., :3] = np.einsum("mij,mkj->mki", rot**2, var[..., :3])
+    var = np.where(mask[..., None], np.maximum(var, 1e-10), 1.0)
+    scene = make_scene(
+        means,
+        var,
+        np.where(mask, q, 0.0),
+        np.array([f.epsilon for f in fits]),
+        np.array([f.sigma for f in fits]),
+        task=label,
+        mask=mask,
+        tasks=model.tasks,
+    )
+    return scene, spread
+
+
+def best_single(model: CategoryModel, fits: list[Fit], task: str) -> BestSingle:
+    """The best-fitting model (smallest ε_i) that has a demonstration of ``task``; its best-quality
+    demonstration of the task mapped to the world: X = T_i ∘ θ_i (§4.1)."""
+    _check_task(model, task)
+    order = np.argsort([f.epsilon for f in fits])
+    for i in order:
+        demos = [d for d in model.demos_for(task) if d.object_index == i]
+        if demos:
+            d = max(demos, key=lambda d: d.quality)
+            pose = np.asarray(compose_poses(fits[i].pose, d.theta), dtype=np.float64)
+            return BestSingle(pose, float(d.spread), int(i), float(d.quality))
+    raise CatgraspInputError(f"no model has a demonstration of {task!r}")  # unreachable after _check_task
+
+
+# --------------------------------------------------------------------------- registration fan-out
+
+_WORKER_MODELS: list[np.ndarray] = []
+
+
+def _init_worker(clouds: list[np.ndarray]) -> None:
+    global _WORKER_MODELS
+    _WORKER_MODELS = clouds
+
+
+def _register_one(args: tuple[np.ndarray, RegistrationParams, int]) -> list[Fit]:
+    cloud, params, seed = args
+    return register_all(cloud, _WORKER_MODELS, params, seed)
+
+
+def register_many(
+    clouds: list[np.ndarray], model: CategoryModel, params: RegistrationParams, seed: int = 0, workers: int = 0
+) -> list[list[Fit]]:
+    """Register every cloud to every model cloud; several clouds go to a pool of spawned processes."""
+    workers = workers or min(16, os.cpu_count() or 1)
+    models = list(model.clouds)
+    if workers <= 1 or len(clouds) < 2 * workers:
+        return [register_all(c, models, params, seed) for c in clouds]
+    with ProcessPoolExecutor(
+        workers, mp_context=get_context("spawn"), initializer=_init_worker, initargs=(models,)
+    ) as pool:
+        return list(pool.map(_register_one, [(c, params, seed) for c in clouds], chunksize=4))
+
+
+# --------------------------------------------------------------------------- candidates
+
+
+def _distinct(
+    poses: np.ndarray, valid: np.ndarray, order: np.ndarray, tol_pos: float, tol_ang: float
+) -> list[list[int]]:
+    """Group start results closer than the tolerances; groups in ``order`` (best objective first)."""
+    groups: list[list[int]] = []
+    for s in order:
+        if not valid[s]:
+            continue
+        for g in groups:
+            d = np.asarray(pose_difference(poses[s], poses[g[0]]))
+            if np.all(np.abs(d[:3]) < tol_pos) and np.all(np.abs(d[3:]) < tol_ang):
+                g.append(int(s))
+                break
+        else:
+            groups.append([int(s)])
+    return groups
+
+
+def _validation_models(weights: np.ndarray, count: int) -> np.ndarray:
+    order = np.argsort(-weights, kind="stable")
+    return order if count <= 0 else order[: min(count, len(order))]
+
+
+def plan(
+    cloud: np.ndarray,
+    model: CategoryModel,
+    task: str,
+    config: PlannerConfig | None = None,
+    fits: list[Fit] | None = None,
+    **changes,
+) -> Plan:
+    """Plan a ``task`` grasp for the object seen as ``cloud`` (N, 3) [m, world, table removed].
+
+    Keyword arguments override ``PlannerConfig`` fields, e.g. ``plan(cloud, model, "top",
+    density="gaussian", solver="nelder_mead")``. See the module docstring for the stages.
+
+    Raises:
+      CatgraspInputError: a bad cloud (too few points, NaN, millimetres), an unknown task, density or
+        solver, or a model without a demonstration of the task.
+    """
+    return plan_batch([cloud], model, task, config, fits=None if fits is None else [fits], **changes)[0]
+
+
+def plan_batch(
+    clouds: list[np.ndarray],
+    model: CategoryModel,
+    task: str,
+    config: PlannerConfig | None = None,
+    fits: list[list[Fit]] | None = None,
+    **changes,
+) -> list[Plan]:
+    """``plan`` for many clouds: registration over processes, one solve, one batch of trials.
+
+    ``fits`` (one list per cloud, e.g. from ``register_many``) skips the registration, to plan the same
+    views with several densities or solvers.
+    """
+    import dataclasses
+
+    from catgrasp_jax.sim import run_trials
+    from catgrasp_jax.sim.clearance import hand_shape, points_in_hand
+
+    config = dataclasses.replace(config or PlannerConfig(), **changes)
+    _check_task(model, task)
+    obj_cfg = _objective_config(model, config)
+    trial = config.trial if config.trial is not None else TrialConfig.quick()
+    if len(clouds) == 0:
+        return []
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    if fits is None:
+        all_fits = register_many(list(clouds), model, config.registration, config.seed, config.workers)
+    else:
+        if len(fits) != len(clouds):
+            raise CatgraspInputError(f"{len(fits)} fit lists for {len(clouds)} clouds")
+        all_fits = [list(f) for f in fits]
+    timings["registration"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    built = [build_scene_for(model, fits) for fits in all_fits]
+    scenes = stack_scenes([s for s, _ in built])
+    spreads = np.stack([sp for _, sp in built])  # (S, M, K)
+    timings["mixture"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    result = solve(
+        scenes, obj_cfg, task, solver=config.solver, bounds=Bounds.table(config.z_min), options=config.options
+    )
+    result = MultistartResult(*[None if a is None else np.asarray(a) for a in result])
+    timings["optimisation"] = time.perf_counter() - t0
+
+    # Distinct candidates of every scene, and which models validate them.
+    t0 = time.perf_counter()
+    label = model.tasks.index(task)
+    fit_w = []
+    per_scene = []
+    for s, fits in enumerate(all_fits):
+        eps = np.array([f.epsilon for f in fits])
+        sig = np.array([f.sigma for f in fits])
+        logw = np.asarray(log_phi(eps, sig, obj_cfg.lambda_eps, obj_cfg.fit_weight), dtype=np.float64)
+        w = np.exp(logw - logw.max())
+        fit_w.append(w / w.sum())
+        order = np.argsort(-result.start_log_objective[s], kind="stable")
+        groups = _distinct(
+            result.start_pose[s], result.start_valid[s], order, config.merge_position, config.merge_angle
+        )
+        per_scene.append(groups)
+    # The spread of a start: that of its start component (the model's highest-weight task component).
+    shape_cache = {}
+    jobs = []  # (scene, candidate, model)
+    cands: list[list[dict]] = []
+    for s, groups in enumerate(per_scene):
+        rows = []
+        comp_spread = spreads[s]
+        task_mask = (np.asarray(scenes.task[s]) == label) & np.asarray(scenes.mask[s])
+        q = np.asarray(scenes.quality[s])
+        for g in groups:
+            m0 = g[0]
+            ks = np.flatnonzero(task_mask[m0])
+            spread = float(comp_spread[m0, ks[np.argmax(q[m0, ks])]]) if len(ks) else 0.0
+            pose = result.start_pose[s, m0].astype(np.float64)
+            if spread not in shape_cache:
+                shape_cache[spread] = hand_shape(_scenes(model)[0], spread)
+            pts = int(points_in_hand(pose, clouds[s], shape_cache[spread], config.penetration_margin)[0])
+            rejected = []
+            if pts > config.max_penetrating_points:
+                rejected.append(f"passes through {pts} observed points")
+            if pose[2] < config.z_min - 1e-6:
+                rejected.append("palm below the table bound")
+            vmodels = _validation_models(fit_w[s], config.validation_models) if config.validate else np.array([], int)
+            rows.append(
+                {
+                    "pose": pose,
+                    "spread": spread,
+                    "starts": tuple(g),
+                    "pts": pts,
+                    "rejected": "; ".join(rejected),
+                    "vmodels": vmodels,
+                    "log_f": float(result.start_log_objective[s, m0]),
+                }
+            )
+            for i in vmodels:
+                jobs.append((s, len(rows) - 1, int(i)))
+        cands.append(rows)
+    timings["checks"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    outcome = np.zeros(len(jobs), int)
+    epsilon = np.zeros(len(jobs))
+    if jobs:
+        poses = np.stack([cands[s][c]["pose"] for s, c, _ in jobs])
+        obj_poses = np.stack([all_fits[s][i].pose for s, _, i in jobs])
+        spread_arr = np.array([cands[s][c]["spread"] for s, c, _ in jobs])
+        index = np.array([i for _, _, i in jobs])
+        res = run_trials(
+            _scenes(model),
+            poses,
+            object_poses=obj_poses,
+            spread=spread_arr,
+            config=trial,
+            backend=config.backend,
+            object_index=index,
+        )
+        outcome, epsilon = np.asarray(res.outcome), np.asarray(res.epsilon)
+    timings["validation"] = time.perf_counter() - t0
+
+    plans = []
+    n_scenes = len(clouds)
+    share = {k: v / n_scenes for k, v in timings.items()}
+    job_at = {}
+    for n, (s, c, _) in enumerate(jobs):
+        job_at.setdefault((s, c), []).append(n)
+    for s in range(n_scenes):
+        candidates = []
+        for c, row in enumerate(cands[s]):
+            idx = job_at.get((s, c), [])
+            outs = outcome[idx] if idx else np.zeros(0, int)
+            epss = epsilon[idx] if idx else np.zeros(0)
+            vm = tuple(int(i) for i in row["vmodels"])
+            if idx:
+                w = fit_w[s][list(vm)]
+                stab = float(np.sum(w * (outs == SUCCESS)) / np.sum(w))
+            else:
+                stab = float("nan")
+            candidates.append(
+                Candidate(
+                    row["pose"],
+                    row["spread"],
+                    row["starts"],
+                    row["log_f"],
+                    stab,
+                    outs,
+                    epss,
+                    vm,
+                    row["pts"],
+                    row["rejected"],
+                )
+            )
+        chosen, rule = _choose(candidates, config)
+        scene_result = MultistartResult(*[None if a is None else a[s] for a in result])
+        plans.append(
+            Plan(
+                pose=candidates[chosen].pose,
+                spread=candidates[chosen].spread,
+                task=task,
+                density=config.density,
+                solver=config.solver,
+                rule=rule,
+                chosen=chosen,
+                candidates=candidates,
+                fits=all_fits[s],
+                fit_weights=fit_w[s],
+                best_single=best_single(model, all_fits[s], task),
+                result=scene_result,
+                timings=dict(share) if n_scenes > 1 else dict(timings),
+            )
+        )
+    return plans
+
+
+def _choose(candidates: list[Candidate], config: PlannerConfig) -> tuple[int, str]:
+    """Index of the chosen candidate and the rule that chose it (module docstring, stage 5)."""
+    logf = np.array([c.log_objective for c in candidates])
+    if not config.validate:
+        ok = [k for k, c in enumerate(candidates) if not c.rejected]
+        pool = ok or list(range(len(candidates)))
+        return int(max(pool, key=lambda k: logf[k])), RULES[3]
+    stab = np.array([c.stability for c in candidates])
+    free = [k for k, c in enumerate(candidates) if not c.rejected]
+    passing = [k for k in free if stab[k] >= config.stability_threshold]
+    if passing:
+        return int(max(passing, key=lambda k: logf[k])), RULES[0]
+    pool, rule = (free, RULES[1]) if free else (list(range(len(candidates))), RULES[2])
+    return int(max(pool, key=lambda k: (stab[k], logf[k]))), rule
+
+
+_SCENE_CACHE: dict[int, tuple[CategoryModel, list]] = {}
+
+
+def _scenes(model: CategoryModel) -> list:
+    """The compiled trial scenes of the model's training objects (built once per model object)."""
+    from catgrasp_jax.sim.scene import build_scene
+
+    hit = _SCENE_CACHE.get(id(model))
+    if hit is None or hit[0] is not model:
+        if len(_SCENE_CACHE) > 8:
+            _SCENE_CACHE.clear()
+        hit = _SCENE_CACHE[id(model)] = (model, [build_scene(o) for o in model.objects])
+    return hit[1]

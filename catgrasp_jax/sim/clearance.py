@@ -1,0 +1,113 @@
+"""Does the open hand at a pose pass through observed points? (the planner's cheap collision check).
+
+The trial's COLLISION outcome tests the hand against the *registered models*; a candidate that is
+fine on every model may still pass through the part of the real object the camera saw. This module
+tests the open pre-shape against the observed cloud itself.
+
+The open hand's geometry relative to its palm depends only on the spread, so it is computed once per
+spread (``hand_shape``: C MuJoCo forward kinematics of the scene's hand with the palm at the origin)
+and every pose then needs only a change of frame of the points (``points_in_hand``, NumPy-vectorised
+over poses x points). Capsules are tested as segment distances, boxes in their own frame; a point
+counts as inside when it lies deeper than ``margin`` [m] (sensor noise is a few millimetres).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from catgrasp_jax.geometry import pose_to_matrix
+from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
+
+__all__ = ["HandShape", "hand_shape", "points_in_hand"]
+
+
+class HandShape(NamedTuple):
+    """The open hand's collision primitives in the palm frame [m].
+
+    Attributes:
+      capsule_a, capsule_b: (C, 3) segment ends. capsule_r: (C,) radii.
+      box_center: (B, 3). box_rot: (B, 3, 3) box axes (columns). box_half: (B, 3) half sizes.
+    """
+
+    capsule_a: np.ndarray
+    capsule_b: np.ndarray
+    capsule_r: np.ndarray
+    box_center: np.ndarray
+    box_rot: np.ndarray
+    box_half: np.ndarray
+
+
+_CACHE: dict[tuple[int, float], tuple[mujoco.MjModel, HandShape]] = {}
+
+
+def _shape(scene: SceneModel, spread: float) -> HandShape:
+    model = scene.model
+    data = mujoco.MjData(model)
+    palm7 = np.asarray(pose_to_qpos7(np.zeros(6)))
+    far7 = np.array([10.0, 10.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # the object out of the way (unused)
+    data.qpos[:] = np.asarray(initial_qpos(scene, palm7, far7, np.float64(spread)))
+    mujoco.mj_kinematics(model, data)
+    caps_a, caps_b, caps_r, box_c, box_r, box_h = [], [], [], [], [], []
+    for g in scene.hand_geoms:
+        pos, rot, size = data.geom_xpos[g].copy(), data.geom_xmat[g].reshape(3, 3).copy(), model.geom_size[g]
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            half = rot[:, 2] * size[1]
+            caps_a.append(pos - half)
+            caps_b.append(pos + half)
+            caps_r.append(size[0])
+        elif model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            box_c.append(pos)
+            box_r.append(rot)
+            box_h.append(size[:3].copy())
+        else:  # the hand is built from capsules and boxes only (``hand.barrett``)
+            raise ValueError(f"hand geom {g} has type {model.geom_type[g]}: only capsules and boxes are handled")
+    return HandShape(
+        np.reshape(caps_a, (-1, 3)),
+        np.reshape(caps_b, (-1, 3)),
+        np.asarray(caps_r, float),
+        np.reshape(box_c, (-1, 3)),
+        np.reshape(box_r, (-1, 3, 3)),
+        np.reshape(box_h, (-1, 3)),
+    )
+
+
+def hand_shape(scene: SceneModel, spread: float = 0.0) -> HandShape:
+    """The open pre-shape (flexion 0, distal at its coupling offset) at ``spread`` [rad], palm frame."""
+    key = (id(scene.model), float(spread))
+    hit = _CACHE.get(key)
+    if hit is None or hit[0] is not scene.model:
+        if len(_CACHE) > 64:
+            _CACHE.clear()
+        hit = _CACHE[key] = (scene.model, _shape(scene, float(spread)))
+    return hit[1]
+
+
+def points_in_hand(poses: np.ndarray, points: np.ndarray, shape: HandShape, margin: float = 0.003) -> np.ndarray:
+    """How many of ``points`` (P, 3) [m, world] lie inside the open hand at each of ``poses`` (N, 6).
+
+    Returns an int array (N,). A point is inside when it is deeper than ``margin`` [m] in any capsule
+    or box of the hand.
+    """
+    poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
+    points = np.asarray(points, dtype=np.float64)
+    if poses.shape[-1] != 6 or points.ndim != 2 or points.shape[-1] != 3:
+        raise ValueError(f"poses must be (N, 6) and points (P, 3); got {poses.shape} and {points.shape}")
+    mats = np.asarray(pose_to_matrix(poses), dtype=np.float64)  # (N, 4, 4) palm -> world
+    # Points in each palm frame: (N, P, 3).
+    local = np.einsum("nji,npj->npi", mats[:, :3, :3], points[None, :, :] - mats[:, None, :3, 3])
+    inside = np.zeros(local.shape[:2], dtype=bool)
+    if len(shape.capsule_r):
+        a, b = shape.capsule_a, shape.capsule_b  # (C, 3)
+        ab = b - a
+        t = np.einsum("npck,ck->npc", local[:, :, None, :] - a, ab) / np.maximum(np.sum(ab * ab, -1), 1e-12)
+        closest = a + np.clip(t, 0.0, 1.0)[..., None] * ab  # (N, P, C, 3)
+        dist = np.linalg.norm(local[:, :, None, :] - closest, axis=-1)
+        inside |= np.any(dist < shape.capsule_r - margin, axis=-1)
+    if len(shape.box_half):
+        rel = np.einsum("bki,npbk->npbi", shape.box_rot, local[:, :, None, :] - shape.box_center)
+        inside |= np.any(np.all(np.abs(rel) < shape.box_half - margin, axis=-1), axis=-1)
+    return inside.sum(axis=-1)

@@ -1,0 +1,61 @@
+"""The four shipped default models: they load, match the current schema, and every stored
+demonstration is stable again in the C MuJoCo reference trial."""
+
+import json
+
+import numpy as np
+import pytest
+
+from catgrasp_jax.data import DEFAULT_MODELS, default_model, default_model_path
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objects import default_set
+from catgrasp_jax.sim import run_trials
+from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.trial import SUCCESS
+from catgrasp_jax.training.store import SCHEMA_VERSION
+from catgrasp_jax.training.tasks import CATEGORY_TASKS
+
+
+@pytest.mark.parametrize("category", DEFAULT_MODELS)
+def test_default_model_loads_with_the_current_schema(category):
+    meta = json.loads((default_model_path(category) / "model.json").read_text())
+    assert meta["schema_version"] == SCHEMA_VERSION
+    model = default_model(category)
+    assert model.category == category and model.tasks == tuple(CATEGORY_TASKS[category])
+    # The stored objects are the embedded default set (same names and masses).
+    ref = default_set(category)
+    assert [o.name for o in model.objects] == [o.name for o in ref]
+    np.testing.assert_allclose([o.mass for o in model.objects], [o.mass for o in ref], rtol=1e-9)
+    for d in model.demonstrations:
+        assert d.quality > 0 and d.outcome == SUCCESS
+        assert np.all(d.sigma > 0) and np.all(np.isfinite(d.theta))
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize("category", DEFAULT_MODELS)
+def test_every_shipped_demonstration_is_stable_in_the_reference(category):
+    model = default_model(category)
+    # Every (object, task) pair without a stored demonstration is reported in the model's info.
+    have = {(d.object_index, d.task) for d in model.demonstrations}
+    for k, obj in enumerate(model.objects):
+        for task in model.tasks:
+            if (k, task) not in have:
+                assert f"{obj.name} / {task}" in model.info["skipped"]
+    if not model.demonstrations:
+        return
+    scenes = [build_scene(o) for o in model.objects]
+    demos = model.demonstrations
+    res = run_trials(
+        scenes,
+        np.stack([d.theta for d in demos]),
+        spread=np.array([d.spread for d in demos]),
+        backend="mujoco",
+        object_index=np.array([d.object_index for d in demos]),
+    )
+    assert np.all(res.outcome == SUCCESS), [(d.object_index, d.task) for d, o in zip(demos, res.outcome) if o]
+    np.testing.assert_allclose(res.epsilon, [d.quality for d in demos], rtol=1e-3, atol=1e-4)
+
+
+def test_unknown_default_model_fails_clearly():
+    with pytest.raises(CatgraspInputError, match="ships"):
+        default_model("teapot")

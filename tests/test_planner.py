@@ -1,0 +1,183 @@
+"""The planner end to end on the shipped mug model: choice rule, best single, batching, the
+observed-cloud collision check, errors, and the line between the planner and the true object."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from catgrasp_jax.cli import main
+from catgrasp_jax.data import default_model
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.experiments.scenes import make_test_scene
+from catgrasp_jax.geometry import compose_poses
+from catgrasp_jax.objects import make_object
+from catgrasp_jax.planner import RULES, PlannerConfig, best_single, plan, plan_batch, register_many
+from catgrasp_jax.sim.clearance import hand_shape, points_in_hand
+from catgrasp_jax.sim.scene import build_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def mug_model():
+    return default_model("mug")
+
+
+@pytest.fixture(scope="module")
+def novel_scene():
+    return make_test_scene(make_object("mug", 201), seed=3)
+
+
+@pytest.fixture(scope="module")
+def side_plan(mug_model, novel_scene):
+    return plan(novel_scene.cloud, mug_model, "side", backend="mujoco")
+
+
+def test_plan_holds_candidates_fits_and_a_consistent_choice(side_plan, mug_model):
+    p = side_plan
+    assert p.pose.shape == (6,) and np.all(np.isfinite(p.pose))
+    assert len(p.fits) == len(mug_model.objects) and np.isclose(p.fit_weights.sum(), 1.0)
+    assert p.rule in RULES and 0 <= p.chosen < len(p.candidates)
+    for c in p.candidates:
+        assert 0.0 <= c.stability <= 1.0 and len(c.outcomes) == len(c.validated_on) == 3
+        assert c.pose[2] >= PlannerConfig().z_min - 1e-6
+    # The validation models are the three best-fitting ones.
+    assert set(p.candidates[0].validated_on) == set(np.argsort(-p.fit_weights)[:3].tolist())
+    free = [k for k, c in enumerate(p.candidates) if not c.rejected]
+    passing = [k for k in free if p.candidates[k].stability >= 0.5]
+    if passing:
+        assert p.rule == RULES[0]
+        assert p.chosen == max(passing, key=lambda k: p.candidates[k].log_objective)
+    else:
+        assert p.chosen == max(free, key=lambda k: (p.candidates[k].stability, p.candidates[k].log_objective))
+    # Candidates are distinct start results: every valid start belongs to exactly one.
+    starts = sorted(s for c in p.candidates for s in c.starts)
+    assert starts == sorted(np.flatnonzero(p.result.start_valid).tolist())
+    assert set(p.timings) >= {"registration", "optimisation", "validation"}
+    json.dumps(p.to_json())  # serialisable
+
+
+def test_best_single_is_the_best_fitting_models_grasp_through_its_registration(side_plan, mug_model):
+    p = side_plan
+    order = np.argsort([f.epsilon for f in p.fits])
+    i = next(int(i) for i in order if any(d.object_index == i for d in mug_model.demos_for("side")))
+    demo = max((d for d in mug_model.demos_for("side") if d.object_index == i), key=lambda d: d.quality)
+    assert p.best_single.model == i
+    np.testing.assert_allclose(p.best_single.pose, np.asarray(compose_poses(p.fits[i].pose, demo.theta)), atol=1e-6)
+    again = best_single(mug_model, p.fits, "side")
+    np.testing.assert_allclose(again.pose, p.best_single.pose)
+
+
+def test_batched_planning_equals_one_scene_at_a_time(mug_model, novel_scene):
+    other = make_test_scene(make_object("mug", 202), seed=4)
+    clouds = [novel_scene.cloud, other.cloud]
+    fits = register_many(clouds, mug_model, PlannerConfig().registration, workers=1)
+    batch = plan_batch(clouds, mug_model, "top", fits=fits, validate=False)
+    for k, cloud in enumerate(clouds):
+        single = plan(cloud, mug_model, "top", fits=fits[k], validate=False)
+        np.testing.assert_allclose(batch[k].pose, single.pose, atol=2e-4)
+        assert batch[k].rule == RULES[3]
+
+
+def test_open_hand_point_check_is_rigid_and_finds_points_in_the_palm():
+    scene = build_scene(make_object("mug", 0))
+    shape = hand_shape(scene, 0.0)
+    pose = np.array([0.1, -0.05, 0.2, 0.3, -0.2, 1.0])
+    from catgrasp_jax.geometry import pose_to_matrix
+
+    mat = np.asarray(pose_to_matrix(pose), dtype=float)
+    local = np.array([[0.0, 0.0, -0.03], [0.0, 0.0, -0.045], [0.3, 0.3, 0.3], [0.0, 0.0, 0.05]])
+    world = local @ mat[:3, :3].T + mat[:3, 3]
+    assert points_in_hand(pose, world, shape)[0] == 2  # the two inside the palm box
+    assert points_in_hand(np.zeros(6), local, shape)[0] == 2  # same count in the palm frame
+    assert points_in_hand(pose + np.array([1.0, 0, 0, 0, 0, 0]), world, shape)[0] == 0
+
+
+def test_a_candidate_through_the_observed_cloud_is_rejected(mug_model, novel_scene):
+    # With no tolerance for observed points inside the hand and a huge margin on the negative side
+    # (every point within 5 cm of a hand geom counts), every candidate is rejected and the rule says so.
+    p = plan(novel_scene.cloud, mug_model, "top", max_penetrating_points=-1, validate=False, backend="mujoco")
+    assert all("observed points" in c.rejected for c in p.candidates)
+
+
+def test_bad_inputs_fail_clearly(mug_model, novel_scene):
+    with pytest.raises(CatgraspInputError, match="task"):
+        plan(novel_scene.cloud, mug_model, "pour")
+    with pytest.raises(CatgraspInputError, match="millimetres|mm"):
+        plan(novel_scene.cloud * 1000.0, mug_model, "top")
+    with pytest.raises(CatgraspInputError):
+        plan(novel_scene.cloud[:5], mug_model, "top")
+    with pytest.raises(CatgraspInputError, match="density"):
+        plan(novel_scene.cloud, mug_model, "top", density="cauchy")
+    no_handle = mug_model.subset([3])  # mug 3 has no handle demonstration in the shipped model
+    if not no_handle.demos_for("handle"):
+        with pytest.raises(CatgraspInputError, match="no demonstration"):
+            plan(novel_scene.cloud, no_handle, "handle")
+
+
+def test_the_planner_never_sees_the_true_object(tmp_path, novel_scene):
+    """Plan in a fresh process where the object generators, the view renderer and the evaluation
+    modules cannot be imported: the planner needs only the cloud and the model."""
+    np.save(tmp_path / "cloud.npy", novel_scene.cloud)
+    code = f"""
+import sys
+for name in ("catgrasp_jax.perception.views", "catgrasp_jax.perception.evaluation", "catgrasp_jax.experiments",
+             "catgrasp_jax.experiments.scenes", "catgrasp_jax.experiments.scoring"):
+    sys.modules[name] = None  # importing any of them now raises ImportError
+import catgrasp_jax.objects as objects
+import catgrasp_jax.objects.categories as categories
+
+
+def forbidden(*args, **kwargs):
+    raise RuntimeError("the planner called an object generator")
+
+
+categories.GENERATORS = {{k: forbidden for k in categories.GENERATORS}}
+categories.make_object = categories.default_set = objects.make_object = objects.default_set = forbidden
+import numpy as np
+from catgrasp_jax.data import default_model
+from catgrasp_jax.planner import plan
+p = plan(np.load({str(tmp_path / 'cloud.npy')!r}), default_model("mug"), "top", backend="mujoco")
+assert np.all(np.isfinite(p.pose)) and p.candidates[0].validated_on
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert out.returncode == 0 and "ok" in out.stdout, out.stderr[-2000:]
+    source = (ROOT / "catgrasp_jax" / "planner.py").read_text()
+    for forbidden in ("experiments", "perception.views", "perception.evaluation", "make_object", "default_set"):
+        assert forbidden not in source.split('"""', 2)[2]  # not in the code after the module docstring
+
+
+def test_plan_command_prints_the_table_and_writes_json_and_png(tmp_path, novel_scene, capsys):
+    np.save(tmp_path / "cloud.npy", novel_scene.cloud)
+    from catgrasp_jax.data import default_model_path
+
+    args = [
+        "plan",
+        "--model",
+        str(default_model_path("mug")),
+        "--cloud",
+        str(tmp_path / "cloud.npy"),
+        "--task",
+        "top",
+        "--backend",
+        "mujoco",
+        "--json",
+        str(tmp_path / "p.json"),
+        "--png",
+        str(tmp_path / "p.png"),
+    ]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "chosen by" in out and "best single" in out
+    data = json.loads((tmp_path / "p.json").read_text())
+    assert len(data["pose"]) == 6 and data["task"] == "top"
+    assert (tmp_path / "p.png").stat().st_size > 20_000
+    assert (
+        main(["plan", "--model", str(tmp_path / "missing"), "--cloud", str(tmp_path / "cloud.npy"), "--task", "top"])
+        == 2
+    )
