@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 import time
@@ -39,6 +40,7 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--quick", action="store_true", help="short trial schedule")
     ap.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"])
+    ap.add_argument("--tag", default="", help="suffix of the result files (e.g. first, cached)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -78,13 +80,15 @@ def main(argv=None) -> int:
     for line in report:
         print("left out:", line)
     if not args.quick and args.objects is None:
-        tag = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
+        tag = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_") + (f"_{args.tag}" if args.tag else "")
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / f"training_{tag}.json").write_text(json.dumps(out, indent=2))
+        cache = os.environ.get("JAX_COMPILATION_CACHE_DIR", "off")
         md = [
             f"# Training the default {args.category} model: {out['device']}",
             "",
-            f"`python benchmarks/bench_training.py` ({out['backend']} back end, {out['schedule']} schedule).",
+            f"`python benchmarks/bench_training.py{' --tag ' + args.tag if args.tag else ''}` ({out['backend']} back "
+            f"end, {out['schedule']} schedule; JAX compilation cache: {cache}).",
             "",
             f"- wall time: {seconds:.1f} s for {out['objects']} objects, {out['demonstrations']} demonstrations",
             f"- covariance exploration: {out['exploration_trials_per_s']:.1f} trials/s "

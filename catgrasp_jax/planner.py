@@ -46,7 +46,7 @@ from typing import NamedTuple
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.geometry import compose_poses, euler_to_matrix, pose_difference
+from catgrasp_jax.geometry import compose_poses, euler_to_matrix
 from catgrasp_jax.objective import ObjectiveConfig, log_phi, make_scene, stack_scenes
 from catgrasp_jax.optimize import Bounds, MultistartResult, SolverOptions, solve
 from catgrasp_jax.perception.registration import Fit, RegistrationParams, register_all
@@ -316,6 +316,9 @@ _WORKER_MODELS: list[np.ndarray] = []
 
 def _init_worker(clouds: list[np.ndarray]) -> None:
     global _WORKER_MODELS
+    import jax
+
+    jax.config.update("jax_platforms", "cpu")  # registration workers must not claim the GPU
     _WORKER_MODELS = clouds
 
 
@@ -350,7 +353,8 @@ def _distinct(
         if not valid[s]:
             continue
         for g in groups:
-            d = np.asarray(pose_difference(poses[s], poses[g[0]]))
+            d = poses[s] - poses[g[0]]
+            d[3:] = (d[3:] + np.pi) % (2.0 * np.pi) - np.pi  # wrapped angle differences (NumPy: no dispatch)
             if np.all(np.abs(d[:3]) < tol_pos) and np.all(np.abs(d[3:]) < tol_ang):
                 g.append(int(s))
                 break
@@ -451,11 +455,12 @@ def plan_batch(
     shape_cache = {}
     jobs = []  # (scene, candidate, model)
     cands: list[list[dict]] = []
+    task_all, mask_all, q_all = np.asarray(scenes.task), np.asarray(scenes.mask), np.asarray(scenes.quality)
     for s, groups in enumerate(per_scene):
         rows = []
         comp_spread = spreads[s]
-        task_mask = (np.asarray(scenes.task[s]) == label) & np.asarray(scenes.mask[s])
-        q = np.asarray(scenes.quality[s])
+        task_mask = (task_all[s] == label) & mask_all[s]
+        q = q_all[s]
         for g in groups:
             m0 = g[0]
             ks = np.flatnonzero(task_mask[m0])

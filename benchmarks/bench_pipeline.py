@@ -1,0 +1,161 @@
+"""End-to-end planning throughput: one scene's latency and scenes/s for a batch of scenes.
+
+    python benchmarks/bench_pipeline.py --make-views 40        # render the views once (needs open3d)
+    python benchmarks/bench_pipeline.py --scenes 1000          # time plan_batch on 1 000 scenes
+    python benchmarks/bench_pipeline.py --scenes 8 --quick --json out.json
+
+``--make-views N`` renders N noisy single views of novel mugs (generator seeds 300+, random
+placements; ``experiments.scenes.make_test_scene``: open3d ray casting and table segmentation) into
+``benchmarks/data/pipeline_views.npz``. The timed runs need no open3d (the GPU machines lack it):
+each of the ``--scenes`` scenes is one of those views moved by a random rotation about the table
+normal and a shift on the table (a valid partial view of the moved mug: the camera moves with it).
+
+Timed, with the shipped default mug model and the top task (``planner.plan_batch``: registration
+over ``--workers`` processes, one batched L-BFGS solve, one batched validation call with
+``backend="auto"``: MJX on a GPU, C MuJoCo on a CPU):
+
+* ``single``: ``plan`` of one cloud after a warm-up, the median of ``--repeats`` (registration
+  included);
+* ``batch``: ``plan_batch`` of all scenes after a warm-up run of the same batch (so that no compile
+  is timed; the warm-up's wall time is reported as ``first_seconds``), with the stage timings.
+
+Writes ``benchmarks/results/pipeline_<device>.json`` + ``.md`` (and ``--json PATH``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+VIEWS = ROOT / "benchmarks" / "data" / "pipeline_views.npz"
+
+
+def make_views(count: int, path: Path = VIEWS) -> Path:
+    """Render ``count`` segmented views of novel mugs and save them (ragged: points + offsets)."""
+    from tqdm.auto import tqdm
+
+    from catgrasp_jax.experiments.scenes import make_test_scene
+    from catgrasp_jax.objects import make_object
+
+    clouds = []
+    for k in tqdm(range(count), desc="views"):
+        clouds.append(make_test_scene(make_object("mug", 300 + k % 20), seed=7000 + k).cloud.astype(np.float32))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    offsets = np.cumsum([0] + [len(c) for c in clouds])
+    np.savez_compressed(path, points=np.concatenate(clouds), offsets=offsets)
+    return path
+
+
+def load_scenes(count: int, seed: int = 0, path: Path = VIEWS) -> list[np.ndarray]:
+    """``count`` clouds: the saved views moved by random yaws and shifts on the table."""
+    if not path.exists():
+        raise SystemExit(f"{path} is missing: run `python benchmarks/bench_pipeline.py --make-views 40` first")
+    data = np.load(path)
+    pts, off = data["points"].astype(np.float64), data["offsets"]
+    views = [pts[off[k] : off[k + 1]] for k in range(len(off) - 1)]
+    rng = np.random.default_rng([5, seed])
+    out = []
+    for k in range(count):
+        v = views[k % len(views)]
+        centre = np.array([*v[:, :2].mean(axis=0), 0.0])
+        yaw = rng.uniform(-np.pi, np.pi)
+        c, s = np.cos(yaw), np.sin(yaw)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        shift = np.array([*rng.uniform(-0.1, 0.1, 2), 0.0])
+        out.append((v - centre) @ rot.T + centre + shift)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--make-views", type=int, metavar="N", help="render N views and exit")
+    ap.add_argument("--scenes", type=int, default=1000)
+    ap.add_argument("--repeats", type=int, default=5, help="single-scene repeats (median)")
+    ap.add_argument("--workers", type=int, default=0, help="registration processes (0: one per core, max 16)")
+    ap.add_argument("--task", default="top")
+    ap.add_argument("--no-validate", action="store_true", help="time without the validation trials")
+    ap.add_argument("--quick", action="store_true", help="short sizes (tests)")
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    args = ap.parse_args(argv)
+    if args.make_views:
+        print(f"wrote {make_views(args.make_views)}")
+        return 0
+
+    from machine import device_name
+
+    from catgrasp_jax.data import default_model
+    from catgrasp_jax.planner import PlannerConfig, plan, plan_batch
+    from catgrasp_jax.sim import resolve_backend
+
+    model = default_model("mug")
+    config = PlannerConfig(workers=args.workers, validate=not args.no_validate)
+    clouds = load_scenes(args.scenes)
+    # One scene, after a warm-up.
+    plan(clouds[0], model, args.task, config)
+    single = []
+    for k in range(args.repeats):
+        t0 = time.perf_counter()
+        p = plan(clouds[k % len(clouds)], model, args.task, config)
+        single.append(time.perf_counter() - t0)
+    stages_single = p.timings
+    # The batch: a warm-up run of the same batch, then the timed run.
+    t0 = time.perf_counter()
+    plan_batch(clouds, model, args.task, config)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    plans = plan_batch(clouds, model, args.task, config)
+    seconds = time.perf_counter() - t0
+    stages = {k: v * len(clouds) for k, v in plans[0].timings.items()}
+    trials = sum(len(c.outcomes) for p in plans for c in p.candidates)
+    out = {
+        "device": device_name(),
+        "backend": resolve_backend("auto"),
+        "task": args.task,
+        "validate": not args.no_validate,
+        "scenes": len(clouds),
+        "single_scene_seconds_median": float(np.median(single)),
+        "single_scene_stages": {k: round(v, 4) for k, v in stages_single.items()},
+        "batch_first_seconds": first,
+        "batch_seconds": seconds,
+        "scenes_per_s": len(clouds) / seconds,
+        "batch_stages_seconds": {k: round(v, 3) for k, v in stages.items()},
+        "validation_trials": trials,
+        "rules": {r: sum(p.rule == r for p in plans) for r in sorted({p.rule for p in plans})},
+    }
+    print(json.dumps(out, indent=1))
+    if not args.quick:
+        args.out.mkdir(parents=True, exist_ok=True)
+        slug = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
+        base = args.out / f"pipeline_{slug}"
+        base.with_suffix(".json").write_text(json.dumps(out, indent=1))
+        lines = [
+            f"# End-to-end planning on {out['device']} ({out['backend']} validation)",
+            "",
+            "`python benchmarks/bench_pipeline.py --scenes %d`" % len(clouds),
+            "",
+            f"* one scene, after warm-up (registration to 7 models, solve, validation): median "
+            f"{out['single_scene_seconds_median']:.3f} s over {args.repeats}; stages "
+            + ", ".join(f"{k} {v:.3f} s" for k, v in out["single_scene_stages"].items()),
+            f"* {len(clouds)} scenes in one `plan_batch`: {seconds:.1f} s = **{out['scenes_per_s']:.1f} scenes/s** "
+            f"(first run, with compiles: {first:.1f} s); {trials} validation trials",
+            "* stages of the batch [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in out["batch_stages_seconds"].items()),
+        ]
+        base.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
