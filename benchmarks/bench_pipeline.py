@@ -142,7 +142,7 @@ def main(argv=None) -> int:
         lines = [
             f"# End-to-end planning on {out['device']} ({out['backend']} validation)",
             "",
-            "`python benchmarks/bench_pipeline.py --scenes %d`" % len(clouds),
+            f"`python benchmarks/bench_pipeline.py --scenes {len(clouds)}`",
             "",
             f"* one scene, after warm-up (registration to 7 models, solve, validation): median "
             f"{out['single_scene_seconds_median']:.3f} s over {args.repeats}; stages "
