@@ -52,7 +52,9 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(category):
         backend="mujoco",
         object_index=np.array([d.object_index for d in demos]),
     )
-    assert np.all(res.outcome == SUCCESS), [(d.object_index, d.task) for d, o in zip(demos, res.outcome) if o]
+    assert np.all(res.outcome == SUCCESS), [
+        (d.object_index, d.task) for d, o in zip(demos, res.outcome, strict=True) if o
+    ]
     np.testing.assert_allclose(res.epsilon, [d.quality for d in demos], rtol=1e-3, atol=1e-4)
 
 

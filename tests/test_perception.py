@@ -167,9 +167,7 @@ def test_numpy_voxel_down_sample_matches_open3d():
 
     pts = make_object("mug", 0).sample_surface(4000, seed=1)
     ours = voxel_down_sample(pts, 0.005)
-    ref = np.asarray(
-        o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(0.005).points
-    )
+    ref = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(0.005).points)
     assert len(ours) == len(ref)
     # Same centroids (as sets): every one of ours has a reference centroid at (numerically) zero distance.
     from scipy.spatial import cKDTree

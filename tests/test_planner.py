@@ -141,7 +141,7 @@ categories.make_object = categories.default_set = objects.make_object = objects.
 import numpy as np
 from catgrasp_jax.data import default_model
 from catgrasp_jax.planner import plan
-p = plan(np.load({str(tmp_path / 'cloud.npy')!r}), default_model("mug"), "top", backend="mujoco")
+p = plan(np.load({str(tmp_path / "cloud.npy")!r}), default_model("mug"), "top", backend="mujoco")
 assert np.all(np.isfinite(p.pose)) and p.candidates[0].validated_on
 print("ok")
 """

@@ -49,7 +49,6 @@ __all__ = [
 ]
 
 
-
 def _o3d():
     """open3d, imported only for the 6-DOF (FPFH + RANSAC) mode: the upright mode runs without it."""
     import open3d as o3d

@@ -273,9 +273,7 @@ def run_trials_mujoco(
             depth0 = _penetration(scene, [start_contacts[i] for i in pad])
             eps, count, _ = _quality_batch(scene, grasp_contacts, com, quality, pad_to=size)
             eps, count = np.asarray(eps)[pad], np.asarray(count)[pad]
-            res = _classify(
-                scene, config, q0[pad], qpos_carried[pad], qpos_end[pad], depth0, eps, count, finite[pad]
-            )
+            res = _classify(scene, config, q0[pad], qpos_carried[pad], qpos_end[pad], depth0, eps, count, finite[pad])
             results.append(jax.tree_util.tree_map(lambda a, n=n: np.asarray(a)[:n], res))
     return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *results)
 
