@@ -126,7 +126,194 @@ OBJECTIVE = [
     ),
 ]
 
-NOTEBOOKS = {"01_objective.ipynb": OBJECTIVE}
+
+END_TO_END = [
+    new_markdown_cell(
+        "# 02 - End to end: train, view, register, plan, validate\n\n"
+        "The whole pipeline of the paper (Fig. 1) on the embedded data, with pictures of every stage:\n\n"
+        "1. **train** a category model (here a tiny one, to show the offline phase; the planner then uses the\n"
+        "   shipped default mug model, made by `catgrasp train --out catgrasp_jax/data/models`);\n"
+        "2. **view** a mug that is in no training set, once, with a noisy Kinect-like sensor, and segment it;\n"
+        "3. **register** the cloud to every training model (T_i, fit scores);\n"
+        "4. **plan**: the Eq. 2 mixture, multistart L-BFGS, validation of the candidates on the registered models;\n"
+        "5. **evaluate** on the true mug in simulation (the planner never had it).\n\n"
+        "Units: metres and radians."
+    ),
+    new_code_cell(
+        "import os, tempfile\n"
+        "import numpy as np\n"
+        "import matplotlib.pyplot as plt\n"
+        "from IPython.display import Image, display\n"
+        "from catgrasp_jax.data import default_model\n"
+        "from catgrasp_jax.objects import make_object\n"
+        "from catgrasp_jax.sim.trial import TrialConfig, OUTCOME_NAMES\n"
+        "from catgrasp_jax.training.train import train_category\n"
+        "from catgrasp_jax.training.demonstrations import ExplorationConfig\n"
+        "from catgrasp_jax.training.inspect import summary_table, write_pictures\n\n"
+        "SMALL = bool(os.environ.get('CATGRASP_NOTEBOOK_SMALL'))\n"
+        "QUICK = TrialConfig.quick()  # the short trial schedule, for the notebook's tiny training\n"
+        "tiny = train_category('mug', num_objects=1, samples=6 if SMALL else 16, refine=2, config=QUICK,\n"
+        "                      exploration=ExplorationConfig(bisections=0), backend='mujoco', progress=False)\n"
+        "print(summary_table(tiny))\n"
+        "pics = write_pictures(tiny, tempfile.mkdtemp())\n"
+        "display(Image(filename=str(pics[0])))"
+    ),
+    new_markdown_cell(
+        "## One view of a novel mug\n\n"
+        "`make_test_scene` places the mug on the table, renders one depth view (open3d ray casting with a\n"
+        "Kinect noise model) and removes the table plane. Only `scene.cloud` goes to the planner."
+    ),
+    new_code_cell(
+        "from catgrasp_jax.experiments.scenes import make_test_scene\n"
+        "model = default_model('mug')\n"
+        "mug = make_object('mug', 201)\n"
+        "scene = make_test_scene(mug, seed=3)\n"
+        "fig = plt.figure(figsize=(10, 4))\n"
+        "ax = fig.add_subplot(1, 2, 1, projection='3d')\n"
+        "m = mug.mesh.copy()\n"
+        "from catgrasp_jax.geometry import pose_to_matrix\n"
+        "m.apply_transform(np.asarray(pose_to_matrix(scene.pose), dtype=float))\n"
+        "ax.plot_trisurf(*m.vertices.T, triangles=m.faces, color='orange', alpha=0.3)\n"
+        "ax.set_title(f'true {mug.name} (evaluation only)')\n"
+        "ax = fig.add_subplot(1, 2, 2, projection='3d')\n"
+        "ax.scatter(*scene.cloud[::3].T, s=1, c=scene.cloud[::3, 2], cmap='viridis')\n"
+        "ax.set_title(f'observed cloud: {len(scene.cloud)} points')\n"
+        "for a in fig.axes: a.set_box_aspect((1, 1, 1))\n"
+        "plt.show()"
+    ),
+    new_markdown_cell(
+        "## Register and plan\n\n"
+        "`plan` registers the cloud to the 7 training mugs, builds the components X_ik = T_i ∘ θ_ik with\n"
+        "weights ψ(q_ik)·φ(ε_i, σ_i), runs L-BFGS from one start per model, and validates every distinct\n"
+        "result in the grasp trial on the three best-fitting registered models."
+    ),
+    new_code_cell(
+        "from catgrasp_jax.planner import plan\n"
+        "from catgrasp_jax.plan_figure import plot_plan\n"
+        "p = plan(scene.cloud, model, 'side', backend='mujoco')\n"
+        "print(p.table())\n"
+        "print('chosen by:', p.rule)\n"
+        "print('fit weights:', np.round(p.fit_weights, 3))\n"
+        "print('timings [s]:', {k: round(v, 3) for k, v in p.timings.items()})\n"
+        "png = plot_plan(p, scene.cloud, model, os.path.join(tempfile.mkdtemp(), 'plan.png'))\n"
+        "display(Image(filename=str(png)))"
+    ),
+    new_markdown_cell(
+        "## Evaluate on the true mug\n\n"
+        "The full trial (close, lift, hold, six 1 s shakes) of the chosen grasp and of the best-single\n"
+        "baseline (the best-fitting model's own grasp, §4.1) on the true mug at its true pose."
+    ),
+    new_code_cell(
+        "from catgrasp_jax.experiments.scoring import score_grasps\n"
+        "from catgrasp_jax.sim.render import render_trial\n"
+        "from catgrasp_jax.sim.scene import build_scene\n"
+        "trial = QUICK if SMALL else TrialConfig()\n"
+        "ours, single = score_grasps([scene, scene], np.stack([p.pose, p.best_single.pose]),\n"
+        "                            np.array([p.spread, p.best_single.spread]), trial)\n"
+        "print(f'planned:     {OUTCOME_NAMES[ours.outcome]:>8}  epsilon {ours.epsilon:.4f}')\n"
+        "print(f'best single: {OUTCOME_NAMES[single.outcome]:>8}  epsilon {single.epsilon:.4f}')\n"
+        "png = render_trial(build_scene(mug), p.pose, os.path.join(tempfile.mkdtemp(), 'grasp.png'), p.spread,\n"
+        "                   scene.pose, trial)\n"
+        "display(Image(filename=str(png)))"
+    ),
+]
+
+GRADIENT_VS_SIMPLEX = [
+    new_markdown_cell(
+        "# 03 - Gradient vs simplex on pipeline scenes\n\n"
+        "The paper maximised Eq. 2 with Matlab's `fminsearch` (Nelder-Mead). Here the default is L-BFGS on\n"
+        "the log objective, jitted and vmapped over the starts. This notebook compares the two on scenes\n"
+        "made by the real pipeline (leave-one-out views of the default mugs, registered to the other six):\n"
+        "the objective each reaches, how many evaluations and how much time it takes, and how the best\n"
+        "value so far grows with the evaluations."
+    ),
+    new_code_cell(
+        "import os, time\n"
+        "import numpy as np\n"
+        "import matplotlib.pyplot as plt\n"
+        "from catgrasp_jax.data import default_model\n"
+        "from catgrasp_jax.experiments.scenes import make_test_scene\n"
+        "from catgrasp_jax.objective import ObjectiveConfig\n"
+        "from catgrasp_jax.optimize import Bounds, SolverOptions, solve\n"
+        "from catgrasp_jax.planner import PlannerConfig, build_scene_for, register_many\n\n"
+        "SMALL = bool(os.environ.get('CATGRASP_NOTEBOOK_SMALL'))\n"
+        "full = default_model('mug')\n"
+        "held = range(2) if SMALL else range(len(full.objects))\n"
+        "tasks = ['top'] if SMALL else list(full.tasks)\n"
+        "cases = []  # (name, task, Scene) with the six other mugs' registrations\n"
+        "for i in held:\n"
+        "    sub = full.subset([k for k in range(len(full.objects)) if k != i])\n"
+        "    view = make_test_scene(full.objects[i], seed=i)\n"
+        "    fits = register_many([view.cloud], sub, PlannerConfig().registration, workers=1)[0]\n"
+        "    for task in tasks:\n"
+        "        if sub.demos_for(task):\n"
+        "            cases.append((full.objects[i].name, task, build_scene_for(sub, fits)[0]))\n"
+        "print(len(cases), 'pipeline scenes')"
+    ),
+    new_code_cell(
+        "cfg = ObjectiveConfig(density='laplace')\n"
+        "bounds = Bounds.table(0.03)\n"
+        "rows = []\n"
+        "for name, task, sc in cases:\n"
+        "    for solver in ('lbfgs', 'nelder_mead'):\n"
+        "        solve(sc, cfg, task, solver=solver, bounds=bounds)  # warm-up (compile)\n"
+        "        t0 = time.perf_counter()\n"
+        "        r = solve(sc, cfg, task, solver=solver, bounds=bounds)\n"
+        "        rows.append((name, task, solver, float(r.log_objective), int(np.sum(r.num_evals)),\n"
+        "                     time.perf_counter() - t0))\n"
+        "print(f\"{'case':8} {'task':7} {'solver':12} {'log f':>8} {'evals':>7} {'ms':>8}\")\n"
+        "for row in rows:\n"
+        "    print(f'{row[0]:8} {row[1]:7} {row[2]:12} {row[3]:8.3f} {row[4]:7d} {1000 * row[5]:8.1f}')\n"
+        "lb = np.array([r[3] for r in rows if r[2] == 'lbfgs'])\n"
+        "nm = np.array([r[3] for r in rows if r[2] == 'nelder_mead'])\n"
+        "fig, axes = plt.subplots(1, 3, figsize=(15, 4))\n"
+        "axes[0].scatter(nm, lb); lo, hi = min(lb.min(), nm.min()), max(lb.max(), nm.max())\n"
+        "axes[0].plot([lo, hi], [lo, hi], 'k--', lw=0.8)\n"
+        "axes[0].set_xlabel('log f, Nelder-Mead'); axes[0].set_ylabel('log f, L-BFGS')\n"
+        "for k, solver in enumerate(('lbfgs', 'nelder_mead')):\n"
+        "    axes[1].bar(k, np.median([r[4] for r in rows if r[2] == solver]))\n"
+        "    axes[2].bar(k, 1000 * np.median([r[5] for r in rows if r[2] == solver]))\n"
+        "for a, label in ((axes[1], 'median evaluations'), (axes[2], 'median time [ms]')):\n"
+        "    a.set_xticks([0, 1], ['L-BFGS', 'Nelder-Mead']); a.set_ylabel(label)\n"
+        "plt.tight_layout(); plt.show()"
+    ),
+    new_markdown_cell(
+        "## Convergence: the best value so far against the evaluations\n\n"
+        "With `SolverOptions(history=True)` both solvers record, per start, the best point so far. Each line\n"
+        "is one start (one training model) of the first scene."
+    ),
+    new_code_cell(
+        "name, task, sc = cases[0]\n"
+        "fig, ax = plt.subplots(figsize=(7, 4))\n"
+        "for solver, colour in (('lbfgs', 'tab:blue'), ('nelder_mead', 'tab:orange')):\n"
+        "    r = solve(sc, cfg, task, solver=solver, bounds=bounds, options=SolverOptions(history=True))\n"
+        "    for m in np.flatnonzero(np.asarray(r.start_valid)):\n"
+        "        ax.plot(np.asarray(r.path_evals)[m], np.asarray(r.path_log_objective)[m], color=colour, lw=1,\n"
+        "                label=solver if m == np.flatnonzero(np.asarray(r.start_valid))[0] else None)\n"
+        "ax.set_xscale('log'); ax.set_xlabel('evaluations'); ax.set_ylabel('search log f (best so far)')\n"
+        "ax.set_title(f'{name}, task {task}: one line per start'); ax.legend()\n"
+        "plt.show()"
+    ),
+    new_markdown_cell(
+        "## What the grasp does\n\n"
+        "Same objective, different optimum? Where the two solvers end at different poses, the trial on the\n"
+        "true mug decides (`catgrasp experiment solvers` runs this over all 21 leave-one-out cases, with\n"
+        "validation, and writes `benchmarks/results/experiments/solver_comparison.md`)."
+    ),
+    new_code_cell(
+        "gap = lb - nm\n"
+        "print(f'log f (L-BFGS) - log f (Nelder-Mead): median {np.median(gap):.4f}, min {gap.min():.4f}, '\n"
+        "      f'max {gap.max():.4f} over {len(gap)} scenes')\n"
+        "plt.figure(figsize=(6, 3)); plt.hist(gap, bins=20); plt.xlabel('log f gap (L-BFGS - Nelder-Mead)')\n"
+        "plt.ylabel('scenes'); plt.show()"
+    ),
+]
+
+NOTEBOOKS = {
+    "01_objective.ipynb": OBJECTIVE,
+    "02_end_to_end.ipynb": END_TO_END,
+    "03_gradient_vs_simplex.ipynb": GRADIENT_VS_SIMPLEX,
+}
 
 
 def build(name: str, cells: list) -> nbformat.NotebookNode:
@@ -150,8 +337,11 @@ def execute(nb: nbformat.NotebookNode, timeout: int = 900) -> nbformat.NotebookN
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--execute", action="store_true")
+    parser.add_argument("--only", help="build just this notebook (file name)")
     args = parser.parse_args()
     for name, cells in NOTEBOOKS.items():
+        if args.only and name != args.only:
+            continue
         nb = build(name, cells)
         if args.execute:
             execute(nb)
