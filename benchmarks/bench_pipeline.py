@@ -84,6 +84,7 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=0, help="registration processes (0: one per core, max 16)")
     ap.add_argument("--task", default="top")
     ap.add_argument("--no-validate", action="store_true", help="time without the validation trials")
+    ap.add_argument("--schedule", default="full", choices=["full", "quick"], help="validation trial schedule")
     ap.add_argument("--quick", action="store_true", help="short sizes (tests)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
@@ -99,7 +100,10 @@ def main(argv=None) -> int:
     from catgrasp_jax.sim import resolve_backend
 
     model = default_model("mug")
-    config = PlannerConfig(workers=args.workers, validate=not args.no_validate)
+    from catgrasp_jax.sim.trial import TrialConfig
+
+    trial = TrialConfig.quick() if args.schedule == "quick" else TrialConfig()
+    config = PlannerConfig(workers=args.workers, validate=not args.no_validate, trial=trial)
     clouds = load_scenes(args.scenes)
     # One scene, after a warm-up.
     plan(clouds[0], model, args.task, config)
@@ -123,6 +127,7 @@ def main(argv=None) -> int:
         "backend": resolve_backend("auto"),
         "task": args.task,
         "validate": not args.no_validate,
+        "schedule": args.schedule,
         "scenes": len(clouds),
         "single_scene_seconds_median": float(np.median(single)),
         "single_scene_stages": {k: round(v, 4) for k, v in stages_single.items()},
@@ -137,12 +142,15 @@ def main(argv=None) -> int:
     if not args.quick:
         args.out.mkdir(parents=True, exist_ok=True)
         slug = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
-        base = args.out / f"pipeline_{slug}"
+        mode = "novalidation" if args.no_validate else args.schedule
+        base = args.out / f"pipeline_{slug}_{mode}"
         base.with_suffix(".json").write_text(json.dumps(out, indent=1))
         lines = [
-            f"# End-to-end planning on {out['device']} ({out['backend']} validation)",
+            f"# End-to-end planning on {out['device']} ({out['backend']} validation, {mode})",
             "",
-            f"`python benchmarks/bench_pipeline.py --scenes {len(clouds)}`",
+            f"`python benchmarks/bench_pipeline.py --scenes {len(clouds)}"
+            + (" --no-validate" if args.no_validate else f" --schedule {args.schedule}")
+            + "`",
             "",
             f"* one scene, after warm-up (registration to 7 models, solve, validation): median "
             f"{out['single_scene_seconds_median']:.3f} s over {args.repeats}; stages "

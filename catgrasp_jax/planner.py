@@ -17,7 +17,8 @@ returns a ``Plan``:
    trial's table contact instead).
 4. **Validation** (beyond the paper, which validated nothing online): the distinct start results are
    the candidates; each is run through the grasp trial (``sim.run_trials``, MJX on a GPU, C MuJoCo on
-   a CPU; the short ``TrialConfig.quick`` schedule by default) on the ``validation_models`` best-fitting
+   a CPU; the full ``TrialConfig()`` schedule by default: the short one, 0.25 s shakes, passes top grasps
+   that the full one sees twist out of the hand) on the ``validation_models`` best-fitting
    registered training models (model i placed at T_i). Its *expected stability* is the φ-weighted
    share of those models on which it succeeded. A candidate is rejected when the open hand contains
    more than ``max_penetrating_points`` observed points (``sim.clearance``) or its palm is below
@@ -89,7 +90,8 @@ class PlannerConfig:
       stability_threshold: least expected stability of an acceptable candidate.
       merge_position, merge_angle: start results closer than these [m, rad] are one candidate.
       max_penetrating_points, penetration_margin: the observed-cloud collision check.
-      trial: the validation trial's schedule. backend: ``"auto"``, ``"mjx"`` or ``"mujoco"``.
+      trial: the validation trial's schedule (default: the full ``TrialConfig()``; ``TrialConfig.quick()``
+        is 3x faster and more optimistic). backend: ``"auto"``, ``"mjx"`` or ``"mujoco"``.
       workers: registration processes in ``plan_batch`` (0: one per CPU core, at most 16).
       seed: registration seed.
     """
@@ -107,7 +109,7 @@ class PlannerConfig:
     merge_angle: float = 0.05
     max_penetrating_points: int = 3
     penetration_margin: float = 0.003
-    trial: TrialConfig | None = None  # None: TrialConfig.quick()
+    trial: TrialConfig | None = None  # None: TrialConfig(), the evaluation's own schedule
     backend: str = "auto"
     workers: int = 0
     seed: int = 0
@@ -409,7 +411,7 @@ def plan_batch(
     config = dataclasses.replace(config or PlannerConfig(), **changes)
     _check_task(model, task)
     obj_cfg = _objective_config(model, config)
-    trial = config.trial if config.trial is not None else TrialConfig.quick()
+    trial = config.trial if config.trial is not None else TrialConfig()
     if len(clouds) == 0:
         return []
     timings: dict[str, float] = {}

@@ -200,20 +200,14 @@ def placements(
     for s in tqdm(scenes, desc="placements", disable=not progress):
         runs += run_methods([s], model, "top", config, METHODS, _trial(quick))
     rows = []
+    # Registration errors per scene (the density runs hold the fits; best single shares them).
+    reg = {r.scene.name: _registration_errors(r) for r in runs if r.plan is not None}
     for r in runs:
-        dpos, dang = _registration_errors(r) if r.plan is not None else (np.nan, np.nan)
-        if r.plan is None:  # best single: registration error of its own model
-            pass
-        stab = r.plan.candidate.stability if r.plan is not None else float("nan")
+        dpos, dang = reg.get(r.scene.name, (0.0, 0.0))
+        # Best single's grasp is its model's own demonstration, stable there by training: stability 1.
+        stab = r.plan.candidate.stability if r.plan is not None else 1.0
         cause = failure_cause(
-            r.score,
-            dpos if np.isfinite(dpos) else 0.0,
-            dang if np.isfinite(dang) else 0.0,
-            "top",
-            stab,
-            config.stability_threshold,
-            float(r.pose[2]),
-            config.z_min,
+            r.score, dpos, dang, "top", stab, config.stability_threshold, float(r.pose[2]), config.z_min
         )
         rows.append(_row(r, "top", config, {"cause": cause}))
     counts = {}
@@ -221,7 +215,10 @@ def placements(
         mine = [row for row in rows if row["method"] == m]
         counts[m] = {o: int(sum(row["outcome"] == o for row in mine)) for o in OUTCOME_NAMES}
         counts[m]["causes"] = {c: int(sum(row["cause"] == c for row in mine)) for c in CAUSES}
-        counts[m]["failure_rate"] = float(np.mean([row["outcome"] != "success" for row in mine]))
+        # The paper's Table 2 has success / partial success / failure: its failure rate counts failures
+        # only (here failure or collision); ``not_success_rate`` also counts the partial ones.
+        counts[m]["failure_rate"] = float(np.mean([row["outcome"] in ("failure", "collision") for row in mine]))
+        counts[m]["not_success_rate"] = float(np.mean([row["outcome"] != "success" for row in mine]))
     summary = {"counts": counts, "scenes": len(scenes), "seconds": time.perf_counter() - t0}
     return {"experiment": "placements", "rows": rows, "summary": summary, "quick": quick}
 

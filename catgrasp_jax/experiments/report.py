@@ -78,14 +78,23 @@ def markdown(result: dict, command: str) -> str:
                 lines.append(f"| {knife} | " + " | ".join(f"{v[m]:.4f}" for m in METHODS) + " |")
     elif name == "placements":
         lines += [
-            "| method | success | partial | failure | collision | failure rate | " + " | ".join(CAUSES) + " |",
-            "|---" * (6 + len(CAUSES)) + "|",
+            "| method | success | partial | failure | collision | failure rate | not-success rate | "
+            + " | ".join(CAUSES)
+            + " |",
+            "|---" * (7 + len(CAUSES)) + "|",
         ]
         for m, c in s["counts"].items():
             lines.append(
                 f"| {LABELS[m]} | {c['success']} | {c['partial']} | {c['failure']} | {c['collision']} | "
-                f"{c['failure_rate']:.2f} | " + " | ".join(str(c["causes"][k]) for k in CAUSES) + " |"
+                f"{c['failure_rate']:.2f} | {c.get('not_success_rate', float('nan')):.2f} | "
+                + " | ".join(str(c["causes"][k]) for k in CAUSES)
+                + " |"
             )
+        lines += [
+            "",
+            "Failure rate: failure + collision (the paper's Table 2 counts partial successes apart); the causes "
+            "are assigned to every grasp that is not a success (`experiments.scoring`).",
+        ]
     elif name == "solver_comparison":
         lines += [
             "| solver | median log f | median evaluations | median optimisation [s] | success rate |",

@@ -12,8 +12,9 @@ Failure causes (paper Table 2), assigned in this order to a grasp that is not a 
 2. *registration failure*: the best-fitting model's origin is more than 1.5 cm from the true object's
    (the frame origin is the footprint centre, comparable across shapes), or for tasks that depend on
    the yaw (side, handle) its yaw is more than 30° off;
-3. *shape dissimilarity*: registration fine and the planner's validation expected the grasp to hold
-   (stability >= its threshold) on the registered models, yet it failed on the true object;
+3. *shape dissimilarity*: registration fine and the grasp was expected to hold on the registered
+   models (the planner's validation: stability >= its threshold; best single: its own model's stable
+   demonstration), yet it failed on the true object;
 4. *other*: the rest (e.g. the planner already expected a failure: no stable candidate).
 """
 

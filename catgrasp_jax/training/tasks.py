@@ -11,7 +11,7 @@ R = Rz Ry Rx); the palm approaches along its +z.
 * mug / handle: from the handle side (approach -x, R = Rz(pi) Ry(pi/2)) at the handle's mid height.
 * bottle / side: like the mug's side grasp, at 40 % of the body height.
 * hammer / use, knife / use: from above onto the grip (the handle's end away from the head), the
-  fingers closing across it.
+  fingers closing across it; the region reaches from the grip's centre 7 cm toward the head.
 
 ``TaskRule.sample`` draws candidate poses uniformly in the search region around the seed.
 """
@@ -57,8 +57,10 @@ class TaskRule:
             hb = obj.params.get("body_height", h)
             return np.array([-(r + 0.025), 0.0, 0.4 * hb, 0.0, np.pi / 2, 0.0])
         if self.category in ("hammer", "knife") and self.task == "use":
-            grip = obj.primitives[1].pos  # the grip capsule (``objects.tools``)
-            return np.array([float(grip[0]), 0.0, TOP_CLEARANCE, np.pi, 0.0, 0.0])
+            grip = obj.primitives[1].pos  # the grip capsule (``objects.tools``), its centre
+            # 3 cm from the grip's centre toward the head: nearer the centre of mass (the steel head
+            # makes a grasp at the grip's far end twist out of the hand when lifted).
+            return np.array([float(grip[0]) + 0.03, 0.0, TOP_CLEARANCE, np.pi, 0.0, 0.0])
         raise CatgraspInputError(f"no seed rule for task {self.task!r} of {self.category!r}")
 
     def sample(self, obj: GraspObject, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -80,8 +82,8 @@ CATEGORY_TASKS: dict[str, dict[str, TaskRule]] = {
         "handle": TaskRule("mug", "handle", (0.012, 0.012, 0.015, 0.1, 0.1, 0.25)),
     },
     "bottle": {"side": TaskRule("bottle", "side", (0.01, 0.012, 0.02, 0.1, 0.1, 0.25))},
-    "hammer": {"use": TaskRule("hammer", "use", (0.02, 0.01, 0.02, 0.1, 0.1, 0.3))},
-    "knife": {"use": TaskRule("knife", "use", (0.015, 0.008, 0.02, 0.1, 0.1, 0.3))},
+    "hammer": {"use": TaskRule("hammer", "use", (0.04, 0.01, 0.02, 0.1, 0.1, 0.3))},
+    "knife": {"use": TaskRule("knife", "use", (0.04, 0.008, 0.02, 0.1, 0.1, 0.3))},
 }
 
 
