@@ -30,6 +30,7 @@ from catgrasp_jax.sim import resolve_backend  # noqa: E402
 from catgrasp_jax.sim.scene import build_scene  # noqa: E402
 from catgrasp_jax.sim.trial import TrialConfig  # noqa: E402
 from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance  # noqa: E402
+from catgrasp_jax.training.inspect import tightness_table  # noqa: E402
 from catgrasp_jax.training.train import train_category  # noqa: E402
 
 
@@ -84,19 +85,31 @@ def main(argv=None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / f"training_{tag}.json").write_text(json.dumps(out, indent=2))
         cache = os.environ.get("JAX_COMPILATION_CACHE_DIR", "off")
-        md = [
-            f"# Training the default {args.category} model: {out['device']}",
-            "",
-            f"`python benchmarks/bench_training.py{' --tag ' + args.tag if args.tag else ''}` ({out['backend']} back "
-            f"end, {out['schedule']} schedule; JAX compilation cache: {cache}).",
-            "",
-            f"- wall time: {seconds:.1f} s for {out['objects']} objects, {out['demonstrations']} demonstrations",
-            f"- covariance exploration: {out['exploration_trials_per_s']:.1f} trials/s "
-            f"({explore_trials} trials for object 0)",
-            "",
-            "Left out:",
-            "",
-        ] + [f"- {line}" for line in report]
+        flag = f" --tag {args.tag}" if args.tag else ""
+        md = (
+            [
+                f"# Training the default {args.category} model: {out['device']}",
+                "",
+                f"`python benchmarks/bench_training.py{flag}` ({out['backend']} back end, {out['schedule']} "
+                f"schedule; JAX compilation cache: {cache}).",
+                "",
+                f"- wall time: {seconds:.1f} s for {out['objects']} objects, {out['demonstrations']} demonstrations",
+                f"- covariance exploration: {out['exploration_trials_per_s']:.1f} trials/s "
+                f"({explore_trials} trials for object 0)",
+                "",
+                "Left out:",
+                "",
+            ]
+            + [f"- {line}" for line in report]
+            + [
+                "",
+                "Eq. 6 tightness per task (the paper observes handle grasps tighter than top grasps):",
+                "",
+                "```",
+                tightness_table(model),
+                "```",
+            ]
+        )
         (args.out / f"training_{tag}.md").write_text("\n".join(md) + "\n")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -136,3 +136,18 @@ def test_train_and_inspect_commands(tmp_path, capsys):
     assert "category mug" in text and "mug_0" in text
     assert any((out / "pictures").glob("*.png")) or not model.demonstrations
     assert main(["inspect", str(tmp_path / "missing")]) == 2
+
+
+def test_task_tightness_orders_tasks_by_their_sigmas():
+    from dataclasses import replace
+
+    from catgrasp_jax.data import default_model
+    from catgrasp_jax.training.inspect import task_tightness, tightness_table
+
+    model = default_model("mug")
+    scale = {"top": 1.0, "side": 2.0, "handle": 0.5}
+    demos = tuple(replace(d, sigma=np.full(6, 0.002) * scale[d.task]) for d in model.demonstrations)
+    t = task_tightness(replace(model, demonstrations=demos))
+    assert t["handle"]["geometric_mean_scaled"] < t["top"]["geometric_mean_scaled"] < t["side"]["geometric_mean_scaled"]
+    np.testing.assert_allclose(t["side"]["median_sigma"], 0.004)
+    assert "handle" in tightness_table(model)

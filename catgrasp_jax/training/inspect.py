@@ -8,7 +8,7 @@ import numpy as np
 
 from catgrasp_jax.training.store import CategoryModel
 
-__all__ = ["summary_table", "write_pictures"]
+__all__ = ["summary_table", "task_tightness", "tightness_table", "write_pictures"]
 
 
 def summary_table(model: CategoryModel) -> str:
@@ -40,6 +40,41 @@ def summary_table(model: CategoryModel) -> str:
     ]
     if missing:
         rows += ["", "no stable demonstration: " + ", ".join(f"{n} / {t}" for n, t in missing)]
+    if model.demonstrations:
+        rows += ["", tightness_table(model)]
+    return "\n".join(rows)
+
+
+def task_tightness(model: CategoryModel) -> dict[str, dict[str, np.ndarray | float]]:
+    """Per task, the median Eq. 6 sigma per DOF over its demonstrations (m and rad) and the geometric
+    mean of the six sigmas in scaled units (mm and degrees): smaller = a tighter grasp (paper §4.1
+    observes handle grasps tighter than top grasps)."""
+    out = {}
+    for task in model.tasks:
+        sig = np.array([d.sigma for d in model.demos_for(task)])
+        if len(sig) == 0:
+            continue
+        scaled = np.concatenate([1000.0 * sig[:, :3], np.rad2deg(sig[:, 3:])], axis=1)
+        out[task] = {
+            "demonstrations": len(sig),
+            "median_sigma": np.median(sig, axis=0),
+            "geometric_mean_scaled": float(np.exp(np.mean(np.log(np.maximum(scaled, 1e-9))))),
+        }
+    return out
+
+
+def tightness_table(model: CategoryModel) -> str:
+    """``task_tightness`` as text."""
+    rows = [
+        f"{'task':7s} {'n':>3s} {'median sigma xyz [mm]':>22s} {'median sigma angles [deg]':>26s} "
+        f"{'geo. mean (mm, deg)':>20s}"
+    ]
+    for task, t in task_tightness(model).items():
+        s = t["median_sigma"]
+        rows.append(
+            f"{task:7s} {t['demonstrations']:3d} {' '.join(f'{1000 * v:6.2f}' for v in s[:3]):>22s} "
+            f"{' '.join(f'{np.rad2deg(v):7.2f}' for v in s[3:]):>26s} {t['geometric_mean_scaled']:20.2f}"
+        )
     return "\n".join(rows)
 
 
