@@ -105,18 +105,22 @@ def main(argv=None) -> int:
     trial = TrialConfig.quick() if args.schedule == "quick" else TrialConfig()
     config = PlannerConfig(workers=args.workers, validate=not args.no_validate, trial=trial)
     clouds = load_scenes(args.scenes)
-    # One scene, after a warm-up.
-    plan(clouds[0], model, args.task, config)
-    single = []
-    for k in range(args.repeats):
-        t0 = time.perf_counter()
-        p = plan(clouds[k % len(clouds)], model, args.task, config)
-        single.append(time.perf_counter() - t0)
-    stages_single = p.timings
+    # One scene, after a warm-up (skipped with --repeats 0).
+    single, stages_single = [float("nan")], {}
+    if args.repeats > 0:
+        plan(clouds[0], model, args.task, config)
+        single = []
+        for k in range(args.repeats):
+            t0 = time.perf_counter()
+            p = plan(clouds[k % len(clouds)], model, args.task, config)
+            single.append(time.perf_counter() - t0)
+        stages_single = p.timings
+        print(f"single scene: median {np.median(single):.3f} s", flush=True)
     # The batch: a warm-up run of the same batch, then the timed run.
     t0 = time.perf_counter()
-    plan_batch(clouds, model, args.task, config)
+    warm = plan_batch(clouds, model, args.task, config)
     first = time.perf_counter() - t0
+    print(f"first batch run: {first:.1f} s, stages {warm[0].timings} (per scene)", flush=True)
     t0 = time.perf_counter()
     plans = plan_batch(clouds, model, args.task, config)
     seconds = time.perf_counter() - t0

@@ -93,6 +93,8 @@ class PlannerConfig:
       trial: the validation trial's schedule (default: the full ``TrialConfig()``; ``TrialConfig.quick()``
         is 3x faster and more optimistic). backend: ``"auto"``, ``"mjx"`` or ``"mujoco"``.
       workers: registration processes in ``plan_batch`` (0: one per CPU core, at most 16).
+      devices: local devices for the batched solve and MJX validation, the scene axis sharded over
+        them (``sharding``; 0: all; 1: no sharding).
       seed: registration seed.
     """
 
@@ -112,6 +114,7 @@ class PlannerConfig:
     trial: TrialConfig | None = None  # None: TrialConfig(), the evaluation's own schedule
     backend: str = "auto"
     workers: int = 0
+    devices: int = 0
     seed: int = 0
 
 
@@ -431,9 +434,28 @@ def plan_batch(
     timings["mixture"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    result = solve(
-        scenes, obj_cfg, task, solver=config.solver, bounds=Bounds.table(config.z_min), options=config.options
-    )
+    mesh = None
+    if config.devices != 1 and len(clouds) > 1:
+        import jax
+
+        from catgrasp_jax.sharding import scene_mesh, solve_sharded
+
+        if len(jax.local_devices()) > 1:
+            mesh = scene_mesh(config.devices or None)
+    if mesh is not None:
+        result = solve_sharded(
+            scenes,
+            obj_cfg,
+            task,
+            mesh=mesh,
+            solver=config.solver,
+            bounds=Bounds.table(config.z_min),
+            options=config.options,
+        )
+    else:
+        result = solve(
+            scenes, obj_cfg, task, solver=config.solver, bounds=Bounds.table(config.z_min), options=config.options
+        )
     result = MultistartResult(*[None if a is None else np.asarray(a) for a in result])
     timings["optimisation"] = time.perf_counter() - t0
 
@@ -509,6 +531,7 @@ def plan_batch(
             config=trial,
             backend=config.backend,
             object_index=index,
+            mesh=mesh,
         )
         outcome, epsilon = np.asarray(res.outcome), np.asarray(res.epsilon)
     timings["validation"] = time.perf_counter() - t0

@@ -38,17 +38,19 @@ def run_trials(
     config: TrialConfig = TrialConfig(),
     backend: str = "auto",
     object_index: np.ndarray | None = None,
+    mesh=None,
 ) -> TrialResult:
     """Run grasp trials of palm ``poses`` (N, 6) [m, rad] on ``scene`` with the chosen back end.
 
     Several scenes (objects of one category) with ``object_index`` (N,) batch over objects; the C
-    back end then runs each object's trials in its own rollout.
+    back end then runs each object's trials in its own rollout. ``mesh`` (``sharding.scene_mesh``)
+    splits the MJX batch over several devices (ignored by the C back end).
     """
     which = resolve_backend(backend)
     if which == "mjx":
         from catgrasp_jax.sim.mjx_backend import run_trials_mjx
 
-        return run_trials_mjx(scene, poses, object_poses, spread, config, object_index)
+        return run_trials_mjx(scene, poses, object_poses, spread, config, object_index, mesh=mesh)
     from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
 
     if isinstance(scene, SceneModel):

@@ -162,6 +162,7 @@ def run_trials_mjx(
     config: TrialConfig = TrialConfig(),
     object_index: np.ndarray | None = None,
     quality: QualityOptions = QualityOptions(),
+    mesh=None,
 ) -> TrialResult:
     """Grasp trials of ``poses`` (N, 6) [m, rad] in MJX, one ``jit(vmap)`` call.
 
@@ -169,6 +170,8 @@ def run_trials_mjx(
       scene: one scene, or several scenes of one category (same topology); then ``object_index``
         (N,) says which object each trial grasps (default: all the first).
       poses, object_poses, spread, config: as ``run_trials_mujoco``.
+      mesh: a ``sharding.scene_mesh``: the trials are split over its devices (padded to a multiple
+        of their count), the objects' fields replicated; the same program, partitioned.
 
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
@@ -185,15 +188,25 @@ def run_trials_mjx(
     # Pad the batch to a bucket size (repeating trial 0) so that calls of nearby sizes share one
     # compiled program: a compile costs a minute on a GPU, more than thousands of extra trials.
     size = padded_batch_size(n)
+    if mesh is not None:
+        size = -(-size // mesh.size) * mesh.size
     pad = np.zeros(size - n, dtype=np.int64)
     take = np.concatenate([np.arange(n), pad])
-    res = fn(
+    inputs = (
         jnp.asarray(np.asarray(hand7)[take], jnp.float32),
         jnp.asarray(np.asarray(obj7)[take], jnp.float32),
         jnp.asarray(np.asarray(spread)[take], jnp.float32),
         jnp.asarray(index[take]),
-        fields,
     )
+    if mesh is not None and mesh.size > 1:
+        from jax.sharding import NamedSharding
+        from jax.sharding import PartitionSpec as P
+
+        from catgrasp_jax.sharding import shard_leading
+
+        inputs = shard_leading(inputs, mesh)
+        fields = jax.device_put(fields, NamedSharding(mesh, P()))
+    res = fn(*inputs, fields)
     return jax.tree_util.tree_map(lambda a: np.asarray(a)[:n], res)
 
 

@@ -1,0 +1,68 @@
+"""The scene axis sharded over 4 forced host devices gives the single-device results."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from catgrasp_jax.sharding import pad_leading
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_pad_leading_repeats_the_last_row_to_a_multiple():
+    tree = {"a": np.arange(10).reshape(5, 2), "b": np.arange(5.0)}
+    padded, n = pad_leading(tree, 4)
+    assert n == 5 and padded["a"].shape == (8, 2) and padded["b"].shape == (8,)
+    np.testing.assert_array_equal(padded["a"][5:], np.tile([[8, 9]], (3, 1)))
+    same, n = pad_leading(tree, 5)
+    assert n == 5 and same["a"] is tree["a"]
+
+
+CODE = r"""
+import os, sys, json
+import numpy as np
+import jax
+assert len(jax.devices()) == 4, jax.devices()
+from catgrasp_jax.objective import ObjectiveConfig
+from catgrasp_jax.optimize import Bounds, solve
+from catgrasp_jax.sharding import scene_mesh, solve_sharded
+from catgrasp_jax.synthetic import synthetic_scenes
+scenes = synthetic_scenes(10, seed=4)  # 10 scenes: not a multiple of 4 devices
+cfg = ObjectiveConfig(density="gaussian_r")
+one = solve(scenes, cfg, "top", bounds=Bounds.table(0.05))
+four = solve_sharded(scenes, cfg, "top", bounds=Bounds.table(0.05), mesh=scene_mesh(4))
+np.testing.assert_allclose(np.asarray(four.pose), np.asarray(one.pose), atol=1e-5)
+np.testing.assert_allclose(np.asarray(four.log_objective), np.asarray(one.log_objective), atol=1e-5)
+print("solve ok")
+if os.environ.get("WITH_MJX"):
+    from catgrasp_jax.objects import make_object
+    from catgrasp_jax.sim.mjx_backend import run_trials_mjx
+    from catgrasp_jax.sim.probes import probe_poses
+    from catgrasp_jax.sim.scene import build_scene
+    from catgrasp_jax.sim.trial import TrialConfig
+    scene = build_scene(make_object("mug", 2))
+    poses, spreads, _ = probe_poses(scene.obj, n=6)
+    a = run_trials_mjx(scene, poses, spread=spreads, config=TrialConfig.quick())
+    b = run_trials_mjx(scene, poses, spread=spreads, config=TrialConfig.quick(), mesh=scene_mesh(4))
+    np.testing.assert_array_equal(a.outcome, b.outcome)
+    # The annealed float32 epsilon search (sim.quality) moves by ~0.3 % with the partitioning.
+    np.testing.assert_allclose(a.epsilon, b.epsilon, rtol=1e-2, atol=1e-3)
+    print("mjx ok", a.outcome.tolist())
+"""
+
+
+@pytest.mark.timeout(900)
+def test_sharded_solve_and_mjx_trials_equal_the_single_device_path():
+    env = {
+        **os.environ,
+        "XLA_FLAGS": "--xla_force_host_platform_device_count=4",
+        "JAX_PLATFORMS": "cpu",
+        "WITH_MJX": "1",
+    }
+    out = subprocess.run([sys.executable, "-c", CODE], capture_output=True, text=True, timeout=880, env=env, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "solve ok" in out.stdout and "mjx ok" in out.stdout
