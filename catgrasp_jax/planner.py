@@ -340,10 +340,20 @@ def register_many(
     models = list(model.clouds)
     if workers <= 1 or len(clouds) < 2 * workers:
         return [register_all(c, models, params, seed) for c in clouds]
-    with ProcessPoolExecutor(
-        workers, mp_context=get_context("spawn"), initializer=_init_worker, initargs=(models,)
-    ) as pool:
-        return list(pool.map(_register_one, [(c, params, seed) for c in clouds], chunksize=4))
+    # The workers inherit the environment at spawn: keep their JAX on the CPU (no GPU claimed).
+    saved = {k: os.environ.get(k) for k in ("JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")}
+    os.environ.update(JAX_PLATFORMS="cpu", XLA_PYTHON_CLIENT_PREALLOCATE="false")
+    try:
+        with ProcessPoolExecutor(
+            workers, mp_context=get_context("spawn"), initializer=_init_worker, initargs=(models,)
+        ) as pool:
+            return list(pool.map(_register_one, [(c, params, seed) for c in clouds], chunksize=4))
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 # --------------------------------------------------------------------------- candidates
