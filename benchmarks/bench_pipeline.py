@@ -16,8 +16,11 @@ over ``--workers`` processes, one batched L-BFGS solve, one batched validation c
 
 * ``single``: ``plan`` of one cloud after a warm-up, the median of ``--repeats`` (registration
   included);
-* ``batch``: ``plan_batch`` of all scenes after a warm-up run of the same batch (so that no compile
-  is timed; the warm-up's wall time is reported as ``first_seconds``), with the stage timings.
+* ``batch``: ``plan_batch`` of all scenes after a warm-up run (so that no compile is timed; the
+  warm-up's wall time is reported as ``first_seconds``), with the stage timings. The warm-up plans
+  the same batch, or ``--warmup-scenes K`` of them: MJX validates large batches in chunks of
+  ``sim.mjx_backend.MAX_BATCH`` trials, so any warm-up of more than half a chunk's trials compiles
+  the program the big batch runs (the GPU's budget does not allow planning 1 000 scenes twice).
 
 Writes ``benchmarks/results/pipeline_<device>.json`` + ``.md`` (and ``--json PATH``).
 """
@@ -82,6 +85,10 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=5, help="single-scene repeats (median)")
     ap.add_argument("--workers", type=int, default=0, help="registration processes (0: one per core, max 16)")
+    ap.add_argument("--warmup-scenes", type=int, default=0, help="scenes in the warm-up run (0: all)")
+    ap.add_argument(
+        "--no-warmup", action="store_true", help="one timed run, compiles included (the MJX chunk times are logged)"
+    )
     ap.add_argument("--task", default="top")
     ap.add_argument("--no-validate", action="store_true", help="time without the validation trials")
     ap.add_argument("--schedule", default="full", choices=["full", "quick"], help="validation trial schedule")
@@ -93,7 +100,12 @@ def main(argv=None) -> int:
         print(f"wrote {make_views(args.make_views)}")
         return 0
 
+    import logging
+
     from machine import device_name
+
+    logging.basicConfig(format="%(name)s: %(message)s")
+    logging.getLogger("catgrasp_jax.sim.mjx_backend").setLevel(logging.INFO)
 
     from catgrasp_jax.data import default_model
     from catgrasp_jax.planner import PlannerConfig, plan, plan_batch
@@ -118,9 +130,15 @@ def main(argv=None) -> int:
         print(f"single scene: median {np.median(single):.3f} s", flush=True)
     # The batch: a warm-up run of the same batch, then the timed run.
     t0 = time.perf_counter()
-    warm = plan_batch(clouds, model, args.task, config)
+    warm_clouds = [] if args.no_warmup else clouds[: args.warmup_scenes] if args.warmup_scenes > 0 else clouds
+    if warm_clouds:
+        warm = plan_batch(warm_clouds, model, args.task, config)
+        if len(warm_clouds) < len(clouds):
+            # Compile the solve for the full scene count too (the warm-up's fits, no validation).
+            cycled = [warm[k % len(warm)].fits for k in range(len(clouds))]
+            plan_batch(clouds, model, args.task, config, fits=cycled, validate=False)
+        print(f"warm-up run ({len(warm_clouds)} scenes): {time.perf_counter() - t0:.1f} s", flush=True)
     first = time.perf_counter() - t0
-    print(f"first batch run: {first:.1f} s, stages {warm[0].timings} (per scene)", flush=True)
     t0 = time.perf_counter()
     plans = plan_batch(clouds, model, args.task, config)
     seconds = time.perf_counter() - t0
@@ -135,6 +153,7 @@ def main(argv=None) -> int:
         "scenes": len(clouds),
         "single_scene_seconds_median": float(np.median(single)),
         "single_scene_stages": {k: round(v, 4) for k, v in stages_single.items()},
+        "warmup_scenes": len(warm_clouds),
         "batch_first_seconds": first,
         "batch_seconds": seconds,
         "scenes_per_s": len(clouds) / seconds,
@@ -159,8 +178,12 @@ def main(argv=None) -> int:
             f"* one scene, after warm-up (registration to 7 models, solve, validation): median "
             f"{out['single_scene_seconds_median']:.3f} s over {args.repeats}; stages "
             + ", ".join(f"{k} {v:.3f} s" for k, v in out["single_scene_stages"].items()),
-            f"* {len(clouds)} scenes in one `plan_batch`: {seconds:.1f} s = **{out['scenes_per_s']:.1f} scenes/s** "
-            f"(first run, with compiles: {first:.1f} s); {trials} validation trials",
+            f"* {len(clouds)} scenes in one `plan_batch`: {seconds:.1f} s = **{out['scenes_per_s']:.1f} scenes/s** "(
+                f"(warm-up run of {len(warm_clouds)} scenes, with compiles: {first:.1f} s)"
+                if warm_clouds
+                else "(no warm-up: compiles included)"
+            )
+            + f"; {trials} validation trials",
             "* stages of the batch [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in out["batch_stages_seconds"].items()),
         ]
         base.with_suffix(".md").write_text("\n".join(lines) + "\n")

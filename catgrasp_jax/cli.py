@@ -85,6 +85,41 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_batch(args: argparse.Namespace) -> int:
+    from .batch import run_batch
+    from .planner import PlannerConfig
+    from .sim.trial import TrialConfig
+
+    config = PlannerConfig(
+        density=args.density,
+        solver=args.solver,
+        validate=not args.no_validate,
+        backend=args.backend,
+        trial=TrialConfig.quick() if args.quick_trials else None,
+    )
+    s = run_batch(
+        args.model,
+        args.scenes,
+        args.task,
+        args.out,
+        config=config,
+        batch_size=args.batch_size,
+        address=args.address,
+        num_cpus=args.num_cpus,
+        segment=args.segment,
+        retry_failed=args.retry_failed,
+        progress=not args.no_progress,
+    )
+    print(
+        f"{s.total} scenes: {s.planned} planned, {s.failed} failed, {s.skipped} already done "
+        f"({s.seconds:.1f} s, {s.scenes_per_s:.2f} scenes/s)"
+    )
+    for name, reason in sorted(s.errors.items()):
+        print(f"  {name}: {reason}")
+    print(f"wrote {args.out}/scenes/*.json and {args.out}/summary.json")
+    return 0
+
+
 def _cmd_experiment(args: argparse.Namespace) -> int:
     from .experiments import EXPERIMENTS, run_experiment
     from .experiments.report import write_report
@@ -204,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
     demo.add_argument("--seed", type=int, default=0, help="which novel mug and placement (default: 0)")
-    demo.add_argument("--task", default="top", choices=["top", "side", "handle"], help="task (default: top)")
+    demo.add_argument("--task", default="side", choices=["top", "side", "handle"], help="task (default: side)")
     demo.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
     demo.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
     demo.add_argument("--quick", action="store_true", help="short trial schedule for the evaluation")
@@ -244,6 +279,30 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--json", help="write the plan as JSON here")
     plan.add_argument("--png", help="write a picture of the plan here")
     plan.set_defaults(func=_cmd_plan)
+
+    batch = sub.add_parser(
+        "batch",
+        help="plan a task grasp for every cloud of a directory or glob (Ray; resumable)",
+        description="Ray reads and registers the clouds on the CPU cores (a local Ray by default, --address "
+        "for a cluster); the planner solves and validates them in batches. One JSON per scene under "
+        "OUT/scenes (errors recorded with their reason) and OUT/summary.json; a rerun skips finished scenes.",
+    )
+    batch.add_argument("--model", required=True, help="a category model directory (`catgrasp train`)")
+    batch.add_argument("--scenes", required=True, help="a directory of clouds (.npy/.ply/.pcd/.xyz) or a glob")
+    batch.add_argument("--task", required=True, help="a task of the model")
+    batch.add_argument("--out", required=True, help="results directory")
+    batch.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
+    batch.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
+    batch.add_argument("--batch-size", type=int, default=256, help="scenes per planner call (default 256)")
+    batch.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    batch.add_argument("--num-cpus", type=int, help="CPUs of the local Ray (default: all)")
+    batch.add_argument("--segment", action="store_true", help="the clouds include the table: remove it first")
+    batch.add_argument("--retry-failed", action="store_true", help="plan scenes recorded as errors again")
+    batch.add_argument("--no-validate", action="store_true", help="skip the validation trials")
+    batch.add_argument("--quick-trials", action="store_true", help="validate with the short trial schedule")
+    batch.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
+    batch.add_argument("--no-progress", action="store_true", help="no progress bar")
+    batch.set_defaults(func=_cmd_batch)
 
     exp = sub.add_parser(
         "experiment",

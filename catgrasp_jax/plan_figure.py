@@ -73,9 +73,9 @@ def plot_plan(plan: Plan, cloud: np.ndarray, model: CategoryModel, path: str | P
     _arrow(ax, plan.best_single.pose, color="royalblue", linewidth=1.5, linestyle="--")
     _frame(ax, cloud)
     ax.set_title(
-        f"task {plan.task}: {len(plan.candidates)} candidates (colour = expected stability), chosen thick "
-        f"({plan.rule}); best single dashed blue",
-        fontsize=8,
+        f"task {plan.task}: {len(plan.candidates)} candidates (colour = expected stability)\n"
+        f"chosen thick ({plan.rule}); best single dashed blue",
+        fontsize=9,
     )
     fig.tight_layout()
     path = Path(path)

@@ -112,6 +112,16 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene):
     both = (ref.epsilon > 0) & (mjx.epsilon > 0)
     assert np.median(np.abs(ref.epsilon[both] - mjx.epsilon[both]) / ref.epsilon[both]) < 0.1
     assert not np.any(mjx.nonfinite)
+    # A large batch runs in fixed chunks (one compiled program for every size): the same trials. XLA
+    # vectorises a batch of 16 differently from one of 32, so float rounding differs and a trial on
+    # the edge of a class can flip (seen: 1 of 32); the outcomes agree as closely as MJX and C do.
+    from catgrasp_jax.sim.mjx_backend import run_trials_mjx
+
+    chunked = run_trials_mjx(scenes, poses, spread=spreads, config=config, object_index=index, max_batch=16)
+    assert chunked.outcome.shape == (32,)
+    assert np.mean(chunked.outcome == mjx.outcome) >= 0.9, (chunked.outcome, mjx.outcome)
+    same = chunked.outcome == mjx.outcome
+    np.testing.assert_allclose(np.median(chunked.epsilon[same]), np.median(mjx.epsilon[same]), rtol=0.05, atol=1e-4)
 
 
 def test_object_batch_needs_one_topology(mug_scene):

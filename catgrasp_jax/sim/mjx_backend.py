@@ -15,6 +15,8 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
+import logging
+import time
 from collections.abc import Sequence
 
 import jax
@@ -37,7 +39,14 @@ from catgrasp_jax.sim.trial import (
     make_schedule,
 )
 
-__all__ = ["OBJECT_FIELDS", "object_fields", "padded_batch_size", "run_trials_mjx", "trial_function"]
+__all__ = ["MAX_BATCH", "OBJECT_FIELDS", "object_fields", "padded_batch_size", "run_trials_mjx", "trial_function"]
+
+_log = logging.getLogger(__name__)
+
+#: Trials per compiled MJX call for large batches: 4 096 is the largest batch measured on one H100
+#: and the fastest there (benchmarks/results/validation_nvidia_h100_80gb_hbm3.md).
+MAX_BATCH = 4096
+
 
 OBJECT_FIELDS = (
     "geom_size",
@@ -163,8 +172,9 @@ def run_trials_mjx(
     object_index: np.ndarray | None = None,
     quality: QualityOptions = QualityOptions(),
     mesh=None,
+    max_batch: int | None = MAX_BATCH,
 ) -> TrialResult:
-    """Grasp trials of ``poses`` (N, 6) [m, rad] in MJX, one ``jit(vmap)`` call.
+    """Grasp trials of ``poses`` (N, 6) [m, rad] in MJX, ``jit(vmap)`` calls of at most ``max_batch``.
 
     Args:
       scene: one scene, or several scenes of one category (same topology); then ``object_index``
@@ -172,6 +182,8 @@ def run_trials_mjx(
       poses, object_poses, spread, config: as ``run_trials_mujoco``.
       mesh: a ``sharding.scene_mesh``: the trials are split over its devices (padded to a multiple
         of their count), the objects' fields replicated; the same program, partitioned.
+      max_batch: the largest batch compiled; more trials run in chunks of exactly this size, one
+        program for every large call (None: one call of any size).
 
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
@@ -185,35 +197,49 @@ def run_trials_mjx(
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
     fields = object_fields(scenes)
     fn = trial_function(base, config, quality)
-    # Pad the batch to a bucket size (repeating trial 0) so that calls of nearby sizes share one
-    # compiled program: a compile costs a minute on a GPU, more than thousands of extra trials.
-    size = padded_batch_size(n)
-    if mesh is not None:
-        size = -(-size // mesh.size) * mesh.size
-    pad = np.zeros(size - n, dtype=np.int64)
-    take = np.concatenate([np.arange(n), pad])
-    inputs = (
-        jnp.asarray(np.asarray(hand7)[take], jnp.float32),
-        jnp.asarray(np.asarray(obj7)[take], jnp.float32),
-        jnp.asarray(np.asarray(spread)[take], jnp.float32),
-        jnp.asarray(index[take]),
-    )
+    hand7, obj7, spread = np.asarray(hand7), np.asarray(obj7), np.asarray(spread)
     if mesh is not None and mesh.size > 1:
         from jax.sharding import NamedSharding
         from jax.sharding import PartitionSpec as P
 
-        from catgrasp_jax.sharding import shard_leading
-
-        inputs = shard_leading(inputs, mesh)
         fields = jax.device_put(fields, NamedSharding(mesh, P()))
-    res = fn(*inputs, fields)
-    return jax.tree_util.tree_map(lambda a: np.asarray(a)[:n], res)
+    # Batches larger than ``max_batch`` run in chunks of exactly ``max_batch`` trials (the last one
+    # padded), so that every large call shares one compiled program and memory stays bounded.
+    chunk = n if max_batch is None or n <= max_batch else int(max_batch)
+    parts = []
+    for start in range(0, n, chunk):
+        m = min(chunk, n - start)
+        # Pad to a bucket size (repeating the chunk's first trial) so that calls of nearby sizes
+        # share one compiled program: a compile costs a minute on a GPU, more than thousands of trials.
+        size = padded_batch_size(m) if chunk == n else chunk
+        if mesh is not None:
+            size = -(-size // mesh.size) * mesh.size
+        take = np.concatenate([np.arange(start, start + m), np.full(size - m, start, dtype=np.int64)])
+        inputs = (
+            jnp.asarray(hand7[take], jnp.float32),
+            jnp.asarray(obj7[take], jnp.float32),
+            jnp.asarray(spread[take], jnp.float32),
+            jnp.asarray(index[take]),
+        )
+        if mesh is not None and mesh.size > 1:
+            from catgrasp_jax.sharding import shard_leading
+
+            inputs = shard_leading(inputs, mesh)
+        t0 = time.perf_counter()
+        res = fn(*inputs, fields)
+        parts.append(jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], res))
+        _log.info("MJX trials %d-%d of %d (batch %d): %.2f s", start, start + m, n, size, time.perf_counter() - t0)
+    if len(parts) == 1:
+        return parts[0]
+    return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)
 
 
 def padded_batch_size(n: int) -> int:
-    """The compiled batch size for ``n`` trials: 8, 16, 32, ... up to 1024, then multiples of 1024."""
+    """The compiled batch size for ``n`` trials: the next power of two, at least 8.
+
+    ``run_trials_mjx`` never compiles more than ``max_batch`` trials (larger calls run in chunks
+    of exactly that size), so a process compiles at most a dozen shapes per trial schedule.
+    """
     if n <= 8:
         return 8
-    if n <= 1024:
-        return 1 << (n - 1).bit_length()
-    return -(-n // 1024) * 1024
+    return 1 << (n - 1).bit_length()
