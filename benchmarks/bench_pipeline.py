@@ -171,14 +171,13 @@ def main(argv=None) -> int:
         lines = [
             f"# End-to-end planning on {out['device']} ({out['backend']} validation, {mode})",
             "",
-            f"`python benchmarks/bench_pipeline.py --scenes {len(clouds)}"
-            + (" --no-validate" if args.no_validate else f" --schedule {args.schedule}")
-            + "`",
+            f"`python benchmarks/bench_pipeline.py {' '.join(sys.argv[1:] if argv is None else argv)}`",
             "",
             f"* one scene, after warm-up (registration to 7 models, solve, validation): median "
             f"{out['single_scene_seconds_median']:.3f} s over {args.repeats}; stages "
             + ", ".join(f"{k} {v:.3f} s" for k, v in out["single_scene_stages"].items()),
-            f"* {len(clouds)} scenes in one `plan_batch`: {seconds:.1f} s = **{out['scenes_per_s']:.1f} scenes/s** "(
+            f"* {len(clouds)} scenes in one `plan_batch`: {seconds:.1f} s = **{out['scenes_per_s']:.1f} scenes/s** "
+            + (
                 f"(warm-up run of {len(warm_clouds)} scenes, with compiles: {first:.1f} s)"
                 if warm_clouds
                 else "(no warm-up: compiles included)"
