@@ -218,6 +218,17 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_planner_arguments(p: argparse.ArgumentParser) -> None:
+    """The options ``plan`` and ``batch`` share: model, task, density, solver, table removal, validation."""
+    p.add_argument("--model", required=True, help="a category model directory (`catgrasp train`)")
+    p.add_argument("--task", required=True, help="a task of the model (e.g. top, side, handle, use)")
+    p.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
+    p.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
+    p.add_argument("--segment", action="store_true", help="the clouds include the table: remove it first")
+    p.add_argument("--no-validate", action="store_true", help="skip the validation trials")
+    p.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``catgrasp`` (one sub-command per job)."""
     parser = argparse.ArgumentParser(
@@ -268,14 +279,8 @@ def build_parser() -> argparse.ArgumentParser:
         "training model, maximise Eq. (2), validate the candidates on the registered models and print the "
         "chosen grasp with its checks.",
     )
-    plan.add_argument("--model", required=True, help="a category model directory (`catgrasp train`)")
     plan.add_argument("--cloud", required=True, help="the observed object cloud")
-    plan.add_argument("--task", required=True, help="a task of the model (e.g. top, side, handle, use)")
-    plan.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
-    plan.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
-    plan.add_argument("--segment", action="store_true", help="the cloud includes the table: remove it first")
-    plan.add_argument("--no-validate", action="store_true", help="skip the validation trials")
-    plan.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
+    _add_planner_arguments(plan)
     plan.add_argument("--json", help="write the plan as JSON here")
     plan.add_argument("--png", help="write a picture of the plan here")
     plan.set_defaults(func=_cmd_plan)
@@ -287,20 +292,14 @@ def build_parser() -> argparse.ArgumentParser:
         "for a cluster); the planner solves and validates them in batches. One JSON per scene under "
         "OUT/scenes (errors recorded with their reason) and OUT/summary.json; a rerun skips finished scenes.",
     )
-    batch.add_argument("--model", required=True, help="a category model directory (`catgrasp train`)")
     batch.add_argument("--scenes", required=True, help="a directory of clouds (.npy/.ply/.pcd/.xyz) or a glob")
-    batch.add_argument("--task", required=True, help="a task of the model")
     batch.add_argument("--out", required=True, help="results directory")
-    batch.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
-    batch.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
+    _add_planner_arguments(batch)
     batch.add_argument("--batch-size", type=int, default=256, help="scenes per planner call (default 256)")
     batch.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     batch.add_argument("--num-cpus", type=int, help="CPUs of the local Ray (default: all)")
-    batch.add_argument("--segment", action="store_true", help="the clouds include the table: remove it first")
     batch.add_argument("--retry-failed", action="store_true", help="plan scenes recorded as errors again")
-    batch.add_argument("--no-validate", action="store_true", help="skip the validation trials")
     batch.add_argument("--quick-trials", action="store_true", help="validate with the short trial schedule")
-    batch.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
     batch.add_argument("--no-progress", action="store_true", help="no progress bar")
     batch.set_defaults(func=_cmd_batch)
 
