@@ -109,7 +109,11 @@ def main(argv=None) -> int:
     ap.add_argument("--no-ray", action="store_true")
     ap.add_argument("--task", default="top")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    ap.add_argument("--report", type=Path, metavar="JSON", help="rewrite the markdown of a saved result and exit")
     args = ap.parse_args(argv)
+    if args.report:
+        args.report.with_suffix(".md").write_text(markdown(json.loads(args.report.read_text())))
+        return 0
     if args.host_devices > 1 and "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = (
             os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={args.host_devices}"
@@ -168,45 +172,54 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     slug = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
     base = args.out / f"scale_{slug}"
+    out["command"] = "python benchmarks/bench_scale.py " + " ".join(argv if argv is not None else sys.argv[1:])
     base.with_suffix(".json").write_text(json.dumps(out, indent=1))
+    base.with_suffix(".md").write_text(markdown(out))
+    print(f"wrote {base}.json and .md")
+    return 0
+
+
+def markdown(out: dict) -> str:
+    """The markdown report of a result dict (``python benchmarks/bench_scale.py --report JSON`` rewrites it)."""
+    local = out["local_devices"]
     note = (
         f"{local} forced host devices sharing {out['cores']} cores: this checks the partitioning, not a speed-up"
         if out["forced_host_devices"]
         else f"{local} {out['platform']} devices"
     )
-    lines = [
-        f"# Scale-out on {out['device']}",
-        "",
-        f"`python benchmarks/bench_scale.py {' '.join(argv if argv is not None else sys.argv[1:])}`; {note}.",
-        "",
-    ]
+    lines = [f"# Scale-out on {out['device']}", "", f"`{out.get('command', '')}`; {note}.", ""]
     for title, key in (
-        (f"Solve only ({args.solve_scenes} scenes)", "solve_only"),
-        (f"Solve + MJX validation ({args.scenes} scenes, {args.schedule} schedule)", "solve_and_validation"),
+        (f"Solve only ({out['solve_only']['scenes']} scenes)", "solve_only"),
+        (
+            f"Solve + MJX validation ({out['solve_and_validation']['scenes']} scenes, {out['schedule']} schedule)",
+            "solve_and_validation",
+        ),
     ):
         lines += [
             f"## {title}",
             "",
-            "| devices | s | scenes/s | speed-up | efficiency |",
-            "|---|---|---|---|---|",
+            "Wall time of `plan_batch(fits=...)` (mixture, solve, checks, validation; no registration), and its "
+            "two sharded stages.",
+            "",
+            "| devices | s | scenes/s | speed-up | efficiency | optimisation s | validation s |",
+            "|---|---|---|---|---|---|---|",
         ]
         lines += [
             f"| {r['devices']} | {r['seconds']:.2f} | {r['scenes_per_s']:.2f} | {r['speedup']:.2f} | "
-            f"{r['efficiency']:.2f} |"
+            f"{r['efficiency']:.2f} | {r.get('optimisation', float('nan')):.3f} | {r.get('validation', 0.0):.2f} |"
             for r in out[key]["runs"]
         ]
         lines.append("")
+    ray_rows = out["ray_registration"]["runs"]
     if ray_rows:
         lines += [
-            f"## Ray: read + register ({args.ray_scenes} scenes, 7 models each)",
+            f"## Ray: read + register ({out['ray_registration']['scenes']} scenes, 7 models each)",
             "",
             "| CPUs | s | scenes/s | speed-up |",
             "|---|---|---|---|",
             *[f"| {r['cpus']} | {r['seconds']:.1f} | {r['scenes_per_s']:.2f} | {r['speedup']:.2f} |" for r in ray_rows],
         ]
-    base.with_suffix(".md").write_text("\n".join(lines) + "\n")
-    print(f"wrote {base}.json and .md")
-    return 0
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -43,7 +43,7 @@ echo "setup: installing pinned dependencies into $VENV (first time: about a minu
 "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e ".[dev]" 2>&1 \
   | grep -v -E -e '^WARNING: Location' -e 'BuildBackendWarning' \
       -e 'Please be careful' -e 'name as your package' -e 'with strategy' -e '^\s*(!!|\*+)?\s*$' || true
-"$VENV/bin/python" -c "import catgrasp_jax, jax, jaxopt, optax, mujoco, open3d" 2>/dev/null || {
+"$VENV/bin/python" -c "import catgrasp_jax, jax, jaxopt, optax, mujoco, open3d, ray" 2>/dev/null || {
   echo "setup: error: the environment in $VENV does not import; see the pip output above" >&2
   exit 1
 }
