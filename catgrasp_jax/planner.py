@@ -44,11 +44,12 @@ from dataclasses import dataclass, field
 from multiprocessing import get_context
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import compose_poses, euler_to_matrix
-from catgrasp_jax.objective import ObjectiveConfig, log_phi, make_scene, stack_scenes
+from catgrasp_jax.objective import ObjectiveConfig, log_phi, make_scene
 from catgrasp_jax.optimize import Bounds, MultistartResult, SolverOptions, solve
 from catgrasp_jax.perception.registration import Fit, RegistrationParams, register_all
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
@@ -62,6 +63,7 @@ __all__ = [
     "PlannerConfig",
     "best_single",
     "build_scene_for",
+    "build_scenes_for",
     "plan",
     "plan_batch",
     "register_many",
@@ -265,9 +267,20 @@ def build_scene_for(model: CategoryModel, fits: list[Fit]):
 
     Returns ``(scene, spreads)`` with spreads (M, K) the demonstrations' finger spreads [rad].
     """
+    scenes, spreads = build_scenes_for(model, [fits])
+    return jax.tree.map(lambda a: a[0], scenes), spreads[0]
+
+
+def build_scenes_for(model: CategoryModel, all_fits: list[list[Fit]]):
+    """``build_scene_for`` of S clouds at once: one batched ``Scene`` (S, M, K, ...) and spreads (S, M, K).
+
+    The model's demonstrations are laid out once; the registrations compose with them in one call
+    (no loop over scenes).
+    """
     m = len(model.objects)
-    if len(fits) != m:
-        raise CatgraspInputError(f"{len(fits)} fits for a model of {m} objects")
+    for fits in all_fits:
+        if len(fits) != m:
+            raise CatgraspInputError(f"{len(fits)} fits for a model of {m} objects")
     per = [[d for d in model.demonstrations if d.object_index == i] for i in range(m)]
     k = max(1, max(len(p) for p in per))
     theta = np.zeros((m, k, 6))
@@ -281,23 +294,28 @@ def build_scene_for(model: CategoryModel, fits: list[Fit]):
             theta[i, j], q[i, j], spread[i, j], mask[i, j] = d.theta, d.quality, d.spread, True
             label[i, j] = model.tasks.index(d.task)
             var[i, j] = np.square(d.sigma)
-    t = np.stack([f.pose for f in fits])  # (M, 6)
-    means = np.asarray(compose_poses(np.broadcast_to(t[:, None], (m, k, 6)), theta), dtype=np.float64)
+    n = len(all_fits)
+    t = np.array([[f.pose for f in fits] for fits in all_fits], dtype=np.float64)  # (S, M, 6)
+    means = np.asarray(
+        compose_poses(np.broadcast_to(t[:, :, None], (n, m, k, 6)), np.broadcast_to(theta, (n, m, k, 6))),
+        dtype=np.float64,
+    )
     # Rotate the position variances by each registration's rotation, keeping the diagonal.
-    rot = np.asarray(euler_to_matrix(t[:, 3:]), dtype=np.float64)  # (M, 3, 3)
-    var[..., :3] = np.einsum("mij,mkj->mki", rot**2, var[..., :3])
+    rot = np.asarray(euler_to_matrix(t[..., 3:]), dtype=np.float64)  # (S, M, 3, 3)
+    var = np.broadcast_to(var, (n, m, k, 6)).copy()
+    var[..., :3] = np.einsum("smij,mkj->smki", rot**2, var[0, ..., :3])
     var = np.where(mask[..., None], np.maximum(var, 1e-10), 1.0)
     scene = make_scene(
         means,
         var,
-        np.where(mask, q, 0.0),
-        np.array([f.epsilon for f in fits]),
-        np.array([f.sigma for f in fits]),
-        task=label,
-        mask=mask,
+        np.broadcast_to(np.where(mask, q, 0.0), (n, m, k)),
+        np.array([[f.epsilon for f in fits] for fits in all_fits]),
+        np.array([[f.sigma for f in fits] for fits in all_fits]),
+        task=np.broadcast_to(label, (n, m, k)),
+        mask=np.broadcast_to(mask, (n, m, k)),
         tasks=model.tasks,
     )
-    return scene, spread
+    return scene, np.broadcast_to(spread, (n, m, k)).copy()
 
 
 def best_single(model: CategoryModel, fits: list[Fit], task: str) -> BestSingle:
@@ -438,9 +456,7 @@ def plan_batch(
     timings["registration"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    built = [build_scene_for(model, fits) for fits in all_fits]
-    scenes = stack_scenes([s for s, _ in built])
-    spreads = np.stack([sp for _, sp in built])  # (S, M, K)
+    scenes, spreads = build_scenes_for(model, all_fits)  # spreads (S, M, K)
     timings["mixture"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

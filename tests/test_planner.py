@@ -15,7 +15,16 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.experiments.scenes import make_test_scene
 from catgrasp_jax.geometry import compose_poses
 from catgrasp_jax.objects import make_object
-from catgrasp_jax.planner import RULES, PlannerConfig, best_single, plan, plan_batch, register_many
+from catgrasp_jax.planner import (
+    RULES,
+    PlannerConfig,
+    best_single,
+    build_scene_for,
+    build_scenes_for,
+    plan,
+    plan_batch,
+    register_many,
+)
 from catgrasp_jax.sim.clearance import hand_shape, points_in_hand
 from catgrasp_jax.sim.scene import build_scene
 
@@ -81,6 +90,31 @@ def test_batched_planning_equals_one_scene_at_a_time(mug_model, novel_scene):
         single = plan(cloud, mug_model, "top", fits=fits[k], validate=False)
         np.testing.assert_allclose(batch[k].pose, single.pose, atol=2e-4)
         assert batch[k].rule == RULES[3]
+
+
+def test_mixture_components_are_registrations_composed_with_demonstrations(side_plan, mug_model):
+    """X_ik = T_i ∘ θ_ik, Σ's position block rotated by T_i (diagonal kept); batched = one at a time."""
+    fits = side_plan.fits
+    moved = [f._replace(pose=f.pose + np.array([0.01, -0.02, 0.0, 0.0, 0.0, 0.3])) for f in fits]
+    batch, spreads = build_scenes_for(mug_model, [fits, moved])
+    assert batch.means.shape[:2] == (2, len(mug_model.objects)) and spreads.shape == batch.quality.shape
+    for s, fs in enumerate([fits, moved]):
+        one, spread = build_scene_for(mug_model, fs)
+        np.testing.assert_allclose(np.asarray(batch.means[s]), np.asarray(one.means), atol=1e-6)
+        np.testing.assert_allclose(np.asarray(batch.variances[s]), np.asarray(one.variances), rtol=1e-6)
+        np.testing.assert_array_equal(spreads[s], spread)
+    per = {}
+    for d in mug_model.demonstrations:
+        per.setdefault(d.object_index, []).append(d)
+    for i, demos in per.items():
+        for j, d in enumerate(demos):
+            x = np.asarray(compose_poses(moved[i].pose, d.theta))
+            np.testing.assert_allclose(np.asarray(batch.means[1, i, j]), x, atol=1e-5)
+            assert bool(batch.mask[1, i, j]) and mug_model.tasks[int(batch.task[1, i, j])] == d.task
+            # A rotation about z swaps the x/y variances' weights but keeps their sum and the z one.
+            v = np.asarray(batch.variances[1, i, j])
+            np.testing.assert_allclose(v[:2].sum(), np.sum(np.square(d.sigma[:2])), rtol=1e-4)
+            np.testing.assert_allclose(v[2:], np.square(d.sigma[2:]), rtol=1e-4)
 
 
 def test_open_hand_point_check_is_rigid_and_finds_points_in_the_palm():
