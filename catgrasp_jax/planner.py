@@ -62,6 +62,7 @@ __all__ = [
     "Plan",
     "PlannerConfig",
     "best_single",
+    "best_singles",
     "build_scene_for",
     "build_scenes_for",
     "plan",
@@ -321,15 +322,27 @@ def build_scenes_for(model: CategoryModel, all_fits: list[list[Fit]]):
 def best_single(model: CategoryModel, fits: list[Fit], task: str) -> BestSingle:
     """The best-fitting model (smallest ε_i) that has a demonstration of ``task``; its best-quality
     demonstration of the task mapped to the world: X = T_i ∘ θ_i (§4.1)."""
+    return best_singles(model, [fits], task)[0]
+
+
+def best_singles(model: CategoryModel, all_fits: list[list[Fit]], task: str) -> list[BestSingle]:
+    """``best_single`` of S clouds, the poses composed in one call."""
     _check_task(model, task)
-    order = np.argsort([f.epsilon for f in fits])
-    for i in order:
-        demos = [d for d in model.demos_for(task) if d.object_index == i]
-        if demos:
-            d = max(demos, key=lambda d: d.quality)
-            pose = np.asarray(compose_poses(fits[i].pose, d.theta), dtype=np.float64)
-            return BestSingle(pose, float(d.spread), int(i), float(d.quality))
-    raise CatgraspInputError(f"no model has a demonstration of {task!r}")  # unreachable after _check_task
+    # Per model, its best-quality demonstration of the task (None where it has none).
+    best = {}
+    for d in model.demos_for(task):
+        if d.object_index not in best or d.quality > best[d.object_index].quality:
+            best[d.object_index] = d
+    if not best:
+        raise CatgraspInputError(f"no model has a demonstration of {task!r}")  # unreachable after _check_task
+    picks = []
+    for fits in all_fits:
+        order = np.argsort([f.epsilon for f in fits], kind="stable")
+        picks.append(next(int(i) for i in order if int(i) in best))
+    t = np.array([fits[i].pose for fits, i in zip(all_fits, picks, strict=True)])
+    theta = np.array([best[i].theta for i in picks])
+    poses = np.asarray(compose_poses(t, theta), dtype=np.float64)
+    return [BestSingle(poses[n], float(best[i].spread), i, float(best[i].quality)) for n, i in enumerate(picks)]
 
 
 # --------------------------------------------------------------------------- registration fan-out
@@ -488,14 +501,15 @@ def plan_batch(
     # Distinct candidates of every scene, and which models validate them.
     t0 = time.perf_counter()
     label = model.tasks.index(task)
-    fit_w = []
+    # φ_i of every scene's registrations, normalised per scene: (S, M).
+    logw = np.asarray(
+        log_phi(np.asarray(scenes.fit_error), np.asarray(scenes.fit_std), obj_cfg.lambda_eps, obj_cfg.fit_weight),
+        dtype=np.float64,
+    )
+    w = np.exp(logw - logw.max(axis=1, keepdims=True))
+    fit_w = list(w / w.sum(axis=1, keepdims=True))
     per_scene = []
-    for s, fits in enumerate(all_fits):
-        eps = np.array([f.epsilon for f in fits])
-        sig = np.array([f.sigma for f in fits])
-        logw = np.asarray(log_phi(eps, sig, obj_cfg.lambda_eps, obj_cfg.fit_weight), dtype=np.float64)
-        w = np.exp(logw - logw.max())
-        fit_w.append(w / w.sum())
+    for s in range(len(all_fits)):
         order = np.argsort(-result.start_log_objective[s], kind="stable")
         groups = _distinct(
             result.start_pose[s], result.start_valid[s], order, config.merge_position, config.merge_angle
@@ -564,6 +578,7 @@ def plan_batch(
 
     plans = []
     n_scenes = len(clouds)
+    baselines = best_singles(model, all_fits, task)
     share = {k: v / n_scenes for k, v in timings.items()}
     job_at = {}
     for n, (s, c, _) in enumerate(jobs):
@@ -608,7 +623,7 @@ def plan_batch(
                 candidates=candidates,
                 fits=all_fits[s],
                 fit_weights=fit_w[s],
-                best_single=best_single(model, all_fits[s], task),
+                best_single=baselines[s],
                 result=scene_result,
                 timings=dict(share) if n_scenes > 1 else dict(timings),
             )
