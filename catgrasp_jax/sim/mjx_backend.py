@@ -206,12 +206,15 @@ def run_trials_mjx(
     # Batches larger than ``max_batch`` run in chunks of exactly ``max_batch`` trials (the last one
     # padded), so that every large call shares one compiled program and memory stays bounded.
     chunk = n if max_batch is None or n <= max_batch else int(max_batch)
-    parts = []
+    pending = []
+    t0 = time.perf_counter()
     for start in range(0, n, chunk):
         m = min(chunk, n - start)
         # Pad to a bucket size (repeating the chunk's first trial) so that calls of nearby sizes
         # share one compiled program: a compile costs a minute on a GPU, more than thousands of trials.
-        size = padded_batch_size(m) if chunk == n else chunk
+        size = chunk if chunk < n else padded_batch_size(m)
+        if max_batch is not None:
+            size = min(size, int(max_batch))
         if mesh is not None:
             size = -(-size // mesh.size) * mesh.size
         take = np.concatenate([np.arange(start, start + m), np.full(size - m, start, dtype=np.int64)])
@@ -225,10 +228,13 @@ def run_trials_mjx(
             from catgrasp_jax.sharding import shard_leading
 
             inputs = shard_leading(inputs, mesh)
-        t0 = time.perf_counter()
-        res = fn(*inputs, fields)
-        parts.append(jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], res))
-        _log.info("MJX trials %d-%d of %d (batch %d): %.2f s", start, start + m, n, size, time.perf_counter() - t0)
+        # Dispatch every chunk before reading any back: the device runs them back to back.
+        pending.append((m, fn(*inputs, fields)))
+        _log.info(
+            "MJX chunk %d-%d of %d (batch %d) dispatched at %.2f s", start, start + m, n, size, time.perf_counter() - t0
+        )
+    parts = [jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], res) for m, res in pending]
+    _log.info("MJX %d trials in %d chunk(s): %.2f s", n, len(parts), time.perf_counter() - t0)
     if len(parts) == 1:
         return parts[0]
     return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)
