@@ -82,6 +82,7 @@ def load_scenes(count: int, seed: int = 0, path: Path = VIEWS) -> list[np.ndarra
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--make-views", type=int, metavar="N", help="render N views and exit")
+    ap.add_argument("--views", type=Path, default=VIEWS, help=f"the saved views (default {VIEWS.relative_to(ROOT)})")
     ap.add_argument("--scenes", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=5, help="single-scene repeats (median)")
     ap.add_argument("--workers", type=int, default=0, help="registration processes (0: one per core, max 16)")
@@ -97,7 +98,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
     if args.make_views:
-        print(f"wrote {make_views(args.make_views)}")
+        print(f"wrote {make_views(args.make_views, args.views)}")
         return 0
 
     import logging
@@ -116,7 +117,7 @@ def main(argv=None) -> int:
 
     trial = TrialConfig.quick() if args.schedule == "quick" else TrialConfig()
     config = PlannerConfig(workers=args.workers, validate=not args.no_validate, trial=trial)
-    clouds = load_scenes(args.scenes)
+    clouds = load_scenes(args.scenes, path=args.views)
     # One scene, after a warm-up (skipped with --repeats 0).
     single, stages_single = [float("nan")], {}
     if args.repeats > 0:

@@ -108,6 +108,7 @@ def main(argv=None) -> int:
     ap.add_argument("--ray-scenes", type=int, default=40)
     ap.add_argument("--no-ray", action="store_true")
     ap.add_argument("--task", default="top")
+    ap.add_argument("--views", type=Path, help="bench_pipeline's saved views (default: its file)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--report", type=Path, metavar="JSON", help="rewrite the markdown of a saved result and exit")
     args = ap.parse_args(argv)
@@ -120,7 +121,7 @@ def main(argv=None) -> int:
         ).strip()
 
     import jax
-    from bench_pipeline import load_scenes
+    from bench_pipeline import VIEWS, load_scenes
     from machine import device_name
 
     from catgrasp_jax.data import default_model, default_model_path
@@ -133,7 +134,7 @@ def main(argv=None) -> int:
     trial = TrialConfig.quick() if args.schedule == "quick" else TrialConfig()
     config = PlannerConfig(backend="mjx", trial=trial)
     n = max(args.scenes, args.solve_scenes)
-    clouds = load_scenes(n)
+    clouds = load_scenes(n, path=args.views or VIEWS)
     print(f"{device_name()}: {local} local devices; registering {n} scenes once", flush=True)
     fits = register_many(clouds, model, config.registration, config.seed)
     print(f"solve only, {args.solve_scenes} scenes:", flush=True)

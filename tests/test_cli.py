@@ -91,3 +91,24 @@ def test_registration_benchmark_quick_writes_its_stable_keys(tmp_path):
     assert report["models"] == 7
     assert report["seconds_per_scene"] > 0
     assert 0.0 <= report["self_within_1cm_10deg"] <= 1.0
+
+
+@pytest.mark.timeout(900)
+def test_pipeline_benchmark_quick_writes_its_stable_keys(tmp_path):
+    views = tmp_path / "views.npz"
+    subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_pipeline.py"), "--make-views", "2", "--views", str(views)],
+        check=True,
+        capture_output=True,
+        cwd=ROOT,
+    )
+    report = _run_benchmark(
+        "bench_pipeline.py",
+        tmp_path / "pipeline.json",
+        *("--views", str(views), "--scenes", "3", "--repeats", "1", "--warmup-scenes", "2"),
+        *("--workers", "1", "--schedule", "quick", "--quick"),
+    )
+    assert report["scenes"] == 3 and report["warmup_scenes"] == 2 and report["backend"] == "mujoco"
+    assert report["scenes_per_s"] > 0 and report["single_scene_seconds_median"] > 0
+    assert set(report["batch_stages_seconds"]) >= {"registration", "optimisation", "validation"}
+    assert report["validation_trials"] >= 3 and sum(report["rules"].values()) == 3
