@@ -129,7 +129,7 @@ def main(argv=None) -> int:
             single.append(time.perf_counter() - t0)
         stages_single = p.timings
         print(f"single scene: median {np.median(single):.3f} s", flush=True)
-    # The batch: a warm-up run of the same batch, then the timed run.
+    # The batch: a warm-up run (the same batch, or its first --warmup-scenes), then the timed run.
     t0 = time.perf_counter()
     warm_clouds = [] if args.no_warmup else clouds[: args.warmup_scenes] if args.warmup_scenes > 0 else clouds
     if warm_clouds:

@@ -24,8 +24,8 @@ No scene is lost and none is done twice:
 * a Ray worker that dies (killed, out of memory) has its task rerun by Ray (``max_retries``); only
   a task that fails every retry is recorded, as an error of stage ``"worker"``.
 
-The summary (``summary.json`` + ``summary.md``) counts the scenes by status, rule and trial outcome
-of the chosen grasp and gives the wall time and scenes/s of this run.
+The summary (``summary.json`` + ``summary.md``) counts the scenes by status and by the rule that chose
+each grasp, and gives the wall time and scenes/s of this run.
 """
 
 from __future__ import annotations
@@ -34,8 +34,9 @@ import glob as globlib
 import json
 import os
 import time
+from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -73,17 +74,7 @@ class BatchSummary:
         return (self.planned + self.failed) / self.seconds if self.seconds > 0 else float("nan")
 
     def to_json(self) -> dict:
-        return {
-            "total": self.total,
-            "planned": self.planned,
-            "skipped": self.skipped,
-            "failed": self.failed,
-            "seconds": self.seconds,
-            "scenes_per_s": self.scenes_per_s,
-            "status": self.status,
-            "rules": self.rules,
-            "errors": self.errors,
-        }
+        return {**asdict(self), "scenes_per_s": self.scenes_per_s}
 
 
 def scene_files(scenes: str | Path | Sequence[str | Path]) -> list[Path]:
@@ -234,7 +225,7 @@ def run_batch(
     import ray
     from tqdm.auto import tqdm
 
-    from catgrasp_jax.planner import PlannerConfig, plan_batch
+    from catgrasp_jax.planner import PlannerConfig, _check_task, plan_batch
     from catgrasp_jax.training.store import load_model
 
     if batch_size < 1:
@@ -242,8 +233,7 @@ def run_batch(
     config = config or PlannerConfig()
     model_dir = str(Path(model_dir).resolve())
     model = load_model(model_dir)
-    if task not in model.tasks:
-        raise CatgraspInputError(f"task {task!r} is not one of the {model.category} model's tasks {model.tasks}")
+    _check_task(model, task)
     files = scene_files(scenes)
     names = scene_names(files)
     out = Path(out)
@@ -295,14 +285,14 @@ def run_batch(
         try:
             task_fn = ray.remote(num_cpus=1, max_retries=max_retries)(prepare_scene)
             params = config.registration
-            queue = list(todo)
+            queue = deque(todo)
             inflight: dict = {}
             limit = max(4 * batch_size, 2 * int(ray.cluster_resources().get("CPU", 1)))
             buffer: list = []
             bar = tqdm(total=len(todo), desc=f"planning {task}", unit="scene", disable=not progress)
             while queue or inflight:
                 while queue and len(inflight) < limit:
-                    name, path = queue.pop(0)
+                    name, path = queue.popleft()
                     ref = task_fn.remote(str(path), model_dir, params, config.seed, segment, min_inlier_fraction)
                     inflight[ref] = (name, path)
                 ready, _ = ray.wait(list(inflight), num_returns=1)
@@ -323,10 +313,9 @@ def run_batch(
                         n = len(buffer)
                         flush(buffer)
                         bar.update(n)
-                if not inflight and not queue:
-                    n = len(buffer)
-                    flush(buffer)
-                    bar.update(n)
+            n = len(buffer)
+            flush(buffer)
+            bar.update(n)
             bar.close()
         finally:
             if started:

@@ -303,8 +303,8 @@ def build_scenes_for(model: CategoryModel, all_fits: list[list[Fit]]):
     )
     # Rotate the position variances by each registration's rotation, keeping the diagonal.
     rot = np.asarray(euler_to_matrix(t[..., 3:]), dtype=np.float64)  # (S, M, 3, 3)
-    var = np.broadcast_to(var, (n, m, k, 6)).copy()
-    var[..., :3] = np.einsum("smij,mkj->smki", rot**2, var[0, ..., :3])
+    var_pos = np.einsum("smij,mkj->smki", rot**2, var[..., :3])
+    var = np.concatenate([var_pos, np.broadcast_to(var[..., 3:], (n, m, k, 3))], axis=-1)
     var = np.where(mask[..., None], np.maximum(var, 1e-10), 1.0)
     scene = make_scene(
         means,
@@ -328,13 +328,11 @@ def best_single(model: CategoryModel, fits: list[Fit], task: str) -> BestSingle:
 def best_singles(model: CategoryModel, all_fits: list[list[Fit]], task: str) -> list[BestSingle]:
     """``best_single`` of S clouds, the poses composed in one call."""
     _check_task(model, task)
-    # Per model, its best-quality demonstration of the task (None where it has none).
+    # Per model that has one, its best-quality demonstration of the task (_check_task: some model has).
     best = {}
     for d in model.demos_for(task):
         if d.object_index not in best or d.quality > best[d.object_index].quality:
             best[d.object_index] = d
-    if not best:
-        raise CatgraspInputError(f"no model has a demonstration of {task!r}")  # unreachable after _check_task
     picks = []
     for fits in all_fits:
         order = np.argsort([f.epsilon for f in fits], kind="stable")
