@@ -367,8 +367,8 @@ def register_many(
     """Register every cloud to every model cloud; several clouds go to a pool of spawned processes."""
     workers = workers or min(16, os.cpu_count() or 1)
     models = list(model.clouds)
-    if workers <= 1 or len(clouds) < 2 * workers:
-        return [register_all(c, models, params, seed) for c in clouds]
+    if workers <= 1 or len(clouds) < 2 * workers:  # few clouds: the models of each on threads instead
+        return [register_all(c, models, params, seed, threads=workers) for c in clouds]
     # The workers inherit the environment at spawn: keep their JAX on the CPU (no GPU claimed).
     saved = {k: os.environ.get(k) for k in ("JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")}
     os.environ.update(JAX_PLATFORMS="cpu", XLA_PYTHON_CLIENT_PREALLOCATE="false")

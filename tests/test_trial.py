@@ -158,3 +158,45 @@ def test_epsilon_of_simulated_contacts_matches_qhull(mug_scene):
         else:
             assert float(res.epsilon) == -1.0
     assert checked >= 1
+
+
+def test_epsilon_on_hand_object_slots_equals_the_full_contact_list(mug_scene):
+    """The C path cuts each contact list to its hand-object contacts before the epsilon search (16
+    slots instead of 48; sets one by one or padded): the epsilon and the count stay those of the full
+    padded list (table contacts, separated pairs and padding are masked out of it anyway)."""
+    import jax.numpy as jnp
+
+    from catgrasp_jax.sim.mujoco_backend import _quality_batch
+    from catgrasp_jax.sim.quality import QualityOptions
+    from catgrasp_jax.sim.trial import grasp_metrics
+
+    obj = mug_scene.obj
+    poses = [side_pose(obj), side_pose(obj, gap=0.015, height=0.65), side_pose(obj, gap=0.035, height=0.5)]
+    poses.append([0.0, 0.0, obj.params["height"] + 0.09, np.pi, 0.0, 0.0])  # from above
+    sets, coms = [], []
+    for pose in poses:
+        _, traj = run_trial_steps(mug_scene, np.array(pose), spread=0.0, config=TrialConfig.quick())
+        sets.append(traj.grasp_contacts)
+        coms.append(traj.grasp_com)
+    sets, coms = sets * 2, np.array(coms * 2)  # 8 sets: the padded (vmapped) shape too
+    assert any(int(np.sum(s.dist < 0)) > 0 for s in sets)
+
+    def stack(attr):
+        return jnp.asarray(np.stack([getattr(s, attr) for s in sets]))
+
+    full_eps, full_count, _ = grasp_metrics(
+        jnp.asarray(mug_scene.hand_geoms),
+        jnp.asarray(mug_scene.object_geoms),
+        stack("dist").astype(jnp.float32),
+        stack("pos").astype(jnp.float32),
+        stack("normal").astype(jnp.float32),
+        stack("geom1"),
+        stack("geom2"),
+        jnp.asarray(coms, jnp.float32),
+        jnp.float32(mug_scene.max_radius),
+    )
+    for chosen in (sets[:3], sets):  # one by one, and padded to a batch of 8
+        eps, count = _quality_batch(mug_scene, chosen, coms[: len(chosen)], QualityOptions())
+        np.testing.assert_array_equal(count, np.asarray(full_count)[: len(chosen)])
+        np.testing.assert_allclose(eps, np.asarray(full_eps)[: len(chosen)], rtol=1e-3, atol=1e-5)
+    assert np.any(np.asarray(full_eps) > 0)

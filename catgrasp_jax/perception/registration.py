@@ -163,7 +163,7 @@ def _upright_icp(
             [c[:, None] * dx + s[:, None] * dy, -s[:, None] * dx + c[:, None] * dy, np.broadcast_to(o_z, (h, n))],
             axis=-1,
         )
-        d, idx = tree.query(local.reshape(-1, 3), workers=-1)
+        d, idx = tree.query(local.reshape(-1, 3), workers=1)
         d, idx = d.reshape(h, n), idx.reshape(h, n)
         w = (d < bound).astype(float)
         cnt = np.maximum(w.sum(axis=1), 1.0)
@@ -301,10 +301,26 @@ def register(
 
 
 def register_all(
-    cloud: np.ndarray, models: list[np.ndarray], params: RegistrationParams = RegistrationParams(), seed: int = 0
+    cloud: np.ndarray,
+    models: list[np.ndarray],
+    params: RegistrationParams = RegistrationParams(),
+    seed: int = 0,
+    threads: int = 1,
 ) -> list[Fit]:
-    """Register the cloud to every model (one voxel size for the category; the cloud prepared once)."""
+    """Register the cloud to every model (one voxel size for the category; the cloud prepared once).
+
+    ``threads`` > 1 registers the models on that many threads (the KD-tree queries and most NumPy
+    work release the GIL; upright mode only, open3d runs its own threads); the fits do not depend on it.
+    """
     voxel = model_voxel(models, params)
     observed = prepare(cloud, voxel, params, "observed cloud")
-    prepared = [prepare(m, voxel, params, f"model cloud {i}") for i, m in enumerate(models)]
-    return [register_prepared(observed, m, voxel, params, seed) for m in prepared]
+
+    def one(i: int) -> Fit:
+        return register_prepared(observed, prepare(models[i], voxel, params, f"model cloud {i}"), voxel, params, seed)
+
+    if threads <= 1 or not params.upright or len(models) < 2:
+        return [one(i) for i in range(len(models))]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(min(threads, len(models))) as pool:
+        return list(pool.map(one, range(len(models))))

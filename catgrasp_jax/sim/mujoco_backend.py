@@ -126,34 +126,88 @@ def _slots(scene: SceneModel) -> int:
     return int(scene.physics.max_contact_points)
 
 
-def _quality_batch(
-    scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions, pad_to: int = 64
-):
-    """Hand-object epsilon, count and penetration of each contact set (padded to ``pad_to`` sets so
-    that the jitted read-out compiles once per chunk size)."""
-    n = len(contacts)
-    size = max(pad_to, n)
+def _hand_object_only(scene: SceneModel, contacts: list[ContactSet], slots: int) -> list[ContactSet]:
+    """Each contact set cut down to its touching hand-object contacts, first, in ``slots`` slots (the
+    deepest where there are more).
 
-    def stack(attr, dtype=None):
-        a = np.stack([getattr(c, attr) for c in contacts])
-        a = np.concatenate([a, np.repeat(a[:1], size - n, axis=0)]) if size > n else a
-        return jnp.asarray(a, dtype) if dtype else jnp.asarray(a)
-
-    com = np.concatenate([com, np.repeat(com[:1], size - n, axis=0)]) if size > n else com
-    with jax.default_device(jax.devices("cpu")[0]):
-        out = grasp_metrics(
-            jnp.asarray(scene.hand_geoms),
-            jnp.asarray(scene.object_geoms),
-            stack("dist", jnp.float32),
-            stack("pos", jnp.float32),
-            stack("normal", jnp.float32),
-            stack("geom1"),
-            stack("geom2"),
-            jnp.asarray(com, jnp.float32),
-            jnp.float32(scene.max_radius),
-            options=options,
+    ``trial.contact_readout`` masks every other slot out of the epsilon (table contacts, separated
+    pairs, padding), so dropping them leaves epsilon and the count as they are; the search's cost
+    grows with the slots (its support function is a max over slots x edges wrenches).
+    """
+    out = []
+    for c, keep in zip(contacts, _hand_object_slots(scene, contacts), strict=True):
+        keep = keep[:slots]
+        cut = ContactSet(
+            np.ones(slots),
+            np.zeros((slots, 3)),
+            np.tile([0.0, 0.0, 1.0], (slots, 1)),
+            np.full(slots, -1, dtype=np.int32),
+            np.full(slots, -1, dtype=np.int32),
         )
-    return tuple(np.asarray(x)[:n] for x in out)
+        for name in ContactSet._fields:
+            getattr(cut, name)[: len(keep)] = getattr(c, name)[keep]
+        out.append(cut)
+    return out
+
+
+def _hand_object_slots(scene: SceneModel, contacts: list[ContactSet]) -> list[np.ndarray]:
+    """Indices of each set's touching hand-object contacts (``trial.contact_readout``'s mask)."""
+    hand, obj = scene.hand_geoms, scene.object_geoms
+    out = []
+    for c in contacts:
+        g1h, g2h = np.isin(c.geom1, hand), np.isin(c.geom2, hand)
+        g1o, g2o = np.isin(c.geom1, obj), np.isin(c.geom2, obj)
+        out.append(np.flatnonzero((c.dist < 0.0) & ((g1h & g2o) | (g1o & g2h))))
+    return out
+
+
+# Batch shapes of the epsilon read-out: contact slots 16 (almost every grasp: the Barrett's eight links
+# rarely make more) or all of them; sets one at a time up to 4 (on a CPU a vmap over 2-4 sets costs
+# more than 2-4 single calls), else padded to a power of two so that it compiles once per bucket.
+_QUALITY_SLOTS = 16
+_QUALITY_SINGLE_MAX = 4
+
+
+def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
+    """Hand-object epsilon and contact count of each contact set, (n,) each.
+
+    The sets are cut to their hand-object contacts (``_hand_object_only``) in 16 slots where they all
+    fit, else in the scene's full ``max_contact_points``; up to 4 sets run one by one, more are padded
+    to the next power of two (>= 8) by repeating the first.
+    """
+    n = len(contacts)
+    most = max(len(k) for k in _hand_object_slots(scene, contacts))
+    slots = _QUALITY_SLOTS if most <= _QUALITY_SLOTS else _slots(scene)
+    contacts = _hand_object_only(scene, contacts, slots)
+    com = np.asarray(com)
+
+    def run(sets: list[ContactSet], centres: np.ndarray):
+        def stack(attr, dtype=None):
+            a = np.stack([getattr(c, attr) for c in sets])
+            return jnp.asarray(a, dtype) if dtype else jnp.asarray(a)
+
+        with jax.default_device(jax.devices("cpu")[0]):
+            eps, count, _ = grasp_metrics(
+                jnp.asarray(scene.hand_geoms),
+                jnp.asarray(scene.object_geoms),
+                stack("dist", jnp.float32),
+                stack("pos", jnp.float32),
+                stack("normal", jnp.float32),
+                stack("geom1"),
+                stack("geom2"),
+                jnp.asarray(centres, jnp.float32),
+                jnp.float32(scene.max_radius),
+                options=options,
+            )
+        return np.asarray(eps), np.asarray(count)
+
+    if n <= _QUALITY_SINGLE_MAX:
+        parts = [run([c], com[i : i + 1]) for i, c in enumerate(contacts)]
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+    size = max(8, 1 << (n - 1).bit_length())
+    pad = list(range(n)) + [0] * (size - n)
+    eps, count = run([contacts[i] for i in pad], com[pad])
+    return eps[:n], count[:n]
 
 
 def _penetration(scene: SceneModel, contacts: list[ContactSet]) -> np.ndarray:
@@ -266,13 +320,13 @@ def run_trials_mujoco(
             finite = np.all(np.isfinite(states_a), axis=(1, 2)) & np.all(np.isfinite(states_b), axis=(1, 2))
             finite &= np.all(np.isfinite(states_c), axis=(1, 2))
             # The jitted read-outs see a bucket size (8, 16, 32 ... chunk; padded by repeating the first
-            # trial) so that they compile once per bucket, not once per batch size: a planner validates
-            # a handful of trials per call, and the epsilon search costs per padded set.
+            # trial) so that they compile once per bucket, not once per batch size; the epsilon search,
+            # the costly one, picks its own shapes (``_quality_batch``).
             size = min(chunk, max(8, 1 << (n - 1).bit_length()))
             pad = list(range(n)) + [0] * (size - n)
             depth0 = _penetration(scene, [start_contacts[i] for i in pad])
-            eps, count, _ = _quality_batch(scene, grasp_contacts, com, quality, pad_to=size)
-            eps, count = np.asarray(eps)[pad], np.asarray(count)[pad]
+            eps, count = _quality_batch(scene, grasp_contacts, com, quality)
+            eps, count = eps[pad], count[pad]
             res = _classify(scene, config, q0[pad], qpos_carried[pad], qpos_end[pad], depth0, eps, count, finite[pad])
             results.append(jax.tree_util.tree_map(lambda a, n=n: np.asarray(a)[:n], res))
     return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *results)
@@ -328,7 +382,7 @@ def run_trial_steps(
             frames.append(data.qpos.copy())
         finite = finite and bool(np.all(np.isfinite(data.qpos)))
     depth0 = _penetration(scene, [start])
-    eps, count, _ = _quality_batch(scene, [grasp], com[None], quality, pad_to=1)
+    eps, count = _quality_batch(scene, [grasp], com[None], quality)
     res = _classify(
         scene, config, q0[None], qpos_carried[None], data.qpos[None], depth0, eps, count, np.array([finite])
     )
