@@ -61,6 +61,24 @@ def test_step_loop_matches_rollout(mug_scene):
     assert traj.qpos.shape[1] == mug_scene.model.nq
 
 
+def test_a_colliding_placement_stops_at_step_one(mug_scene):
+    """A palm inside the mug is a COLLISION (epsilon -1, no contacts, not lifted) in the batched and
+    the step-loop reference alike, and putting it in a batch changes nothing for the other trials."""
+    obj = mug_scene.obj
+    good = np.array(side_pose(obj))
+    inside = np.array([0.0, 0.0, 0.5 * obj.params["height"], 0.0, np.pi / 2, 0.0])
+    config = TrialConfig.quick()
+    alone = run_trials_mujoco(mug_scene, good[None], spread=0.0, config=config)
+    mixed = run_trials_mujoco(mug_scene, np.stack([inside, good, inside]), spread=0.0, config=config)
+    assert mixed.outcome.tolist() == [COLLISION, int(alone.outcome[0]), COLLISION]
+    assert np.all(mixed.epsilon[[0, 2]] == -1.0) and np.all(mixed.contacts[[0, 2]] == 0)
+    assert np.all(mixed.penetration[[0, 2]] > config.collision_depth) and not np.any(mixed.lifted[[0, 2]])
+    for field in ("epsilon", "contacts", "shift", "rotation", "lifted"):
+        np.testing.assert_array_equal(getattr(mixed, field)[1], getattr(alone, field)[0])
+    single, _ = run_trial_steps(mug_scene, inside, spread=0.0, config=config)
+    assert int(single.outcome) == COLLISION and float(single.epsilon) == -1.0 and int(single.contacts) == 0
+
+
 def test_object_placement_moves_the_grasp_with_it(mug_scene):
     """A side grasp expressed relative to a moved, turned mug gives the same outcome."""
     from catgrasp_jax.geometry import compose_poses
@@ -112,6 +130,14 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene):
     both = (ref.epsilon > 0) & (mjx.epsilon > 0)
     assert np.median(np.abs(ref.epsilon[both] - mjx.epsilon[both]) / ref.epsilon[both]) < 0.1
     assert not np.any(mjx.nonfinite)
+    # Colliding placements stop at step 1 in both back ends, with the same penetration read-out.
+    for res in (ref, mjx):
+        hit = res.outcome == COLLISION
+        assert 4 <= hit.sum() < 28  # the probes hold colliding and free placements
+        assert np.all(res.epsilon[hit] == -1.0) and np.all(res.contacts[hit] == 0) and not np.any(res.lifted[hit])
+        np.testing.assert_array_equal(hit, res.penetration > config.collision_depth)
+    # (The depths themselves differ where the placements collide deeply: MJX's primitive-pair
+    # routines are not C MuJoCo's; both are far past the threshold there.)
     # A large batch runs in fixed chunks (one compiled program for every size): the same trials. XLA
     # vectorises a batch of 16 differently from one of 32, so float rounding differs and a trial on
     # the edge of a class can flip (seen: 1 of 32); the outcomes agree as closely as MJX and C do.

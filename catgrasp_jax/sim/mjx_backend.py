@@ -7,7 +7,8 @@ rollouts (closing; lift + disturbances) and the contact read-out between, and th
 (``GraspObject.topology``), so a batch over objects swaps only the fields that differ (geom sizes,
 positions, orientations, bounding radii; body mass and inertia) inside the vmap.
 
-The schedule, classification and quality are ``catgrasp_jax.sim.trial``'s, the same as the C path.
+The schedule, classification and quality are ``catgrasp_jax.sim.trial``'s, the same as the C path;
+so is the placement check that stops colliding trials before the rollouts.
 """
 
 from __future__ import annotations
@@ -34,9 +35,11 @@ from catgrasp_jax.sim.trial import (
     TrialResult,
     batch_inputs,
     classify,
+    collision_result,
     contact_readout,
     initial_qpos,
     make_schedule,
+    merge_results,
 )
 
 __all__ = ["MAX_BATCH", "OBJECT_FIELDS", "object_fields", "padded_batch_size", "run_trials_mjx", "trial_function"]
@@ -101,14 +104,7 @@ def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptio
     hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
 
     def trial(hand7, obj7, spread, fields):
-        m = model.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
-        qpos = initial_qpos(scene, hand7, obj7, spread)
-        d = mjx.make_data(m)
-        mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
-        mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
-        ctrl0 = jnp.zeros(m.nu).at[0].set(spread)
-        d = d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
-        d = mjx.forward(m, d)
+        m, qpos, d = _placed(scene, model, hand7, obj7, spread, fields)
         _, _, _, depth0 = contact_readout(hand_geoms, object_geoms, *_contacts(d))
 
         def step(d, inp):
@@ -138,6 +134,37 @@ def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptio
     def batched(hand7, obj7, spread, object_index, fields):
         per_trial = jax.tree_util.tree_map(lambda x: x[object_index], fields)
         return jax.vmap(trial)(hand7, obj7, spread, per_trial)
+
+    return jax.jit(batched)
+
+
+def _placed(scene: SceneModel, model, hand7, obj7, spread, fields):
+    """Step 1 of the trial: the object's model fields swapped in, the hand placed open; after
+    ``mjx.forward``. Returns (model, initial qpos, data)."""
+    m = model.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
+    qpos = initial_qpos(scene, hand7, obj7, spread)
+    d = mjx.make_data(m)
+    mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
+    mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
+    ctrl0 = jnp.zeros(m.nu).at[0].set(spread)
+    d = d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
+    return m, qpos, mjx.forward(m, d)
+
+
+@functools.lru_cache(maxsize=16)
+def _screen_function_cached(scene_key):
+    """The jitted batched placement check: (N,) initial penetration [m], one ``mjx.forward`` each."""
+    scene = scene_key.scene
+    model = mjx.put_model(scene.model)
+    hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
+
+    def depth(hand7, obj7, spread, fields):
+        _, _, d = _placed(scene, model, hand7, obj7, spread, fields)
+        return contact_readout(hand_geoms, object_geoms, *_contacts(d))[3]
+
+    def batched(hand7, obj7, spread, object_index, fields):
+        per_trial = jax.tree_util.tree_map(lambda x: x[object_index], fields)
+        return jax.vmap(depth)(hand7, obj7, spread, per_trial)
 
     return jax.jit(batched)
 
@@ -176,6 +203,10 @@ def run_trials_mjx(
 ) -> TrialResult:
     """Grasp trials of ``poses`` (N, 6) [m, rad] in MJX, ``jit(vmap)`` calls of at most ``max_batch``.
 
+    A first batched call places every hand (one ``mjx.forward`` per trial); trials whose placement
+    collides stop there (``trial.collision_result``) and only the others run the full trial, gathered
+    into calls of their own (padded as below).
+
     Args:
       scene: one scene, or several scenes of one category (same topology); then ``object_index``
         (N,) says which object each trial grasps (default: all the first).
@@ -196,13 +227,35 @@ def run_trials_mjx(
     if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
     fields = object_fields(scenes)
-    fn = trial_function(base, config, quality)
     hand7, obj7, spread = np.asarray(hand7), np.asarray(obj7), np.asarray(spread)
     if mesh is not None and mesh.size > 1:
         from jax.sharding import NamedSharding
         from jax.sharding import PartitionSpec as P
 
         fields = jax.device_put(fields, NamedSharding(mesh, P()))
+    # Step 1 for all trials in one cheap call (one forward each); the colliding ones stop there and
+    # only the rest run the full trial (``trial.collision_result``).
+    t0 = time.perf_counter()
+    screen = _screen_function_cached(_SceneKey(base))
+    depth0 = np.concatenate(
+        [np.asarray(out)[:m] for m, out in _dispatch(screen, hand7, obj7, spread, index, fields, max_batch, mesh)]
+    )
+    live = np.flatnonzero(depth0 <= config.collision_depth)
+    dead = np.flatnonzero(depth0 > config.collision_depth)
+    _log.info("MJX placement check of %d trials: %d collide (%.2f s)", n, len(dead), time.perf_counter() - t0)
+    parts = [(dead, collision_result(depth0[dead]))]
+    if len(live):
+        fn = trial_function(base, config, quality)
+        pending = _dispatch(fn, hand7[live], obj7[live], spread[live], index[live], fields, max_batch, mesh)
+        results = [jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], res) for m, res in pending]
+        _log.info("MJX %d trials in %d chunk(s): %.2f s", len(live), len(results), time.perf_counter() - t0)
+        parts.append((live, jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)))
+    return merge_results(n, parts)
+
+
+def _dispatch(fn, hand7, obj7, spread, index, fields, max_batch, mesh) -> list[tuple[int, object]]:
+    """Call the batched ``fn`` on every chunk and return [(trials in the chunk, device result)]."""
+    n = hand7.shape[0]
     # Batches larger than ``max_batch`` run in chunks of exactly ``max_batch`` trials (the last one
     # padded), so that every large call shares one compiled program and memory stays bounded.
     chunk = n if max_batch is None or n <= max_batch else int(max_batch)
@@ -233,11 +286,7 @@ def run_trials_mjx(
         _log.info(
             "MJX chunk %d-%d of %d (batch %d) dispatched at %.2f s", start, start + m, n, size, time.perf_counter() - t0
         )
-    parts = [jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], res) for m, res in pending]
-    _log.info("MJX %d trials in %d chunk(s): %.2f s", n, len(parts), time.perf_counter() - t0)
-    if len(parts) == 1:
-        return parts[0]
-    return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)
+    return pending
 
 
 def padded_batch_size(n: int) -> int:

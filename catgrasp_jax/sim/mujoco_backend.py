@@ -1,7 +1,8 @@
 """The grasp trial in C MuJoCo: the reference implementation, and the fast path on CPU-only machines.
 
-``run_trials_mujoco`` runs a batch with the multithreaded ``mujoco.rollout`` (one chunk of trials at a
-time, two rollouts per chunk: closing, then lift + disturbances, with the contact read-out between);
+``run_trials_mujoco`` runs a batch with the multithreaded ``mujoco.rollout``: the initial state of
+every trial first (those that collide stop there), then one chunk of the others at a time, three
+rollouts per chunk (closing; lift and hold; disturbances) with the contact read-out after the first;
 ``run_trial_steps`` runs one trial with a plain ``mj_step`` loop and can record the trajectory (for
 pictures and debugging). Both follow ``catgrasp_jax.sim.trial`` step for step. The mocap pose travels
 as a rollout control, not in the initial state: ``mujoco.rollout`` does not carry it in the state.
@@ -26,10 +27,12 @@ from catgrasp_jax.sim.trial import (
     TrialResult,
     batch_inputs,
     classify_batch,
+    collision_result,
     grasp_metrics,
     hand_penetration,
     initial_qpos,
     make_schedule,
+    merge_results,
 )
 
 __all__ = ["ContactSet", "read_contacts", "run_trial_steps", "run_trials_mujoco"]
@@ -276,29 +279,41 @@ def run_trials_mujoco(
     sched = make_schedule(scene, config)
     m = scene.model
     nthread = nthread or len(os.sched_getaffinity(0))
-    datas = [mujoco.MjData(m) for _ in range(nthread)]
     probe = mujoco.MjData(m)
     nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
-    results = []
-    chunks = range(0, hand7.shape[0], chunk)
+    total = hand7.shape[0]
+    # Step 1 for every trial: the initial state and its penetration; colliding trials stop here.
+    q0 = np.empty((total, m.nq))
+    state0 = np.empty((total, nstate))
+    depth0 = np.empty(total)
+    for lo in range(0, total, chunk):
+        hi = min(lo + chunk, total)
+        q0[lo:hi] = _initial_qpos_batch(scene, hand7[lo:hi], obj7[lo:hi], spread[lo:hi], chunk)
+        start_contacts = []
+        for i in range(lo, hi):
+            _set_initial(scene, probe, q0[i], hand7[i], obj7[i], spread[i])
+            start_contacts.append(read_contacts(probe, _slots(scene)))
+            mujoco.mj_getState(m, probe, state0[i], _STATE_SPEC)
+        # Padded to a bucket size (8, 16, 32 ... chunk; repeating the first) so that the jitted
+        # read-out compiles once per bucket, not once per batch size.
+        size = min(chunk, max(8, 1 << (hi - lo - 1).bit_length()))
+        depth0[lo:hi] = _penetration(scene, start_contacts + [start_contacts[0]] * (size - (hi - lo)))[: hi - lo]
+    live = np.flatnonzero(depth0 <= config.collision_depth)
+    dead = np.flatnonzero(depth0 > config.collision_depth)
+    parts = [(dead, collision_result(depth0[dead]))]
+    datas = [mujoco.MjData(m) for _ in range(nthread)]
+    chunks = range(0, len(live), chunk)
     if progress:
         from tqdm.auto import tqdm
 
         chunks = tqdm(chunks, desc="trials (C MuJoCo)", unit="chunk")
     with rollout.Rollout(nthread=nthread) as runner:
         for lo in chunks:
-            hi = min(lo + chunk, hand7.shape[0])
-            h7, o7, sp = hand7[lo:hi], obj7[lo:hi], spread[lo:hi]
-            n = hi - lo
-            q0 = _initial_qpos_batch(scene, h7, o7, sp, chunk)
-            state0 = np.empty((n, nstate))
-            start_contacts = []
-            for i in range(n):
-                _set_initial(scene, probe, q0[i], h7[i], o7[i], sp[i])
-                start_contacts.append(read_contacts(probe, _slots(scene)))
-                mujoco.mj_getState(m, probe, state0[i], _STATE_SPEC)
+            sel = live[lo : lo + chunk]
+            h7, o7, sp = hand7[sel], obj7[sel], spread[sel]
+            n = len(sel)
             ctrl_a = _controls(scene, sched, h7, o7, sp, 0, sched.close_steps)
-            states_a, _ = runner.rollout(m, datas, state0, ctrl_a, control_spec=_CONTROL_SPEC)
+            states_a, _ = runner.rollout(m, datas, state0[sel], ctrl_a, control_spec=_CONTROL_SPEC)
             state_grasp = states_a[:, -1]
             grasp_contacts, warm, com = [], np.empty((n, m.nv)), np.empty((n, 3))
             for i in range(n):
@@ -319,17 +334,24 @@ def run_trials_mujoco(
             qpos_end = states_c[:, -1, 1 : 1 + m.nq]
             finite = np.all(np.isfinite(states_a), axis=(1, 2)) & np.all(np.isfinite(states_b), axis=(1, 2))
             finite &= np.all(np.isfinite(states_c), axis=(1, 2))
-            # The jitted read-outs see a bucket size (8, 16, 32 ... chunk; padded by repeating the first
-            # trial) so that they compile once per bucket, not once per batch size; the epsilon search,
-            # the costly one, picks its own shapes (``_quality_batch``).
+            # The classification compiles once per bucket size too; the epsilon search, the costly
+            # read-out, picks its own shapes (``_quality_batch``).
             size = min(chunk, max(8, 1 << (n - 1).bit_length()))
             pad = list(range(n)) + [0] * (size - n)
-            depth0 = _penetration(scene, [start_contacts[i] for i in pad])
             eps, count = _quality_batch(scene, grasp_contacts, com, quality)
-            eps, count = eps[pad], count[pad]
-            res = _classify(scene, config, q0[pad], qpos_carried[pad], qpos_end[pad], depth0, eps, count, finite[pad])
-            results.append(jax.tree_util.tree_map(lambda a, n=n: np.asarray(a)[:n], res))
-    return jax.tree_util.tree_map(lambda *x: np.concatenate(x), *results)
+            res = _classify(
+                scene,
+                config,
+                q0[sel][pad],
+                qpos_carried[pad],
+                qpos_end[pad],
+                depth0[sel][pad],
+                eps[pad],
+                count[pad],
+                finite[pad],
+            )
+            parts.append((sel, jax.tree_util.tree_map(lambda a, n=n: np.asarray(a)[:n], res)))
+    return merge_results(total, parts)
 
 
 class Trajectory(NamedTuple):
@@ -351,7 +373,11 @@ def run_trial_steps(
     quality: QualityOptions = QualityOptions(),
     record_every: int = 0,
 ) -> tuple[TrialResult, Trajectory]:
-    """One trial with an ``mj_step`` loop (the plainest form of the reference); optionally records qpos."""
+    """One trial with an ``mj_step`` loop (the plainest form of the reference); optionally records qpos.
+
+    A colliding placement is simulated to the end all the same (its trajectory shows what happens),
+    but its result is ``trial.collision_result``'s, as in the batched back ends.
+    """
     hand7, obj7, sp = batch_inputs(scene, pose, object_pose, spread, config)
     h7, o7, sp = hand7[0], obj7[0], float(sp[0])
     sched = make_schedule(scene, config)
@@ -386,6 +412,8 @@ def run_trial_steps(
     res = _classify(
         scene, config, q0[None], qpos_carried[None], data.qpos[None], depth0, eps, count, np.array([finite])
     )
+    if depth0[0] > config.collision_depth:  # the batched path stops such a trial at placement
+        res = collision_result(depth0)
     res = jax.tree_util.tree_map(lambda x: x[0], res)
     traj = Trajectory(np.array(frames) if frames else np.empty((0, m.nq)), start, grasp, com)
     return res, traj

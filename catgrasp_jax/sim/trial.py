@@ -5,6 +5,8 @@ Both back ends (``mjx_backend``: batched MJX; ``mujoco_backend``: C MuJoCo) run 
 1. place: the palm (and its mocap target) at the pose X, fingers open (flexion 0, distal 40 deg,
    the given spread), the object resting on the table; ``mj_forward`` reads the initial penetration
    (deepest hand-object or hand-table contact); deeper than ``collision_depth`` => outcome COLLISION.
+   Both back ends stop such a trial here (``collision_result``: no closing, no epsilon, contacts 0):
+   nothing later can change its outcome, and in a search around a seed many sampled poses collide.
 2. close: the object is held in place by a stiff weld to its anchor (GraspIt's autoGrasp closes on a
    static object; a free object is shoved and tipped by whichever finger arrives first); every flexion
    target ramps from 0 to 144 deg at a constant rate (GraspIt's autoGrasp closes
@@ -51,7 +53,9 @@ __all__ = [
     "TrialResult",
     "classify",
     "classify_batch",
+    "collision_result",
     "contact_readout",
+    "merge_results",
     "grasp_metrics",
     "hand_penetration",
     "initial_qpos",
@@ -192,7 +196,8 @@ class TrialResult(NamedTuple):
       shift [m], rotation [rad]: the object's displacement relative to the palm during the
         disturbances (end of the lift's hold to the end).
       lifted: the object ended at least half the lift height above where it started.
-      penetration [m]: deepest initial hand-object or hand-table penetration (0 if none).
+      penetration [m]: deepest initial hand-object or hand-table penetration (0 if none). A trial
+        deeper than ``collision_depth`` stops at placement: COLLISION, epsilon -1, contacts 0.
       nonfinite: a NaN or inf appeared in the state (the outcome is then FAILURE).
     """
 
@@ -204,6 +209,38 @@ class TrialResult(NamedTuple):
     lifted: jnp.ndarray
     penetration: jnp.ndarray
     nonfinite: jnp.ndarray
+
+
+def collision_result(penetration: np.ndarray) -> TrialResult:
+    """Results of trials stopped at placement (step 1): COLLISION, epsilon -1, no contacts, no motion.
+
+    ``penetration``: (M,) their initial penetration [m] (deeper than ``collision_depth``).
+    """
+    m = len(penetration)
+    zeros = np.zeros(m, dtype=np.float32)
+    return TrialResult(
+        outcome=np.full(m, COLLISION, dtype=np.int32),
+        epsilon=np.full(m, -1.0, dtype=np.float32),
+        contacts=np.zeros(m, dtype=np.int32),
+        shift=zeros,
+        rotation=zeros.copy(),
+        lifted=np.zeros(m, dtype=bool),
+        penetration=np.asarray(penetration, dtype=np.float32),
+        nonfinite=np.zeros(m, dtype=bool),
+    )
+
+
+def merge_results(n: int, parts: list[tuple[np.ndarray, TrialResult]]) -> TrialResult:
+    """One ``TrialResult`` of ``n`` trials from (indices, results) parts that cover 0 .. n-1 once."""
+    parts = [(np.asarray(i), r) for i, r in parts if len(i)]
+    fields = {}
+    for name in TrialResult._fields:
+        template = np.asarray(getattr(parts[0][1], name))
+        arr = np.empty((n,) + template.shape[1:], dtype=template.dtype)
+        for idx, res in parts:
+            arr[idx] = np.asarray(getattr(res, name))
+        fields[name] = arr
+    return TrialResult(**fields)
 
 
 def _quat_conj(q):
