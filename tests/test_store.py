@@ -89,6 +89,21 @@ def test_round_trip_is_exact_and_replaces_atomically(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad", "mug_model"]  # no temporary left behind
 
 
+def test_never_replaces_what_is_not_a_store(tmp_path):
+    """``catgrasp train --category knife --out models`` once replaced a whole folder of models."""
+    model = _model()
+    folder = tmp_path / "models"
+    save_model(model, folder / "mug")
+    with pytest.raises(CatgraspInputError, match="not a model store.*refusing"):
+        save_model(model, folder)  # holds another store: left as it is
+    assert load_model(folder / "mug").category == "mug"
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(CatgraspInputError, match="is a file"):
+        save_model(model, tmp_path / "notes.txt")
+    (tmp_path / "empty").mkdir()
+    assert load_model(save_model(model, tmp_path / "empty")).category == "mug"  # an empty folder is fine
+
+
 def test_round_trip_of_an_imported_mesh_object(tmp_path):
     mesh = make_object("mug", 2).mesh
     obj = import_mesh(mesh, name="scan", fast=True)

@@ -9,6 +9,12 @@ prototype found the same):
   accelerations in MJX and cost 4.5x per step.
 * friction: hand-object 1.0 (rubber finger pads on ceramic/plastic; GraspIt's rubber-plastic value),
   object-table and hand-table 0.5 (a wooden or laminate table).
+* tools (hammer, knife) lie on a narrow rest, not on the table: the table plane is ``TOOL_REST_HEIGHT``
+  (0.15 m) below the object frame's z = 0 (``PhysicsConfig.table_z``). A Barrett cannot close on a
+  2 cm knife handle lying flat on a table (its fingertips meet the table first: no stable grasp among
+  hundreds of samples), and the paper's GraspIt! runs had no table under the tools (§5). The object is
+  held by its weld until the fingers have closed, as on the table; if the grasp fails it falls past
+  the rest to the table. The camera and the planner see the rest's top as the support plane (z = 0).
 * contacts only through explicit ``<pair>`` elements (hand geoms x object geoms, object x table,
   hand x table): every geom has contype = conaffinity = 0, so MJX tests no other pair. The MJCF custom
   numerics ``max_geom_pairs`` and ``max_contact_points`` cap what MJX allocates (it reserves a slot for
@@ -25,7 +31,7 @@ import numpy as np
 from catgrasp_jax.hand.barrett import BARRETT, BarrettDims, HandNames, add_barrett
 from catgrasp_jax.objects.base import GraspObject
 
-__all__ = ["PhysicsConfig", "SceneModel", "build_scene", "scene_spec"]
+__all__ = ["TOOL_REST_HEIGHT", "PhysicsConfig", "SceneModel", "build_scene", "scene_spec", "table_height"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,7 @@ class PhysicsConfig:
     max_geom_pairs: int = 64
     max_contact_points: int = 48
     table_size: float = 1.0
+    table_z: float | None = None  # the table plane's height [m]; None: ``table_height(category)``
 
 
 @dataclass(frozen=True)
@@ -76,6 +83,17 @@ class SceneModel:
     table_geom: int
     finger_qpos: np.ndarray
     max_radius: float
+
+
+#: How far below the object frame's z = 0 the table lies under a tool on its rest [m].
+TOOL_REST_HEIGHT = 0.15
+_ON_A_REST = ("hammer", "knife")
+
+
+def table_height(category: str) -> float:
+    """The table plane's height [m] in the scene of an object of ``category``: 0 (the object stands on
+    it), or ``-TOOL_REST_HEIGHT`` for the tools, which lie on a rest (module docstring)."""
+    return -TOOL_REST_HEIGHT if category in _ON_A_REST else 0.0
 
 
 def _add_object(spec: mujoco.MjSpec, obj: GraspObject) -> list[str]:
@@ -132,8 +150,10 @@ def scene_spec(
     opt.gravity = [0.0, 0.0, -9.81]
     spec.add_numeric(name="max_geom_pairs", data=[float(physics.max_geom_pairs)])
     spec.add_numeric(name="max_contact_points", data=[float(physics.max_contact_points)])
+    table_z = table_height(obj.category) if physics.table_z is None else physics.table_z
     spec.worldbody.add_geom(
         name="table",
+        pos=[0.0, 0.0, table_z],
         type=mujoco.mjtGeom.mjGEOM_PLANE,
         size=[physics.table_size, physics.table_size, 0.01],
         contype=0,

@@ -145,9 +145,26 @@ def _object_json(obj: GraspObject, k: int, arrays: dict[str, np.ndarray]) -> dic
     }
 
 
+_STORE_FILES = {"model.json", "arrays.npz", "pictures"}  # what a store holds (``catgrasp inspect`` adds pictures)
+
+
 def save_model(model: CategoryModel, path: str | Path) -> Path:
-    """Write ``model`` to the directory ``path`` atomically (replacing an older store there)."""
+    """Write ``model`` to the directory ``path`` atomically (replacing an older store there).
+
+    Raises:
+      CatgraspInputError: ``path`` exists and is not a store (a file, or a directory with anything
+        but a store's files in it): it is never replaced, so that a mistyped ``--out`` cannot delete
+        a folder of other models.
+    """
     path = Path(path)
+    if path.exists():
+        entries = {p.name for p in path.iterdir()} if path.is_dir() else None
+        if entries is None or not entries <= _STORE_FILES or (entries and "model.json" not in entries):
+            what = "a file" if entries is None else f"a directory holding {', '.join(sorted(entries - _STORE_FILES))}"
+            raise CatgraspInputError(
+                f"{path} is {what}, not a model store: refusing to replace it (give a new or empty directory, "
+                "or a store's own directory)"
+            )
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays: dict[str, np.ndarray] = {}
     objects = [_object_json(o, k, arrays) for k, o in enumerate(model.objects)]

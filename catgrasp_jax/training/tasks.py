@@ -11,7 +11,9 @@ R = Rz Ry Rx); the palm approaches along its +z.
 * mug / handle: from the handle side (approach -x, R = Rz(pi) Ry(pi/2)) at the handle's mid height.
 * bottle / side: like the mug's side grasp, at 40 % of the body height.
 * hammer / use, knife / use: from above onto the grip (the handle's end away from the head), the
-  fingers closing across it; the region reaches from the grip's centre 7 cm toward the head.
+  fingers closing across it and round under it (the tools lie on a rest, ``sim.scene.table_height``);
+  the palm 4 cm above the grip's top, the region 2-6 cm above it and from the grip's centre 7 cm
+  toward the head.
 
 ``TaskRule.sample`` draws candidate poses uniformly in the search region around the seed.
 """
@@ -28,6 +30,7 @@ from catgrasp_jax.objects.base import GraspObject
 __all__ = ["CATEGORY_TASKS", "TaskRule", "task_rule"]
 
 TOP_CLEARANCE = 0.117
+TOOL_PALM_GAP = 0.04  # the tools' seed: palm this far above the grip's top [m]
 
 
 @dataclass(frozen=True)
@@ -57,10 +60,11 @@ class TaskRule:
             hb = obj.params.get("body_height", h)
             return np.array([-(r + 0.025), 0.0, 0.4 * hb, 0.0, np.pi / 2, 0.0])
         if self.category in ("hammer", "knife") and self.task == "use":
-            grip = obj.primitives[1].pos  # the grip capsule (``objects.tools``), its centre
+            grip = obj.primitives[1]  # the grip capsule (``objects.tools``): centre, [radius, half length]
             # 3 cm from the grip's centre toward the head: nearer the centre of mass (the steel head
             # makes a grasp at the grip's far end twist out of the hand when lifted).
-            return np.array([float(grip[0]) + 0.03, 0.0, TOP_CLEARANCE, np.pi, 0.0, 0.0])
+            top = float(grip.pos[2]) + float(grip.size[0])
+            return np.array([float(grip.pos[0]) + 0.03, 0.0, top + TOOL_PALM_GAP, np.pi, 0.0, 0.0])
         raise CatgraspInputError(f"no seed rule for task {self.task!r} of {self.category!r}")
 
     def sample(self, obj: GraspObject, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -68,7 +72,7 @@ class TaskRule:
         seed = self.seed(obj)
         poses = seed + rng.uniform(-1.0, 1.0, size=(n, 6)) * np.asarray(self.half_width)
         poses[0] = seed
-        if self.task == "top" or self.task == "use":
+        if self.task == "top":
             poses[:, 2] = np.maximum(poses[:, 2], TOP_CLEARANCE - 0.002)
         spreads = rng.choice(np.asarray(self.spreads), size=n)
         spreads[0] = self.spreads[0]
