@@ -9,7 +9,7 @@ import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.sim.scene import SceneModel
-from catgrasp_jax.sim.trial import TrialConfig, TrialResult
+from catgrasp_jax.sim.trial import TrialConfig, TrialResult, merge_results
 
 __all__ = ["available_backends", "resolve_backend", "run_trials"]
 
@@ -60,19 +60,10 @@ def run_trials(
     index = np.zeros(len(poses), dtype=int) if object_index is None else np.asarray(object_index)
     spread_all = np.broadcast_to(config.spread if spread is None else spread, (len(poses),))
     obj_all = None if object_poses is None else np.broadcast_to(np.asarray(object_poses, float), (len(poses), 6))
-    out: list[TrialResult | None] = [None] * len(scenes)
+    parts = []
     for k, sc in enumerate(scenes):
         sel = np.flatnonzero(index == k)
         if len(sel):
-            out[k] = run_trials_mujoco(
-                sc, poses[sel], None if obj_all is None else obj_all[sel], spread_all[sel], config
-            )
-    merged = {}
-    for field in TrialResult._fields:
-        template = next(getattr(r, field) for r in out if r is not None)
-        arr = np.empty((len(poses),) + template.shape[1:], dtype=template.dtype)
-        for k, r in enumerate(out):
-            if r is not None:
-                arr[np.flatnonzero(index == k)] = getattr(r, field)
-        merged[field] = arr
-    return TrialResult(**merged)
+            res = run_trials_mujoco(sc, poses[sel], None if obj_all is None else obj_all[sel], spread_all[sel], config)
+            parts.append((sel, res))
+    return merge_results(len(poses), parts)

@@ -129,16 +129,16 @@ def _slots(scene: SceneModel) -> int:
     return int(scene.physics.max_contact_points)
 
 
-def _hand_object_only(scene: SceneModel, contacts: list[ContactSet], slots: int) -> list[ContactSet]:
-    """Each contact set cut down to its touching hand-object contacts, first, in ``slots`` slots (the
-    deepest where there are more).
+def _hand_object_only(contacts: list[ContactSet], keeps: list[np.ndarray], slots: int) -> list[ContactSet]:
+    """Each contact set cut down to its touching hand-object contacts ``keeps`` (``_hand_object_slots``)
+    in ``slots`` slots (the deepest where there are more: ``read_contacts`` sorts by depth).
 
     ``trial.contact_readout`` masks every other slot out of the epsilon (table contacts, separated
     pairs, padding), so dropping them leaves epsilon and the count as they are; the search's cost
     grows with the slots (its support function is a max over slots x edges wrenches).
     """
     out = []
-    for c, keep in zip(contacts, _hand_object_slots(scene, contacts), strict=True):
+    for c, keep in zip(contacts, keeps, strict=True):
         keep = keep[:slots]
         cut = ContactSet(
             np.ones(slots),
@@ -179,9 +179,9 @@ def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarra
     to the next power of two (>= 8) by repeating the first.
     """
     n = len(contacts)
-    most = max(len(k) for k in _hand_object_slots(scene, contacts))
-    slots = _QUALITY_SLOTS if most <= _QUALITY_SLOTS else _slots(scene)
-    contacts = _hand_object_only(scene, contacts, slots)
+    keeps = _hand_object_slots(scene, contacts)
+    slots = _QUALITY_SLOTS if max(len(k) for k in keeps) <= _QUALITY_SLOTS else _slots(scene)
+    contacts = _hand_object_only(contacts, keeps, slots)
     com = np.asarray(com)
 
     def run(sets: list[ContactSet], centres: np.ndarray):
