@@ -56,6 +56,17 @@ class ContactSet(NamedTuple):
     geom1: np.ndarray
     geom2: np.ndarray
 
+    @classmethod
+    def empty(cls, slots: int) -> ContactSet:
+        """``slots`` unused slots: dist +1 (separated), normal +z, geoms -1."""
+        return cls(
+            np.ones(slots),
+            np.zeros((slots, 3)),
+            np.tile([0.0, 0.0, 1.0], (slots, 1)),
+            np.full(slots, -1, dtype=np.int32),
+            np.full(slots, -1, dtype=np.int32),
+        )
+
 
 def read_contacts(data: mujoco.MjData, slots: int) -> ContactSet:
     """The deepest ``slots`` contacts of ``data`` (after ``mj_forward``), padded with dist = +1."""
@@ -64,13 +75,7 @@ def read_contacts(data: mujoco.MjData, slots: int) -> ContactSet:
     dist = np.array(con.dist[:n])
     order = np.argsort(dist)[:slots]
     k = len(order)
-    out = ContactSet(
-        np.ones(slots),
-        np.zeros((slots, 3)),
-        np.tile([0.0, 0.0, 1.0], (slots, 1)),
-        np.full(slots, -1, dtype=np.int32),
-        np.full(slots, -1, dtype=np.int32),
-    )
+    out = ContactSet.empty(slots)
     out.dist[:k] = dist[order]
     out.pos[:k] = np.asarray(con.pos[:n])[order]
     out.normal[:k] = np.asarray(con.frame[:n])[order, :3]
@@ -140,13 +145,7 @@ def _hand_object_only(contacts: list[ContactSet], keeps: list[np.ndarray], slots
     out = []
     for c, keep in zip(contacts, keeps, strict=True):
         keep = keep[:slots]
-        cut = ContactSet(
-            np.ones(slots),
-            np.zeros((slots, 3)),
-            np.tile([0.0, 0.0, 1.0], (slots, 1)),
-            np.full(slots, -1, dtype=np.int32),
-            np.full(slots, -1, dtype=np.int32),
-        )
+        cut = ContactSet.empty(slots)
         for name in ContactSet._fields:
             getattr(cut, name)[: len(keep)] = getattr(c, name)[keep]
         out.append(cut)
