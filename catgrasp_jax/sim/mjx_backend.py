@@ -40,6 +40,7 @@ from catgrasp_jax.sim.trial import (
     initial_qpos,
     make_schedule,
     merge_results,
+    padded_batch_size,
 )
 
 __all__ = ["MAX_BATCH", "OBJECT_FIELDS", "object_fields", "padded_batch_size", "run_trials_mjx", "trial_function"]
@@ -287,14 +288,3 @@ def _dispatch(fn, hand7, obj7, spread, index, fields, max_batch, mesh) -> list[t
             "MJX chunk %d-%d of %d (batch %d) dispatched at %.2f s", start, start + m, n, size, time.perf_counter() - t0
         )
     return pending
-
-
-def padded_batch_size(n: int) -> int:
-    """The compiled batch size for ``n`` trials: the next power of two, at least 8.
-
-    ``run_trials_mjx`` never compiles more than ``max_batch`` trials (larger calls run in chunks
-    of exactly that size), so a process compiles at most a dozen shapes per trial schedule.
-    """
-    if n <= 8:
-        return 8
-    return 1 << (n - 1).bit_length()

@@ -33,6 +33,7 @@ from catgrasp_jax.sim.trial import (
     initial_qpos,
     make_schedule,
     merge_results,
+    padded_batch_size,
 )
 
 __all__ = ["ContactSet", "read_contacts", "run_trial_steps", "run_trials_mujoco"]
@@ -206,7 +207,7 @@ def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarra
     if n <= _QUALITY_SINGLE_MAX:
         parts = [run([c], com[i : i + 1]) for i, c in enumerate(contacts)]
         return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
-    size = max(8, 1 << (n - 1).bit_length())
+    size = padded_batch_size(n)
     pad = list(range(n)) + [0] * (size - n)
     eps, count = run([contacts[i] for i in pad], com[pad])
     return eps[:n], count[:n]
@@ -295,7 +296,7 @@ def run_trials_mujoco(
             mujoco.mj_getState(m, probe, state0[i], _STATE_SPEC)
         # Padded to a bucket size (8, 16, 32 ... chunk; repeating the first) so that the jitted
         # read-out compiles once per bucket, not once per batch size.
-        size = min(chunk, max(8, 1 << (hi - lo - 1).bit_length()))
+        size = min(chunk, padded_batch_size(hi - lo))
         depth0[lo:hi] = _penetration(scene, start_contacts + [start_contacts[0]] * (size - (hi - lo)))[: hi - lo]
     live = np.flatnonzero(depth0 <= config.collision_depth)
     dead = np.flatnonzero(depth0 > config.collision_depth)
@@ -335,7 +336,7 @@ def run_trials_mujoco(
             finite &= np.all(np.isfinite(states_c), axis=(1, 2))
             # The classification compiles once per bucket size too; the epsilon search, the costly
             # read-out, picks its own shapes (``_quality_batch``).
-            size = min(chunk, max(8, 1 << (n - 1).bit_length()))
+            size = min(chunk, padded_batch_size(n))
             pad = list(range(n)) + [0] * (size - n)
             eps, count = _quality_batch(scene, grasp_contacts, com, quality)
             res = _classify(

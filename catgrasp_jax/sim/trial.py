@@ -56,6 +56,7 @@ __all__ = [
     "collision_result",
     "contact_readout",
     "merge_results",
+    "padded_batch_size",
     "grasp_metrics",
     "hand_penetration",
     "initial_qpos",
@@ -228,6 +229,16 @@ def collision_result(penetration: np.ndarray) -> TrialResult:
         penetration=np.asarray(penetration, dtype=np.float32),
         nonfinite=np.zeros(m, dtype=bool),
     )
+
+
+def padded_batch_size(n: int) -> int:
+    """The compiled batch size for ``n`` trials (or contact sets): the next power of two, at least 8.
+
+    Both back ends pad their jitted calls (MJX trials; the C path's read-outs) to it, so that calls of
+    nearby sizes share one program; ``run_trials_mjx`` never compiles more than ``max_batch`` trials
+    (larger calls run in chunks of exactly that size), so a process compiles at most a dozen shapes.
+    """
+    return 8 if n <= 8 else 1 << (n - 1).bit_length()
 
 
 def merge_results(n: int, parts: list[tuple[np.ndarray, TrialResult]]) -> TrialResult:
