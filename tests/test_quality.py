@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from catgrasp_jax.sim.quality import epsilon_qhull, epsilon_quality
+from catgrasp_jax.sim.quality import QualityOptions, epsilon_qhull, epsilon_quality, exact_small_epsilon
 
 K = 10
 
@@ -73,3 +73,18 @@ def test_opposed_grasp_has_closure_and_more_friction_helps():
     assert 0 < lo < hi
     ours = float(epsilon_quality(jnp.asarray(p), jnp.asarray(n), jnp.ones(6, bool), jnp.zeros(3), 0.04, mu=1.0))
     assert ours == pytest.approx(hi, rel=0.05)
+
+
+def test_exact_small_epsilon_replaces_only_small_search_values_by_qhulls():
+    pos, nrm, mask, sizes = _random_sets(200, seed=11)
+    search = np.asarray(batched(pos, nrm, mask, jnp.zeros(3), 0.04))
+    ref = np.array([epsilon_qhull(p[:k], n[:k], np.zeros(3), 0.04) for p, n, k in zip(pos, nrm, sizes, strict=True)])
+    out = exact_small_epsilon(search, pos, nrm, mask, np.zeros(3), 0.04)
+    small = (search > 0) & (search < QualityOptions().exact_below)
+    assert 5 <= small.sum() < len(small)
+    np.testing.assert_allclose(out[small], np.where(ref > 1e-5, ref, -1.0)[small], rtol=1e-5)
+    np.testing.assert_array_equal(out[~small], search[~small])
+    # Serial and threaded give the same; exact_below=0 keeps the search's values.
+    np.testing.assert_array_equal(exact_small_epsilon(search, pos, nrm, mask, np.zeros(3), 0.04, threads=1), out)
+    off = exact_small_epsilon(search, pos, nrm, mask, np.zeros(3), 0.04, QualityOptions(exact_below=0.0))
+    np.testing.assert_array_equal(off, search)

@@ -186,6 +186,34 @@ def test_epsilon_of_simulated_contacts_matches_qhull(mug_scene):
     assert checked >= 1
 
 
+def test_small_epsilon_of_a_tool_grasp_is_qhulls_exact_value():
+    """A hammer's shipped handle grasp (epsilon ~0.01: a thin wrench space, where the JAX search
+    alone lands above the nearest facet) reads out qhull's exact value; the search alone is an
+    upper bound of it."""
+    from catgrasp_jax.data import default_model
+    from catgrasp_jax.sim.quality import QualityOptions, epsilon_qhull
+
+    model = default_model("hammer")
+    demo = model.demonstrations[-1]
+    scene = build_scene(model.objects[demo.object_index])
+    res, traj = run_trial_steps(scene, np.asarray(demo.theta), spread=demo.spread)
+    search, _ = run_trial_steps(
+        scene, np.asarray(demo.theta), spread=demo.spread, quality=QualityOptions(exact_below=0.0)
+    )
+    c = traj.grasp_contacts
+    hand, body = set(scene.hand_geoms.tolist()), set(scene.object_geoms.tolist())
+    sel = [
+        k
+        for k in range(len(c.dist))
+        if c.dist[k] < 0 and {int(c.geom1[k]), int(c.geom2[k])} & hand and {int(c.geom1[k]), int(c.geom2[k])} & body
+    ]
+    inward = np.array([c.normal[k] * (-1.0 if int(c.geom1[k]) in body else 1.0) for k in sel])
+    ref = epsilon_qhull(c.pos[sel], inward, traj.grasp_com, scene.max_radius)
+    assert 0 < ref < 0.05
+    assert float(res.epsilon) == pytest.approx(ref, rel=1e-5)
+    assert float(search.epsilon) >= ref * (1 - 1e-4)
+
+
 def test_epsilon_on_hand_object_slots_equals_the_full_contact_list(mug_scene):
     """The C path cuts each contact list to its hand-object contacts before the epsilon search (16
     slots instead of 48; sets one by one or padded): the epsilon and the count stay those of the full

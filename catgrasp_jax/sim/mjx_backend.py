@@ -8,7 +8,9 @@ rollouts (closing; lift + disturbances) and the contact read-out between, and th
 positions, orientations, bounding radii; body mass and inertia) inside the vmap.
 
 The schedule, classification and quality are ``catgrasp_jax.sim.trial``'s, the same as the C path;
-so is the placement check that stops colliding trials before the rollouts.
+so is the placement check that stops colliding trials before the rollouts. Each trial's closed-grasp
+contacts come back with its result, and epsilons below ``QualityOptions.exact_below`` are made exact
+on the host (``quality.exact_small_epsilon``), as on the C path.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back e
     from mujoco import mjx
 
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
+from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
 from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import (
     TrialConfig,
@@ -128,9 +130,11 @@ def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptio
         qpos_carried = d.qpos
         d, _ = jax.lax.scan(step, d, jax.tree_util.tree_map(lambda x: x[carried:], inputs))
         finite = finite_a & jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
-        return classify(
+        result = classify(
             scene.palm_qpos, scene.object_qpos, config, qpos, qpos_carried, d.qpos, depth0, eps, count, finite
         )
+        # The closed grasp's contacts go back too, for the host's exact small epsilons.
+        return result, (pos, inward, mask, com)
 
     def batched(hand7, obj7, spread, object_index, fields):
         per_trial = jax.tree_util.tree_map(lambda x: x[object_index], fields)
@@ -186,7 +190,10 @@ class _SceneKey:
 def trial_function(scene: SceneModel, config: TrialConfig = TrialConfig(), quality: QualityOptions = QualityOptions()):
     """The jitted batched trial ``f(hand7 (N,7), obj7 (N,7), spread (N,), object_index (N,), fields)``.
 
-    Compiled once per (scene, config, quality); ``fields`` comes from ``object_fields``.
+    Returns (``TrialResult``, (pos (N, K, 3), inward normals (N, K, 3), mask (N, K), com (N, 3))): the
+    results with the JAX search's epsilon, and the closed grasp's contacts (hand-object slots in
+    ``mask``) for ``quality.exact_small_epsilon``. Compiled once per (scene, config, quality);
+    ``fields`` comes from ``object_fields``.
     """
     return _trial_function_cached(_SceneKey(scene), config, quality)
 
@@ -250,7 +257,10 @@ def run_trials_mjx(
         pending = _dispatch(fn, hand7[live], obj7[live], spread[live], index[live], fields, max_batch, mesh)
         results = [jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], res) for m, res in pending]
         _log.info("MJX %d trials in %d chunk(s): %.2f s", len(live), len(results), time.perf_counter() - t0)
-        parts.append((live, jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)))
+        res, (pos, inward, mask, com) = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
+        rho = np.asarray(fields["max_radius"])[index[live]]
+        res = res._replace(epsilon=exact_small_epsilon(res.epsilon, pos, inward, mask, com, rho, quality))
+        parts.append((live, res))
     return merge_results(n, parts)
 
 

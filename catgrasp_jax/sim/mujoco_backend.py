@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from catgrasp_jax.sim.quality import QualityOptions
+from catgrasp_jax.sim.quality import QualityOptions, exact_small_epsilon
 from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import (
     Schedule,
@@ -176,8 +176,23 @@ def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarra
 
     The sets are cut to their hand-object contacts (``_hand_object_only``) in 16 slots where they all
     fit, else in the scene's full ``max_contact_points``; up to 4 sets run one by one, more are padded
-    to the next power of two (>= 8) by repeating the first.
+    to the next power of two (>= 8) by repeating the first. Values below ``options.exact_below`` are
+    then qhull's (``quality.exact_small_epsilon``).
     """
+    eps, count, cut = _search_quality(scene, contacts, com, options)
+    mask = np.zeros((len(cut), len(cut[0].dist)), dtype=bool)
+    for i, keep in enumerate(_hand_object_slots(scene, cut)):
+        mask[i, keep] = True
+    flip = np.stack([np.isin(c.geom1, scene.object_geoms) for c in cut])
+    normal = np.stack([c.normal for c in cut])
+    inward = np.where(flip[..., None], -normal, normal)
+    pos = np.stack([c.pos for c in cut])
+    return exact_small_epsilon(eps, pos, inward, mask, np.asarray(com), scene.max_radius, options), count
+
+
+def _search_quality(scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
+    """The JAX search's epsilon and the count of each set, and the sets cut to their hand-object
+    contacts (in the order of their slots)."""
     n = len(contacts)
     keeps = _hand_object_slots(scene, contacts)
     slots = _QUALITY_SLOTS if max(len(k) for k in keeps) <= _QUALITY_SLOTS else _slots(scene)
@@ -206,11 +221,11 @@ def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarra
 
     if n <= _QUALITY_SINGLE_MAX:
         parts = [run([c], com[i : i + 1]) for i, c in enumerate(contacts)]
-        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), contacts
     size = padded_batch_size(n)
     pad = list(range(n)) + [0] * (size - n)
     eps, count = run([contacts[i] for i in pad], com[pad])
-    return eps[:n], count[:n]
+    return eps[:n], count[:n], contacts
 
 
 def _penetration(scene: SceneModel, contacts: list[ContactSet]) -> np.ndarray:

@@ -23,6 +23,17 @@ exact facet through its active wrenches (a 6x6 least-squares solve, accepted onl
 supports every wrench). Every value it can return is the distance of a real supporting hyperplane or
 h(u) at a unit u, so it never underestimates; it overestimates only if no start reaches the nearest
 facet's basin. The tests compare it with qhull (``epsilon_qhull``) on random and simulated contacts.
+
+Small epsilons (thin wrench spaces: the tools' handle grasps, 0.002-0.05) are where that happens: there
+the origin sits close to one small facet, the smoothing (log-sum-exp at its final temperature) blurs
+the facets around it, and the search came out 0-50 % above qhull on the tool demonstrations (10x on
+one near-degenerate mug set, 0.0005), while above 0.05 it stayed within 5 % (at most 4.4 % on 124
+simulated sets; the mug and bottle demonstrations within 0.5 % but one at 3.5 %). So both back ends
+finish on the host: ``exact_small_epsilon`` replaces every search value in (0, ``exact_below``)
+(default 0.1, twice the last reliable value so that a 1.5x overestimate of a true 0.05-0.07 is still
+caught) by qhull's exact float64 value. qhull costs 5-20 ms a set of 5-12 contacts on one core
+(about 90 ms at 20 contacts), paid only on those sets, in a thread pool (qhull releases the GIL).
+``exact_below=0`` keeps the pure JAX values (a jitted pipeline that must not leave the device).
 """
 
 from __future__ import annotations
@@ -33,18 +44,31 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["EPSILON_FRICTION", "QualityOptions", "epsilon_qhull", "epsilon_quality", "wrenches", "tangent_frame"]
+__all__ = [
+    "EPSILON_FRICTION",
+    "QualityOptions",
+    "epsilon_qhull",
+    "epsilon_quality",
+    "exact_small_epsilon",
+    "tangent_frame",
+    "wrenches",
+]
 
 EPSILON_FRICTION = 1.0
 
 
 class QualityOptions(NamedTuple):
-    """Settings of the JAX epsilon search (hashable, static under jit)."""
+    """Settings of the JAX epsilon search (hashable, static under jit).
+
+    ``exact_below``: search values in (0, exact_below) are replaced on the host by qhull's exact
+    value (``exact_small_epsilon``; 0 turns that off).
+    """
 
     edges: int = 8
     starts: int = 192
     iterations: int = 120
     seed: int = 0
+    exact_below: float = 0.1
 
 
 def tangent_frame(normal: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -175,6 +199,55 @@ def epsilon_qhull(
     offsets = -hull.equations[:, -1]  # unit normals; inside: n.x + c <= 0, so the origin's distance is -c
     eps = float(np.min(offsets))
     return eps if eps > 1e-9 else -1.0
+
+
+def exact_small_epsilon(
+    epsilon: np.ndarray,
+    pos: np.ndarray,
+    normal: np.ndarray,
+    mask: np.ndarray,
+    com: np.ndarray,
+    max_radius: float | np.ndarray,
+    options: QualityOptions = QualityOptions(),
+    mu: float = EPSILON_FRICTION,
+    threads: int | None = None,
+) -> np.ndarray:
+    """The search's epsilons (N,) with every value in (0, ``options.exact_below``) replaced by qhull's.
+
+    Args:
+      epsilon: (N,) values of ``epsilon_quality`` on the same sets. pos, normal: (N, K, 3) contact
+        points [m] and inward unit normals; mask: (N, K) real contacts; com: (N, 3) [m];
+        max_radius: torque scale rho [m], scalar or (N,).
+      threads: qhull calls run in a thread pool of this size (default: up to 8, the cores there are).
+
+    Returns:
+      (N,) float32: exact where replaced (-1 where qhull finds no strictly interior origin, or a
+      value below the search's 1e-5 floor), the search's value elsewhere.
+    """
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    eps = np.array(epsilon, dtype=np.float32, copy=True)
+    todo = np.flatnonzero((eps > 0) & (eps < options.exact_below))
+    if len(todo) == 0:
+        return eps
+    pos, normal, mask = np.asarray(pos), np.asarray(normal), np.asarray(mask, dtype=bool)
+    com = np.broadcast_to(np.asarray(com, dtype=np.float64), (len(eps), 3))
+    rho = np.broadcast_to(np.asarray(max_radius, dtype=np.float64), (len(eps),))
+
+    def one(i: int) -> float:
+        m = mask[i]
+        return epsilon_qhull(pos[i][m], normal[i][m], com[i], float(rho[i]), mu=mu, edges=options.edges)
+
+    workers = threads or min(8, os.cpu_count() or 1, len(todo))
+    if workers <= 1:
+        exact = [one(i) for i in todo]
+    else:
+        with ThreadPoolExecutor(workers) as pool:
+            exact = list(pool.map(one, todo))
+    exact = np.asarray(exact, dtype=np.float64)
+    eps[todo] = np.where(exact > 1e-5, exact, -1.0).astype(np.float32)
+    return eps
 
 
 def _wrenches_np(pos, normal, com, max_radius, mu, edges):
