@@ -55,15 +55,11 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(category):
     assert np.all(res.outcome == SUCCESS), [
         (d.object_index, d.task) for d, o in zip(demos, res.outcome, strict=True) if o
     ]
-    # The stored q is the epsilon of the same trial; the annealed epsilon search (sim.quality) runs in
-    # float32 inside a padded batch, and a different batch size moves its result by up to ~1 %.
-    # Below 0.03 (the tools' grasps: 0.01-0.02) the search lands on different facets in different
-    # batch shapes: it overestimated qhull's exact value by 0-42 % on the hammer demonstrations
-    # (a known weakness of the search, reported in issue 3), so there it is held to 50 %.
+    # The stored q is the epsilon of the same trial. Above ``QualityOptions.exact_below`` it is the
+    # annealed JAX search's (float32, in a padded batch: a different batch size moves it by up to
+    # ~1 %); below, qhull's exact value in both runs (the tools' grasps, 0.01-0.05).
     stored = np.array([d.quality for d in demos])
-    small = stored < 0.03
-    np.testing.assert_allclose(res.epsilon[~small], stored[~small], rtol=0.02, atol=1e-4)
-    np.testing.assert_allclose(res.epsilon[small], stored[small], rtol=0.5)
+    np.testing.assert_allclose(res.epsilon, stored, rtol=0.02, atol=1e-4)
     assert np.all(res.epsilon > 0)
 
 
