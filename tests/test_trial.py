@@ -115,15 +115,33 @@ def test_render_writes_png(mug_scene, tmp_path):
 
 
 @pytest.mark.timeout(900)
-def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene):
+def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, monkeypatch):
     """Parity: >= 90 % equal outcomes on 32 good and bad probe poses (short schedule), batched in
     MJX over poses and over two mugs of the category at once (swapped geom sizes and masses)."""
+    from catgrasp_jax.sim import mjx_backend
+    from catgrasp_jax.sim.quality import epsilon_qhull
+
     scenes = [mug_scene, build_scene(make_object("mug", 2))]
     poses, spreads, _ = probe_poses(mug_scene.obj, 32, seed=0)
     index = np.arange(32) % 2
     config = TrialConfig.quick()
     ref = run_trials(scenes, poses, spread=spreads, config=config, backend="mujoco", object_index=index)
+    seen = []
+    exact = mjx_backend.exact_small_epsilon
+    monkeypatch.setattr(mjx_backend, "exact_small_epsilon", lambda *a: seen.append(a) or exact(*a))
     mjx = run_trials(scenes, poses, spread=spreads, config=config, backend="mjx", object_index=index)
+    monkeypatch.undo()
+    # The contacts that come back with the MJX trials are each trial's counted hand-object set, and
+    # the host turns the search's small epsilons into qhull's on them.
+    ((search, pos, inward, mask, com, rho, _),) = seen
+    live = mjx.outcome != COLLISION
+    np.testing.assert_array_equal(mask.sum(axis=1), mjx.contacts[live])
+    out = mjx.epsilon[live]
+    small = np.flatnonzero((search > 0) & (search < 0.1))
+    assert len(small) >= 1  # 3 of the 17 free placements here
+    for i in small:
+        assert out[i] == pytest.approx(epsilon_qhull(pos[i][mask[i]], inward[i][mask[i]], com[i], rho[i]), rel=1e-5)
+        assert search[i] >= out[i] * (1 - 1e-4)
     agree = np.mean(ref.outcome == mjx.outcome)
     assert agree >= 0.9, (ref.outcome, mjx.outcome)
     assert len(set(ref.outcome.tolist())) >= 3  # the probe set holds successes and failures
