@@ -26,9 +26,10 @@ facet's basin. The tests compare it with qhull (``epsilon_qhull``) on random and
 
 Small epsilons (thin wrench spaces: the tools' handle grasps, 0.002-0.05) are where that happens: there
 the origin sits close to one small facet, the smoothing (log-sum-exp at its final temperature) blurs
-the facets around it, and the search came out 0-50 % above qhull on the tool demonstrations (10x on
-one near-degenerate mug set, 0.0005), while above 0.05 it stayed within 5 % (at most 4.4 % on 124
-simulated sets; the mug and bottle demonstrations within 0.5 % but one at 3.5 %). So both back ends
+the facets around it. On 124 simulated sets with closure the search came out a median 10 % above
+qhull below 0.02 (up to 1.5x on the tool demonstrations, 10.9x on one near-degenerate 0.0005 set), up
+to 8 % above at 0.02-0.05, and within 4.4 % above 0.05 (the mug and bottle demonstrations within
+0.5 %, one at 3.5 %). So both back ends
 finish on the host: ``exact_small_epsilon`` replaces every search value in (0, ``exact_below``)
 (default 0.1, twice the last reliable value so that a 1.5x overestimate of a true 0.05-0.07 is still
 caught) by qhull's exact float64 value. qhull costs 5-20 ms a set of 5-12 contacts on one core
