@@ -24,16 +24,18 @@ supports every wrench). Every value it can return is the distance of a real supp
 h(u) at a unit u, so it never underestimates; it overestimates where no start converges onto the
 nearest facet. The tests compare it with qhull (``epsilon_qhull``) on random and simulated contacts.
 
-Small epsilons (thin wrench spaces: the tools' handle grasps, 0.002-0.05) are where that happens: there
-the origin sits close to one small facet, the smoothing (log-sum-exp at its final temperature) blurs
-the facets around it, and the 192 descents end at 157-185 distinct values, not on facets. On 124 simulated sets with closure the search came out a median 10 % above
-qhull below 0.02 (up to 1.5x on the tool demonstrations, 10.9x on one near-degenerate 0.0005 set), up
-to 8 % above at 0.02-0.05, and within 4.4 % above 0.05 (the mug and bottle demonstrations within
-0.5 %, one at 3.5 %). So both back ends finish on the host: ``exact_small_epsilon`` replaces every search value in (0, ``exact_below``)
-(default 0.1, twice the last reliable value so that a 1.5x overestimate of a true 0.05-0.07 is still
-caught) by qhull's exact float64 value. qhull costs 5-20 ms a set of 5-12 contacts on one core
-(about 90 ms at 20 contacts), paid only on those sets, in a thread pool (qhull releases the GIL).
-``exact_below=0`` keeps the pure JAX values (a jitted pipeline that must not leave the device).
+Small epsilons (thin wrench spaces: the tools' handle grasps, 0.002-0.05) are where that happens:
+there the origin sits close to one small facet, the smoothing (log-sum-exp at its final temperature)
+blurs the facets around it, and the 192 descents end at 157-185 distinct values, not on facets. On
+124 simulated sets with closure the search came out a median 10 % above qhull below 0.02 (up to 1.5x
+on the tool demonstrations, 10.9x on one near-degenerate 0.0005 set), up to 8 % above at 0.02-0.05,
+and within 4.4 % above 0.05 (the mug and bottle demonstrations within 0.5 %, one at 3.5 %). So both
+back ends finish on the host: ``exact_small_epsilon`` replaces every search value in
+(0, ``exact_below``) (default 0.1, twice the last reliable value, so that a 1.5x overestimate of a
+true 0.05-0.07 is still caught) by qhull's exact float64 value. qhull costs 5-20 ms a set of 5-12
+contacts on one core (about 90 ms at 20 contacts), paid only on those sets, in a thread pool (qhull
+releases the GIL). ``exact_below=0`` keeps the pure JAX values (for a jitted pipeline that must not
+leave the device).
 """
 
 from __future__ import annotations
