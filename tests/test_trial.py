@@ -177,6 +177,20 @@ def test_object_batch_needs_one_topology(mug_scene):
     assert fields["geom_size"].shape[0] == 2 and float(fields["mass"][0]) != float(fields["mass"][1])
 
 
+def touching_hand_object(scene, traj):
+    """Points and inward normals of a trajectory's closed-grasp hand-object contacts, read here
+    independently of the back ends' own read-out."""
+    c = traj.grasp_contacts
+    hand, body = set(scene.hand_geoms.tolist()), set(scene.object_geoms.tolist())
+    sel = [
+        k
+        for k in range(len(c.dist))
+        if c.dist[k] < 0 and {int(c.geom1[k]), int(c.geom2[k])} & hand and {int(c.geom1[k]), int(c.geom2[k])} & body
+    ]
+    inward = np.array([c.normal[k] * (-1.0 if int(c.geom1[k]) in body else 1.0) for k in sel])
+    return c.pos[sel], inward
+
+
 def test_epsilon_of_simulated_contacts_matches_qhull(mug_scene):
     """The JAX epsilon of a real closed grasp equals qhull's on the same contacts (within 5 %)."""
     from catgrasp_jax.sim.quality import epsilon_qhull
@@ -185,17 +199,9 @@ def test_epsilon_of_simulated_contacts_matches_qhull(mug_scene):
     checked = 0
     for pose in (side_pose(obj), side_pose(obj, gap=0.015, height=0.65), side_pose(obj, gap=0.035, height=0.5)):
         res, traj = run_trial_steps(mug_scene, np.array(pose), spread=0.0, config=TrialConfig.quick())
-        c = traj.grasp_contacts
-        hand, body = set(mug_scene.hand_geoms.tolist()), set(mug_scene.object_geoms.tolist())
-        sel = [
-            k
-            for k in range(len(c.dist))
-            if c.dist[k] < 0 and {int(c.geom1[k]), int(c.geom2[k])} & hand and {int(c.geom1[k]), int(c.geom2[k])} & body
-        ]
-        inward = np.array([c.normal[k] * (-1.0 if int(c.geom1[k]) in body else 1.0) for k in sel])
-        com = traj.grasp_com
-        ref = epsilon_qhull(c.pos[sel], inward, com, mug_scene.max_radius)
-        assert len(sel) == int(res.contacts)
+        pos, inward = touching_hand_object(mug_scene, traj)
+        ref = epsilon_qhull(pos, inward, traj.grasp_com, mug_scene.max_radius)
+        assert len(pos) == int(res.contacts)
         if ref > 0:
             assert float(res.epsilon) == pytest.approx(ref, rel=0.05)
             checked += 1
@@ -218,15 +224,8 @@ def test_small_epsilon_of_a_tool_grasp_is_qhulls_exact_value():
     search, _ = run_trial_steps(
         scene, np.asarray(demo.theta), spread=demo.spread, quality=QualityOptions(exact_below=0.0)
     )
-    c = traj.grasp_contacts
-    hand, body = set(scene.hand_geoms.tolist()), set(scene.object_geoms.tolist())
-    sel = [
-        k
-        for k in range(len(c.dist))
-        if c.dist[k] < 0 and {int(c.geom1[k]), int(c.geom2[k])} & hand and {int(c.geom1[k]), int(c.geom2[k])} & body
-    ]
-    inward = np.array([c.normal[k] * (-1.0 if int(c.geom1[k]) in body else 1.0) for k in sel])
-    ref = epsilon_qhull(c.pos[sel], inward, traj.grasp_com, scene.max_radius)
+    pos, inward = touching_hand_object(scene, traj)
+    ref = epsilon_qhull(pos, inward, traj.grasp_com, scene.max_radius)
     assert 0 < ref < 0.05
     assert float(res.epsilon) == pytest.approx(ref, rel=1e-5)
     assert float(search.epsilon) >= ref * (1 - 1e-4)

@@ -180,9 +180,8 @@ def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarra
     then qhull's (``quality.exact_small_epsilon``).
     """
     eps, count, cut = _search_quality(scene, contacts, com, options)
-    mask = np.zeros((len(cut), len(cut[0].dist)), dtype=bool)
-    for i, keep in enumerate(_hand_object_slots(scene, cut)):
-        mask[i, keep] = True
+    # ``_hand_object_only`` put each set's hand-object contacts first, one per slot up to its count.
+    mask = np.arange(len(cut[0].dist))[None, :] < np.asarray(count)[:, None]
     flip = np.stack([np.isin(c.geom1, scene.object_geoms) for c in cut])
     normal = np.stack([c.normal for c in cut])
     inward = np.where(flip[..., None], -normal, normal)
@@ -191,8 +190,8 @@ def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarra
 
 
 def _search_quality(scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
-    """The JAX search's epsilon and the count of each set, and the sets cut to their hand-object
-    contacts (in the order of their slots)."""
+    """The JAX search's epsilon and hand-object contact count of each set, and the sets cut to those
+    contacts (``_hand_object_only``: in the first ``count`` slots)."""
     n = len(contacts)
     keeps = _hand_object_slots(scene, contacts)
     slots = _QUALITY_SLOTS if max(len(k) for k in keeps) <= _QUALITY_SLOTS else _slots(scene)
