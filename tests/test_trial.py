@@ -255,7 +255,7 @@ def test_epsilon_on_hand_object_slots_equals_the_full_contact_list(mug_scene):
     def stack(attr):
         return jnp.asarray(np.stack([getattr(s, attr) for s in sets]))
 
-    full_eps, full_count, _ = grasp_metrics(
+    full_eps, full_count, *_ = grasp_metrics(
         jnp.asarray(mug_scene.hand_geoms),
         jnp.asarray(mug_scene.object_geoms),
         stack("dist").astype(jnp.float32),

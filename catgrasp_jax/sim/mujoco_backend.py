@@ -179,19 +179,13 @@ def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarra
     to the next power of two (>= 8) by repeating the first. Values below ``options.exact_below`` are
     then qhull's (``quality.exact_small_epsilon``).
     """
-    eps, count, cut = _search_quality(scene, contacts, com, options)
-    # ``_hand_object_only`` put each set's hand-object contacts first, one per slot up to its count.
-    mask = np.arange(len(cut[0].dist))[None, :] < np.asarray(count)[:, None]
-    flip = np.stack([np.isin(c.geom1, scene.object_geoms) for c in cut])
-    normal = np.stack([c.normal for c in cut])
-    inward = np.where(flip[..., None], -normal, normal)
-    pos = np.stack([c.pos for c in cut])
+    eps, count, mask, inward, pos = _search_quality(scene, contacts, com, options)
     return exact_small_epsilon(eps, pos, inward, mask, np.asarray(com), scene.max_radius, options), count
 
 
 def _search_quality(scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
-    """The JAX search's epsilon and hand-object contact count of each set, and the sets cut to those
-    contacts (``_hand_object_only``: in the first ``count`` slots)."""
+    """The JAX search's epsilon (n,) and hand-object contact count (n,) of each set, and the read-out
+    of the sets cut to those contacts: mask (n, slots), inward normals and points (n, slots, 3)."""
     n = len(contacts)
     keeps = _hand_object_slots(scene, contacts)
     slots = _QUALITY_SLOTS if max(len(k) for k in keeps) <= _QUALITY_SLOTS else _slots(scene)
@@ -204,7 +198,7 @@ def _search_quality(scene: SceneModel, contacts: list[ContactSet], com: np.ndarr
             return jnp.asarray(a, dtype) if dtype else jnp.asarray(a)
 
         with jax.default_device(jax.devices("cpu")[0]):
-            eps, count, _ = grasp_metrics(
+            eps, count, _, mask, inward = grasp_metrics(
                 jnp.asarray(scene.hand_geoms),
                 jnp.asarray(scene.object_geoms),
                 stack("dist", jnp.float32),
@@ -216,15 +210,15 @@ def _search_quality(scene: SceneModel, contacts: list[ContactSet], com: np.ndarr
                 jnp.float32(scene.max_radius),
                 options=options,
             )
-        return np.asarray(eps), np.asarray(count)
+        return np.asarray(eps), np.asarray(count), np.asarray(mask), np.asarray(inward)
 
+    pos = np.stack([c.pos for c in contacts])
     if n <= _QUALITY_SINGLE_MAX:
         parts = [run([c], com[i : i + 1]) for i, c in enumerate(contacts)]
-        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), contacts
+        return (*(np.concatenate(a) for a in zip(*parts, strict=True)), pos)
     size = padded_batch_size(n)
     pad = list(range(n)) + [0] * (size - n)
-    eps, count = run([contacts[i] for i in pad], com[pad])
-    return eps[:n], count[:n], contacts
+    return (*(a[:n] for a in run([contacts[i] for i in pad], com[pad])), pos)
 
 
 def _penetration(scene: SceneModel, contacts: list[ContactSet]) -> np.ndarray:

@@ -40,6 +40,8 @@ leave the device).
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import jax
@@ -226,9 +228,6 @@ def exact_small_epsilon(
       (N,) float32: exact where replaced (-1 where qhull finds no strictly interior origin, or a
       value below the search's 1e-5 floor), the search's value elsewhere.
     """
-    import os
-    from concurrent.futures import ThreadPoolExecutor
-
     eps = np.array(epsilon, dtype=np.float32, copy=True)
     todo = np.flatnonzero((eps > 0) & (eps < options.exact_below))
     if len(todo) == 0:

@@ -396,12 +396,14 @@ def grasp_metrics(
     com: jnp.ndarray,
     max_radius: jnp.ndarray,
     options: QualityOptions = QualityOptions(),
-) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
-    """Batched (N, K) contact lists -> (epsilon (N,), hand-object contacts (N,), penetration (N,) [m])."""
+) -> tuple[jnp.ndarray, ...]:
+    """Batched (N, K) contact lists -> (epsilon (N,) of the JAX search, hand-object contacts (N,),
+    penetration (N,) [m], hand-object mask (N, K), inward normals (N, K, 3)): ``contact_readout``
+    and ``quality.epsilon_quality`` per list (the last two for ``quality.exact_small_epsilon``)."""
 
     def one(d, p, n, g1, g2, c):
         mask, inward, count, depth = contact_readout(hand_geoms, object_geoms, d, p, n, g1, g2)
-        return epsilon_quality(p, inward, mask, c, max_radius, options=options), count, depth
+        return epsilon_quality(p, inward, mask, c, max_radius, options=options), count, depth, mask, inward
 
     return jax.vmap(one)(dist, pos, normal, geom1, geom2, com)
 
