@@ -152,7 +152,7 @@ def main(argv=None) -> int:
         "validate": not args.no_validate,
         "schedule": args.schedule,
         "scenes": len(clouds),
-        "single_scene_seconds_median": float(np.median(single)),
+        "single_scene_seconds_median": float(np.median(single)) if args.repeats > 0 else None,
         "single_scene_stages": {k: round(v, 4) for k, v in stages_single.items()},
         "warmup_scenes": len(warm_clouds),
         "batch_first_seconds": first,
@@ -174,9 +174,13 @@ def main(argv=None) -> int:
             "",
             f"`python benchmarks/bench_pipeline.py {' '.join(sys.argv[1:] if argv is None else argv)}`",
             "",
-            f"* one scene, after warm-up (registration to 7 models, solve, validation): median "
-            f"{out['single_scene_seconds_median']:.3f} s over {args.repeats}; stages "
-            + ", ".join(f"{k} {v:.3f} s" for k, v in out["single_scene_stages"].items()),
+            (
+                f"* one scene, after warm-up (registration to 7 models, solve, validation): median "
+                f"{out['single_scene_seconds_median']:.3f} s over {args.repeats}; stages "
+                + ", ".join(f"{k} {v:.3f} s" for k, v in out["single_scene_stages"].items())
+                if args.repeats > 0
+                else "* one scene: not timed (`--repeats 0`)"
+            ),
             f"* {len(clouds)} scenes in one `plan_batch`: {seconds:.1f} s = **{out['scenes_per_s']:.1f} scenes/s** "
             + (
                 f"(warm-up run of {len(warm_clouds)} scenes, with compiles: {first:.1f} s)"

@@ -4,10 +4,10 @@
     python benchmarks/bench_training.py --objects 2 --quick --json out.json
 
 Trains with ``catgrasp_jax.training.train_category`` (``backend="auto"``: C MuJoCo on a CPU, MJX on a
-GPU), then times one more ``explore_covariance`` call on the first object's demonstrations alone for
-the exploration's trials/s. Writes ``benchmarks/results/training_<device>.json`` + ``.md`` (and
-``--json PATH``) with ``{"device", "category", "objects", "demonstrations", "seconds",
-"exploration_trials_per_s", "left_out"}``.
+GPU) and writes its wall time; then times one more ``explore_covariance`` call on the first object's
+demonstrations alone for the exploration's trials/s (``--no-exploration``: skipped) and writes again:
+``benchmarks/results/training_<device>.json`` + ``.md`` (and ``--json PATH``) with ``{"device",
+"category", "objects", "demonstrations", "seconds", "exploration_trials_per_s", "left_out"}``.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="short trial schedule")
     ap.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"])
     ap.add_argument("--tag", default="", help="suffix of the result files (e.g. first, cached)")
+    ap.add_argument("--no-exploration", action="store_true", help="skip timing the extra exploration")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -58,13 +59,6 @@ def main(argv=None) -> int:
         report=report,
     )
     seconds = time.perf_counter() - t0
-    first = [d for d in model.demonstrations if d.object_index == 0]
-    cfg = ExplorationConfig()
-    explore_trials = len(first) * (6 * 2 * len(cfg.position_steps) + cfg.bisections * 12)
-    scene = build_scene(model.objects[0])
-    t1 = time.perf_counter()
-    explore_covariance(scene, first, cfg, config, args.backend)
-    t_explore = time.perf_counter() - t1
     out = {
         "device": device_name(),
         "backend": resolve_backend(args.backend),
@@ -73,19 +67,42 @@ def main(argv=None) -> int:
         "demonstrations": len(model.demonstrations),
         "seconds": seconds,
         "schedule": "quick" if args.quick else "default",
-        "exploration_trials": explore_trials,
-        "exploration_trials_per_s": explore_trials / t_explore if t_explore > 0 else None,
+        "exploration_trials": None,
+        "exploration_trials_per_s": None,
         "left_out": report,
     }
+    # The training figure is written first: a run stopped during the extra exploration keeps it.
+    _write(out, model, args)
+    if not args.no_exploration:
+        first = [d for d in model.demonstrations if d.object_index == 0]
+        cfg = ExplorationConfig()
+        scene = build_scene(model.objects[0])
+        t1 = time.perf_counter()
+        explore_covariance(scene, first, cfg, config, args.backend)
+        t_explore = time.perf_counter() - t1
+        out["exploration_trials"] = len(first) * (6 * 2 * len(cfg.position_steps) + cfg.bisections * 12)
+        out["exploration_trials_per_s"] = out["exploration_trials"] / t_explore if t_explore > 0 else None
+        _write(out, model, args)
     print(json.dumps({k: v for k, v in out.items() if k != "left_out"}, indent=1))
     for line in report:
         print("left out:", line)
+    return 0
+
+
+def _write(out: dict, model, args) -> None:
+    """``training_<device>[_tag].json`` + ``.md`` (full runs of the whole default set only), ``--json``."""
     if not args.quick and args.objects is None:
         tag = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_") + (f"_{args.tag}" if args.tag else "")
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / f"training_{tag}.json").write_text(json.dumps(out, indent=2))
         cache = os.environ.get("JAX_COMPILATION_CACHE_DIR", "off")
         flag = f" --tag {args.tag}" if args.tag else ""
+        rate = out["exploration_trials_per_s"]
+        explore = (
+            f"- covariance exploration: {rate:.1f} trials/s ({out['exploration_trials']} trials for object 0)"
+            if rate is not None
+            else "- covariance exploration: not timed"
+        )
         md = (
             [
                 f"# Training the default {args.category} model: {out['device']}",
@@ -93,14 +110,14 @@ def main(argv=None) -> int:
                 f"`python benchmarks/bench_training.py{flag}` ({out['backend']} back end, {out['schedule']} "
                 f"schedule; JAX compilation cache: {cache}).",
                 "",
-                f"- wall time: {seconds:.1f} s for {out['objects']} objects, {out['demonstrations']} demonstrations",
-                f"- covariance exploration: {out['exploration_trials_per_s']:.1f} trials/s "
-                f"({explore_trials} trials for object 0)",
+                f"- wall time: {out['seconds']:.1f} s for {out['objects']} objects, {out['demonstrations']} "
+                "demonstrations",
+                explore,
                 "",
                 "Left out:",
                 "",
             ]
-            + [f"- {line}" for line in report]
+            + [f"- {line}" for line in out["left_out"]]
             + [
                 "",
                 "Eq. 6 tightness per task (the paper observes handle grasps tighter than top grasps):",
@@ -114,7 +131,6 @@ def main(argv=None) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=2))
-    return 0
 
 
 if __name__ == "__main__":

@@ -86,6 +86,18 @@ def test_validation_benchmark_quick_writes_its_stable_keys(tmp_path):
     assert all(run["batch"] >= 1 and run["trials_per_s"] > 0 for run in report["runs"])
 
 
+def test_training_benchmark_writes_its_figure_with_or_without_the_exploration_timing(tmp_path):
+    args = ("--objects", "1", "--samples", "8", "--quick")
+    report = _run_benchmark("bench_training.py", tmp_path / "training.json", *args, "--no-exploration")
+    assert report["backend"] == "mujoco" and report["objects"] == 1 and report["schedule"] == "quick"
+    assert report["seconds"] > 0 and report["exploration_trials_per_s"] is None
+    # Every demonstration found or reported left out: top, side and handle of the one mug.
+    assert report["demonstrations"] + len(report["left_out"]) == 3
+    report = _run_benchmark("bench_training.py", tmp_path / "timed.json", *args)
+    assert report["exploration_trials"] == report["demonstrations"] * (6 * 2 * 7 + 2 * 12)
+    assert report["exploration_trials_per_s"] > 0
+
+
 def test_registration_benchmark_quick_writes_its_stable_keys(tmp_path):
     report = _run_benchmark("bench_registration.py", tmp_path / "registration.json", "--quick")
     assert report["models"] == 7
