@@ -38,8 +38,10 @@ of every scene.
 from __future__ import annotations
 
 import os
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from typing import NamedTuple
@@ -361,6 +363,30 @@ def _register_one(args: tuple[np.ndarray, RegistrationParams, int]) -> list[Fit]
     return register_all(cloud, _WORKER_MODELS, params, seed)
 
 
+@contextmanager
+def _caller_script_hidden():
+    """Start spawned workers without re-running the caller's ``__main__`` script in each of them.
+
+    A spawned process imports the parent's main module (by path or module name) before it runs its
+    task. The registration workers need nothing from it (their functions live here), and a script
+    that calls the planner at module level, with no ``if __name__ == "__main__":`` guard, would run
+    again in every worker: the nested pool there raises and the parent's pool waits forever (seen
+    with Python 3.11). So the main module's ``__spec__`` and ``__file__`` are set aside while the
+    processes start, and put back after.
+    """
+    main = sys.modules.get("__main__")
+    saved = {k: main.__dict__[k] for k in ("__spec__", "__file__") if main is not None and k in main.__dict__}
+    try:
+        if main is not None:
+            main.__dict__.pop("__file__", None)
+            if "__spec__" in saved:
+                main.__spec__ = None
+        yield
+    finally:
+        if main is not None:
+            main.__dict__.update(saved)
+
+
 def register_many(
     clouds: list[np.ndarray], model: CategoryModel, params: RegistrationParams, seed: int = 0, workers: int = 0
 ) -> list[list[Fit]]:
@@ -376,7 +402,9 @@ def register_many(
         with ProcessPoolExecutor(
             workers, mp_context=get_context("spawn"), initializer=_init_worker, initargs=(models,)
         ) as pool:
-            return list(pool.map(_register_one, [(c, params, seed) for c in clouds], chunksize=4))
+            with _caller_script_hidden():  # the workers start at the first submit, inside map
+                results = pool.map(_register_one, [(c, params, seed) for c in clouds], chunksize=4)
+            return list(results)
     finally:
         for k, v in saved.items():
             if v is None:

@@ -18,6 +18,7 @@ from catgrasp_jax.objects import make_object
 from catgrasp_jax.planner import (
     RULES,
     PlannerConfig,
+    _caller_script_hidden,
     best_single,
     build_scene_for,
     build_scenes_for,
@@ -90,6 +91,36 @@ def test_batched_planning_equals_one_scene_at_a_time(mug_model, novel_scene):
         single = plan(cloud, mug_model, "top", fits=fits[k], validate=False)
         np.testing.assert_allclose(batch[k].pose, single.pose, atol=2e-4)
         assert batch[k].rule == RULES[3]
+
+
+_UNGUARDED_SCRIPT = """
+import numpy as np
+from catgrasp_jax.data import default_model
+from catgrasp_jax.planner import PlannerConfig, register_many
+model = default_model("mug")
+clouds = [model.clouds[i][::4] for i in range(4)]
+fits = register_many(clouds, model, PlannerConfig().registration, 0, 2)
+np.save(OUT, np.stack([[f.transform for f in fs] for fs in fits]))
+"""
+
+
+@pytest.mark.timeout(300)
+def test_registration_pool_runs_from_a_script_without_a_main_guard(tmp_path, mug_model):
+    """Spawned workers must not re-run the caller's script (before the fix: the pool waited forever)."""
+    out = tmp_path / "fits.npy"
+    script = tmp_path / "unguarded.py"
+    script.write_text(f"OUT = {str(out)!r}\n" + _UNGUARDED_SCRIPT)
+    subprocess.run([sys.executable, str(script)], check=True, capture_output=True, timeout=240, cwd=tmp_path)
+    pooled = np.load(out)
+    clouds = [mug_model.clouds[i][::4] for i in range(4)]
+    threaded = register_many(clouds, mug_model, PlannerConfig().registration, 0, workers=1)
+    assert pooled.shape == (4, len(mug_model.objects), 4, 4)
+    np.testing.assert_allclose(pooled, np.stack([[f.transform for f in fs] for fs in threaded]), atol=1e-6)
+    main = sys.modules["__main__"]
+    before = {k: main.__dict__.get(k) for k in ("__spec__", "__file__")}
+    with _caller_script_hidden():
+        assert "__file__" not in main.__dict__ and getattr(main, "__spec__", None) is None
+    assert {k: main.__dict__.get(k) for k in ("__spec__", "__file__")} == before
 
 
 def test_mixture_components_are_registrations_composed_with_demonstrations(side_plan, mug_model):
