@@ -57,7 +57,7 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(category):
     ]
     # The stored q is the epsilon of the same trial. Above ``QualityOptions.exact_below`` it is the
     # annealed JAX search's (float32, in a padded batch: a different batch size moves it by up to
-    # ~1 %); below, qhull's exact value in both runs (the tools' grasps, 0.01-0.05).
+    # ~1 %); below, qhull's exact value in both runs (the tools' grasps, 0.05-0.08).
     stored = np.array([d.quality for d in demos])
     np.testing.assert_allclose(res.epsilon, stored, rtol=0.02, atol=1e-4)
     assert np.all(res.epsilon > 0)

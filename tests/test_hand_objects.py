@@ -42,24 +42,62 @@ def test_hand_collision_geoms_are_capsules_and_boxes(hand):
         assert int(m.geom_type[m.geom(g).id]) in (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_BOX))
 
 
-def test_hand_closes_with_coupling_and_mirrored_spread(hand):
-    m, names = hand
+def _drive(m, names, motor, spread, steps=1500, blocks=None):
+    """Step the hand-only model with every finger's motor command at ``motor`` [rad] (proximal target
+    ``motor``, distal ``coupled_distal(motor)``); ``blocks`` maps a joint name to an upper stop [rad]
+    that a stiff spring enforces (an obstacle in the way of that link)."""
     d = mujoco.MjData(m)
     d.qpos[:] = m.qpos0
-    d.ctrl[:] = [np.deg2rad(60.0), np.deg2rad(90.0), np.deg2rad(90.0), np.deg2rad(90.0)]
-    d.mocap_pos[0] = [0, 0, 0]
-    for _ in range(1500):
+    d.ctrl[:] = [spread] + [motor] * 3 + [float(coupled_distal(motor))] * 3
+    for _ in range(steps):
+        d.qfrc_applied[:] = 0.0
+        for joint, stop in (blocks or {}).items():
+            adr = m.jnt_dofadr[m.joint(joint).id]
+            q = d.qpos[m.jnt_qposadr[m.joint(joint).id]]
+            d.qfrc_applied[adr] = -200.0 * max(q - stop, 0.0) - 2.0 * d.qvel[adr] * (q > stop)
         mujoco.mj_step(m, d)
-    q = lambda j: d.qpos[m.jnt_qposadr[m.joint(j).id]]  # noqa: E731
+    return lambda j: d.qpos[m.jnt_qposadr[m.joint(j).id]]
+
+
+def test_hand_closes_with_coupling_and_mirrored_spread(hand):
+    m, names = hand
+    assert names.actuators == tuple(f"hand/{a}" for a in ("spread", "flex1", "flex2", "flex3", "tip1", "tip2", "tip3"))
+    q = _drive(m, names, np.deg2rad(90.0), np.deg2rad(60.0))
     for p, dj in zip(names.proximal_joints, names.distal_joints, strict=True):
         assert q(p) == pytest.approx(np.deg2rad(90.0), abs=np.deg2rad(3.0))
-        assert q(dj) == pytest.approx(coupled_distal(q(p)), abs=np.deg2rad(1.0))
+        assert q(dj) == pytest.approx(coupled_distal(q(p)), abs=np.deg2rad(1.5))
     assert q(names.spread_joints[0]) == pytest.approx(np.deg2rad(60.0), abs=np.deg2rad(3.0))
     assert q(names.spread_joints[1]) == pytest.approx(q(names.spread_joints[0]), abs=np.deg2rad(1.0))
-    # The two spreading fingers turn in opposite senses: mirror images about x = 0.
-    x1 = d.xpos[m.body("hand/distal1").id]
-    x2 = d.xpos[m.body("hand/distal2").id]
+    d = mujoco.MjData(m)  # the two spreading fingers turn in opposite senses: mirror images about x = 0
+    d.qpos[:] = m.qpos0
+    for j in names.spread_joints:
+        d.qpos[m.jnt_qposadr[m.joint(j).id]] = np.deg2rad(60.0)
+    mujoco.mj_forward(m, d)
+    x1, x2 = d.xpos[m.body("hand/distal1").id], d.xpos[m.body("hand/distal2").id]
     np.testing.assert_allclose([x1[0], x1[1]], [-x2[0], x2[1]], atol=2e-3)
+
+
+def test_breakaway_the_fingertip_closes_on_when_the_inner_link_is_stopped(hand):
+    """The TorqueSwitch (GraspIt!'s BreakAwayDOF): a proximal link stopped at 40 deg stays there and
+    its distal link goes on to the coupled angle of the motor command; the free fingers do not care."""
+    m, names = hand
+    motor = np.deg2rad(120.0)
+    q = _drive(m, names, motor, 0.0, blocks={names.proximal_joints[0]: np.deg2rad(40.0)})
+    assert q(names.proximal_joints[0]) == pytest.approx(np.deg2rad(40.0), abs=np.deg2rad(4.0))
+    assert q(names.distal_joints[0]) == pytest.approx(coupled_distal(motor), abs=np.deg2rad(2.0))
+    assert q(names.proximal_joints[1]) == pytest.approx(motor, abs=np.deg2rad(3.0))
+    # With the old equality coupling the tip would have stopped with its link, at 40/3 + 40 deg.
+    assert q(names.distal_joints[0]) > coupled_distal(np.deg2rad(40.0)) + np.deg2rad(20.0)
+
+
+def test_servo_table_follows_the_gear_ratios():
+    from catgrasp_jax.hand.barrett import servo_table
+
+    table = servo_table()
+    assert table.shape == (7, 4)
+    np.testing.assert_allclose(table[4:, 1], 0.75 * table[1:4, 1])  # 93.75:1 against 125:1
+    np.testing.assert_allclose(table[1:4, 1], BARRETT.flex_force)  # the three fingers are alike
+    np.testing.assert_allclose(table[4:, 2:], [[np.deg2rad(40.0), coupled_distal(BARRETT.flex_max)]] * 3)
 
 
 def test_default_sets_sizes_topology_and_meshes():

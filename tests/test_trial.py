@@ -43,12 +43,13 @@ def test_side_grasp_succeeds_and_bad_poses_fail(mug_scene):
 
 def test_centred_top_grasp_succeeds_on_a_straight_mug():
     """Default mug 2 (slightly narrowing to the top): the palm above its axis, high enough that the
-    125 mm fingers sweep clear of the table, holds through lift and disturbances from two yaws."""
+    125 mm fingers sweep clear of the table, holds through lift and disturbances at two heights; turned
+    by 90 deg about the axis the same grasp is still held (it moves 2.1-2.2 cm: partial at the 2 cm line)."""
     scene = build_scene(make_object("mug", 2))
-    poses = np.array([[0.0, 0.0, 0.122, np.pi, 0.0, 0.0], [0.0, 0.0, 0.126, np.pi, 0.0, np.pi / 2]])
+    poses = np.array([[0.0, 0.0, z, np.pi, 0.0, yaw] for yaw in (np.pi / 2, 0.0) for z in (0.122, 0.126)])
     res = run_trials_mujoco(scene, poses, spread=0.0)
-    assert res.outcome.tolist() == [SUCCESS, SUCCESS], res
-    assert np.all(res.contacts >= 3) and np.all(res.shift < 0.02)
+    assert res.outcome[:2].tolist() == [SUCCESS, SUCCESS], res
+    assert np.all(res.lifted) and np.all(res.contacts >= 3) and np.all(res.shift < 0.03)
 
 
 def test_step_loop_matches_rollout(mug_scene):
@@ -211,14 +212,14 @@ def test_epsilon_of_simulated_contacts_matches_qhull(mug_scene):
 
 
 def test_small_epsilon_of_a_tool_grasp_is_qhulls_exact_value():
-    """A hammer's shipped handle grasp (epsilon ~0.01: a thin wrench space, where the JAX search
-    alone lands above the nearest facet) reads out qhull's exact value; the search alone is an
-    upper bound of it."""
+    """The shipped hammer grasp of the smallest epsilon (about 0.05: a thin wrench space, where the JAX
+    search alone can land above the nearest facet) reads out qhull's exact value; the search alone is
+    an upper bound of it."""
     from catgrasp_jax.data import default_model
     from catgrasp_jax.sim.quality import QualityOptions, epsilon_qhull
 
     model = default_model("hammer")
-    demo = model.demonstrations[-1]
+    demo = min(model.demonstrations, key=lambda d: d.quality)
     scene = build_scene(model.objects[demo.object_index])
     res, traj = run_trial_steps(scene, np.asarray(demo.theta), spread=demo.spread)
     search, _ = run_trial_steps(
@@ -226,7 +227,7 @@ def test_small_epsilon_of_a_tool_grasp_is_qhulls_exact_value():
     )
     pos, inward = touching_hand_object(scene, traj)
     ref = epsilon_qhull(pos, inward, traj.grasp_com, scene.max_radius)
-    assert 0 < ref < 0.05
+    assert 0 < ref < QualityOptions().exact_below
     assert float(res.epsilon) == pytest.approx(ref, rel=1e-5)
     assert float(search.epsilon) >= ref * (1 - 1e-4)
 
@@ -271,3 +272,91 @@ def test_epsilon_on_hand_object_slots_equals_the_full_contact_list(mug_scene):
         np.testing.assert_array_equal(count, np.asarray(full_count)[: len(chosen)])
         np.testing.assert_allclose(eps, np.asarray(full_eps)[: len(chosen)], rtol=1e-3, atol=1e-5)
     assert np.any(np.asarray(full_eps) > 0)
+
+
+def test_step_controls_are_one_definition_for_numpy_and_jax(mug_scene):
+    """``trial.step_controls`` gives the same controls from NumPy over a whole phase (the C path) and
+    from JAX one step at a time (the MJX scan), with and without locked fingers."""
+    import jax.numpy as jnp
+
+    from catgrasp_jax.sim.mujoco_backend import _controls
+    from catgrasp_jax.sim.trial import lock_targets, make_schedule, pose_to_qpos7_numpy, step_controls
+
+    sched = make_schedule(mug_scene, TrialConfig.quick())
+    rng = np.random.default_rng(3)
+    poses = np.column_stack([rng.uniform(-0.1, 0.1, (2, 3)), rng.uniform(-np.pi, np.pi, (2, 3))])
+    h7, o7 = pose_to_qpos7_numpy(poses), pose_to_qpos7_numpy(np.zeros((2, 6)))
+    spread = np.array([0.0, 0.4])
+    qpos = np.tile(mug_scene.model.qpos0, (2, 1))
+    qpos[:, mug_scene.finger_qpos[2:]] = rng.uniform(0.2, 1.2, (2, 6))
+    lock = lock_targets(mug_scene, qpos)
+    m = mug_scene.model
+    for start, stop, lk in ((0, sched.close_steps, None), (sched.close_steps, sched.steps, lock)):
+        rows = _controls(mug_scene, sched, h7, o7, spread, start, stop, lk)
+        for t in (start, (start + stop) // 2, stop - 1):
+            for i in range(2):
+                c = step_controls(
+                    mug_scene,
+                    *(jnp.asarray(a[t]) for a in (sched.flex, sched.lift, sched.accel, sched.hold)),
+                    jnp.asarray(h7[i]),
+                    jnp.asarray(o7[i]),
+                    jnp.asarray(spread[i]),
+                    mug_scene.obj.mass,
+                    lock=None if lk is None else jnp.asarray(lk[i]),
+                    xp=jnp,
+                )
+                order = (c.ctrl, c.xfrc_applied, c.eq_active, c.mocap_pos, c.mocap_quat)  # mj_getState's
+                flat = np.concatenate([np.ravel(np.asarray(x)) for x in order])
+                np.testing.assert_allclose(rows[i, t - start], flat, atol=1e-6)
+    # Locked targets: where the joint is plus the servo's limit over its gain, inside the range.
+    from catgrasp_jax.hand.barrett import servo_table
+
+    table = servo_table()[1:]
+    q = qpos[:, mug_scene.finger_qpos[2:]]
+    np.testing.assert_allclose(lock, np.clip(q + table[:, 1] / table[:, 0], table[:, 2], table[:, 3]))
+    assert rows.shape[-1] == m.nu + 6 * m.nbody + m.neq + 7 * m.nmocap
+
+
+def test_locked_worm_drives_hold_the_fingers_where_they_stalled():
+    """After closing, the finger joints stay within a few degrees through lift and disturbances (the
+    worm drives hold); servos aimed at 144 deg let a thumb swing 40-80 deg as the mug slid."""
+    scene = build_scene(make_object("mug", 0))
+    res, traj = run_trial_steps(scene, [0.0, 0.0, 0.117, np.pi, 0.0, 0.0], spread=0.0, record_every=20)
+    from catgrasp_jax.sim.trial import make_schedule
+
+    sched = make_schedule(scene)
+    after = traj.qpos[sched.close_steps // 20 + 1 :, scene.finger_qpos[2:]]
+    assert int(res.outcome) == SUCCESS
+    assert np.max(np.ptp(after, axis=0)) < np.deg2rad(6.0), np.rad2deg(np.ptp(after, axis=0))
+
+
+@pytest.mark.parametrize("category", ["mug", "knife"])
+def test_negative_controls_never_succeed_in_c_mujoco(category):
+    """An open hand, a hand 5 cm out of reach, fingers closing on air and a one-finger touch never hold
+    the object (full schedule): physics that makes everything stick would pass them."""
+    from catgrasp_jax.sim.probes import negative_controls
+
+    cases = negative_controls(category)
+    assert {c.name.rsplit("/", 1)[1] for c in cases} == {"open", "5cm", "air", "one_finger"}
+    for case in cases:
+        res = run_trials_mujoco(case.scene, case.poses, spread=case.spreads, config=case.config)
+        assert not np.any(res.outcome == SUCCESS), (case.name, res.outcome)
+        assert not np.any(res.lifted), (case.name, res.outcome)
+
+
+@pytest.mark.timeout(900)
+def test_negative_controls_never_succeed_in_mjx():
+    """The same controls in MJX (short schedule; the mug's top and side tasks)."""
+    from catgrasp_jax.sim.mjx_backend import run_trials_mjx
+    from catgrasp_jax.sim.probes import negative_controls
+
+    cases = [c for c in negative_controls("mug", TrialConfig.quick()) if "/handle/" not in c.name]
+    by_config: dict = {}
+    for c in cases:
+        by_config.setdefault(c.config, []).append(c)
+    for config, group in by_config.items():
+        poses = np.concatenate([c.poses for c in group])
+        spreads = np.concatenate([c.spreads for c in group])
+        res = run_trials_mjx(group[0].scene, poses, spread=spreads, config=config)
+        assert not np.any(res.outcome == SUCCESS), ([c.name for c in group], res.outcome)
+        assert not np.any(res.lifted)

@@ -16,10 +16,43 @@ centre on the finger-mount plane, +z is the approach direction, and flexion turn
 lying flat in the palm plane (pointing radially out) toward +z and over the palm. The palm plate is a
 box whose face is 1 cm below the origin, so that the open fingers clear it.
 
-Actuation: four position servos (spread, three flexions) with force limits; the thumb gets twice the
-stiffness and torque of the other fingers (GraspIt's Barrett model also gives it twice the effort, and
-two fingers against one need it; DESIGN.md's prototype measured this). The second spread joint and the
-distal joints follow through equality constraints, not actuators.
+Actuation: the BH8-282 drives each finger with one motor through two worm gears (Barrett's
+"BH8-280/282 kinematics, joint ranges, conversion factors" page): motor to proximal joint 125:1, motor to
+distal joint 93.75:1, the proximal worm coupled to the motor pinion by the TorqueSwitch, a friction
+clutch (Belleville washers) that disengages when the inner link is stopped: the inner link then stays
+where it is (its worm does not back-drive) while the fingertip keeps closing. GraspIt!'s Barrett model
+(the paper's simulator) models the same in its ``BreakAwayDOF``: every joint follows the DOF (motor)
+value by its static ratio until it is stopped, then stays. Here:
+
+* one motor command per finger, ``m`` (GraspIt!'s DOF value, 0-144 deg), drives two force-limited
+  position servos: the proximal joint to ``m`` and the distal joint to ``m / 3 + 40 deg``
+  (``coupled_distal``). Unobstructed, the finger moves exactly as the coupled kinematics; when the
+  proximal link meets the object its servo stalls at the breakaway torque while the distal one goes on
+  (breakaway); when the fingertip meets it first, the tip stalls and the inner link goes on, as
+  GraspIt!'s joints stop one by one;
+* the distal drive's torque limit is ``distal_factor`` = 0.75 of the proximal's: the same motor torque
+  through the 93.75:1 instead of the 125:1 worm;
+* worm drives hold: once the hand has closed, the trial moves every servo's target to where its joint
+  stalled plus the servo's own limit over its gain (``trial.lock_targets``), so the finger keeps its
+  squeeze but does not chase an object that slides (a servo aimed at 144 deg is a pure torque source);
+* the spread is worm-driven too (it never gives way to a grasped object): a stiff servo with a torque
+  limit well above anything a held object exerts.
+
+The three fingers are alike, as on the BH8-282, whose three finger assemblies are identical
+(``thumb_factor`` 1). GraspIt!'s model gives the thumb's DOF twice the ``maxEffort`` of the others,
+and DESIGN.md's prototype needed a thumb of twice the torque with servos aimed at 144 deg throughout
+and no breakaway; with the drives
+above a strong thumb hooks over a mug's rim and shoves it out of the other two fingers (measured:
+mug top grasps held 0.48 of the time with equal fingers, 0.26 with the thumb at twice). The second
+spread joint follows the first through an equality constraint.
+
+Numbers and where they come from. Link lengths, joint ranges, the coupling and the mounts: GraspIt!'s
+Barrett model (DESIGN.md). The proximal drive's 3.5 N·m torque limit (about 35 N at a 10 cm lever)
+and the 15 N·m/rad gains are this project's, chosen with ``benchmarks/bench_hand.py`` (2.5 N·m held
+0.39 of mug side grasps, 3.5 N·m 0.62, on 56 poses each); the distal limit is 0.75 of it (gear
+ratios above). The palm face lies 2 mm below the finger-mount plane (the palm frame sits on the palm's
+surface, as in GraspIt!, whose palm contact lies at z = 0; a 10 mm gap left side grasps caged by the
+fingertips alone).
 
 Base: the palm is a free body tied by a stiff weld (solref 0.01) to a mocap body, with gravity
 compensation on every hand body. Setting the mocap pose moves the hand to any 6-DOF pose and lifts it;
@@ -37,7 +70,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-__all__ = ["BARRETT", "BarrettDims", "HandNames", "add_barrett", "barrett_spec", "coupled_distal"]
+__all__ = ["BARRETT", "BarrettDims", "HandNames", "add_barrett", "barrett_spec", "coupled_distal", "servo_table"]
 
 
 @dataclass(frozen=True)
@@ -58,15 +91,17 @@ class BarrettDims:
     proximal_radius: float = 0.0095
     distal_radius: float = 0.0085
     palm_half: tuple[float, float, float] = (0.045, 0.045, 0.035)
-    palm_gap: float = 0.010
+    palm_gap: float = 0.002
     palm_mass: float = 0.80
     link_mass: float = 0.08
     # Servos: position gain [N·m/rad], torque limit [N·m], joint damping [N·m·s/rad].
     flex_kp: float = 15.0
-    flex_force: float = 2.5
-    thumb_factor: float = 2.0
-    spread_kp: float = 10.0
-    spread_force: float = 3.0
+    flex_force: float = 3.5
+    distal_kp: float = 15.0
+    distal_factor: float = 0.75  # the distal drive's torque / the proximal's: 93.75:1 against 125:1
+    thumb_factor: float = 1.0
+    spread_kp: float = 40.0
+    spread_force: float = 10.0
     joint_damping: float = 0.05
     armature: float = 0.002
     # Weld of the palm to its mocap target: time constant [s] and damping ratio.
@@ -88,7 +123,7 @@ class HandNames:
     spread_joints: tuple[str, str]
     proximal_joints: tuple[str, str, str]
     distal_joints: tuple[str, str, str]
-    actuators: tuple[str, str, str, str]
+    actuators: tuple[str, ...]
     collision_geoms: tuple[str, ...]
     bodies: tuple[str, ...]
 
@@ -206,6 +241,20 @@ def _add_finger(
     return prox, dist, [f"{prox}_geom", f"{dist}_geom"], [f"{prefix}proximal{index}", f"{prefix}distal{index}"]
 
 
+def servo_table(dims: BarrettDims = BARRETT) -> np.ndarray:
+    """(7, 4) rows [gain N·m/rad, torque limit N·m, lowest target rad, highest target rad] of the
+    actuators in ``HandNames.actuators`` order: spread, flex 1-3 (proximal), tip 1-3 (distal)."""
+    rows = [[dims.spread_kp, dims.spread_force, 0.0, dims.spread_max]]
+    for finger in (1, 2, 3):
+        f = dims.thumb_factor if finger == 3 else 1.0
+        rows.append([f * dims.flex_kp, f * dims.flex_force, 0.0, dims.flex_max])
+    for finger in (1, 2, 3):
+        f = dims.thumb_factor if finger == 3 else 1.0
+        top = float(coupled_distal(dims.flex_max, dims))
+        rows.append([f * dims.distal_kp, f * dims.distal_factor * dims.flex_force, dims.distal_offset, top])
+    return np.asarray(rows, dtype=float)
+
+
 def add_barrett(spec: mujoco.MjSpec, prefix: str = "hand/", dims: BarrettDims = BARRETT) -> HandNames:
     """Add the hand (mocap target + welded free palm + fingers) to ``spec``'s world body.
 
@@ -297,35 +346,14 @@ def add_barrett(spec: mujoco.MjSpec, prefix: str = "hand/", dims: BarrettDims = 
         name1=spread_names[1],
         name2=spread_names[0],
     ).data = np.array([0, 1, 0, 0, 0] + [0] * 7, dtype=float)
-    for prox, dist in zip(prox_names, dist_names, strict=False):
-        # y - y0 = a0 + a1 (x - x0) with y0 = 40 deg (the distal joint's ref) and x0 = 0.
-        spec.add_equality(
-            name=f"{dist}_coupling",
-            type=mujoco.mjtEq.mjEQ_JOINT,
-            objtype=mujoco.mjtObj.mjOBJ_JOINT,
-            name1=dist,
-            name2=prox,
-        ).data = np.array([0, dims.distal_ratio, 0, 0, 0] + [0] * 7, dtype=float)
-
-    actuators = [f"{prefix}spread", f"{prefix}flex1", f"{prefix}flex2", f"{prefix}flex3"]
-    servo = [
-        (actuators[0], spread_names[0], dims.spread_kp, dims.spread_force, dims.spread_max),
-        (actuators[1], prox_names[0], dims.flex_kp, dims.flex_force, dims.flex_max),
-        (actuators[2], prox_names[1], dims.flex_kp, dims.flex_force, dims.flex_max),
-        (
-            actuators[3],
-            prox_names[2],
-            dims.thumb_factor * dims.flex_kp,
-            dims.thumb_factor * dims.flex_force,
-            dims.flex_max,
-        ),
-    ]
-    for name, joint, kp, force, upper in servo:
+    actuators = [f"{prefix}spread"] + [f"{prefix}flex{i}" for i in (1, 2, 3)] + [f"{prefix}tip{i}" for i in (1, 2, 3)]
+    joints = [spread_names[0], *prox_names, *dist_names]
+    for name, joint, (kp, force, lower, upper) in zip(actuators, joints, servo_table(dims), strict=True):
         act = spec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_position(kp=kp, kv=0.0)
-        act.ctrlrange = [0.0, upper]
+        act.set_to_position(kp=float(kp), kv=0.0)
+        act.ctrlrange = [float(lower), float(upper)]
         act.ctrllimited = True
-        act.forcerange = [-force, force]
+        act.forcerange = [-float(force), float(force)]
         act.forcelimited = True
 
     return HandNames(

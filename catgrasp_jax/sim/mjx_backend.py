@@ -30,6 +30,7 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back e
     from mujoco import mjx
 
 from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
 from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import (
@@ -40,9 +41,11 @@ from catgrasp_jax.sim.trial import (
     collision_result,
     contact_readout,
     initial_qpos,
+    lock_targets,
     make_schedule,
     merge_results,
     padded_batch_size,
+    step_controls,
 )
 
 __all__ = ["MAX_BATCH", "OBJECT_FIELDS", "object_fields", "padded_batch_size", "run_trials_mjx", "trial_function"]
@@ -100,8 +103,7 @@ def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptio
     scene = scene_key.scene
     model = mjx.put_model(scene.model)
     sched = make_schedule(scene, config)
-    unit_force = jnp.asarray(sched.force / scene.obj.mass)
-    inputs = (jnp.asarray(sched.flex), jnp.asarray(sched.lift), unit_force, jnp.asarray(sched.hold))
+    inputs = tuple(jnp.asarray(a) for a in (sched.flex, sched.lift, sched.accel, sched.hold))
     close = sched.close_steps
     carried = sched.close_steps + sched.lift_steps
     hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
@@ -110,25 +112,31 @@ def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptio
         m, qpos, d = _placed(scene, model, hand7, obj7, spread, fields)
         _, _, _, depth0 = contact_readout(hand_geoms, object_geoms, *_contacts(d))
 
-        def step(d, inp):
-            flex, lift, force, hold = inp
-            ctrl = jnp.stack([spread, flex, flex, flex])
-            mpos = d.mocap_pos.at[scene.mocap, 2].set(hand7[2] + lift)
-            xfrc = jnp.zeros_like(d.xfrc_applied).at[scene.object_body, :3].set(force * fields["mass"])
-            eq = d.eq_active.at[scene.hold_eq].set(hold > 0.5)
-            d = d.replace(ctrl=ctrl, mocap_pos=mpos, xfrc_applied=xfrc, eq_active=eq)
-            return mjx.step(m, d), None
+        def rollout(d, rows, lock):
+            def step(d, row):
+                c = step_controls(scene, *row, hand7, obj7, spread, fields["mass"], lock=lock, xp=jnp)
+                d = d.replace(
+                    ctrl=c.ctrl,
+                    mocap_pos=c.mocap_pos,
+                    mocap_quat=c.mocap_quat,
+                    xfrc_applied=c.xfrc_applied,
+                    eq_active=c.eq_active > 0.5,
+                )
+                return mjx.step(m, d), None
 
-        d, _ = jax.lax.scan(step, d, jax.tree_util.tree_map(lambda x: x[:close], inputs))
+            return jax.lax.scan(step, d, rows)[0]
+
+        d = rollout(d, jax.tree_util.tree_map(lambda x: x[:close], inputs), None)
         d = mjx.forward(m, d)
         dist, pos, normal, g1, g2 = _contacts(d)
         mask, inward, count, _ = contact_readout(hand_geoms, object_geoms, dist, pos, normal, g1, g2)
         com = d.xipos[scene.object_body]
         eps = epsilon_quality(pos, inward, mask, com, fields["max_radius"], options=quality)
         finite_a = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
-        d, _ = jax.lax.scan(step, d, jax.tree_util.tree_map(lambda x: x[close:carried], inputs))
+        lock = lock_targets(scene, d.qpos, xp=jnp)
+        d = rollout(d, jax.tree_util.tree_map(lambda x: x[close:carried], inputs), lock)
         qpos_carried = d.qpos
-        d, _ = jax.lax.scan(step, d, jax.tree_util.tree_map(lambda x: x[carried:], inputs))
+        d = rollout(d, jax.tree_util.tree_map(lambda x: x[carried:], inputs), lock)
         finite = finite_a & jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
         result = classify(
             scene.palm_qpos, scene.object_qpos, config, qpos, qpos_carried, d.qpos, depth0, eps, count, finite
@@ -151,7 +159,7 @@ def _placed(scene: SceneModel, model, hand7, obj7, spread, fields):
     d = mjx.make_data(m)
     mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
     mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
-    ctrl0 = jnp.zeros(m.nu).at[0].set(spread)
+    ctrl0 = jnp.zeros(m.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
     d = d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
     return m, qpos, mjx.forward(m, d)
 

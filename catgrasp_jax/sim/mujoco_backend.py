@@ -11,6 +11,7 @@ as a rollout control, not in the initial state: ``mujoco.rollout`` does not carr
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import jax
@@ -19,6 +20,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, exact_small_epsilon
 from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import (
@@ -31,9 +34,11 @@ from catgrasp_jax.sim.trial import (
     grasp_metrics,
     hand_penetration,
     initial_qpos,
+    lock_targets,
     make_schedule,
     merge_results,
     padded_batch_size,
+    step_controls,
 )
 
 __all__ = ["ContactSet", "read_contacts", "run_trial_steps", "run_trials_mujoco"]
@@ -93,27 +98,24 @@ def _controls(
     spread: np.ndarray,
     start: int,
     stop: int,
+    lock: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Rollout controls (N, stop - start, nctrl) laid out as mj_getState orders them:
-    ctrl, xfrc_applied, eq_active, mocap_pos, mocap_quat."""
-    m = scene.model
-    n, t = hand7.shape[0], stop - start
-    ctrl = np.empty((n, t, m.nu))
-    ctrl[:, :, 0] = spread[:, None]
-    ctrl[:, :, 1:4] = sched.flex[start:stop, None]
-    xfrc = np.zeros((n, t, m.nbody, 6))
-    xfrc[:, :, scene.object_body, :3] = sched.force[start:stop]
-    eq = np.ones((n, t, m.neq))
-    eq[:, :, scene.hold_eq] = sched.hold[None, start:stop]
-    mpos = np.zeros((n, t, m.nmocap, 3))
-    mpos[:, :, scene.mocap] = hand7[:, None, :3]
-    mpos[:, :, scene.anchor_mocap] = obj7[:, None, :3]
-    mpos[:, :, scene.mocap, 2] += sched.lift[None, start:stop]
-    mquat = np.zeros((n, t, m.nmocap, 4))
-    mquat[:, :, :, 0] = 1.0
-    mquat[:, :, scene.mocap] = hand7[:, None, 3:]
-    mquat[:, :, scene.anchor_mocap] = obj7[:, None, 3:]
-    return np.concatenate([ctrl, xfrc.reshape(n, t, -1), eq, mpos.reshape(n, t, -1), mquat.reshape(n, t, -1)], axis=-1)
+    """Rollout controls (N, stop - start, nctrl) of steps ``start:stop``: ``trial.step_controls`` laid
+    out as mj_getState orders them (ctrl, xfrc_applied, eq_active, mocap_pos, mocap_quat).
+    ``lock``: (N, 6) finger targets once the hand has closed (``trial.lock_targets``)."""
+    rows = [a[None, start:stop] for a in (sched.flex, sched.lift, sched.accel, sched.hold)]
+    c = step_controls(
+        scene,
+        *rows,
+        hand7[:, None],
+        obj7[:, None],
+        spread[:, None],
+        scene.obj.mass,
+        lock=None if lock is None else lock[:, None],
+    )
+    n, t = c.ctrl.shape[:2]
+    parts = [c.ctrl, c.xfrc_applied, c.eq_active, c.mocap_pos, c.mocap_quat]
+    return np.concatenate([p.reshape(n, t, -1) for p in parts], axis=-1)
 
 
 def _set_initial(
@@ -126,8 +128,9 @@ def _set_initial(
     data.mocap_pos[scene.anchor_mocap] = obj7[:3]
     data.mocap_quat[scene.anchor_mocap] = obj7[3:]
     data.eq_active[:] = 1
+    data.ctrl[:] = 0.0
     data.ctrl[0] = spread
-    data.ctrl[1:4] = 0.0
+    data.ctrl[4:7] = BARRETT.distal_offset
     mujoco.mj_forward(scene.model, data)
 
 
@@ -261,29 +264,61 @@ def _initial_qpos_batch(scene: SceneModel, h7: np.ndarray, o7: np.ndarray, sp: n
 
 
 def run_trials_mujoco(
-    scene: SceneModel,
+    scene: SceneModel | Sequence[SceneModel],
     poses: np.ndarray,
     object_poses: np.ndarray | None = None,
     spread: np.ndarray | float | None = None,
     config: TrialConfig = TrialConfig(),
+    object_index: np.ndarray | None = None,
+    quality: QualityOptions = QualityOptions(),
     nthread: int | None = None,
     chunk: int = 64,
-    quality: QualityOptions = QualityOptions(),
     progress: bool = False,
 ) -> TrialResult:
     """Grasp trials of ``poses`` (N, 6) [m, rad] in C MuJoCo, batched with ``mujoco.rollout``.
 
+    The arguments up to ``quality`` are ``run_trials_mjx``'s, in its order.
+
     Args:
-      scene: the compiled scene (``build_scene``).
+      scene: one compiled scene (``build_scene``), or several (objects of one category, or of any: C
+        MuJoCo runs each object's trials in a rollout of its own model); then ``object_index`` (N,)
+        says which object each trial grasps (default: all the first).
       poses: palm poses in the world frame. object_poses: optional (N, 6) or (6,) object placements
         (default: upright at the origin). spread: finger spread [rad], scalar or (N,) (default
-        ``config.spread``). nthread: rollout threads (default: the CPUs this process may use).
-      chunk: trials per rollout call (bounds the control arrays' memory).
+        ``config.spread``). quality: the epsilon settings.
+      nthread: rollout threads (default: the CPUs this process may use).
+      chunk: trials per rollout call (bounds the control arrays' memory). progress: a progress bar.
 
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
-    hand7, obj7, spread = batch_inputs(scene, poses, object_poses, spread, config)
+    scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
+    hand7, obj7, spread = batch_inputs(scenes[0], poses, object_poses, spread, config)
+    n = hand7.shape[0]
+    index = np.zeros(n, dtype=np.int64) if object_index is None else np.asarray(object_index)
+    if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
+        raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
+    parts = []
+    for k, sc in enumerate(scenes):
+        sel = np.flatnonzero(index == k)
+        if len(sel):
+            res = _run_scene(sc, hand7[sel], obj7[sel], spread[sel], config, quality, nthread, chunk, progress)
+            parts.append((sel, res))
+    return merge_results(n, parts)
+
+
+def _run_scene(
+    scene: SceneModel,
+    hand7: np.ndarray,
+    obj7: np.ndarray,
+    spread: np.ndarray,
+    config: TrialConfig,
+    quality: QualityOptions,
+    nthread: int | None,
+    chunk: int,
+    progress: bool,
+) -> TrialResult:
+    """The trials of one scene from validated inputs (``trial.batch_inputs``)."""
     sched = make_schedule(scene, config)
     m = scene.model
     nthread = nthread or len(os.sched_getaffinity(0))
@@ -332,11 +367,12 @@ def run_trials_mujoco(
                 warm[i] = probe.qacc
                 com[i] = probe.xipos[scene.object_body]
             carried = sched.close_steps + sched.lift_steps
-            ctrl_b = _controls(scene, sched, h7, o7, sp, sched.close_steps, carried)
+            lock = lock_targets(scene, state_grasp[:, 1 : 1 + m.nq])
+            ctrl_b = _controls(scene, sched, h7, o7, sp, sched.close_steps, carried, lock)
             states_b, _ = runner.rollout(
                 m, datas, state_grasp, ctrl_b, control_spec=_CONTROL_SPEC, initial_warmstart=warm
             )
-            ctrl_c = _controls(scene, sched, h7, o7, sp, carried, sched.steps)
+            ctrl_c = _controls(scene, sched, h7, o7, sp, carried, sched.steps, lock)
             states_c, _ = runner.rollout(m, datas, states_b[:, -1], ctrl_c, control_spec=_CONTROL_SPEC)
             qpos_carried = states_b[:, -1, 1 : 1 + m.nq]
             qpos_end = states_c[:, -1, 1 : 1 + m.nq]
@@ -397,7 +433,7 @@ def run_trial_steps(
     start = read_contacts(data, _slots(scene))
     frames = []
     finite = True
-    grasp, qpos_carried, com = None, None, None
+    grasp, qpos_carried, com, lock = None, None, None, None
     for t in range(sched.steps):
         if t == sched.close_steps + sched.lift_steps:
             qpos_carried = data.qpos.copy()
@@ -405,12 +441,14 @@ def run_trial_steps(
             mujoco.mj_forward(m, data)
             grasp = read_contacts(data, _slots(scene))
             com = data.xipos[scene.object_body].copy()
-        data.ctrl[0] = sp
-        data.ctrl[1:4] = sched.flex[t]
-        data.xfrc_applied[scene.object_body, :3] = sched.force[t]
-        data.mocap_pos[scene.mocap] = h7[:3] + np.array([0.0, 0.0, sched.lift[t]])
-        data.mocap_quat[scene.mocap] = h7[3:]
-        data.eq_active[scene.hold_eq] = bool(sched.hold[t])
+            lock = lock_targets(scene, data.qpos.copy())
+        rows = (sched.flex[t], sched.lift[t], sched.accel[t], sched.hold[t])
+        c = step_controls(scene, *rows, h7, o7, sp, scene.obj.mass, lock)
+        data.ctrl[:] = c.ctrl
+        data.xfrc_applied[:] = c.xfrc_applied
+        data.mocap_pos[:] = c.mocap_pos
+        data.mocap_quat[:] = c.mocap_quat
+        data.eq_active[:] = c.eq_active > 0.5
         mujoco.mj_step(m, data)
         if record_every and t % record_every == 0:
             frames.append(data.qpos.copy())

@@ -1,6 +1,8 @@
-"""Probe poses: a fixed, seeded mix of good and bad palm poses around an upright object.
+"""Probe poses: a fixed, seeded mix of good and bad palm poses around an upright object, and the
+negative controls of the grasp trial (trials that must never succeed).
 
-Used to cross-check the back ends (parity) and to benchmark trials; not a planner. For an object of
+Used to cross-check the back ends (parity), to benchmark trials and to keep the judge strict; not a
+planner. For an object of
 height h and footprint radius r (from its mesh bounds) the mix holds side grasps from every yaw at
 several heights and stand-offs, centred top grasps at several palm heights and spreads, and clearly
 bad poses (the palm inside the object, below the table, far away, sideways offsets).
@@ -8,11 +10,19 @@ bad poses (the palm inside the object, below the table, far away, sideways offse
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from catgrasp_jax.objects.base import GraspObject
+from catgrasp_jax.sim.scene import SceneModel, build_scene
+from catgrasp_jax.sim.trial import TrialConfig
 
-__all__ = ["probe_poses"]
+__all__ = ["NegativeControl", "negative_controls", "probe_poses"]
+
+#: How far the open hand reaches from its palm: fingers (0.125 m) and their knuckles' offset (0.05 m).
+HAND_REACH = 0.175
 
 
 def probe_poses(obj: GraspObject, n: int = 32, seed: int = 0) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -64,3 +74,67 @@ def probe_poses(obj: GraspObject, n: int = 32, seed: int = 0) -> tuple[np.ndarra
             spreads.append(0.0)
         labels.append(kind)
     return np.asarray(poses, dtype=float), np.asarray(spreads, dtype=float), labels
+
+
+class NegativeControl(NamedTuple):
+    """Trials that must all fail: ``name`` ("<category>/<task>/<case>"), the scene, palm poses (n, 6)
+    [m, rad], spreads (n,) [rad] and the trial configuration (which fingers close)."""
+
+    name: str
+    scene: SceneModel
+    poses: np.ndarray
+    spreads: np.ndarray
+    config: TrialConfig
+
+
+def negative_controls(category: str, config: TrialConfig = TrialConfig(), seed: int = 0) -> list[NegativeControl]:
+    """The negative controls of every task of ``category`` on its default object 0 (a physics that
+    makes them succeed makes things stick):
+
+    * ``open``: the hand at the task's seed and at 7 poses drawn in its region, the fingers never close;
+    * ``5cm``: the seed and 3 region poses moved straight back along the approach until the open hand's
+      reach (``HAND_REACH``) ends 5 cm short of the object, fingers closing;
+    * ``air``: the hand closing on air, 0.4 m beside the object, at the seed's height and orientation;
+    * ``one_finger``: the seed and 3 region poses moved back 5 cm along the approach, so that only
+      fingertips reach the object, and only finger 3 closes.
+    """
+    from catgrasp_jax.objects import default_set
+    from catgrasp_jax.training.tasks import CATEGORY_TASKS
+
+    obj = default_set(category)[0]
+    scene = build_scene(obj)
+    lo, hi = obj.mesh.bounds
+    extent = float(np.max(np.abs(np.concatenate([lo[:2], hi[:2]]))))
+    out = []
+    for task, rule in CATEGORY_TASKS[category].items():
+        rng = np.random.default_rng([seed, 4242, len(out)])
+        poses, spreads = rule.sample(obj, 8, rng)
+        approach = Rotation.from_euler("xyz", poses[:, 3:]).as_matrix()[:, :, 2]  # the palm's +z, world (8, 3)
+
+        def back(p, a, d):
+            return np.concatenate([p[:, :3] - d * a, p[:, 3:]], axis=1)
+
+        # Back along the approach: its component toward the object's axis shrinks the gap by |a_h|.
+        gap = np.linalg.norm(poses[:, :2], axis=1) - extent  # palm-to-footprint distance, horizontally
+        far = extent + HAND_REACH + 0.05
+        off = np.where(np.abs(approach[:, 2]) > 0.7, 0.0, np.maximum(far - extent - gap, 0.0))
+        five = back(poses, approach, off[:, None])
+        top = np.abs(approach[:, 2]) > 0.7  # approaching from above: move sideways instead
+        five[top, 0] += extent + 0.07 + 0.05  # the open hand's half span 0.07 m, then 5 cm
+        air = poses[:2].copy()
+        air[:, 0] += 0.4
+        one = back(poses[:4], approach[:4], 0.05)
+        base = f"{category}/{task}"
+        out += [
+            NegativeControl(f"{base}/open", scene, poses, spreads, _with_fingers(config, (0.0, 0.0, 0.0))),
+            NegativeControl(f"{base}/5cm", scene, five[:4], spreads[:4], config),
+            NegativeControl(f"{base}/air", scene, air, spreads[:2], config),
+            NegativeControl(f"{base}/one_finger", scene, one, spreads[:4], _with_fingers(config, (0.0, 0.0, 1.0))),
+        ]
+    return out
+
+
+def _with_fingers(config: TrialConfig, fingers: tuple[float, float, float]) -> TrialConfig:
+    import dataclasses
+
+    return dataclasses.replace(config, fingers=fingers)

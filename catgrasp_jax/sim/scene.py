@@ -7,6 +7,12 @@ prototype found the same):
 * Newton solver, 10 iterations, 10 line-search iterations: 4 iterations changed outcomes.
 * pyramidal friction cones, condim 3, impratio 1: elliptic cones with impratio 10 gave NaN
   accelerations in MJX and cost 4.5x per step.
+* hand-object contacts: ``solref`` (0.005 s, 1.0), four times stiffer than MuJoCo's default (0.02 s;
+  timeconst 2.5 timesteps, inside MuJoCo's rule of at least two). With the default the fingers sank
+  5-8 mm into the 5 mm wall capsules under their squeeze and the soft friction let a mug creep out of a
+  top grasp in the disturbances (mug top 0.26 -> 0.81 success with the stiffer contact, the same poses).
+  condim 4 (torsional friction) was measured against condim 3 on 56 poses per mug task: no gain
+  (top 0.73 vs 0.77, side 0.41 vs 0.39, handle 0.36 vs 0.36), so condim 3 stays.
 * friction: hand-object 1.0 (rubber finger pads on ceramic/plastic; GraspIt's rubber-plastic value),
   object-table and hand-table 0.5 (a wooden or laminate table).
 * tools (hammer, knife) lie on a narrow rest, not on the table: the table plane is ``TOOL_REST_HEIGHT``
@@ -43,8 +49,10 @@ class PhysicsConfig:
     ls_iterations: int = 10
     hand_friction: float = 1.0
     table_friction: float = 0.5
-    hand_condim: int = 3  # condim 4 (torsional friction) was tried: side grasps turned partial
+    hand_condim: int = 3  # condim 4 (torsional friction) measured: no gain (module docstring)
     torsional_friction: float = 0.005
+    hand_solref: tuple[float, float] = (0.005, 1.0)
+    hand_solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
     max_geom_pairs: int = 64
     max_contact_points: int = 48
     table_size: float = 1.0
@@ -167,7 +175,12 @@ def scene_spec(
     for g in hand.collision_geoms:
         for o in object_geoms:
             spec.add_pair(
-                geomname1=g, geomname2=o, condim=physics.hand_condim, friction=[mu_h, mu_h, tors, 0.0001, 0.0001]
+                geomname1=g,
+                geomname2=o,
+                condim=physics.hand_condim,
+                friction=[mu_h, mu_h, tors, 0.0001, 0.0001],
+                solref=list(physics.hand_solref),
+                solimp=list(physics.hand_solimp),
             )
     for o in object_geoms:
         spec.add_pair(geomname1=o, geomname2="table", condim=3, friction=[mu_t, mu_t, 0.005, 0.0001, 0.0001])

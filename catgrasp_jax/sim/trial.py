@@ -8,21 +8,34 @@ Both back ends (``mjx_backend``: batched MJX; ``mujoco_backend``: C MuJoCo) run 
    Both back ends stop such a trial here (``collision_result``: no closing, no epsilon, contacts 0):
    nothing later can change its outcome, and in a search around a seed many sampled poses collide.
 2. close: the object is held in place by a stiff weld to its anchor (GraspIt's autoGrasp closes on a
-   static object; a free object is shoved and tipped by whichever finger arrives first); every flexion
-   target ramps from 0 to 144 deg at a constant rate (GraspIt's autoGrasp closes
-   at constant speed until contact); the force-limited position servos stall on the object. Then
-   ``settle_time`` with the targets at the limit (the servos keep squeezing at their torque limit).
-3. contacts and epsilon (``quality.epsilon_quality``) at the end of the closing phase.
+   static object; a free object is shoved and tipped by whichever finger arrives first); every finger's
+   motor command ramps from 0 to 144 deg at a constant rate (GraspIt's autoGrasp closes at constant
+   speed until contact) and drives its proximal servo to the command and its distal servo to the
+   coupled angle (``hand.barrett``: breakaway); the force-limited servos stall on the object. Then
+   ``settle_time`` with the commands at the limit; for its last ``free_settle`` (40 ms) the weld is
+   off, so that the object, on the table (or held only by the hand, for the tools), seats itself in
+   the squeezing grasp before the drives lock. Measured with ``benchmarks/bench_hand.py``: without
+   it, grasps formed on the welded object lose their squeeze when the object settles after the
+   release (hammer use 0.09 success); with 100 ms, the squeeze tips mugs held by the handle (handle
+   0.05); 40 ms held 0.72 and 0.34.
+3. contacts and epsilon (``quality.epsilon_quality``) at the end of the closing phase; the worm drives
+   lock: every finger servo's target moves to where its joint stalled (``lock_targets``).
 4. release the object (the weld switches off) and lift: the mocap target rises ``lift_height`` (0.10 m) on a
    smooth (cosine) profile, then holds.
    Gravity acts on the object throughout; lifting takes the table's support away.
 5. disturb (DexGraspBench style): a force of ``disturb_accel x mass`` (10 m/s^2: about the object's own
    weight) on the object's centre of mass along +x, -x, +y, -y, +z, -z, each held ``disturb_time``.
-6. classify (paper §6.2): FAILURE if the object is not lifted at the end (it rose less than half the
-   lift height: dropped); otherwise SUCCESS if its pose relative to the palm moved less than 2 cm and
+6. classify (paper §6.2): FAILURE if the object is not held: it rose less than half the lift height
+   by the end of the lift's hold or by the end, or it ended more than ``held_shift`` (8 cm) from where
+   the palm carried it (a mug tipped over on the table can keep its origin above half the lift height,
+   0.4 m from the hand); otherwise SUCCESS if its pose relative to the palm moved less than 2 cm and
    15 deg between the end of the lift's hold (the grasp as carried, after the release has settled)
    and the end of the disturbances, else PARTIAL (moved, still held). A non-finite state
    anywhere counts as FAILURE and sets ``nonfinite``; it never raises.
+
+What a step applies (servo targets, the palm's mocap pose, the object's force and hold weld) is
+defined once, by ``step_controls``, for both back ends: the C path evaluates it on NumPy arrays over
+whole phases, the MJX path on JAX arrays inside its scan.
 
 Units: metres, radians, seconds, newtons.
 """
@@ -38,7 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from catgrasp_jax.geometry import euler_to_matrix
-from catgrasp_jax.hand.barrett import BARRETT
+from catgrasp_jax.hand.barrett import BARRETT, servo_table
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
 from catgrasp_jax.sim.scene import SceneModel
 
@@ -49,6 +62,7 @@ __all__ = [
     "PARTIAL",
     "SUCCESS",
     "Schedule",
+    "StepControls",
     "TrialConfig",
     "TrialResult",
     "classify",
@@ -60,6 +74,8 @@ __all__ = [
     "grasp_metrics",
     "hand_penetration",
     "initial_qpos",
+    "lock_targets",
+    "step_controls",
     "make_schedule",
     "pose_to_qpos7",
     "pose_to_qpos7_numpy",
@@ -83,7 +99,14 @@ class TrialConfig:
     collision_depth: float = 0.003
     success_shift: float = 0.02
     success_angle: float = float(np.deg2rad(15.0))
+    held_shift: float = 0.08
     spread: float = 0.0
+    free_settle: float = 0.04
+    fingers: tuple[float, float, float] = (1.0, 1.0, 1.0)  # share of the closing command per finger
+
+    def __post_init__(self):
+        if len(self.fingers) != 3 or not all(0.0 <= f <= 1.0 for f in self.fingers):
+            raise ValueError(f"fingers must be three shares in [0, 1] (0: the finger stays open); got {self.fingers}")
 
     @classmethod
     def quick(cls) -> TrialConfig:
@@ -95,8 +118,10 @@ class Schedule(NamedTuple):
     """Per-step inputs shared by both back ends (T = steps of the whole trial).
 
     Attributes:
-      flex: (T,) flexion target [rad] of all three fingers. lift: (T,) mocap height offset [m].
-      force: (T, 3) world force on the object's centre of mass [N].
+      flex: (T, 3) motor command [rad] of each finger (GraspIt!'s DOF value: the proximal target, the
+        distal target is ``coupled_distal`` of it). lift: (T,) mocap height offset [m].
+      accel: (T, 3) the disturbance per unit of the object's mass [m/s^2] (world frame; the force on
+        its centre of mass is ``accel x mass``, ``step_controls``).
       hold: (T,) 1 while the object is welded in place (closing), 0 after.
       close_steps: steps of phase 2 (close + settle); lift_steps: steps of the lift and its hold; the
       rest are the disturbances.
@@ -104,7 +129,7 @@ class Schedule(NamedTuple):
 
     flex: np.ndarray
     lift: np.ndarray
-    force: np.ndarray
+    accel: np.ndarray
     hold: np.ndarray
     close_steps: int
     lift_steps: int
@@ -115,7 +140,7 @@ class Schedule(NamedTuple):
 
 
 def make_schedule(scene: SceneModel, config: TrialConfig = TrialConfig()) -> Schedule:
-    """The trial's per-step targets for ``scene`` (force scales with the object's mass)."""
+    """The trial's per-step inputs for ``scene`` (its timestep); the disturbance per unit mass."""
     dt = scene.model.opt.timestep
 
     def n(t: float) -> int:
@@ -123,28 +148,112 @@ def make_schedule(scene: SceneModel, config: TrialConfig = TrialConfig()) -> Sch
 
     fmax = BARRETT.flex_max
     flex = [np.linspace(0.0, fmax, n(config.close_time)), np.full(n(config.settle_time), fmax)]
+    share = np.asarray(config.fingers, dtype=float)
     close_steps = sum(len(a) for a in flex)
     ramp = 0.5 - 0.5 * np.cos(np.pi * np.linspace(0.0, 1.0, n(config.lift_time)))
     lift = [np.zeros(close_steps), config.lift_height * ramp]
     rest = n(config.hold_time) + 6 * n(config.disturb_time)
     lift.append(np.full(rest, config.lift_height))
     flex.append(np.full(n(config.lift_time) + rest, fmax))
-    force = np.zeros((close_steps + n(config.lift_time) + n(config.hold_time), 3))
-    magnitude = config.disturb_accel * scene.obj.mass
+    accel = np.zeros((close_steps + n(config.lift_time) + n(config.hold_time), 3))
     pulses = []
     for axis in range(3):
         for sign in (1.0, -1.0):
             pulse = np.zeros((n(config.disturb_time), 3))
-            pulse[:, axis] = sign * magnitude
+            pulse[:, axis] = sign * config.disturb_accel
             pulses.append(pulse)
-    force = np.concatenate([force, *pulses])
-    flex, lift = np.concatenate(flex), np.concatenate(lift)
-    assert flex.shape[0] == lift.shape[0] == force.shape[0]
-    hold = (np.arange(flex.shape[0]) < close_steps).astype(np.float32)
+    accel = np.concatenate([accel, *pulses])
+    flex, lift = np.concatenate(flex)[:, None] * share, np.concatenate(lift)
+    assert flex.shape[0] == lift.shape[0] == accel.shape[0]
+    hold = (np.arange(flex.shape[0]) < close_steps - n(config.free_settle)).astype(np.float32)
     lift_steps = n(config.lift_time) + n(config.hold_time)
     return Schedule(
-        flex.astype(np.float32), lift.astype(np.float32), force.astype(np.float32), hold, close_steps, lift_steps
+        flex.astype(np.float32), lift.astype(np.float32), accel.astype(np.float32), hold, close_steps, lift_steps
     )
+
+
+class StepControls(NamedTuple):
+    """What one step (or a run of steps: leading axes ``...``) applies, in MuJoCo's layout.
+
+    Attributes:
+      ctrl: (..., nu) servo targets [rad]: spread, proximal 1-3, distal 1-3.
+      mocap_pos: (..., nmocap, 3) [m]; mocap_quat: (..., nmocap, 4) (w first).
+      xfrc_applied: (..., nbody, 6) [N, N·m]: the disturbance on the object's centre of mass.
+      eq_active: (..., neq) 1 for every equality, the object's hold weld 0 after closing.
+    """
+
+    ctrl: np.ndarray
+    mocap_pos: np.ndarray
+    mocap_quat: np.ndarray
+    xfrc_applied: np.ndarray
+    eq_active: np.ndarray
+
+
+def lock_targets(scene: SceneModel, qpos, xp=np):
+    """The finger servos' targets once the hand has closed (the worm drives hold), (..., 6) [rad]:
+    each proximal and distal joint where it is in ``qpos`` (..., nq) plus its servo's torque limit over
+    its gain, so that the servo keeps squeezing at its limit where the joint stalled and resists any
+    further closing with its full stiffness (``hand.barrett``); clipped to the targets' range.
+    ``xp``: ``numpy`` or ``jax.numpy``."""
+    table = servo_table(BARRETT)[1:]
+    q = qpos[..., scene.finger_qpos[2:8]]
+    return xp.clip(q + table[:, 1] / table[:, 0], table[:, 2], table[:, 3]).astype(qpos.dtype)
+
+
+def step_controls(
+    scene: SceneModel,
+    flex,
+    lift,
+    accel,
+    hold,
+    hand7,
+    obj7,
+    spread,
+    mass,
+    lock=None,
+    xp=np,
+) -> StepControls:
+    """The controls of a step, for both back ends (``xp`` = ``numpy`` or ``jax.numpy``).
+
+    Args:
+      flex (..., 3), lift (...), accel (..., 3) [m/s^2], hold (...): ``Schedule`` rows.
+      hand7 (..., 7), obj7 (..., 7): the palm's and the object's placements; spread (...) [rad]; mass
+        [kg] of the object (scalar or (...)).
+      lock: None while the hand closes (the servos follow the motor commands ``flex``), else the
+        finger targets (..., 6) of ``lock_targets``.
+    Leading axes broadcast (the C path passes (N, 1, ...) inputs against (T, ...) rows).
+    """
+    m = scene.model
+    flex, lift, accel, hold = (xp.asarray(a) for a in (flex, lift, accel, hold))
+    hand7, obj7, spread = xp.asarray(hand7), xp.asarray(obj7), xp.asarray(spread)
+    batch = xp.broadcast_shapes(lift.shape, hand7.shape[:-1], spread.shape)
+    dtype = hand7.dtype
+    if lock is None:
+        fingers = xp.concatenate([flex, BARRETT.distal_offset + BARRETT.distal_ratio * flex], axis=-1)
+    else:
+        fingers = xp.asarray(lock)
+    fingers = xp.broadcast_to(fingers, batch + (6,)).astype(dtype)
+    ctrl = xp.concatenate([xp.broadcast_to(spread, batch)[..., None].astype(dtype), fingers], axis=-1)
+    up = xp.stack([xp.zeros_like(lift), xp.zeros_like(lift), lift], axis=-1)
+    palm_pos = xp.broadcast_to(hand7[..., :3] + up, batch + (3,))
+    anchor_pos = xp.broadcast_to(obj7[..., :3], batch + (3,))
+    mpos = xp.zeros(batch + (m.nmocap, 3), dtype)
+    mquat = xp.broadcast_to(xp.asarray([1.0, 0.0, 0.0, 0.0], dtype), batch + (m.nmocap, 4))
+    if xp is np:
+        mpos, mquat = mpos.copy(), mquat.copy()
+        mpos[..., scene.mocap, :], mpos[..., scene.anchor_mocap, :] = palm_pos, anchor_pos
+        mquat[..., scene.mocap, :] = hand7[..., 3:]
+        mquat[..., scene.anchor_mocap, :] = obj7[..., 3:]
+    else:
+        mpos = mpos.at[..., scene.mocap, :].set(palm_pos).at[..., scene.anchor_mocap, :].set(anchor_pos)
+        mquat = mquat.at[..., scene.mocap, :].set(xp.broadcast_to(hand7[..., 3:], batch + (4,)))
+        mquat = mquat.at[..., scene.anchor_mocap, :].set(xp.broadcast_to(obj7[..., 3:], batch + (4,)))
+    wrench = xp.concatenate([accel * xp.asarray(mass, dtype)[..., None], xp.zeros_like(accel)], axis=-1)
+    onehot = (xp.arange(m.nbody) == scene.object_body).astype(dtype)
+    xfrc = xp.broadcast_to(onehot[:, None] * wrench[..., None, :], batch + (m.nbody, 6))
+    is_hold = (xp.arange(m.neq) == scene.hold_eq).astype(dtype)
+    eq = xp.broadcast_to(1.0 - is_hold * (1.0 - hold[..., None]), batch + (m.neq,))
+    return StepControls(ctrl, mpos, mquat, xfrc.astype(dtype), eq.astype(dtype))
 
 
 def pose_to_qpos7(pose: jnp.ndarray) -> jnp.ndarray:
@@ -196,7 +305,8 @@ class TrialResult(NamedTuple):
       contacts: number of hand-object contacts when the hand has closed.
       shift [m], rotation [rad]: the object's displacement relative to the palm during the
         disturbances (end of the lift's hold to the end).
-      lifted: the object ended at least half the lift height above where it started.
+      lifted: the object was held: at least half the lift height above where it started at the end
+        of the lift's hold and at the end, and within ``held_shift`` of where the palm carried it.
       penetration [m]: deepest initial hand-object or hand-table penetration (0 if none). A trial
         deeper than ``collision_depth`` stops at placement: COLLISION, epsilon -1, contacts 0.
       nonfinite: a NaN or inf appeared in the state (the outcome is then FAILURE).
@@ -306,7 +416,9 @@ def classify(
     shift = jnp.linalg.norm(pos1 - pos0)
     dq = _quat_mul(_quat_conj(rot0), rot1)
     rotation = 2.0 * jnp.arctan2(jnp.linalg.norm(dq[1:]), jnp.abs(dq[0]))
-    lifted = (qpos_end[o + 2] - qpos_start[o + 2]) > 0.5 * config.lift_height
+    rise = 0.5 * config.lift_height
+    lifted = (qpos_carried[o + 2] - qpos_start[o + 2] > rise) & (qpos_end[o + 2] - qpos_start[o + 2] > rise)
+    lifted = lifted & (shift < config.held_shift)
     finite = finite & jnp.all(jnp.isfinite(qpos_end)) & jnp.isfinite(epsilon)
     held_still = (shift < config.success_shift) & (rotation < config.success_angle)
     outcome = jnp.where(lifted, jnp.where(held_still, SUCCESS, PARTIAL), FAILURE)
