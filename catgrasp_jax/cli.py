@@ -250,7 +250,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
     demo.add_argument("--seed", type=int, default=0, help="which novel mug and placement (default: 0)")
-    demo.add_argument("--task", default="side", choices=["top", "side", "handle"], help="task (default: side)")
+    demo.add_argument(
+        "--task", default="top", choices=["top", "side", "handle"], help="task (default: top, the paper's robot task)"
+    )
     demo.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
     demo.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
     demo.add_argument("--quick", action="store_true", help="short trial schedule for the evaluation")

@@ -40,7 +40,7 @@ class DemoResult(NamedTuple):
 def run_demo(
     out_dir: str | Path = "out/demo",
     seed: int = 0,
-    task: str = "side",
+    task: str = "top",
     density: str = "laplace",
     solver: str = "lbfgs",
     quick: bool = False,
