@@ -130,17 +130,19 @@ def prepare_scene(path: str, model_dir: str, params, seed: int, segment: bool, m
     retry them (it retries only crashed workers).
     """
     from catgrasp_jax.perception import load_cloud, register_all
+    from catgrasp_jax.planner import check_cloud
 
     try:
+        model = _model(model_dir)
         cloud = load_cloud(path)
         if segment:
             from catgrasp_jax.perception import segment_object
 
             cloud = segment_object(cloud)
+        cloud = check_cloud(cloud, model, path)
     except (CatgraspInputError, FileNotFoundError, ValueError) as exc:
         return {"error": str(exc), "stage": "load"}
     try:
-        model = _model(model_dir)
         fits = register_all(cloud, list(model.clouds), params, seed)
     except (CatgraspInputError, ValueError, np.linalg.LinAlgError) as exc:
         return {"error": f"registration failed: {exc}", "stage": "registration"}

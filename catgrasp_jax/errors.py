@@ -8,7 +8,7 @@ exits with status 2.
 
 from __future__ import annotations
 
-__all__ = ["CatgraspError", "CatgraspInputError"]
+__all__ = ["CatgraspError", "CatgraspInputError", "CatgraspWarning"]
 
 
 class CatgraspError(Exception):
@@ -17,3 +17,7 @@ class CatgraspError(Exception):
 
 class CatgraspInputError(CatgraspError, ValueError):
     """Bad input: wrong shape, non-finite values, unknown names, wrong units."""
+
+
+class CatgraspWarning(UserWarning):
+    """Input that was accepted after a repair the caller should know of (e.g. dropped rows)."""

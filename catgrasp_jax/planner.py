@@ -53,6 +53,7 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import compose_poses, euler_to_matrix
 from catgrasp_jax.objective import ObjectiveConfig, log_phi, make_scene
 from catgrasp_jax.optimize import Bounds, MultistartResult, SolverOptions, solve
+from catgrasp_jax.perception.cloud_io import table_in_cloud, validate_cloud
 from catgrasp_jax.perception.registration import Fit, RegistrationParams, register_all
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.store import CategoryModel
@@ -67,6 +68,8 @@ __all__ = [
     "best_singles",
     "build_scene_for",
     "build_scenes_for",
+    "check_cloud",
+    "object_size_range",
     "plan",
     "plan_batch",
     "register_many",
@@ -387,10 +390,36 @@ def _caller_script_hidden():
             main.__dict__.update(saved)
 
 
+def object_size_range(model: CategoryModel) -> tuple[float, float]:
+    """The largest extents [m] a view of one of ``model``'s objects can plausibly span: a third of its
+    smallest object's largest extent (a partial view) to three times its largest object's."""
+    extents = [float(np.max(np.ptp(np.asarray(o.mesh.vertices), axis=0))) for o in model.objects]
+    return min(extents) / 3.0, 3.0 * max(extents)
+
+
+def check_cloud(cloud: np.ndarray, model: CategoryModel, source: str = "cloud") -> np.ndarray:
+    """``perception.cloud_io.validate_cloud`` against the size of ``model``'s objects (units), and a
+    refusal of a cloud that still holds the table (``cloud_io.table_in_cloud``): the planner's input
+    check. Returns the (N, 3) finite points [m]."""
+    points = validate_cloud(cloud, source, size_range=object_size_range(model))
+    table, share = table_in_cloud(points)
+    if table:
+        raise CatgraspInputError(
+            f"{source}: the cloud still holds the table ({share:.0%} of its points lie on the plane z = 0, "
+            "spread wider than the object); remove it first: perception.segment_object, or `catgrasp plan "
+            "--segment`"
+        )
+    return points
+
+
 def register_many(
     clouds: list[np.ndarray], model: CategoryModel, params: RegistrationParams, seed: int = 0, workers: int = 0
 ) -> list[list[Fit]]:
-    """Register every cloud to every model cloud; several clouds go to a pool of spawned processes."""
+    """Register every cloud to every model cloud; several clouds go to a pool of spawned processes.
+
+    Every cloud is checked first (``check_cloud``: shape, units by the objects' size, non-finite rows,
+    the table still in it)."""
+    clouds = [check_cloud(c, model, f"cloud {i}" if len(clouds) > 1 else "cloud") for i, c in enumerate(clouds)]
     workers = workers or min(16, os.cpu_count() or 1)
     models = list(model.clouds)
     if workers <= 1 or len(clouds) < 2 * workers:  # few clouds: the models of each on threads instead
@@ -454,7 +483,8 @@ def plan(
     density="gaussian", solver="nelder_mead")``. See the module docstring for the stages.
 
     Raises:
-      CatgraspInputError: a bad cloud (too few points, NaN, millimetres), an unknown task, density or
+      CatgraspInputError: a bad cloud (``check_cloud``: too few points, transposed, centimetres or
+        millimetres, the table still in it), an unknown task, density or
         solver, or a model without a demonstration of the task.
     """
     return plan_batch([cloud], model, task, config, fits=None if fits is None else [fits], **changes)[0]

@@ -59,6 +59,23 @@ def test_imported_mug_decomposes_and_grasps(tmp_path):
     assert res.outcome.tolist() == [0, 3]  # side grasp holds; a palm inside the mug is a collision
 
 
+def test_an_open_mesh_is_repaired_and_the_public_names_import():
+    """A box with one side missing (an open container, as downloaded meshes often are) is closed by
+    trimesh's hole filling, which needs networkx: a pinned dependency, so this must not fail with
+    ModuleNotFoundError; ``import_mesh`` is importable from ``catgrasp_jax.objects``."""
+    from catgrasp_jax.objects import import_mesh as exported
+
+    assert exported is import_mesh
+    box = trimesh.creation.box(extents=[0.06, 0.06, 0.06])
+    keep = np.ones(len(box.faces), dtype=bool)
+    keep[:2] = False  # the two triangles of one side
+    open_box = trimesh.Trimesh(box.vertices, box.faces[keep], process=False)
+    assert not open_box.is_watertight
+    out = normalise_mesh(open_box)
+    assert out.is_watertight
+    np.testing.assert_allclose(out.extents, [0.06, 0.06, 0.06], atol=1e-9)
+
+
 def test_open3d_still_imports_after_a_decomposition():
     """coacd loaded before open3d breaks open3d's import (std::bad_cast); decompose guards the order."""
     import subprocess

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.errors import CatgraspInputError, CatgraspWarning
 from catgrasp_jax.objects import default_set, make_object
 from catgrasp_jax.perception import (
     RegistrationParams,
@@ -15,6 +15,7 @@ from catgrasp_jax.perception import (
     register,
     register_all,
     segment_object,
+    table_in_cloud,
     validate_cloud,
 )
 from catgrasp_jax.perception.evaluation import pose_error, random_table_view
@@ -145,11 +146,19 @@ def test_bad_clouds_fail_clearly(tmp_path):
     nan[:60] = np.nan
     with pytest.raises(CatgraspInputError, match="non-finite"):
         validate_cloud(nan)
-    assert len(validate_cloud(nan[20:], min_points=30)) == 40  # NaNs dropped, the rest kept
+    with pytest.warns(CatgraspWarning, match="dropped 40 of 80 rows"):
+        assert len(validate_cloud(nan[20:], min_points=30)) == 40  # NaNs dropped, counted, the rest kept
     with pytest.raises(CatgraspInputError, match="millimetres"):
         validate_cloud(np.random.default_rng(0).uniform(0, 100, size=(200, 3)))
     with pytest.raises(CatgraspInputError, match=r"\(N, 3\)"):
         validate_cloud(np.zeros((10, 2)))
+    with pytest.raises(CatgraspInputError, match="transposed"):
+        validate_cloud(np.random.default_rng(0).normal(scale=0.05, size=(3, 200)))
+    cm = np.random.default_rng(0).uniform(0, 9.0, size=(200, 3))  # a 9 cm object in centimetres
+    with pytest.raises(CatgraspInputError, match="centimetres"):
+        validate_cloud(cm, size_range=(0.03, 0.3))
+    with pytest.raises(CatgraspInputError, match="not metres, or more than the object"):
+        validate_cloud(cm / 10.0, size_range=(0.03, 0.3))  # 0.9 m: no unit makes it a mug
     with pytest.raises(FileNotFoundError, match="does not exist"):
         load_cloud(tmp_path / "none.ply")
     (tmp_path / "junk.npy").write_text("not numpy")
@@ -194,3 +203,15 @@ def test_upright_registration_needs_no_open3d():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
+
+
+def test_table_left_in_a_cloud_is_found_and_a_segmented_one_passes():
+    """A raw view holds the table (most of its points on z = 0, spread far wider than the mug); the
+    segmented object cloud of the same view, a side view's lower wall, and a lying knife do not."""
+    view = partial_view(make_object("mug", 2), np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3]), seed=1)
+    found, share = table_in_cloud(view.points)
+    assert found and share > 0.5
+    assert not table_in_cloud(segment_object(view.points))[0]
+    assert not table_in_cloud(view.points[view.on_object])[0]
+    knife = partial_view(make_object("knife", 0), np.zeros(6), seed=2)
+    assert not table_in_cloud(knife.points[knife.on_object])[0]

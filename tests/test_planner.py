@@ -178,10 +178,39 @@ def test_bad_inputs_fail_clearly(mug_model, novel_scene):
         plan(novel_scene.cloud[:5], mug_model, "top")
     with pytest.raises(CatgraspInputError, match="density"):
         plan(novel_scene.cloud, mug_model, "top", density="cauchy")
-    no_handle = mug_model.subset([3])  # mug 3 has no handle demonstration in the shipped model
-    if not no_handle.demos_for("handle"):
-        with pytest.raises(CatgraspInputError, match="no demonstration"):
-            plan(novel_scene.cloud, no_handle, "handle")
+    import dataclasses
+
+    demos = tuple(d for d in mug_model.demonstrations if d.task != "handle")
+    no_handle = dataclasses.replace(mug_model, demonstrations=demos)
+    with pytest.raises(CatgraspInputError, match="no demonstration"):
+        plan(novel_scene.cloud, no_handle, "handle")
+
+
+def test_the_planner_says_what_is_wrong_with_a_cloud(mug_model, novel_scene):
+    """Centimetres are not millimetres, a transposed array is not 3 points, dropped NaN rows are
+    counted, and a cloud with the table still in it is refused instead of planned."""
+    from catgrasp_jax.errors import CatgraspWarning
+    from catgrasp_jax.perception import partial_view
+    from catgrasp_jax.planner import check_cloud, object_size_range
+
+    cloud = novel_scene.cloud
+    lo, hi = object_size_range(mug_model)
+    assert 0.01 < lo < 0.05 and 0.2 < hi < 0.6
+    with pytest.raises(CatgraspInputError, match="centimetres"):
+        plan(cloud * 100.0, mug_model, "top")
+    with pytest.raises(CatgraspInputError, match="millimetres"):
+        check_cloud(cloud * 1000.0, mug_model)
+    with pytest.raises(CatgraspInputError, match="transposed"):
+        plan(cloud.T, mug_model, "top")
+    bad = cloud.copy()
+    bad[:7] = np.nan
+    bad[7:10, 2] = np.inf
+    with pytest.warns(CatgraspWarning, match=f"dropped 10 of {len(cloud)} rows"):
+        assert len(check_cloud(bad, mug_model)) == len(cloud) - 10
+    raw = partial_view(make_object("mug", 201), np.array([0.02, 0.0, 0.0, 0.0, 0.0, 0.4]), seed=3).points
+    with pytest.raises(CatgraspInputError, match="table"):
+        plan(raw, mug_model, "top")
+    np.testing.assert_array_equal(check_cloud(cloud, mug_model), cloud)  # a clean cloud passes untouched
 
 
 def test_the_planner_never_sees_the_true_object(tmp_path, novel_scene):

@@ -15,6 +15,7 @@ _WHERE = {
     "look_at": "camera",
     "load_cloud": "cloud_io",
     "validate_cloud": "cloud_io",
+    "table_in_cloud": "cloud_io",
     "Fit": "registration",
     "RegistrationParams": "registration",
     "register": "registration",

@@ -2,37 +2,96 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.errors import CatgraspInputError, CatgraspWarning
 
-__all__ = ["MIN_POINTS", "load_cloud", "validate_cloud"]
+__all__ = ["MIN_POINTS", "OBJECT_EXTENT_M", "load_cloud", "table_in_cloud", "validate_cloud"]
 
 MIN_POINTS = 50
 MAX_EXTENT_M = 2.0
+#: The sizes [m] a table-top object of any category can span (a 2 cm knife handle to a 60 cm box).
+OBJECT_EXTENT_M = (0.02, 0.6)
+#: Table check: points within this height [m] of the table plane z = 0 ...
+TABLE_BAND_M = 0.005
+#: ... making up more than this share of the cloud, spread this many times wider than the rest.
+TABLE_SHARE, TABLE_SPREAD = 0.25, 1.5
+
+_UNITS = ((100.0, "centimetres", "divide by 100"), (1000.0, "millimetres", "divide by 1000"))
 
 
-def validate_cloud(points: np.ndarray, source: str = "cloud", min_points: int = MIN_POINTS) -> np.ndarray:
-    """(N, 3) float64 metres: non-finite points dropped; refuses too few points and clouds in mm."""
+def validate_cloud(
+    points: np.ndarray,
+    source: str = "cloud",
+    min_points: int = MIN_POINTS,
+    size_range: tuple[float, float] | None = None,
+) -> np.ndarray:
+    """(N, 3) float64 metres from an (N, >= 3) array, with clear errors for what is plainly wrong.
+
+    * shape: (N, 3) or more columns (the first three are x, y, z); a (3, N) array is refused as
+      transposed;
+    * non-finite rows are dropped, counted and reported (``CatgraspWarning``); fewer than
+      ``min_points`` finite points are refused;
+    * units, by the object's size: the cloud's largest extent must fit ``size_range`` [m] (default
+      ``OBJECT_EXTENT_M``, or the span of a model's objects, widened 3x, see ``planner``); one that
+      fits it in centimetres or millimetres is refused with the factor to divide by.
+    """
     points = np.asarray(points, dtype=np.float64)
+    if points.ndim == 2 and points.shape[0] == 3 and points.shape[1] > 3:
+        raise CatgraspInputError(
+            f"{source}: a cloud is an (N, 3) array of x, y, z; got shape {points.shape}, which looks "
+            "transposed: pass points.T"
+        )
     if points.ndim != 2 or points.shape[1] < 3:
         raise CatgraspInputError(f"{source}: a cloud is an (N, 3) array of x, y, z; got shape {points.shape}")
     points = points[:, :3]
     finite = np.all(np.isfinite(points), axis=1)
+    dropped = int(np.sum(~finite))
     points = points[finite]
     if len(points) < min_points:
         raise CatgraspInputError(
-            f"{source}: {len(points)} finite points ({int(np.sum(~finite))} non-finite dropped); "
-            f"at least {min_points} needed"
+            f"{source}: {len(points)} finite points ({dropped} non-finite dropped); at least {min_points} needed"
         )
+    if dropped:
+        message = f"{source}: dropped {dropped} of {dropped + len(points)} rows with NaN or inf"
+        warnings.warn(message, CatgraspWarning, stacklevel=2)
     extent = float(np.max(points.max(axis=0) - points.min(axis=0)))
-    if extent > MAX_EXTENT_M:
+    lo, hi = size_range or OBJECT_EXTENT_M
+    if extent > MAX_EXTENT_M or (size_range is not None and extent > hi):
+        fits = [(name, how) for factor, name, how in _UNITS if lo <= extent / factor <= hi]
+        if fits:
+            name, how = " or ".join(f[0] for f in fits), "; ".join(f[1] for f in fits)
+            raise CatgraspInputError(
+                f"{source}: the cloud spans {extent:g} units and an object of this kind {lo:g}-{hi:g} m: it "
+                f"looks like {name}, not metres ({how})"
+            )
         raise CatgraspInputError(
-            f"{source}: the cloud spans {extent:g} units; that is millimetres, not metres (divide by 1000)"
+            f"{source}: the cloud spans {extent:g} m, an object of this kind {lo:g}-{hi:g} m: not metres, or "
+            "more than the object (remove the table and the background: perception.segment_object)"
         )
     return points
+
+
+def table_in_cloud(points: np.ndarray) -> tuple[bool, float]:
+    """Whether an (N, 3) cloud in the table frame (table top at z = 0) still holds the table: more
+    than ``TABLE_SHARE`` of its points within ``TABLE_BAND_M`` of z = 0, spread over more than
+    ``TABLE_SPREAD`` times the horizontal extent of the points 1 cm and more above it (extents from
+    the 5th to the 95th percentile, so that the sensor's noise on the table does not count). Returns
+    (verdict, that share)."""
+    points = np.asarray(points, dtype=np.float64)
+    low = np.abs(points[:, 2]) < TABLE_BAND_M
+    share = float(np.mean(low))
+    if share <= TABLE_SHARE:
+        return False, share
+
+    def spread(xy: np.ndarray) -> float:
+        return float(np.max(np.percentile(xy, 95, axis=0) - np.percentile(xy, 5, axis=0)))
+
+    rest = points[points[:, 2] > 2 * TABLE_BAND_M, :2]
+    return spread(points[low, :2]) > TABLE_SPREAD * (spread(rest) if len(rest) >= 10 else 0.0), share
 
 
 def load_cloud(path: str | Path, min_points: int = MIN_POINTS) -> np.ndarray:
