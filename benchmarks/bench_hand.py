@@ -122,8 +122,8 @@ def main(argv=None) -> int:
                 print(f"{category}/{task}/wide: {regions[f'{category}/{task}/wide']}", flush=True)
     cases = []
     for category in args.categories:
-        for case in negative_controls(category, config):
-            res = run_trials_mujoco(case.scene, case.poses, spread=case.spreads, config=case.config)
+        for case in negative_controls(category):
+            res = run_trials_mujoco(case.scene, case.poses, spread=case.spreads, config=config, fingers=case.fingers)
             counts = [int(np.sum(res.outcome == c)) for c in (SUCCESS, PARTIAL, FAILURE, COLLISION)]
             cases.append({"name": case.name, "n": len(case.poses), "success": counts[0], "counts": counts})
             print(f"negative control {case.name}: {counts}", flush=True)

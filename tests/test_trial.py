@@ -17,6 +17,12 @@ def mug_scene():
     return build_scene(make_object("mug", 0))
 
 
+@pytest.fixture(scope="module")
+def mug_pair(mug_scene):
+    """Two mugs of the category (one MJX batch swaps their fields)."""
+    return [mug_scene, build_scene(make_object("mug", 2))]
+
+
 def side_pose(obj, gap=0.025, height=0.55):
     return [-(obj.params["radius"] + gap), 0.0, height * obj.params["height"], 0.0, np.pi / 2, 0.0]
 
@@ -116,13 +122,13 @@ def test_render_writes_png(mug_scene, tmp_path):
 
 
 @pytest.mark.timeout(900)
-def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, monkeypatch):
+def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     """Parity: >= 90 % equal outcomes on 32 good and bad probe poses (short schedule), batched in
     MJX over poses and over two mugs of the category at once (swapped geom sizes and masses)."""
     from catgrasp_jax.sim import mjx_backend
     from catgrasp_jax.sim.quality import epsilon_qhull
 
-    scenes = [mug_scene, build_scene(make_object("mug", 2))]
+    scenes = mug_pair
     poses, spreads, _ = probe_poses(mug_scene.obj, 32, seed=0)
     index = np.arange(32) % 2
     config = TrialConfig.quick()
@@ -290,9 +296,10 @@ def test_step_controls_are_one_definition_for_numpy_and_jax(mug_scene):
     qpos = np.tile(mug_scene.model.qpos0, (2, 1))
     qpos[:, mug_scene.finger_qpos[2:]] = rng.uniform(0.2, 1.2, (2, 6))
     lock = lock_targets(mug_scene, qpos)
+    shares = np.array([[1.0, 1.0, 1.0], [0.0, 0.5, 1.0]])  # the second trial: finger 1 stays open
     m = mug_scene.model
     for start, stop, lk in ((0, sched.close_steps, None), (sched.close_steps, sched.steps, lock)):
-        rows = _controls(mug_scene, sched, h7, o7, spread, start, stop, lk)
+        rows = _controls(mug_scene, sched, h7, o7, spread, start, stop, lk, fingers=shares)
         for t in (start, (start + stop) // 2, stop - 1):
             for i in range(2):
                 c = step_controls(
@@ -302,6 +309,7 @@ def test_step_controls_are_one_definition_for_numpy_and_jax(mug_scene):
                     jnp.asarray(o7[i]),
                     jnp.asarray(spread[i]),
                     mug_scene.obj.mass,
+                    fingers=jnp.asarray(shares[i]),
                     lock=None if lk is None else jnp.asarray(lk[i]),
                     xp=jnp,
                 )
@@ -314,6 +322,8 @@ def test_step_controls_are_one_definition_for_numpy_and_jax(mug_scene):
     table = servo_table()[1:]
     q = qpos[:, mug_scene.finger_qpos[2:]]
     np.testing.assert_allclose(lock, np.clip(q + table[:, 1] / table[:, 0], table[:, 2], table[:, 3]))
+    closing = _controls(mug_scene, sched, h7, o7, spread, sched.close_steps - 1, sched.close_steps, fingers=shares)
+    np.testing.assert_allclose(closing[1, 0, 1:4], [0.0, 0.5 * sched.flex[-1], sched.flex[-1]], atol=1e-6)
     assert rows.shape[-1] == m.nu + 6 * m.nbody + m.neq + 7 * m.nmocap
 
 
@@ -339,24 +349,29 @@ def test_negative_controls_never_succeed_in_c_mujoco(category):
     cases = negative_controls(category)
     assert {c.name.rsplit("/", 1)[1] for c in cases} == {"open", "5cm", "air", "one_finger"}
     for case in cases:
-        res = run_trials_mujoco(case.scene, case.poses, spread=case.spreads, config=case.config)
+        res = run_trials_mujoco(case.scene, case.poses, spread=case.spreads, fingers=case.fingers)
         assert not np.any(res.outcome == SUCCESS), (case.name, res.outcome)
         assert not np.any(res.lifted), (case.name, res.outcome)
 
 
 @pytest.mark.timeout(900)
-def test_negative_controls_never_succeed_in_mjx():
-    """The same controls in MJX (short schedule; the mug's top and side tasks)."""
-    from catgrasp_jax.sim.mjx_backend import run_trials_mjx
+def test_negative_controls_never_succeed_in_mjx(mug_pair):
+    """The same controls in MJX (short schedule; the mug's top task and the side task's open hand and
+    one finger), in the program the parity test compiles (the same scenes, 32 trials or fewer live)."""
     from catgrasp_jax.sim.probes import negative_controls
 
-    cases = [c for c in negative_controls("mug", TrialConfig.quick()) if "/handle/" not in c.name]
-    by_config: dict = {}
-    for c in cases:
-        by_config.setdefault(c.config, []).append(c)
-    for config, group in by_config.items():
-        poses = np.concatenate([c.poses for c in group])
-        spreads = np.concatenate([c.spreads for c in group])
-        res = run_trials_mjx(group[0].scene, poses, spread=spreads, config=config)
-        assert not np.any(res.outcome == SUCCESS), ([c.name for c in group], res.outcome)
-        assert not np.any(res.lifted)
+    cases = [c for c in negative_controls("mug", scene=mug_pair[0]) if "/handle/" not in c.name]
+    cases = [c for c in cases if "/top/" in c.name or c.name.endswith(("/open", "/one_finger"))]
+    poses = np.concatenate([c.poses for c in cases])
+    assert len(poses) <= 32
+    res = run_trials(
+        mug_pair,
+        poses,
+        spread=np.concatenate([c.spreads for c in cases]),
+        config=TrialConfig.quick(),
+        backend="mjx",
+        object_index=np.zeros(len(poses), dtype=int),
+        fingers=np.concatenate([c.fingers for c in cases]),
+    )
+    assert not np.any(res.outcome == SUCCESS), res.outcome
+    assert not np.any(res.lifted)

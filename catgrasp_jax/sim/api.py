@@ -41,6 +41,7 @@ def run_trials(
     object_index: np.ndarray | None = None,
     mesh=None,
     quality: QualityOptions = QualityOptions(),
+    fingers: np.ndarray | None = None,
 ) -> TrialResult:
     """Run grasp trials of palm ``poses`` (N, 6) [m, rad] on ``scene`` with the chosen back end.
 
@@ -53,7 +54,7 @@ def run_trials(
     if which == "mjx":
         from catgrasp_jax.sim.mjx_backend import run_trials_mjx
 
-        return run_trials_mjx(scene, poses, object_poses, spread, config, object_index, quality, mesh=mesh)
+        return run_trials_mjx(scene, poses, object_poses, spread, config, object_index, quality, fingers, mesh=mesh)
     from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
 
-    return run_trials_mujoco(scene, poses, object_poses, spread, config, object_index, quality)
+    return run_trials_mujoco(scene, poses, object_poses, spread, config, object_index, quality, fingers)

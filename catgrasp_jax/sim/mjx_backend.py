@@ -108,13 +108,13 @@ def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptio
     carried = sched.close_steps + sched.lift_steps
     hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
 
-    def trial(hand7, obj7, spread, fields):
+    def trial(hand7, obj7, spread, fingers, fields):
         m, qpos, d = _placed(scene, model, hand7, obj7, spread, fields)
         _, _, _, depth0 = contact_readout(hand_geoms, object_geoms, *_contacts(d))
 
         def rollout(d, rows, lock):
             def step(d, row):
-                c = step_controls(scene, *row, hand7, obj7, spread, fields["mass"], lock=lock, xp=jnp)
+                c = step_controls(scene, *row, hand7, obj7, spread, fields["mass"], fingers=fingers, lock=lock, xp=jnp)
                 d = d.replace(
                     ctrl=c.ctrl,
                     mocap_pos=c.mocap_pos,
@@ -144,9 +144,9 @@ def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptio
         # The closed grasp's contacts go back too, for the host's exact small epsilons.
         return result, (pos, inward, mask, com)
 
-    def batched(hand7, obj7, spread, object_index, fields):
+    def batched(hand7, obj7, spread, fingers, object_index, fields):
         per_trial = jax.tree_util.tree_map(lambda x: x[object_index], fields)
-        return jax.vmap(trial)(hand7, obj7, spread, per_trial)
+        return jax.vmap(trial)(hand7, obj7, spread, fingers, per_trial)
 
     return jax.jit(batched)
 
@@ -196,7 +196,8 @@ class _SceneKey:
 
 
 def trial_function(scene: SceneModel, config: TrialConfig = TrialConfig(), quality: QualityOptions = QualityOptions()):
-    """The jitted batched trial ``f(hand7 (N,7), obj7 (N,7), spread (N,), object_index (N,), fields)``.
+    """The jitted batched trial ``f(hand7 (N,7), obj7 (N,7), spread (N,), fingers (N,3), object_index (N,),
+    fields)``.
 
     Returns (``TrialResult``, (pos (N, K, 3), inward normals (N, K, 3), mask (N, K), com (N, 3))): the
     results with the JAX search's epsilon, and the closed grasp's contacts (hand-object slots in
@@ -214,6 +215,7 @@ def run_trials_mjx(
     config: TrialConfig = TrialConfig(),
     object_index: np.ndarray | None = None,
     quality: QualityOptions = QualityOptions(),
+    fingers: np.ndarray | None = None,
     mesh=None,
     max_batch: int | None = MAX_BATCH,
 ) -> TrialResult:
@@ -226,7 +228,7 @@ def run_trials_mjx(
     Args:
       scene: one scene, or several scenes of one category (same topology); then ``object_index``
         (N,) says which object each trial grasps (default: all the first).
-      poses, object_poses, spread, config: as ``run_trials_mujoco``.
+      poses, object_poses, spread, config, quality, fingers: as ``run_trials_mujoco``.
       mesh: a ``sharding.scene_mesh``: the trials are split over its devices (padded to a multiple
         of their count), the objects' fields replicated; the same program, partitioned.
       max_batch: the largest batch compiled; more trials run in chunks of exactly this size, one
@@ -237,13 +239,12 @@ def run_trials_mjx(
     """
     scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
     base = scenes[0]
-    hand7, obj7, spread = batch_inputs(base, poses, object_poses, spread, config)
+    hand7, obj7, spread, fingers = batch_inputs(base, poses, object_poses, spread, config, fingers)
     n = hand7.shape[0]
     index = np.zeros(n, dtype=np.int32) if object_index is None else np.asarray(object_index, dtype=np.int32)
     if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
     fields = object_fields(scenes)
-    hand7, obj7, spread = np.asarray(hand7), np.asarray(obj7), np.asarray(spread)
     if mesh is not None and mesh.size > 1:
         from jax.sharding import NamedSharding
         from jax.sharding import PartitionSpec as P
@@ -254,7 +255,7 @@ def run_trials_mjx(
     t0 = time.perf_counter()
     screen = _screen_function_cached(_SceneKey(base))
     depth0 = np.concatenate(
-        [np.asarray(out)[:m] for m, out in _dispatch(screen, hand7, obj7, spread, index, fields, max_batch, mesh)]
+        [np.asarray(out)[:m] for m, out in _dispatch(screen, (hand7, obj7, spread, index), fields, max_batch, mesh)]
     )
     live = np.flatnonzero(depth0 <= config.collision_depth)
     dead = np.flatnonzero(depth0 > config.collision_depth)
@@ -262,7 +263,8 @@ def run_trials_mjx(
     parts = [(dead, collision_result(depth0[dead]))]
     if len(live):
         fn = trial_function(base, config, quality)
-        pending = _dispatch(fn, hand7[live], obj7[live], spread[live], index[live], fields, max_batch, mesh)
+        arrays = (hand7[live], obj7[live], spread[live], fingers[live], index[live])
+        pending = _dispatch(fn, arrays, fields, max_batch, mesh)
         results = [jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], res) for m, res in pending]
         _log.info("MJX %d trials in %d chunk(s): %.2f s", len(live), len(results), time.perf_counter() - t0)
         res, (pos, inward, mask, com) = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
@@ -272,9 +274,10 @@ def run_trials_mjx(
     return merge_results(n, parts)
 
 
-def _dispatch(fn, hand7, obj7, spread, index, fields, max_batch, mesh) -> list[tuple[int, object]]:
-    """Call the batched ``fn`` on every chunk and return [(trials in the chunk, device result)]."""
-    n = hand7.shape[0]
+def _dispatch(fn, arrays: tuple, fields, max_batch, mesh) -> list[tuple[int, object]]:
+    """Call the batched ``fn(*arrays, fields)`` on every chunk of the per-trial ``arrays`` (leading axis
+    N: float ones go as float32, integer ones as they are) and return [(trials in the chunk, result)]."""
+    n = arrays[0].shape[0]
     # Batches larger than ``max_batch`` run in chunks of exactly ``max_batch`` trials (the last one
     # padded), so that every large call shares one compiled program and memory stays bounded.
     chunk = n if max_batch is None or n <= max_batch else int(max_batch)
@@ -290,11 +293,8 @@ def _dispatch(fn, hand7, obj7, spread, index, fields, max_batch, mesh) -> list[t
         if mesh is not None:
             size = -(-size // mesh.size) * mesh.size
         take = np.concatenate([np.arange(start, start + m), np.full(size - m, start, dtype=np.int64)])
-        inputs = (
-            jnp.asarray(hand7[take], jnp.float32),
-            jnp.asarray(obj7[take], jnp.float32),
-            jnp.asarray(spread[take], jnp.float32),
-            jnp.asarray(index[take]),
+        inputs = tuple(
+            jnp.asarray(a[take], jnp.float32) if a.dtype.kind == "f" else jnp.asarray(a[take]) for a in arrays
         )
         if mesh is not None and mesh.size > 1:
             from catgrasp_jax.sharding import shard_leading

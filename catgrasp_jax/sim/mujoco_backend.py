@@ -99,10 +99,12 @@ def _controls(
     start: int,
     stop: int,
     lock: np.ndarray | None = None,
+    fingers: np.ndarray | None = None,
 ) -> np.ndarray:
     """Rollout controls (N, stop - start, nctrl) of steps ``start:stop``: ``trial.step_controls`` laid
     out as mj_getState orders them (ctrl, xfrc_applied, eq_active, mocap_pos, mocap_quat).
-    ``lock``: (N, 6) finger targets once the hand has closed (``trial.lock_targets``)."""
+    ``lock``: (N, 6) finger targets once the hand has closed (``trial.lock_targets``); ``fingers``:
+    (N, 3) finger shares (None: all close)."""
     rows = [a[None, start:stop] for a in (sched.flex, sched.lift, sched.accel, sched.hold)]
     c = step_controls(
         scene,
@@ -111,6 +113,7 @@ def _controls(
         obj7[:, None],
         spread[:, None],
         scene.obj.mass,
+        fingers=None if fingers is None else fingers[:, None],
         lock=None if lock is None else lock[:, None],
     )
     n, t = c.ctrl.shape[:2]
@@ -271,13 +274,14 @@ def run_trials_mujoco(
     config: TrialConfig = TrialConfig(),
     object_index: np.ndarray | None = None,
     quality: QualityOptions = QualityOptions(),
+    fingers: np.ndarray | None = None,
     nthread: int | None = None,
     chunk: int = 64,
     progress: bool = False,
 ) -> TrialResult:
     """Grasp trials of ``poses`` (N, 6) [m, rad] in C MuJoCo, batched with ``mujoco.rollout``.
 
-    The arguments up to ``quality`` are ``run_trials_mjx``'s, in its order.
+    The arguments up to ``fingers`` are ``run_trials_mjx``'s, in its order.
 
     Args:
       scene: one compiled scene (``build_scene``), or several (objects of one category, or of any: C
@@ -285,7 +289,8 @@ def run_trials_mujoco(
         says which object each trial grasps (default: all the first).
       poses: palm poses in the world frame. object_poses: optional (N, 6) or (6,) object placements
         (default: upright at the origin). spread: finger spread [rad], scalar or (N,) (default
-        ``config.spread``). quality: the epsilon settings.
+        ``config.spread``). quality: the epsilon settings. fingers: (N, 3) or (3,) share of the closing
+        command per finger (default all 1; 0 keeps a finger open: the negative controls).
       nthread: rollout threads (default: the CPUs this process may use).
       chunk: trials per rollout call (bounds the control arrays' memory). progress: a progress bar.
 
@@ -293,7 +298,7 @@ def run_trials_mujoco(
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
     scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
-    hand7, obj7, spread = batch_inputs(scenes[0], poses, object_poses, spread, config)
+    hand7, obj7, spread, fingers = batch_inputs(scenes[0], poses, object_poses, spread, config, fingers)
     n = hand7.shape[0]
     index = np.zeros(n, dtype=np.int64) if object_index is None else np.asarray(object_index)
     if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
@@ -302,7 +307,8 @@ def run_trials_mujoco(
     for k, sc in enumerate(scenes):
         sel = np.flatnonzero(index == k)
         if len(sel):
-            res = _run_scene(sc, hand7[sel], obj7[sel], spread[sel], config, quality, nthread, chunk, progress)
+            inputs = (hand7[sel], obj7[sel], spread[sel], fingers[sel])
+            res = _run_scene(sc, *inputs, config, quality, nthread, chunk, progress)
             parts.append((sel, res))
     return merge_results(n, parts)
 
@@ -312,6 +318,7 @@ def _run_scene(
     hand7: np.ndarray,
     obj7: np.ndarray,
     spread: np.ndarray,
+    fingers: np.ndarray,
     config: TrialConfig,
     quality: QualityOptions,
     nthread: int | None,
@@ -353,9 +360,9 @@ def _run_scene(
     with rollout.Rollout(nthread=nthread) as runner:
         for lo in chunks:
             sel = live[lo : lo + chunk]
-            h7, o7, sp = hand7[sel], obj7[sel], spread[sel]
+            h7, o7, sp, fg = hand7[sel], obj7[sel], spread[sel], fingers[sel]
             n = len(sel)
-            ctrl_a = _controls(scene, sched, h7, o7, sp, 0, sched.close_steps)
+            ctrl_a = _controls(scene, sched, h7, o7, sp, 0, sched.close_steps, fingers=fg)
             states_a, _ = runner.rollout(m, datas, state0[sel], ctrl_a, control_spec=_CONTROL_SPEC)
             state_grasp = states_a[:, -1]
             grasp_contacts, warm, com = [], np.empty((n, m.nv)), np.empty((n, 3))
@@ -416,14 +423,15 @@ def run_trial_steps(
     config: TrialConfig = TrialConfig(),
     quality: QualityOptions = QualityOptions(),
     record_every: int = 0,
+    fingers: np.ndarray | None = None,
 ) -> tuple[TrialResult, Trajectory]:
     """One trial with an ``mj_step`` loop (the plainest form of the reference); optionally records qpos.
 
     A colliding placement is simulated to the end all the same (its trajectory shows what happens),
     but its result is ``trial.collision_result``'s, as in the batched back ends.
     """
-    hand7, obj7, sp = batch_inputs(scene, pose, object_pose, spread, config)
-    h7, o7, sp = hand7[0], obj7[0], float(sp[0])
+    hand7, obj7, sp, fg = batch_inputs(scene, pose, object_pose, spread, config, fingers)
+    h7, o7, sp, fg = hand7[0], obj7[0], float(sp[0]), fg[0]
     sched = make_schedule(scene, config)
     m = scene.model
     data = mujoco.MjData(m)
@@ -443,7 +451,7 @@ def run_trial_steps(
             com = data.xipos[scene.object_body].copy()
             lock = lock_targets(scene, data.qpos.copy())
         rows = (sched.flex[t], sched.lift[t], sched.accel[t], sched.hold[t])
-        c = step_controls(scene, *rows, h7, o7, sp, scene.obj.mass, lock)
+        c = step_controls(scene, *rows, h7, o7, sp, scene.obj.mass, fingers=fg, lock=lock)
         data.ctrl[:] = c.ctrl
         data.xfrc_applied[:] = c.xfrc_applied
         data.mocap_pos[:] = c.mocap_pos

@@ -17,7 +17,6 @@ from scipy.spatial.transform import Rotation
 
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.sim.scene import SceneModel, build_scene
-from catgrasp_jax.sim.trial import TrialConfig
 
 __all__ = ["NegativeControl", "negative_controls", "probe_poses"]
 
@@ -78,18 +77,19 @@ def probe_poses(obj: GraspObject, n: int = 32, seed: int = 0) -> tuple[np.ndarra
 
 class NegativeControl(NamedTuple):
     """Trials that must all fail: ``name`` ("<category>/<task>/<case>"), the scene, palm poses (n, 6)
-    [m, rad], spreads (n,) [rad] and the trial configuration (which fingers close)."""
+    [m, rad], spreads (n,) [rad] and finger shares (n, 3) (which fingers close: the trials' ``fingers``)."""
 
     name: str
     scene: SceneModel
     poses: np.ndarray
     spreads: np.ndarray
-    config: TrialConfig
+    fingers: np.ndarray
 
 
-def negative_controls(category: str, config: TrialConfig = TrialConfig(), seed: int = 0) -> list[NegativeControl]:
-    """The negative controls of every task of ``category`` on its default object 0 (a physics that
-    makes them succeed makes things stick):
+def negative_controls(category: str, scene: SceneModel | None = None, seed: int = 0) -> list[NegativeControl]:
+    """The negative controls of every task of ``category`` on its default object 0 (or on ``scene``'s
+    object: a scene already built, so that MJX reuses its compiled trial); a physics that makes them
+    succeed makes things stick:
 
     * ``open``: the hand at the task's seed and at 7 poses drawn in its region, the fingers never close;
     * ``5cm``: the seed and 3 region poses moved straight back along the approach until the open hand's
@@ -101,8 +101,8 @@ def negative_controls(category: str, config: TrialConfig = TrialConfig(), seed: 
     from catgrasp_jax.objects import default_set
     from catgrasp_jax.training.tasks import CATEGORY_TASKS
 
-    obj = default_set(category)[0]
-    scene = build_scene(obj)
+    scene = scene or build_scene(default_set(category)[0])
+    obj = scene.obj
     lo, hi = obj.mesh.bounds
     extent = float(np.max(np.abs(np.concatenate([lo[:2], hi[:2]]))))
     out = []
@@ -125,16 +125,14 @@ def negative_controls(category: str, config: TrialConfig = TrialConfig(), seed: 
         air[:, 0] += 0.4
         one = back(poses[:4], approach[:4], 0.05)
         base = f"{category}/{task}"
+
+        def shares(n, closing=(1.0, 1.0, 1.0)):
+            return np.tile(closing, (n, 1))
+
         out += [
-            NegativeControl(f"{base}/open", scene, poses, spreads, _with_fingers(config, (0.0, 0.0, 0.0))),
-            NegativeControl(f"{base}/5cm", scene, five[:4], spreads[:4], config),
-            NegativeControl(f"{base}/air", scene, air, spreads[:2], config),
-            NegativeControl(f"{base}/one_finger", scene, one, spreads[:4], _with_fingers(config, (0.0, 0.0, 1.0))),
+            NegativeControl(f"{base}/open", scene, poses, spreads, shares(8, (0.0, 0.0, 0.0))),
+            NegativeControl(f"{base}/5cm", scene, five[:4], spreads[:4], shares(4)),
+            NegativeControl(f"{base}/air", scene, air, spreads[:2], shares(2)),
+            NegativeControl(f"{base}/one_finger", scene, one, spreads[:4], shares(4, (0.0, 0.0, 1.0))),
         ]
     return out
-
-
-def _with_fingers(config: TrialConfig, fingers: tuple[float, float, float]) -> TrialConfig:
-    import dataclasses
-
-    return dataclasses.replace(config, fingers=fingers)

@@ -102,11 +102,6 @@ class TrialConfig:
     held_shift: float = 0.08
     spread: float = 0.0
     free_settle: float = 0.04
-    fingers: tuple[float, float, float] = (1.0, 1.0, 1.0)  # share of the closing command per finger
-
-    def __post_init__(self):
-        if len(self.fingers) != 3 or not all(0.0 <= f <= 1.0 for f in self.fingers):
-            raise ValueError(f"fingers must be three shares in [0, 1] (0: the finger stays open); got {self.fingers}")
 
     @classmethod
     def quick(cls) -> TrialConfig:
@@ -118,8 +113,9 @@ class Schedule(NamedTuple):
     """Per-step inputs shared by both back ends (T = steps of the whole trial).
 
     Attributes:
-      flex: (T, 3) motor command [rad] of each finger (GraspIt!'s DOF value: the proximal target, the
-        distal target is ``coupled_distal`` of it). lift: (T,) mocap height offset [m].
+      flex: (T,) motor command [rad] of a closing finger (GraspIt!'s DOF value: the proximal target,
+        the distal target is ``coupled_distal`` of it; each trial scales it by its finger shares,
+        ``step_controls``). lift: (T,) mocap height offset [m].
       accel: (T, 3) the disturbance per unit of the object's mass [m/s^2] (world frame; the force on
         its centre of mass is ``accel x mass``, ``step_controls``).
       hold: (T,) 1 while the object is welded in place (closing), 0 after.
@@ -148,7 +144,6 @@ def make_schedule(scene: SceneModel, config: TrialConfig = TrialConfig()) -> Sch
 
     fmax = BARRETT.flex_max
     flex = [np.linspace(0.0, fmax, n(config.close_time)), np.full(n(config.settle_time), fmax)]
-    share = np.asarray(config.fingers, dtype=float)
     close_steps = sum(len(a) for a in flex)
     ramp = 0.5 - 0.5 * np.cos(np.pi * np.linspace(0.0, 1.0, n(config.lift_time)))
     lift = [np.zeros(close_steps), config.lift_height * ramp]
@@ -163,7 +158,7 @@ def make_schedule(scene: SceneModel, config: TrialConfig = TrialConfig()) -> Sch
             pulse[:, axis] = sign * config.disturb_accel
             pulses.append(pulse)
     accel = np.concatenate([accel, *pulses])
-    flex, lift = np.concatenate(flex)[:, None] * share, np.concatenate(lift)
+    flex, lift = np.concatenate(flex), np.concatenate(lift)
     assert flex.shape[0] == lift.shape[0] == accel.shape[0]
     hold = (np.arange(flex.shape[0]) < close_steps - n(config.free_settle)).astype(np.float32)
     lift_steps = n(config.lift_time) + n(config.hold_time)
@@ -210,15 +205,17 @@ def step_controls(
     obj7,
     spread,
     mass,
+    fingers=None,
     lock=None,
     xp=np,
 ) -> StepControls:
     """The controls of a step, for both back ends (``xp`` = ``numpy`` or ``jax.numpy``).
 
     Args:
-      flex (..., 3), lift (...), accel (..., 3) [m/s^2], hold (...): ``Schedule`` rows.
+      flex (...), lift (...), accel (..., 3) [m/s^2], hold (...): ``Schedule`` rows.
       hand7 (..., 7), obj7 (..., 7): the palm's and the object's placements; spread (...) [rad]; mass
-        [kg] of the object (scalar or (...)).
+        [kg] of the object (scalar or (...)); fingers (..., 3): the share of the motor command each
+        finger gets (None: all close; 0: the finger stays open, for the negative controls).
       lock: None while the hand closes (the servos follow the motor commands ``flex``), else the
         finger targets (..., 6) of ``lock_targets``.
     Leading axes broadcast (the C path passes (N, 1, ...) inputs against (T, ...) rows).
@@ -229,11 +226,12 @@ def step_controls(
     batch = xp.broadcast_shapes(lift.shape, hand7.shape[:-1], spread.shape)
     dtype = hand7.dtype
     if lock is None:
-        fingers = xp.concatenate([flex, BARRETT.distal_offset + BARRETT.distal_ratio * flex], axis=-1)
+        motor = flex[..., None] * (1.0 if fingers is None else xp.asarray(fingers, dtype))
+        targets = xp.concatenate([motor, BARRETT.distal_offset + BARRETT.distal_ratio * motor], axis=-1)
     else:
-        fingers = xp.asarray(lock)
-    fingers = xp.broadcast_to(fingers, batch + (6,)).astype(dtype)
-    ctrl = xp.concatenate([xp.broadcast_to(spread, batch)[..., None].astype(dtype), fingers], axis=-1)
+        targets = xp.asarray(lock)
+    targets = xp.broadcast_to(targets, batch + (6,)).astype(dtype)
+    ctrl = xp.concatenate([xp.broadcast_to(spread, batch)[..., None].astype(dtype), targets], axis=-1)
     up = xp.stack([xp.zeros_like(lift), xp.zeros_like(lift), lift], axis=-1)
     palm_pos = xp.broadcast_to(hand7[..., :3] + up, batch + (3,))
     anchor_pos = xp.broadcast_to(obj7[..., :3], batch + (3,))
@@ -473,8 +471,10 @@ def batch_inputs(
     object_poses: np.ndarray | None,
     spread: np.ndarray | float | None,
     config: TrialConfig,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Validate and broadcast trial inputs: hand qpos7 (N, 7), object qpos7 (N, 7), spread (N,)."""
+    fingers: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Validate and broadcast trial inputs: hand qpos7 (N, 7), object qpos7 (N, 7), spread (N,) and
+    finger shares (N, 3) in [0, 1] (default: every finger closes; ``step_controls``)."""
     from catgrasp_jax.errors import CatgraspInputError
 
     poses = np.asarray(poses, dtype=np.float64)
@@ -493,7 +493,10 @@ def batch_inputs(
     spread = np.broadcast_to(np.asarray(config.spread if spread is None else spread, dtype=np.float64), (n,))
     if np.any((spread < 0) | (spread > BARRETT.spread_max)):
         raise CatgraspInputError(f"spread must lie in [0, pi] rad; got {spread.min()}..{spread.max()}")
-    return hand7, obj7, np.array(spread)
+    shares = np.ones((n, 3)) if fingers is None else np.asarray(fingers, dtype=np.float64)
+    if shares.shape not in ((3,), (n, 3)) or not np.all((shares >= 0.0) & (shares <= 1.0)):
+        raise CatgraspInputError(f"fingers must be (3,) or (N, 3) shares in [0, 1]; got shape {shares.shape}")
+    return hand7, obj7, np.array(spread), np.array(np.broadcast_to(shares, (n, 3)))
 
 
 @functools.partial(jax.jit, static_argnames=("options",))
