@@ -66,9 +66,10 @@ def rates(outcome: np.ndarray, epsilon: np.ndarray) -> dict:
 
 
 def region_trials(category: str, rule: TaskRule, per_object: int, seed: int, config: TrialConfig):
+    task_index = list(CATEGORY_TASKS[category]).index(rule.task)  # stable across processes (not hash())
     outcomes, eps = [], []
     for k, obj in enumerate(default_set(category)):
-        rng = np.random.default_rng([seed, k, hash(rule.task) % 1000])
+        rng = np.random.default_rng([seed, k, task_index])
         poses, spreads = rule.sample(obj, per_object, rng)
         res = run_trials_mujoco(build_scene(obj), poses, spread=spreads, config=config)
         outcomes.append(res.outcome)

@@ -128,9 +128,10 @@ class HandNames:
     bodies: tuple[str, ...]
 
 
-def coupled_distal(proximal: np.ndarray | float, dims: BarrettDims = BARRETT) -> np.ndarray:
-    """Distal joint angle [rad] for a proximal flexion [rad]: ``theta3 = theta2 / 3 + 40 deg``."""
-    return dims.distal_offset + dims.distal_ratio * np.asarray(proximal, dtype=float)
+def coupled_distal(proximal, dims: BarrettDims = BARRETT):
+    """Distal joint angle [rad] for a proximal flexion [rad]: ``theta3 = theta2 / 3 + 40 deg`` (floats,
+    NumPy or JAX arrays alike)."""
+    return dims.distal_offset + dims.distal_ratio * proximal
 
 
 def _axis_angle_quat(axis: np.ndarray, angle: float) -> np.ndarray:

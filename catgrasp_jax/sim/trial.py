@@ -51,7 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from catgrasp_jax.geometry import euler_to_matrix
-from catgrasp_jax.hand.barrett import BARRETT, servo_table
+from catgrasp_jax.hand.barrett import BARRETT, coupled_distal, servo_table
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
 from catgrasp_jax.sim.scene import SceneModel
 
@@ -227,25 +227,20 @@ def step_controls(
     dtype = hand7.dtype
     if lock is None:
         motor = flex[..., None] * (1.0 if fingers is None else xp.asarray(fingers, dtype))
-        targets = xp.concatenate([motor, BARRETT.distal_offset + BARRETT.distal_ratio * motor], axis=-1)
+        targets = xp.concatenate([motor, coupled_distal(motor)], axis=-1)
     else:
         targets = xp.asarray(lock)
     targets = xp.broadcast_to(targets, batch + (6,)).astype(dtype)
     ctrl = xp.concatenate([xp.broadcast_to(spread, batch)[..., None].astype(dtype), targets], axis=-1)
     up = xp.stack([xp.zeros_like(lift), xp.zeros_like(lift), lift], axis=-1)
-    palm_pos = xp.broadcast_to(hand7[..., :3] + up, batch + (3,))
-    anchor_pos = xp.broadcast_to(obj7[..., :3], batch + (3,))
-    mpos = xp.zeros(batch + (m.nmocap, 3), dtype)
-    mquat = xp.broadcast_to(xp.asarray([1.0, 0.0, 0.0, 0.0], dtype), batch + (m.nmocap, 4))
-    if xp is np:
-        mpos, mquat = mpos.copy(), mquat.copy()
-        mpos[..., scene.mocap, :], mpos[..., scene.anchor_mocap, :] = palm_pos, anchor_pos
-        mquat[..., scene.mocap, :] = hand7[..., 3:]
-        mquat[..., scene.anchor_mocap, :] = obj7[..., 3:]
-    else:
-        mpos = mpos.at[..., scene.mocap, :].set(palm_pos).at[..., scene.anchor_mocap, :].set(anchor_pos)
-        mquat = mquat.at[..., scene.mocap, :].set(xp.broadcast_to(hand7[..., 3:], batch + (4,)))
-        mquat = mquat.at[..., scene.anchor_mocap, :].set(xp.broadcast_to(obj7[..., 3:], batch + (4,)))
+    palm, anchor = (
+        (xp.arange(m.nmocap) == k).astype(dtype)[:, None] for k in (scene.mocap, scene.anchor_mocap)
+    )  # (nmocap, 1) one-hot rows: the palm's target and the object's anchor
+    mpos = palm * (hand7[..., :3] + up)[..., None, :] + anchor * obj7[..., None, :3]
+    identity = xp.asarray([1.0, 0.0, 0.0, 0.0], dtype)
+    mquat = identity + palm * (hand7[..., None, 3:] - identity) + anchor * (obj7[..., None, 3:] - identity)
+    mpos = xp.broadcast_to(mpos, batch + (m.nmocap, 3)).astype(dtype)
+    mquat = xp.broadcast_to(mquat, batch + (m.nmocap, 4)).astype(dtype)
     wrench = xp.concatenate([accel * xp.asarray(mass, dtype)[..., None], xp.zeros_like(accel)], axis=-1)
     onehot = (xp.arange(m.nbody) == scene.object_body).astype(dtype)
     xfrc = xp.broadcast_to(onehot[:, None] * wrench[..., None, :], batch + (m.nbody, 6))
