@@ -1,7 +1,8 @@
 """The ``catgrasp`` command (also ``python -m catgrasp_jax``).
 
 Errors from bad input print one line (``catgrasp: error: ...``) and exit
-with status 2; no traceback.
+with status 2; no traceback. ``catgrasp plan`` exits with 3 when it refuses
+(nothing stable, collision-free and reachable: the plan's ``status``).
 """
 
 from __future__ import annotations
@@ -44,44 +45,106 @@ def _cmd_landscape(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``catgrasp plan``'s exit status when the plan is refused (nothing stable and reachable); bad input: 2.
+EXIT_REFUSED = 3
+
+
+def _workspace_from_args(args: argparse.Namespace):
+    from .workspace import Workspace
+
+    if not any(v is not None for v in (args.workspace_min, args.workspace_max, args.approach_axis)):
+        return None
+    angle = None if args.approach_angle_deg is None else float(args.approach_angle_deg) * 3.141592653589793 / 180.0
+    if args.approach_axis is not None and angle is None:
+        angle = 3.141592653589793 / 4.0
+    return Workspace.make(
+        args.workspace_min or (float("-inf"),) * 3, args.workspace_max or (float("inf"),) * 3, args.approach_axis, angle
+    )
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from .perception import load_cloud
-    from .planner import plan
+    from .errors import CatgraspInputError
     from .training.store import load_model
 
     model = load_model(args.model)
-    cloud = load_cloud(args.cloud)
-    if args.segment:
-        from .perception import segment_object
+    robot = args.camera_to_base is not None
+    if (args.cloud is None) == (args.depth is None):
+        raise CatgraspInputError("give --cloud or --depth (with --intrinsics and --camera-to-base)")
+    if args.depth is not None and not (robot and args.intrinsics):
+        raise CatgraspInputError("--depth needs --intrinsics JSON and --camera-to-base FILE")
+    options = dict(density=args.density, solver=args.solver, validate=not args.no_validate, backend=args.backend)
+    if robot:
+        from .perception.cloud_io import read_points
+        from .perception.depth import load_depth, load_intrinsics
+        from .robot.frames import load_transform
+        from .robot.planning import plan_robot
 
-        cloud = segment_object(cloud)
-    p = plan(
-        cloud,
-        model,
-        args.task,
-        density=args.density,
-        solver=args.solver,
-        validate=not args.no_validate,
-        backend=args.backend,
-    )
-    print(
-        f"{args.cloud}: {len(cloud)} points; {model.category} model of {len(model.objects)} objects; task {args.task}"
-    )
+        camera_to_base = load_transform(args.camera_to_base)
+        if args.depth is not None:
+            source = args.depth
+            inputs = dict(depth=load_depth(args.depth), intrinsics=load_intrinsics(args.intrinsics, args.depth_scale))
+        else:
+            source = args.cloud
+            inputs = dict(cloud=read_points(args.cloud))
+        grasp = plan_robot(
+            model,
+            args.task,
+            camera_to_base,
+            workspace=_workspace_from_args(args),
+            approach_distance=args.approach_distance,
+            near=args.near,
+            **inputs,
+            **options,
+        )
+        p, cloud, answer = grasp.plan, grasp.observation.cloud, grasp.to_json()
+        print(f"{source}: {len(grasp.observation.points_base)} points in view, {len(cloud)} on the object")
+    else:
+        from .perception import load_cloud
+        from .planner import plan
+
+        cloud = load_cloud(args.cloud)
+        if args.segment:
+            from .perception import segment_object
+
+            cloud = segment_object(cloud)
+        p = plan(cloud, model, args.task, **options)
+        answer = p.to_json()
+        print(f"{args.cloud}: {len(cloud)} points")
+    print(f"{model.category} model of {len(model.objects)} objects; task {args.task}")
     print(p.table())
     print(f"\nchosen by: {p.rule}")
-    print(f"pose [m, rad]: {[round(float(x), 4) for x in p.pose]}, spread {p.spread:.3f} rad")
-    print("timings [s]: " + ", ".join(f"{k} {v:.3f}" for k, v in p.timings.items()))
+    print(f"pose [m, rad] (table frame): {[round(float(x), 4) for x in p.pose]}, spread {p.spread:.3f} rad")
+    if robot and grasp.grasp is not None:
+        pos, quat = grasp.grasp.position, grasp.grasp.quaternion
+        print(f"grasp in the base frame: position {pos.round(4).tolist()} m, quaternion xyzw {quat.round(4).tolist()}")
+    print("timings [s]: " + ", ".join(f"{k} {v:.3f}" for k, v in (grasp.timings if robot else p.timings).items()))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(p.to_json(), indent=1))
+        Path(args.json).write_text(json.dumps(answer, indent=1))
         print(f"wrote {args.json}")
     if args.png:
-        from .plan_figure import plot_plan
+        if robot:
+            from .robot.figure import plot_robot_grasp
 
-        print(f"wrote {plot_plan(p, cloud, model, args.png)}")
+            print(f"wrote {plot_robot_grasp(grasp, args.png)}")
+        else:
+            from .plan_figure import plot_plan
+
+            print(f"wrote {plot_plan(p, cloud, model, args.png)}")
+    if p.status != "ok":
+        print(f"catgrasp: refused: {p.reason}", file=sys.stderr)
+        return EXIT_REFUSED
+    return 0
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from .planner import PlannerConfig
+    from .robot.service import serve
+
+    serve(args.model, args.host, args.port, PlannerConfig(backend=args.backend), warm_up=not args.no_warmup)
     return 0
 
 
@@ -281,11 +344,42 @@ def build_parser() -> argparse.ArgumentParser:
         "training model, maximise Eq. (2), validate the candidates on the registered models and print the "
         "chosen grasp with its checks.",
     )
-    plan.add_argument("--cloud", required=True, help="the observed object cloud")
+    plan.add_argument(
+        "--cloud",
+        help="the observed cloud: the object in the table frame (table removed, or --segment); with "
+        "--camera-to-base, the camera-frame view with the table",
+    )
+    plan.add_argument("--depth", help="a depth image (16-bit PNG or .npy); needs --intrinsics and --camera-to-base")
+    plan.add_argument("--intrinsics", help="camera intrinsics JSON: fx, fy, cx, cy [, depth_scale] or ROS K")
+    plan.add_argument("--depth-scale", type=float, help="metres per depth unit (default: the JSON's, or 0.001)")
+    plan.add_argument(
+        "--camera-to-base", help="camera-to-base transform: JSON (4x4 or position+orientation), .npy, text"
+    )
+    plan.add_argument(
+        "--approach-distance", type=float, default=0.10, help="pre-grasp distance back along the approach, m (0.10)"
+    )
+    plan.add_argument("--workspace-min", type=float, nargs=3, metavar=("X", "Y", "Z"), help="base-frame box, m")
+    plan.add_argument("--workspace-max", type=float, nargs=3, metavar=("X", "Y", "Z"), help="base-frame box, m")
+    plan.add_argument("--approach-axis", type=float, nargs=3, metavar=("X", "Y", "Z"), help="allowed approach (base)")
+    plan.add_argument("--approach-angle-deg", type=float, help="half-angle of the approach cone, deg (default 45)")
+    plan.add_argument("--near", type=float, nargs=3, metavar=("X", "Y", "Z"), help="plan for the object nearest this")
     _add_planner_arguments(plan)
     plan.add_argument("--json", help="write the plan as JSON here")
     plan.add_argument("--png", help="write a picture of the plan here")
     plan.set_defaults(func=_cmd_plan)
+
+    srv = sub.add_parser(
+        "serve",
+        help="serve plans over HTTP (POST /plan, GET /health)",
+        description="Load and warm up each model once, then answer POST /plan (a depth image or camera-frame "
+        "cloud, intrinsics, camera_to_base, task) with base-frame grasps, and GET /health.",
+    )
+    srv.add_argument("--model", action="append", required=True, help="a model directory (repeat for several)")
+    srv.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    srv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    srv.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
+    srv.add_argument("--no-warmup", action="store_true", help="skip the start-up plans (the first answer compiles)")
+    srv.set_defaults(func=_cmd_serve)
 
     batch = sub.add_parser(
         "batch",

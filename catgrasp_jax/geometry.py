@@ -18,12 +18,20 @@ same rotation); like the paper, the densities compare triples per axis, so the
 components' triples should come from one consistent extraction
 (:func:`matrix_to_pose` returns ``αy ∈ [-π/2, π/2]``).
 
+Quaternions are ``[x, y, z, w]`` (scalar last, ROS ``geometry_msgs/Quaternion`` order), unit
+norm, with ``w >= 0`` from :func:`matrix_to_quaternion` (``q`` and ``-q`` are one rotation).
+
 Every function takes any leading batch shape (``(..., 6)`` poses,
 ``(..., 4, 4)`` matrices), works on NumPy or JAX arrays, and is jit-able.
+Those with an ``xp`` argument compute with that array module: ``jax.numpy``
+by default (float32 unless x64 is on), ``xp=numpy`` for float64 NumPy (the
+robot-frame outputs, exact to 1e-12).
 Units: metres and radians.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import jax.numpy as jnp
 from jax import Array
@@ -41,25 +49,27 @@ __all__ = [
     "compose_poses",
     "inverse_pose",
     "transform_points",
+    "matrix_to_quaternion",
+    "quaternion_to_matrix",
 ]
 
-_PI = jnp.pi
-_TWO_PI = 2.0 * jnp.pi
+_PI = float(jnp.pi)
+_TWO_PI = 2.0 * float(jnp.pi)
 
 
-def wrap_angle(angle: ArrayLike) -> Array:
+def wrap_angle(angle: ArrayLike, xp: Any = jnp) -> Array:
     """Wrap angles (radians) into ``[-π, π)``; any shape.
 
     ``π`` itself maps to ``-π``.  The result never leaves the half-open
     interval in the array's own precision.
     """
-    angle = jnp.asarray(angle)
-    if not jnp.issubdtype(angle.dtype, jnp.floating):
-        angle = angle.astype(jnp.result_type(float))
-    wrapped = angle - _TWO_PI * jnp.round(angle / _TWO_PI)  # in [-π, π]
+    angle = xp.asarray(angle)
+    if not xp.issubdtype(angle.dtype, xp.floating):
+        angle = angle.astype(xp.result_type(float))
+    wrapped = angle - _TWO_PI * xp.round(angle / _TWO_PI)  # in [-π, π]
     # +π (and rounding just past it) folds to -π: the interval is half-open.
-    wrapped = jnp.where(wrapped >= _PI, wrapped - _TWO_PI, wrapped)
-    return jnp.where(wrapped < -_PI, wrapped + _TWO_PI, wrapped)
+    wrapped = xp.where(wrapped >= _PI, wrapped - _TWO_PI, wrapped)
+    return xp.where(wrapped < -_PI, wrapped + _TWO_PI, wrapped)
 
 
 def pose_difference(pose: ArrayLike, reference: ArrayLike) -> Array:
@@ -77,18 +87,18 @@ def pose_difference(pose: ArrayLike, reference: ArrayLike) -> Array:
     return jnp.concatenate([delta[..., :3], wrap_angle(delta[..., 3:])], axis=-1)
 
 
-def euler_to_matrix(angles: ArrayLike) -> Array:
+def euler_to_matrix(angles: ArrayLike, xp: Any = jnp) -> Array:
     """``(..., 3)`` Euler angles (rad) -> ``(..., 3, 3)`` ``Rz(αz) Ry(αy) Rx(αx)``."""
-    angles = jnp.asarray(angles)
-    cx, cy, cz = (jnp.cos(angles[..., i]) for i in range(3))
-    sx, sy, sz = (jnp.sin(angles[..., i]) for i in range(3))
-    row0 = jnp.stack([cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx], axis=-1)
-    row1 = jnp.stack([sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx], axis=-1)
-    row2 = jnp.stack([-sy, cy * sx, cy * cx], axis=-1)
-    return jnp.stack([row0, row1, row2], axis=-2)
+    angles = xp.asarray(angles)
+    cx, cy, cz = (xp.cos(angles[..., i]) for i in range(3))
+    sx, sy, sz = (xp.sin(angles[..., i]) for i in range(3))
+    row0 = xp.stack([cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx], axis=-1)
+    row1 = xp.stack([sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx], axis=-1)
+    row2 = xp.stack([-sy, cy * sx, cy * cx], axis=-1)
+    return xp.stack([row0, row1, row2], axis=-2)
 
 
-def matrix_to_euler(rotation: ArrayLike) -> Array:
+def matrix_to_euler(rotation: ArrayLike, xp: Any = jnp) -> Array:
     """``(..., 3, 3)`` rotation matrices -> ``(..., 3)`` Euler angles (rad).
 
     Inverse of :func:`euler_to_matrix` with ``αx, αz ∈ [-π, π)`` and
@@ -96,28 +106,28 @@ def matrix_to_euler(rotation: ArrayLike) -> Array:
     ``αx`` and ``αz`` is not unique; there this returns ``αz = 0`` and puts the
     whole in-plane rotation into ``αx``, so the matrix still round-trips.
     """
-    r = jnp.asarray(rotation)
-    cy = jnp.sqrt(r[..., 0, 0] ** 2 + r[..., 1, 0] ** 2)
-    ay = jnp.arctan2(-r[..., 2, 0], cy)
-    locked = cy < 10.0 * jnp.finfo(r.dtype).eps
-    ax = jnp.where(locked, jnp.arctan2(-r[..., 1, 2], r[..., 1, 1]), jnp.arctan2(r[..., 2, 1], r[..., 2, 2]))
-    az = jnp.where(locked, 0.0, jnp.arctan2(r[..., 1, 0], r[..., 0, 0]))
-    return jnp.stack([wrap_angle(ax), ay, wrap_angle(az)], axis=-1)
+    r = xp.asarray(rotation)
+    cy = xp.sqrt(r[..., 0, 0] ** 2 + r[..., 1, 0] ** 2)
+    ay = xp.arctan2(-r[..., 2, 0], cy)
+    locked = cy < 10.0 * xp.finfo(r.dtype).eps
+    ax = xp.where(locked, xp.arctan2(-r[..., 1, 2], r[..., 1, 1]), xp.arctan2(r[..., 2, 1], r[..., 2, 2]))
+    az = xp.where(locked, 0.0, xp.arctan2(r[..., 1, 0], r[..., 0, 0]))
+    return xp.stack([wrap_angle(ax, xp), ay, wrap_angle(az, xp)], axis=-1)
 
 
-def pose_to_matrix(pose: ArrayLike) -> Array:
+def pose_to_matrix(pose: ArrayLike, xp: Any = jnp) -> Array:
     """``(..., 6)`` poses (m, rad) -> ``(..., 4, 4)`` homogeneous transforms."""
-    pose = jnp.asarray(pose)
-    rot = euler_to_matrix(pose[..., 3:])
-    top = jnp.concatenate([rot, pose[..., :3, None]], axis=-1)
-    bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], dtype=top.dtype), top.shape[:-2] + (1, 4))
-    return jnp.concatenate([top, bottom], axis=-2)
+    pose = xp.asarray(pose)
+    rot = euler_to_matrix(pose[..., 3:], xp)
+    top = xp.concatenate([rot, pose[..., :3, None]], axis=-1)
+    bottom = xp.broadcast_to(xp.array([0.0, 0.0, 0.0, 1.0], dtype=top.dtype), top.shape[:-2] + (1, 4))
+    return xp.concatenate([top, bottom], axis=-2)
 
 
-def matrix_to_pose(matrix: ArrayLike) -> Array:
+def matrix_to_pose(matrix: ArrayLike, xp: Any = jnp) -> Array:
     """``(..., 4, 4)`` homogeneous transforms -> ``(..., 6)`` poses (m, rad)."""
-    matrix = jnp.asarray(matrix)
-    return jnp.concatenate([matrix[..., :3, 3], matrix_to_euler(matrix[..., :3, :3])], axis=-1)
+    matrix = xp.asarray(matrix)
+    return xp.concatenate([matrix[..., :3, 3], matrix_to_euler(matrix[..., :3, :3], xp)], axis=-1)
 
 
 def compose(a: ArrayLike, b: ArrayLike) -> Array:
@@ -125,13 +135,13 @@ def compose(a: ArrayLike, b: ArrayLike) -> Array:
     return jnp.matmul(jnp.asarray(a), jnp.asarray(b))
 
 
-def inverse(matrix: ArrayLike) -> Array:
+def inverse(matrix: ArrayLike, xp: Any = jnp) -> Array:
     """Inverse of ``(..., 4, 4)`` rigid transforms (uses ``Rᵀ``, not a general inverse)."""
-    matrix = jnp.asarray(matrix)
-    rot_t = jnp.swapaxes(matrix[..., :3, :3], -1, -2)
-    trans = -jnp.einsum("...ij,...j->...i", rot_t, matrix[..., :3, 3])
-    top = jnp.concatenate([rot_t, trans[..., None]], axis=-1)
-    return jnp.concatenate([top, matrix[..., 3:, :]], axis=-2)
+    matrix = xp.asarray(matrix)
+    rot_t = xp.swapaxes(matrix[..., :3, :3], -1, -2)
+    trans = -xp.einsum("...ij,...j->...i", rot_t, matrix[..., :3, 3])
+    top = xp.concatenate([rot_t, trans[..., None]], axis=-1)
+    return xp.concatenate([top, matrix[..., 3:, :]], axis=-2)
 
 
 def compose_poses(a: ArrayLike, b: ArrayLike) -> Array:
@@ -150,3 +160,45 @@ def transform_points(transform: ArrayLike, points: ArrayLike) -> Array:
     points = jnp.asarray(points)
     rot = transform[..., None, :3, :3]
     return jnp.einsum("...ij,...j->...i", rot, points) + transform[..., None, :3, 3]
+
+
+def matrix_to_quaternion(rotation: ArrayLike, xp: Any = jnp) -> Array:
+    """``(..., 3, 3)`` rotation matrices -> ``(..., 4)`` unit quaternions ``[x, y, z, w]``, ``w >= 0``.
+
+    Shepperd's method: the largest of ``w, x, y, z`` is taken from the trace (or a diagonal entry) and
+    the other three from the off-diagonal sums, so no branch divides by a small number.
+    """
+    r = xp.asarray(rotation)
+    r00, r11, r22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    trace = r00 + r11 + r22
+    # 4 q_j^2 for j = w, x, y, z (each >= 0 up to rounding)
+    diag = xp.stack([1.0 + trace, 1.0 + r00 - r11 - r22, 1.0 - r00 + r11 - r22, 1.0 - r00 - r11 + r22], axis=-1)
+    pick = xp.argmax(diag, axis=-1)
+    big = xp.sqrt(xp.maximum(xp.take_along_axis(diag, pick[..., None], axis=-1)[..., 0], 1e-30))  # 2 |q_j|
+    d21, d02, d10 = r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]
+    s21, s02, s10 = r[..., 2, 1] + r[..., 1, 2], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 0] + r[..., 0, 1]
+    # rows: 4 q_j * (w, x, y, z) for each choice of j
+    rows = xp.stack(
+        [
+            xp.stack([big * big, d21, d02, d10], axis=-1),
+            xp.stack([d21, big * big, s10, s02], axis=-1),
+            xp.stack([d02, s10, big * big, s21], axis=-1),
+            xp.stack([d10, s02, s21, big * big], axis=-1),
+        ],
+        axis=-2,
+    )
+    wxyz = xp.take_along_axis(rows, pick[..., None, None], axis=-2)[..., 0, :] / (2.0 * big[..., None])
+    wxyz = wxyz / xp.linalg.norm(wxyz, axis=-1, keepdims=True)
+    wxyz = xp.where(wxyz[..., :1] < 0, -wxyz, wxyz)
+    return xp.concatenate([wxyz[..., 1:], wxyz[..., :1]], axis=-1)
+
+
+def quaternion_to_matrix(quaternion: ArrayLike, xp: Any = jnp) -> Array:
+    """``(..., 4)`` quaternions ``[x, y, z, w]`` (normalised here) -> ``(..., 3, 3)`` rotations."""
+    q = xp.asarray(quaternion)
+    q = q / xp.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = (q[..., i] for i in range(4))
+    row0 = xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1)
+    row1 = xp.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1)
+    row2 = xp.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1)
+    return xp.stack([row0, row1, row2], axis=-2)

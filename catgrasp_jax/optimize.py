@@ -52,7 +52,7 @@ from jax import Array
 from jax.typing import ArrayLike
 
 from .errors import CatgraspInputError
-from .geometry import pose_difference, wrap_angle
+from .geometry import euler_to_matrix, pose_difference, wrap_angle
 from .objective import (
     Mixture,
     ObjectiveConfig,
@@ -98,16 +98,24 @@ _ROT = slice(3, 6)
 
 @dataclasses.dataclass(frozen=True)
 class Bounds:
-    """Box bounds on the position part of a pose (metres); ``±inf`` = unbounded.
+    """Box bounds on the position part of a pose (metres), and an optional approach cone.
 
     Attributes:
-      lower: ``(6,)`` (or ``(..., 6)`` per scene) lower bounds.
+      lower: ``(6,)`` (or ``(..., 6)`` per scene) lower bounds; ``-inf`` = unbounded.
       upper: ``(6,)`` upper bounds.  Entries 3-5 (angles) must stay ``∓inf``:
         angles are wrapped, not bounded.
+      cone_axis: ``(3,)`` (or ``(..., 3)``) unit vector: the allowed approach direction (the palm's
+        +z) in the scene's frame. cone_cos: ``()`` (or ``(...,)``) cosine of the cone's half-angle;
+        ``-2`` (the default) switches the cone off. The cone is a penalty, not a transformation:
+        ``CONE_WEIGHT · max(0, cone_cos - a·z)²`` is added to ``-log f`` (:func:`approach_penalty`),
+        like the table bound a robot's limit that the paper's search does not know (§6.2 bounds only
+        z); 0 inside the cone, so the objective is unchanged there.
     """
 
     lower: Array
     upper: Array
+    cone_axis: Array = dataclasses.field(default_factory=lambda: jnp.array([0.0, 0.0, 1.0]))
+    cone_cos: Array = dataclasses.field(default_factory=lambda: jnp.asarray(-2.0))
 
     @classmethod
     def unbounded(cls) -> Bounds:
@@ -124,13 +132,31 @@ class Bounds:
         cls,
         lower: tuple[float, float, float] = (-math.inf,) * 3,
         upper: tuple[float, float, float] = (math.inf,) * 3,
+        cone_axis: tuple[float, float, float] | None = None,
+        cone_angle: float | None = None,
     ) -> Bounds:
-        """Bounds on ``(x, y, z)`` in metres; angles unbounded."""
+        """Bounds on ``(x, y, z)`` in metres; angles unbounded; with ``cone_axis`` and ``cone_angle``
+        [rad], the palm's approach (+z) kept within ``cone_angle`` of ``cone_axis``."""
         lo = jnp.concatenate([jnp.asarray(lower, float), jnp.full(3, -jnp.inf)])
         hi = jnp.concatenate([jnp.asarray(upper, float), jnp.full(3, jnp.inf)])
-        bounds = cls(lo, hi)
+        if (cone_axis is None) != (cone_angle is None):
+            raise CatgraspInputError("an approach cone needs both cone_axis and cone_angle")
+        if cone_axis is None:
+            bounds = cls(lo, hi)
+        else:
+            axis = np.asarray(cone_axis, dtype=float)
+            if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
+                raise CatgraspInputError(f"cone_axis must be a finite non-zero 3-vector, got {cone_axis}")
+            if not (0.0 < float(cone_angle) <= math.pi):
+                raise CatgraspInputError(f"cone_angle must be in (0, pi] rad, got {cone_angle}")
+            axis = axis / np.linalg.norm(axis)
+            bounds = cls(lo, hi, jnp.asarray(axis), jnp.asarray(math.cos(float(cone_angle))))
         bounds.validate()
         return bounds
+
+    @property
+    def has_cone(self) -> bool:
+        return bool(np.any(np.asarray(self.cone_cos) > -1.5))
 
     def validate(self) -> None:
         """Raise :class:`CatgraspInputError` unless the bounds are usable."""
@@ -143,9 +169,25 @@ class Bounds:
             raise CatgraspInputError("angles cannot be bounded (they are wrapped to [-π, π)); bound x, y, z only")
         if np.any(lo >= hi):
             raise CatgraspInputError(f"every lower bound must be below its upper bound: {lo} vs {hi}")
+        axis, cos = np.asarray(self.cone_axis, float), np.asarray(self.cone_cos, float)
+        if axis.shape[-1:] != (3,) or not np.all(np.isfinite(axis)) or not np.all(np.isfinite(cos)):
+            raise CatgraspInputError(f"cone_axis must be (..., 3) and finite, cone_cos finite: {axis}, {cos}")
 
 
-jax.tree_util.register_dataclass(Bounds, data_fields=["lower", "upper"], meta_fields=[])
+jax.tree_util.register_dataclass(Bounds, data_fields=["lower", "upper", "cone_axis", "cone_cos"], meta_fields=[])
+
+#: Weight of the approach-cone penalty [1 / cos²]: 0.05 outside in cosine costs 25 in log f.
+CONE_WEIGHT = 1e4
+
+
+def approach_penalty(pose: ArrayLike, bounds: Bounds) -> Array:
+    """``CONE_WEIGHT · max(0, cone_cos - a · z(pose))²`` for ``pose (6,)``: the palm's approach
+    direction ``z`` (third column of its rotation) against the cone's axis ``a``; exactly 0 inside
+    the cone and when the cone is off (``cone_cos = -2``)."""
+    pose = jnp.asarray(pose)
+    approach = euler_to_matrix(pose[3:])[:, 2]
+    gap = jnp.maximum(bounds.cone_cos - jnp.dot(approach, bounds.cone_axis), 0.0)
+    return CONE_WEIGHT * gap * gap
 
 
 def from_unconstrained(v: ArrayLike, bounds: Bounds, scale: ArrayLike) -> Array:
@@ -511,8 +553,9 @@ def laplace_polish(pose: ArrayLike, mixture: Mixture, bounds: Bounds, sweeps: in
     coordinate (clipped to the bounds) or on a bound.  Each step scores all
     ``C`` candidates at once -- only coordinate ``j``'s term changes, so a
     step costs ``C²`` one-dimensional terms -- and moves only if the best
-    beats the current value: the exact objective never decreases.  This
-    lands the smoothed search on the kink where the exact optimum sits.
+    beats the current value: the exact objective (less the approach-cone
+    penalty, :func:`approach_penalty`) never decreases.  This lands the
+    smoothed search on the kink where the exact optimum sits.
     """
     pose = jnp.asarray(pose)
     on = jnp.isfinite(mixture.log_coeff)
@@ -529,7 +572,8 @@ def laplace_polish(pose: ArrayLike, mixture: Mixture, bounds: Bounds, sweeps: in
             if j >= 3:
                 delta = wrap_angle(delta)
             values = logsumexp(rest[None, :] - jnp.abs(delta) * mixture.precision[None, :, j])
-            current = logsumexp(rest - penalty[:, j])
+            values = values - jax.vmap(lambda c, j=j, x=pose: approach_penalty(x.at[j].set(c), bounds))(candidates)
+            current = logsumexp(rest - penalty[:, j]) - approach_penalty(pose, bounds)
             best = jnp.argmax(values)
             pose = jnp.where(values[best] > current, pose.at[j].set(candidates[best]), pose)
     return pose
@@ -538,6 +582,7 @@ def laplace_polish(pose: ArrayLike, mixture: Mixture, bounds: Bounds, sweeps: in
 def _finish(
     problem: _Problem,
     config: ObjectiveConfig,
+    bounds: Bounds,
     start_pose: Array,
     num_evals: Array,
     num_iters: Array,
@@ -546,13 +591,15 @@ def _finish(
     path_value: Array | None,
     path_evals: Array | None,
 ) -> MultistartResult:
-    """Pick the best start by the exact objective (of the searched weights)."""
+    """Pick the best start by the exact objective (of the searched weights) less the approach-cone
+    penalty; ``start_log_objective`` stays the exact objective."""
     start_pose = jnp.concatenate([start_pose[..., :3], wrap_angle(start_pose[..., 3:])], axis=-1)
 
     def exact(mixture: Mixture) -> Array:
         return jax.vmap(lambda x: mixture_log_value(x, mixture, config))(start_pose)
 
-    ranked = jnp.where(problem.start_valid, exact(problem.search), -jnp.inf)
+    penalty = jax.vmap(lambda x: approach_penalty(x, bounds))(start_pose)
+    ranked = jnp.where(problem.start_valid, exact(problem.search) - penalty, -jnp.inf)
     best = jnp.argmax(ranked)
     values = jnp.where(problem.start_valid, exact(problem.exact), -jnp.inf)
     return MultistartResult(
@@ -597,7 +644,7 @@ def multistart(
 
     def negative(v: Array) -> Array:
         x = from_unconstrained(v, bounds, problem.scale)
-        return -mixture_log_value(x, problem.search, search)
+        return approach_penalty(x, bounds) - mixture_log_value(x, problem.search, search)
 
     v0 = to_unconstrained(problem.init, bounds, problem.scale)
     run = jax.vmap(lambda v: _JAX_SOLVERS[solver](negative, v, options))(v0)
@@ -612,6 +659,7 @@ def multistart(
     return _finish(
         problem,
         config,
+        bounds,
         start_pose,
         evals,
         run.num_iters,
@@ -637,7 +685,7 @@ def _nm_value_fn() -> Callable:
 
     def negative(v: Array, problem: _Problem, bounds: Bounds, config: ObjectiveConfig) -> Array:
         x = from_unconstrained(v, bounds, problem.scale)
-        return -mixture_log_value(x, problem.search, config)
+        return approach_penalty(x, bounds) - mixture_log_value(x, problem.search, config)
 
     return jax.jit(negative)
 
@@ -722,6 +770,7 @@ def _nelder_mead(
         result = _finish(
             problem,
             config64,
+            bounds64,
             start_pose,
             jnp.asarray(evals, jnp.int32),
             jnp.asarray(iters, jnp.int32),
@@ -784,13 +833,21 @@ def solve(
     size = min(-(-max_task_components(scene, label) // 4) * 4, scene.num_models * scene.num_grasps)
     batch_shape = scene.batch_shape
     flat = jax.tree.map(lambda a: jnp.reshape(a, (-1,) + a.shape[len(batch_shape) :]), scene)
-    bounds_batched = jnp.ndim(bounds.lower) > 1
+    bounds_batched = jnp.ndim(bounds.lower) > 1 or jnp.ndim(bounds.cone_axis) > 1 or jnp.ndim(bounds.cone_cos) > 0
     if bounds_batched:
-        if tuple(jnp.shape(bounds.lower)[:-1]) != batch_shape:
-            raise CatgraspInputError(
-                f"per-scene bounds must have shape {batch_shape + (6,)}, got {jnp.shape(bounds.lower)}"
-            )
-        bounds = jax.tree.map(lambda a: jnp.reshape(a, (-1, 6)), bounds)
+        for name, a, tail in (("bounds", bounds.lower, (6,)), ("cone_axis", bounds.cone_axis, (3,))):
+            if jnp.ndim(a) > 1 and tuple(jnp.shape(a)) != batch_shape + tail:
+                raise CatgraspInputError(f"per-scene {name} must have shape {batch_shape + tail}, got {jnp.shape(a)}")
+        if jnp.ndim(bounds.cone_cos) > 0 and tuple(jnp.shape(bounds.cone_cos)) != batch_shape:
+            shape = jnp.shape(bounds.cone_cos)
+            raise CatgraspInputError(f"per-scene cone_cos must have shape {batch_shape}, got {shape}")
+        size_b = int(np.prod(batch_shape))
+        bounds = Bounds(
+            jnp.reshape(jnp.broadcast_to(bounds.lower, batch_shape + (6,)), (size_b, 6)),
+            jnp.reshape(jnp.broadcast_to(bounds.upper, batch_shape + (6,)), (size_b, 6)),
+            jnp.reshape(jnp.broadcast_to(bounds.cone_axis, batch_shape + (3,)), (size_b, 3)),
+            jnp.reshape(jnp.broadcast_to(bounds.cone_cos, batch_shape), (size_b,)),
+        )
     if solver == "nelder_mead":
         rows = []
         for b in range(jnp.shape(flat.means)[0]):

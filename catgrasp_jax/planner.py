@@ -57,6 +57,7 @@ from catgrasp_jax.perception.cloud_io import table_in_cloud, validate_cloud
 from catgrasp_jax.perception.registration import Fit, RegistrationParams, register_all
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.store import CategoryModel
+from catgrasp_jax.workspace import Workspace
 
 __all__ = [
     "RULES",
@@ -104,6 +105,16 @@ class PlannerConfig:
       devices: local devices for the batched solve and MJX validation, the scene axis sharded over
         them (``sharding``; 0: all; 1: no sharding).
       seed: registration seed.
+      workspace: the robot's limits (``workspace.Workspace``, in the table frame): its box bounds the
+        solver's palm position and its approach cone penalises the search; a candidate outside is
+        rejected. None: only the table bound.
+      approach_distance: when > 0 [m], the open hand is also checked every ``APPROACH_STEP`` along
+        the straight approach from this far back along the palm's -z to the grasp, and a candidate
+        whose path passes through more than ``max_penetrating_points`` observed points is rejected.
+      lazy_validation: validate the candidates one at a time, best objective first (unrejected ones
+        before rejected ones), and stop at the first unrejected one that passes the threshold: the
+        same choice as validating all (it is the best objective among the stable ones), in fewer
+        trials; the candidates after it keep NaN stability. One trial call per round.
     """
 
     density: str = "laplace"
@@ -124,6 +135,15 @@ class PlannerConfig:
     workers: int = 0
     devices: int = 0
     seed: int = 0
+    workspace: Workspace | None = None
+    approach_distance: float = 0.0
+    lazy_validation: bool = False
+
+
+#: Spacing [m] of the open-hand checks along the approach path.
+APPROACH_STEP = 0.01
+#: ``Plan.status`` values.
+STATUSES = ("ok", "refused")
 
 
 class Candidate(NamedTuple):
@@ -168,6 +188,10 @@ class Plan:
       candidates: every distinct candidate with its checks. fits: the registration to every model.
       fit_weights: (M,) φ_i normalised to sum 1. best_single: the baseline.
       result: the solver's ``MultistartResult`` (one scene). timings: seconds per stage.
+      status: ``"ok"`` when the chosen candidate passed every check (collision-free, inside the
+        workspace, expected stability >= the threshold; or, unvalidated, unrejected), else
+        ``"refused"``: ``pose`` is then the best of what failed, for inspection, not for a robot.
+      reason: why it was refused ("" when ok).
     """
 
     pose: np.ndarray
@@ -183,6 +207,8 @@ class Plan:
     best_single: BestSingle
     result: MultistartResult
     timings: dict[str, float]
+    status: str = "ok"
+    reason: str = ""
 
     @property
     def candidate(self) -> Candidate:
@@ -211,6 +237,8 @@ class Plan:
     def to_json(self) -> dict:
         """A JSON-ready summary (poses, checks, fits, timings)."""
         return {
+            "status": self.status,
+            "reason": self.reason,
             "pose": [float(x) for x in self.pose],
             "spread": float(self.spread),
             "task": self.task,
@@ -496,12 +524,15 @@ def plan_batch(
     task: str,
     config: PlannerConfig | None = None,
     fits: list[list[Fit]] | None = None,
+    workspaces: list[Workspace | None] | None = None,
     **changes,
 ) -> list[Plan]:
     """``plan`` for many clouds: registration over processes, one solve, one batch of trials.
 
     ``fits`` (one list per cloud, e.g. from ``register_many``) skips the registration, to plan the same
-    views with several densities or solvers.
+    views with several densities or solvers. ``workspaces`` (one per cloud, in each cloud's table
+    frame) replaces ``config.workspace`` scene by scene (views from robots or cameras placed
+    differently).
     """
     import dataclasses
 
@@ -514,6 +545,13 @@ def plan_batch(
     trial = config.trial if config.trial is not None else TrialConfig()
     if len(clouds) == 0:
         return []
+    if workspaces is None:
+        workspaces = [config.workspace] * len(clouds)
+    elif len(workspaces) != len(clouds):
+        raise CatgraspInputError(f"{len(workspaces)} workspaces for {len(clouds)} clouds")
+    if not (np.isfinite(config.approach_distance) and config.approach_distance >= 0):
+        raise CatgraspInputError(f"approach_distance must be >= 0 m, got {config.approach_distance}")
+    bounds = _scene_bounds(workspaces, config.z_min)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if fits is None:
@@ -537,7 +575,7 @@ def plan_batch(
 
         if len(jax.local_devices()) > 1:
             mesh = scene_mesh(config.devices or None)
-    if mesh is not None:
+    if mesh is not None and bounds is None:
         result = solve_sharded(
             scenes,
             obj_cfg,
@@ -548,9 +586,9 @@ def plan_batch(
             options=config.options,
         )
     else:
-        result = solve(
-            scenes, obj_cfg, task, solver=config.solver, bounds=Bounds.table(config.z_min), options=config.options
-        )
+        if bounds is None:
+            bounds = Bounds.table(config.z_min)
+        result = solve(scenes, obj_cfg, task, solver=config.solver, bounds=bounds, options=config.options)
     result = MultistartResult(*[None if a is None else np.asarray(a) for a in result])
     timings["optimisation"] = time.perf_counter() - t0
 
@@ -592,8 +630,15 @@ def plan_batch(
             rejected = []
             if pts > config.max_penetrating_points:
                 rejected.append(f"passes through {pts} observed points")
+            if config.approach_distance > 0:
+                path = approach_path(pose, config.approach_distance)
+                on_path = int(np.max(points_in_hand(path, clouds[s], shape_cache[spread], config.penetration_margin)))
+                if on_path > config.max_penetrating_points:
+                    rejected.append(f"the approach passes through {on_path} observed points")
             if pose[2] < config.z_min - 1e-6:
                 rejected.append("palm below the table bound")
+            if workspaces[s] is not None and (outside := workspaces[s].violation(pose)):
+                rejected.append(outside)
             vmodels = _validation_models(fit_w[s], config.validation_models) if config.validate else np.array([], int)
             rows.append(
                 {
@@ -612,45 +657,58 @@ def plan_batch(
     timings["checks"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    outcome = np.zeros(len(jobs), int)
-    epsilon = np.zeros(len(jobs))
-    if jobs:
-        poses = np.stack([cands[s][c]["pose"] for s, c, _ in jobs])
-        obj_poses = np.stack([all_fits[s][i].pose for s, _, i in jobs])
-        spread_arr = np.array([cands[s][c]["spread"] for s, c, _ in jobs])
-        index = np.array([i for _, _, i in jobs])
+
+    def run(batch: list[tuple[int, int, int]]) -> None:
+        """Trials of ``batch`` (scene, candidate, model) in one call; results into ``trials``."""
+        if not batch:
+            return
         res = run_trials(
             _scenes(model),
-            poses,
-            object_poses=obj_poses,
-            spread=spread_arr,
+            np.stack([cands[s][c]["pose"] for s, c, _ in batch]),
+            object_poses=np.stack([all_fits[s][i].pose for s, _, i in batch]),
+            spread=np.array([cands[s][c]["spread"] for s, c, _ in batch]),
             config=trial,
             backend=config.backend,
-            object_index=index,
+            object_index=np.array([i for _, _, i in batch]),
             mesh=mesh,
         )
-        outcome, epsilon = np.asarray(res.outcome), np.asarray(res.epsilon)
+        for n, (s, c, _) in enumerate(batch):
+            trials.setdefault((s, c), []).append((int(res.outcome[n]), float(res.epsilon[n])))
+
+    def stability(s: int, c: int) -> float:
+        outs = np.array([o for o, _ in trials[(s, c)]])
+        w = fit_w[s][list(cands[s][c]["vmodels"])]
+        return float(np.sum(w * (outs == SUCCESS)) / np.sum(w))
+
+    trials: dict[tuple[int, int], list[tuple[int, float]]] = {}
+    if not config.lazy_validation:
+        run(jobs)
+    else:  # best objective first, unrejected before rejected; a scene stops at its first stable free one
+        queue = {
+            s: sorted(range(len(rows)), key=lambda c, rows=rows: (bool(rows[c]["rejected"]), -rows[c]["log_f"]))
+            for s, rows in enumerate(cands)
+        }
+        queue = {s: [c for c in q if len(cands[s][c]["vmodels"])] for s, q in queue.items()}
+        while queue:
+            batch = {s: q.pop(0) for s, q in queue.items()}
+            run([job for job in jobs if batch.get(job[0]) == job[1]])
+            for s, c in batch.items():
+                if not queue[s] or (not cands[s][c]["rejected"] and stability(s, c) >= config.stability_threshold):
+                    del queue[s]
     timings["validation"] = time.perf_counter() - t0
 
     plans = []
     n_scenes = len(clouds)
     baselines = best_singles(model, all_fits, task)
     share = {k: v / n_scenes for k, v in timings.items()}
-    job_at = {}
-    for n, (s, c, _) in enumerate(jobs):
-        job_at.setdefault((s, c), []).append(n)
     for s in range(n_scenes):
         candidates = []
         for c, row in enumerate(cands[s]):
-            idx = job_at.get((s, c), [])
-            outs = outcome[idx] if idx else np.zeros(0, int)
-            epss = epsilon[idx] if idx else np.zeros(0)
-            vm = tuple(int(i) for i in row["vmodels"])
-            if idx:
-                w = fit_w[s][list(vm)]
-                stab = float(np.sum(w * (outs == SUCCESS)) / np.sum(w))
-            else:
-                stab = float("nan")
+            done = trials.get((s, c), [])
+            outs = np.array([o for o, _ in done], dtype=int)
+            epss = np.array([e for _, e in done], dtype=float)
+            vm = tuple(int(i) for i in row["vmodels"]) if done else ()
+            stab = stability(s, c) if done else float("nan")
             candidates.append(
                 Candidate(
                     row["pose"],
@@ -666,6 +724,7 @@ def plan_batch(
                 )
             )
         chosen, rule = _choose(candidates, config)
+        status, reason = _verdict(candidates[chosen], rule, config)
         scene_result = MultistartResult(*[None if a is None else a[s] for a in result])
         plans.append(
             Plan(
@@ -682,6 +741,8 @@ def plan_batch(
                 best_single=baselines[s],
                 result=scene_result,
                 timings=dict(share) if n_scenes > 1 else dict(timings),
+                status=status,
+                reason=reason,
             )
         )
     return plans
@@ -701,6 +762,39 @@ def _choose(candidates: list[Candidate], config: PlannerConfig) -> tuple[int, st
         return int(max(passing, key=lambda k: logf[k])), RULES[0]
     pool, rule = (free, RULES[1]) if free else (list(range(len(candidates))), RULES[2])
     return int(max(pool, key=lambda k: (stab[k], logf[k]))), rule
+
+
+def _verdict(chosen: Candidate, rule: str, config: PlannerConfig) -> tuple[str, str]:
+    """``Plan.status`` and ``Plan.reason`` of the chosen candidate picked by ``rule``."""
+    if rule in (RULES[0], RULES[3]) and not chosen.rejected:
+        return STATUSES[0], ""
+    if chosen.rejected:
+        return STATUSES[1], f"nothing collision-free and reachable: the best candidate {chosen.rejected}"
+    return STATUSES[1], (
+        f"nothing stable and collision-free: the most stable candidate's expected stability is "
+        f"{chosen.stability:.2f} (< {config.stability_threshold:g})"
+    )
+
+
+def approach_path(pose: np.ndarray, distance: float, step: float = APPROACH_STEP) -> np.ndarray:
+    """(P, 6) palm poses from ``distance`` [m] back along the palm's -z up to ``pose`` (6,), every
+    ``step`` [m] or closer (the grasp pose itself is the last)."""
+    pose = np.asarray(pose, dtype=float)
+    count = max(1, int(np.ceil(distance / step)))
+    back = np.linspace(distance, 0.0, count + 1)
+    approach = euler_to_matrix(pose[3:], np)[:, 2]
+    path = np.repeat(pose[None], count + 1, axis=0)
+    path[:, :3] -= back[:, None] * approach
+    return path
+
+
+def _scene_bounds(workspaces: list[Workspace | None], z_min: float) -> Bounds | None:
+    """Per-scene solver bounds (S, 6) when any scene has a workspace; None: the table bound alone."""
+    if all(w is None for w in workspaces):
+        return None
+    each = [Bounds.table(z_min) if w is None else w.bounds(z_min) for w in workspaces]
+    fields = ("lower", "upper", "cone_axis", "cone_cos")
+    return Bounds(*(np.stack([np.asarray(getattr(b, f)) for b in each]) for f in fields))
 
 
 _SCENE_CACHE: dict[int, tuple[CategoryModel, list]] = {}

@@ -9,7 +9,7 @@ import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError, CatgraspWarning
 
-__all__ = ["MIN_POINTS", "OBJECT_EXTENT_M", "load_cloud", "table_in_cloud", "validate_cloud"]
+__all__ = ["MIN_POINTS", "OBJECT_EXTENT_M", "load_cloud", "read_points", "table_in_cloud", "validate_cloud"]
 
 MIN_POINTS = 50
 MAX_EXTENT_M = 2.0
@@ -94,8 +94,9 @@ def table_in_cloud(points: np.ndarray) -> tuple[bool, float]:
     return spread(points[low, :2]) > TABLE_SPREAD * (spread(rest) if len(rest) >= 10 else 0.0), share
 
 
-def load_cloud(path: str | Path, min_points: int = MIN_POINTS) -> np.ndarray:
-    """Read ``path`` (.ply, .pcd, .npy, .xyz / .txt) as an (N, 3) cloud in metres."""
+def read_points(path: str | Path) -> np.ndarray:
+    """Read ``path`` (.ply, .pcd, .npy, .xyz / .txt) as it is: an array, no checks of shape or units
+    (a camera-frame view with its table and background, see ``robot.observation``)."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"cloud file {path} does not exist")
@@ -104,15 +105,17 @@ def load_cloud(path: str | Path, min_points: int = MIN_POINTS) -> np.ndarray:
         if suffix in (".ply", ".pcd"):
             import open3d as o3d
 
-            points = np.asarray(o3d.io.read_point_cloud(str(path)).points)
-        elif suffix == ".npy":
-            points = np.load(path, allow_pickle=False)
-        elif suffix in (".xyz", ".txt"):
-            points = np.loadtxt(path, ndmin=2)
-        else:
-            raise CatgraspInputError(f"{path}: unknown cloud format {suffix!r}; use .ply, .pcd, .npy or .xyz")
-    except CatgraspInputError:
-        raise
+            return np.asarray(o3d.io.read_point_cloud(str(path)).points)
+        if suffix == ".npy":
+            return np.load(path, allow_pickle=False)
+        if suffix in (".xyz", ".txt"):
+            return np.loadtxt(path, ndmin=2)
     except Exception as exc:
         raise CatgraspInputError(f"{path}: not a readable point cloud ({type(exc).__name__}: {exc})") from exc
-    return validate_cloud(points, str(path), min_points)
+    raise CatgraspInputError(f"{path}: unknown cloud format {suffix!r}; use .ply, .pcd, .npy or .xyz")
+
+
+def load_cloud(path: str | Path, min_points: int = MIN_POINTS) -> np.ndarray:
+    """Read ``path`` (.ply, .pcd, .npy, .xyz / .txt) as an (N, 3) object cloud in metres
+    (``read_points``, then ``validate_cloud``)."""
+    return validate_cloud(read_points(path), str(path), min_points)

@@ -1,0 +1,97 @@
+"""A picture of a ``RobotGrasp`` in the robot's base frame (matplotlib, headless).
+
+Left: the whole view in the base frame (grey), the segmented object (dark), the table frame's axes
+(x red, y green, z blue) and the base frame's at its origin when it is near. Right, closer: the
+object, the pre-grasp -> grasp approach line, the grasp, pre-grasp and lift palm frames, and the
+open hand's outline at the grasp.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from catgrasp_jax.robot.observation import Observation  # noqa: E402
+from catgrasp_jax.robot.output import RobotGrasp  # noqa: E402
+
+__all__ = ["plot_robot_grasp"]
+
+_AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
+
+
+def _triad(ax, matrix: np.ndarray, length: float, label: str = "", lw: float = 2.0) -> None:
+    origin = matrix[:3, 3]
+    for k in range(3):
+        ax.quiver(*origin, *(length * matrix[:3, k]), color=_AXIS_COLOURS[k], linewidth=lw, arrow_length_ratio=0.2)
+    if label:
+        ax.text(*(origin + 0.3 * length * (matrix[:3, 0] + matrix[:3, 1])), label, fontsize=8)
+
+
+def _limits(ax, centre: np.ndarray, span: float) -> None:
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
+        setter(c - span, c + span)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+
+
+def plot_robot_grasp(grasp: RobotGrasp, path: str | Path, observation: Observation | None = None) -> Path:
+    """Write the PNG to ``path`` and return it (the view: ``grasp.observation`` unless given)."""
+    observation = observation if observation is not None else grasp.observation
+    if observation is None:
+        raise ValueError("plot_robot_grasp needs the Observation the grasp was planned from")
+    pts = observation.points_base
+    obj = pts[observation.on_object]
+    rest = pts[~observation.on_object]
+    fig = plt.figure(figsize=(12, 5.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.scatter(*rest[:: max(1, len(rest) // 6000)].T, s=0.5, color="0.7", depthshade=False, label="view")
+    ax.scatter(*obj[:: max(1, len(obj) // 2000)].T, s=1.5, color="0.15", depthshade=False, label="object")
+    _triad(ax, grasp.table_to_base, 0.1, "table")
+    centre = grasp.table_to_base[:3, 3]
+    if np.linalg.norm(centre) < 1.5:
+        _triad(ax, np.eye(4), 0.1, "base")
+    if grasp.grasp is not None:
+        _triad(ax, grasp.grasp.matrix, 0.05, lw=1.5)
+    cam = observation.camera_to_base
+    ax.scatter(*cam[:3, 3], color="k", marker="^", s=30, label="camera")
+    _limits(ax, centre + np.array([0.0, 0.0, 0.1]), max(0.35, 0.6 * float(np.linalg.norm(cam[:3, 3] - centre))))
+    ax.legend(fontsize=7, loc="upper left")
+    ax.set_title("the view in the base frame, the table frame", fontsize=10)
+    ax.view_init(25, -60)
+
+    ax = fig.add_subplot(1, 2, 2, projection="3d")
+    ax.scatter(*obj[:: max(1, len(obj) // 3000)].T, s=1.5, color="0.3", depthshade=False)
+    if grasp.grasp is not None:
+        pre, at, lift = grasp.pre_grasp.matrix, grasp.grasp.matrix, grasp.lift.matrix
+        ax.plot(*np.stack([pre[:3, 3], at[:3, 3]]).T, color="tab:orange", lw=2, label="approach")
+        ax.plot(*np.stack([at[:3, 3], lift[:3, 3]]).T, color="tab:purple", lw=2, ls="--", label="lift")
+        _triad(ax, pre, 0.03, "pre-grasp", lw=1.2)
+        _triad(ax, at, 0.04, "grasp")
+        _triad(ax, lift, 0.03, "lift", lw=1.2)
+        # the palm (8.4 cm across) as a square in its x-y plane
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * 0.042
+        square = at[:3, 3] + corners[:, :1] * at[:3, 0] + corners[:, 1:] * at[:3, 1]
+        ax.plot(*square.T, color="tab:blue", lw=1.5)
+        title = (
+            f"task {grasp.plan.task}: {grasp.status}, expected stability {grasp.expected_stability:.2f}, "
+            f"spread {np.rad2deg(grasp.spread):.0f} deg"
+        )
+        ax.legend(fontsize=7, loc="upper left")
+    else:
+        title = f"task {grasp.plan.task}: refused ({grasp.reason})"
+    _limits(ax, obj.mean(axis=0) + np.array([0.0, 0.0, 0.04]), 0.14)
+    ax.set_title(title, fontsize=9, wrap=True)
+    ax.view_init(25, -60)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
