@@ -25,8 +25,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 
-from catgrasp_jax.errors import CatgraspError
+from catgrasp_jax.errors import CatgraspError, CatgraspInputError
 from catgrasp_jax.planner import PlannerConfig
 from catgrasp_jax.robot.request import parse_request
 from catgrasp_jax.training.store import CategoryModel, load_model
@@ -107,7 +110,6 @@ class PlanService:
 
     def plan(self, body) -> dict:
         """Answer a decoded request body; ``CatgraspInputError`` for a bad one."""
-        from catgrasp_jax.errors import CatgraspInputError
         from catgrasp_jax.robot.planning import plan_robot
 
         t0 = time.perf_counter()
@@ -148,12 +150,6 @@ def _one_line(error: BaseException) -> str:
 def create_app(service: PlanService, max_body_bytes: int = MAX_BODY_BYTES, warm_up: bool = True):
     """The FastAPI application serving ``service`` (module docstring); ``warm_up`` at start-up."""
     from contextlib import asynccontextmanager
-
-    from fastapi import FastAPI, Request
-    from fastapi.responses import JSONResponse
-    from starlette.concurrency import run_in_threadpool
-
-    from catgrasp_jax.errors import CatgraspInputError
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):

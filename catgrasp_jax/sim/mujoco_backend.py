@@ -303,13 +303,25 @@ def run_trials_mujoco(
     index = np.zeros(n, dtype=np.int64) if object_index is None else np.asarray(object_index)
     if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
-    parts = []
-    for k, sc in enumerate(scenes):
-        sel = np.flatnonzero(index == k)
-        if len(sel):
-            inputs = (hand7[sel], obj7[sel], spread[sel], fingers[sel])
-            res = _run_scene(sc, *inputs, config, quality, nthread, chunk, progress)
-            parts.append((sel, res))
+    groups = [(k, np.flatnonzero(index == k)) for k in range(len(scenes))]
+    groups = [(k, sel) for k, sel in groups if len(sel)]
+    threads = nthread or len(os.sched_getaffinity(0))
+
+    def run(group: tuple[int, np.ndarray], threads: int) -> tuple[np.ndarray, TrialResult]:
+        k, sel = group
+        inputs = (hand7[sel], obj7[sel], spread[sel], fingers[sel])
+        return sel, _run_scene(scenes[k], *inputs, config, quality, threads, chunk, progress)
+
+    if len(groups) > 1 and threads > 1 and max(len(sel) for _, sel in groups) < threads:
+        # Few trials per object (the planner's validation: a candidate on 3 models): the objects'
+        # rollouts run side by side, each on its share of the threads (MuJoCo releases the GIL).
+        from concurrent.futures import ThreadPoolExecutor
+
+        workers = min(len(groups), threads)
+        with ThreadPoolExecutor(workers) as pool:
+            parts = list(pool.map(lambda g: run(g, max(1, threads // workers)), groups))
+    else:
+        parts = [run(g, threads) for g in groups]
     return merge_results(n, parts)
 
 
