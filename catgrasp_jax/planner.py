@@ -630,7 +630,7 @@ def plan_batch(
             rejected = []
             if pts > config.max_penetrating_points:
                 rejected.append(f"passes through {pts} observed points")
-            if config.approach_distance > 0:
+            if config.approach_distance > 0 and pts <= config.max_penetrating_points:
                 path = approach_path(pose, config.approach_distance)
                 on_path = int(np.max(points_in_hand(path, clouds[s], shape_cache[spread], config.penetration_margin)))
                 if on_path > config.max_penetrating_points:

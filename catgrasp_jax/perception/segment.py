@@ -12,7 +12,7 @@ import open3d as o3d
 
 from catgrasp_jax.errors import CatgraspInputError
 
-__all__ = ["fit_table_plane", "object_mask", "segment_object"]
+__all__ = ["fit_plane", "fit_table_plane", "object_mask", "segment_object"]
 
 
 def fit_table_plane(
@@ -33,6 +33,50 @@ def fit_table_plane(
     mask = np.zeros(len(points), dtype=bool)
     mask[np.asarray(inliers, dtype=int)] = True
     return plane, mask
+
+
+def fit_plane(
+    points: np.ndarray,
+    distance: float = 0.004,
+    seed: int = 0,
+    toward: np.ndarray | None = None,
+    hypotheses: int = 500,
+    score_points: int = 10_000,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The dominant plane (a, b, c, d), unit normal, and its inliers (N,) by a RANSAC in NumPy that
+    gives the same plane for the same points and seed in any process and on any thread count
+    (open3d's ``segment_plane`` runs its hypotheses on threads and can return another plane).
+
+    ``hypotheses`` planes through seeded random point triples are scored on a seeded subset of at most
+    ``score_points`` points (inliers within ``distance`` [m]); the best is refined twice by a least-
+    squares fit (SVD) to its inliers among all points. The normal is oriented as in
+    ``fit_table_plane``. With a table in 30 % of the view, 500 triples all miss it with probability 1e-6.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) < 3:
+        raise CatgraspInputError(f"a plane needs at least 3 points, got {len(points)}")
+    rng = np.random.default_rng([41, int(seed)])
+    score = points if len(points) <= score_points else points[rng.choice(len(points), score_points, replace=False)]
+    tri = points[rng.integers(0, len(points), size=(hypotheses, 3))]  # (H, 3, 3)
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norms = np.linalg.norm(normals, axis=1)
+    ok = norms > 1e-12
+    normals = normals[ok] / norms[ok, None]
+    offsets = -np.sum(normals * tri[ok, 0], axis=1)
+    counts = np.sum(np.abs(score @ normals.T + offsets) < distance, axis=0)
+    best = int(np.argmax(counts))
+    plane = np.concatenate([normals[best], [offsets[best]]])
+    for _ in range(2):
+        inliers = np.abs(points @ plane[:3] + plane[3]) < distance
+        if np.sum(inliers) < 3:
+            break
+        centre = points[inliers].mean(axis=0)
+        normal = np.linalg.svd(points[inliers] - centre, full_matrices=False)[2][-1]
+        plane = np.concatenate([normal, [-normal @ centre]])
+    side = plane[2] if toward is None else float(np.dot(plane[:3], toward) + plane[3])
+    if side < 0:
+        plane = -plane
+    return plane, np.abs(points @ plane[:3] + plane[3]) < distance
 
 
 def object_mask(

@@ -3,8 +3,9 @@
 ``observe_depth(depth, intrinsics, camera_to_base)`` back-projects a depth image
 (``perception.depth``), ``observe_cloud(points, camera_to_base)`` takes a camera-frame cloud; both
 
-1. fit the table plane in the camera frame (RANSAC, ``perception.segment.fit_table_plane``, its normal
-   turned toward the camera; on at most ``RANSAC_POINTS`` of the points, seeded) and refuse a view
+1. fit the table plane in the camera frame (``perception.segment.fit_plane``: a seeded RANSAC that gives
+   the same plane in every process, refined by least squares; its normal turned toward the camera) and
+   refuse a view
    where it is not a table (fewer than ``MIN_TABLE_SHARE`` of the points on it, or tilted more than
    ``robot.frames.MAX_TABLE_TILT_DEG`` from the base's z axis);
 2. segment the object standing on it (``perception.segment.object_mask``: the largest cluster, or the
@@ -26,13 +27,11 @@ from catgrasp_jax.geometry import inverse
 from catgrasp_jax.perception.depth import DEPTH_RANGE_M, Intrinsics, depth_to_points, touches_border
 from catgrasp_jax.robot.frames import MAX_TABLE_TILT_DEG, plane_in_frame, table_frame
 
-__all__ = ["MIN_TABLE_SHARE", "RANSAC_POINTS", "Observation", "observe_cloud", "observe_depth"]
+__all__ = ["MIN_TABLE_SHARE", "Observation", "observe_cloud", "observe_depth"]
 
 #: The table must hold at least this share of the view's points (within ``TABLE_BAND_M`` of the plane).
 MIN_TABLE_SHARE = 0.1
 TABLE_BAND_M = 0.004
-#: RANSAC runs on a seeded subset of at most this many points (a VGA depth image has 300 000).
-RANSAC_POINTS = 40_000
 
 
 class Observation(NamedTuple):
@@ -75,7 +74,7 @@ def observe_cloud(
     ``pixels`` (N, 2) (row, column) and ``image_shape`` (H, W), when the cloud comes from an image,
     let it refuse an object cut by the border.
     """
-    from catgrasp_jax.perception.segment import fit_table_plane, object_mask
+    from catgrasp_jax.perception.segment import fit_plane, object_mask
 
     t0 = time.perf_counter()
     points = np.asarray(points, dtype=np.float64)
@@ -104,9 +103,7 @@ def observe_cloud(
             f"the cloud's median distance from the camera is {distance:g}, outside a depth camera's {lo:g}-{hi:g} m"
             + hint
         )
-    rng = np.random.default_rng([31, int(seed)])
-    subset = points if len(points) <= RANSAC_POINTS else points[np.sort(rng.choice(len(points), RANSAC_POINTS, False))]
-    plane_cam, _ = fit_table_plane(subset, distance=TABLE_BAND_M, seed=seed, toward=np.zeros(3))
+    plane_cam, _ = fit_plane(points, distance=TABLE_BAND_M, seed=seed, toward=np.zeros(3))
     on_plane = np.abs(points @ plane_cam[:3] + plane_cam[3]) < TABLE_BAND_M
     if np.mean(on_plane) < MIN_TABLE_SHARE:
         raise CatgraspInputError(
@@ -115,6 +112,13 @@ def observe_cloud(
         )
     points_base = _transform(camera_to_base, points)
     plane_base = plane_in_frame(plane_cam, camera_to_base)
+    tilt = float(np.degrees(np.arccos(np.clip(plane_base[2] / np.linalg.norm(plane_base[:3]), -1.0, 1.0))))
+    if max_tilt_deg is not None and tilt > max_tilt_deg:
+        raise CatgraspInputError(
+            f"no table plane found: the largest plane in view ({np.mean(on_plane):.0%} of the points) is {tilt:.0f} "
+            f"deg from level in the base frame (at most {max_tilt_deg:g}); the camera must see the table around the "
+            "object, and camera_to_base must map camera points into the robot base (metres, base z up)"
+        )
     # A provisional table frame (origin under the camera) to segment in z-up coordinates.
     provisional = table_frame(plane_base, camera_to_base[None, :3, 3], max_tilt_deg)
     to_table = np.asarray(inverse(provisional, np))
