@@ -309,10 +309,123 @@ GRADIENT_VS_SIMPLEX = [
     ),
 ]
 
+ON_A_ROBOT = [
+    new_markdown_cell(
+        "# 04 - On a robot: a depth image and a camera pose in, a base-frame grasp out\n\n"
+        "The paper's system (§6.1-6.2) took one Kinect snapshot, mapped it into the robot's frame by the\n"
+        "hand-eye calibration, found the table and planned a grasp the arm could reach. Here the same\n"
+        "from files a robot cell has: a 16-bit depth PNG in millimetres, the camera's intrinsics as JSON and\n"
+        "the camera-to-base transform. The files are made first from a rendered view of a mug that is in\n"
+        "no training set (on a robot, the camera driver and the calibration write them)."
+    ),
+    new_code_cell(
+        "import json\n"
+        "from pathlib import Path\n"
+        "import numpy as np\n"
+        "import matplotlib.pyplot as plt\n"
+        "from PIL import Image\n"
+        "from IPython.display import Image as Show\n"
+        "from catgrasp_jax.geometry import pose_to_matrix\n"
+        "from catgrasp_jax.objects import make_object\n"
+        "from catgrasp_jax.perception import partial_view\n"
+        "from catgrasp_jax.perception.camera import kinect_camera\n\n"
+        "out = Path('out/robot_example'); out.mkdir(parents=True, exist_ok=True)\n"
+        "camera = kinect_camera(target=np.array([0.0, 0.0, 0.05]), distance=0.8, elevation_deg=40, azimuth_deg=150)\n"
+        "view = partial_view(make_object('mug', 205), np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.5]), camera, seed=5)\n"
+        "# the robot's base: 55 cm from the mug, turned 0.3 rad, its origin 2 cm below the table top\n"
+        "base_from_table = np.asarray(pose_to_matrix(np.array([0.55, -0.1, 0.02, 0.0, 0.0, 0.3]), np))\n"
+        "Image.fromarray(np.round(view.depth * 1000).astype(np.uint16)).save(out / 'depth.png')\n"
+        "(out / 'camera.json').write_text(json.dumps({'fx': camera.fx, 'fy': camera.fy, 'cx': camera.cx,\n"
+        "    'cy': camera.cy, 'width': camera.width, 'height': camera.height, 'depth_scale': 0.001}))\n"
+        "(out / 'camera_to_base.json').write_text(json.dumps((base_from_table @ camera.pose).tolist()))\n"
+        "print(sorted(p.name for p in out.iterdir()))"
+    ),
+    new_markdown_cell("## The inputs, read as a user reads them"),
+    new_code_cell(
+        "from catgrasp_jax.perception.depth import load_depth, load_intrinsics\n"
+        "from catgrasp_jax.robot.frames import load_transform\n\n"
+        "depth = load_depth(out / 'depth.png')  # uint16, millimetres\n"
+        "intrinsics = load_intrinsics(out / 'camera.json')\n"
+        "camera_to_base = load_transform(out / 'camera_to_base.json')\n"
+        "print(depth.dtype, depth.shape, intrinsics)\n"
+        "plt.figure(figsize=(6, 4.5)); plt.imshow(np.where(depth > 0, depth, np.nan), cmap='viridis')\n"
+        "plt.colorbar(label='depth [mm]'); plt.title('the depth image'); plt.axis('off'); plt.show()"
+    ),
+    new_markdown_cell(
+        "## Plan\n\n"
+        "`plan_robot` finds the table plane in the camera frame, segments the mug, derives the table frame\n"
+        "(z along the table's normal, origin under the mug, x along the base's x) and plans there; the\n"
+        "answer is mapped into the base frame. The workspace here is a box the arm reaches and an approach\n"
+        "cone of 60 deg around straight down; both bound the search, and the open hand is checked along\n"
+        "the last 10 cm of the approach."
+    ),
+    new_code_cell(
+        "from catgrasp_jax.data import default_model\n"
+        "from catgrasp_jax.robot.planning import plan_robot\n"
+        "from catgrasp_jax.workspace import Workspace\n\n"
+        "model = default_model('mug')\n"
+        "workspace = Workspace.make((0.2, -0.5, 0.0), (0.9, 0.5, 0.6), approach_axis=(0, 0, -1),\n"
+        "                           approach_angle=np.deg2rad(60))\n"
+        "grasp = plan_robot(model, 'top', camera_to_base, depth=depth, intrinsics=intrinsics, workspace=workspace)\n"
+        "print(grasp.status, grasp.reason or '', f'expected stability {grasp.expected_stability:.2f}')\n"
+        "for name in ('pre_grasp', 'grasp', 'lift'):\n"
+        "    pose = getattr(grasp, name)\n"
+        "    print(f'{name:10} position {pose.position.round(4)} m, quaternion xyzw {pose.quaternion.round(4)}')\n"
+        "spread, close = np.rad2deg(grasp.spread), np.rad2deg(grasp.close_command)\n"
+        "print(f'spread {spread:.0f} deg, close each finger to {close:.0f} deg')\n"
+        "print({k: round(v, 3) for k, v in grasp.timings.items()})"
+    ),
+    new_code_cell(
+        "from catgrasp_jax.robot.figure import plot_robot_grasp\n\n"
+        "Show(filename=str(plot_robot_grasp(grasp, out / 'grasp.png')))"
+    ),
+    new_markdown_cell(
+        "The base-frame grasp is the table-frame plan mapped through the table's pose in the base; the JSON\n"
+        "mirrors `geometry_msgs/PoseStamped` (what a ROS node would publish), without depending on ROS."
+    ),
+    new_code_cell(
+        "by_hand = grasp.table_to_base @ np.asarray(pose_to_matrix(grasp.plan.pose, np))\n"
+        "print('max |difference|:', np.abs(by_hand - grasp.grasp.matrix).max())\n"
+        "print(json.dumps(grasp.to_json()['grasp']['pose'], indent=1))"
+    ),
+    new_code_cell(
+        "from catgrasp_jax.plan_figure import plot_plan\n\n"
+        "Show(filename=str(plot_plan(grasp.plan, grasp.observation.cloud, model, out / 'table_frame.png')))"
+    ),
+    new_markdown_cell(
+        "## The same over HTTP\n\n"
+        "`catgrasp serve --model catgrasp_jax/data/models/mug` loads and warms up the model once and answers\n"
+        "`POST /plan`. Here it runs in this process on a free port (no warm-up: this kernel has compiled\n"
+        "already), and the client sends the depth image as a PNG."
+    ),
+    new_code_cell(
+        "import socket, threading, time\n"
+        "import uvicorn\n"
+        "from catgrasp_jax.robot.client import PlanClient\n"
+        "from catgrasp_jax.robot.service import PlanService, create_app\n\n"
+        "with socket.socket() as s:\n"
+        "    s.bind(('127.0.0.1', 0)); port = s.getsockname()[1]\n"
+        "server = uvicorn.Server(uvicorn.Config(create_app(PlanService({'mug': model}), warm_up=False),\n"
+        "                                       host='127.0.0.1', port=port, log_level='warning'))\n"
+        "threading.Thread(target=server.run, daemon=True).start()\n"
+        "while not server.started:\n"
+        "    time.sleep(0.05)\n"
+        "client = PlanClient(f'http://127.0.0.1:{port}')\n"
+        "print(client.health()['models'])\n"
+        "answer = client.plan('mug', 'top', camera_to_base, depth=depth,\n"
+        "                     intrinsics=json.loads((out / 'camera.json').read_text()),\n"
+        "                     workspace={'min': [0.2, -0.5, 0.0], 'max': [0.9, 0.5, 0.6],\n"
+        "                                'approach_axis': [0, 0, -1], 'approach_angle_deg': 60})\n"
+        "print(answer['status'], 'same grasp as above:', np.allclose(answer['grasp']['matrix'], grasp.grasp.matrix))\n"
+        "server.should_exit = True"
+    ),
+]
+
 NOTEBOOKS = {
     "01_objective.ipynb": OBJECTIVE,
     "02_end_to_end.ipynb": END_TO_END,
     "03_gradient_vs_simplex.ipynb": GRADIENT_VS_SIMPLEX,
+    "04_on_a_robot.ipynb": ON_A_ROBOT,
 }
 
 

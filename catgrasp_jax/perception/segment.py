@@ -41,7 +41,7 @@ def fit_plane(
     seed: int = 0,
     toward: np.ndarray | None = None,
     hypotheses: int = 500,
-    score_points: int = 10_000,
+    score_points: int = 5_000,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The dominant plane (a, b, c, d), unit normal, and its inliers (N,) by a RANSAC in NumPy that
     gives the same plane for the same points and seed in any process and on any thread count
@@ -49,7 +49,7 @@ def fit_plane(
 
     ``hypotheses`` planes through seeded random point triples are scored on a seeded subset of at most
     ``score_points`` points (inliers within ``distance`` [m]); the best is refined twice by a least-
-    squares fit (SVD) to its inliers among all points. The normal is oriented as in
+    squares fit (SVD) to its inliers among a seeded subset of at most 5 x ``score_points``. The normal is oriented as in
     ``fit_table_plane``. With a table in 30 % of the view, 500 triples all miss it with probability 1e-6.
     """
     points = np.asarray(points, dtype=np.float64)
@@ -66,12 +66,13 @@ def fit_plane(
     counts = np.sum(np.abs(score @ normals.T + offsets) < distance, axis=0)
     best = int(np.argmax(counts))
     plane = np.concatenate([normals[best], [offsets[best]]])
+    refine = points if len(points) <= 5 * score_points else points[rng.choice(len(points), 5 * score_points, False)]
     for _ in range(2):
-        inliers = np.abs(points @ plane[:3] + plane[3]) < distance
-        if np.sum(inliers) < 3:
+        inliers = refine[np.abs(refine @ plane[:3] + plane[3]) < distance]
+        if len(inliers) < 3:
             break
-        centre = points[inliers].mean(axis=0)
-        normal = np.linalg.svd(points[inliers] - centre, full_matrices=False)[2][-1]
+        centre = inliers.mean(axis=0)
+        normal = np.linalg.svd(inliers - centre, full_matrices=False)[2][-1]
         plane = np.concatenate([normal, [-normal @ centre]])
     side = plane[2] if toward is None else float(np.dot(plane[:3], toward) + plane[3])
     if side < 0:

@@ -1,0 +1,167 @@
+"""The planning service end to end: start-up (cold and warm compilation cache), first answer, latency.
+
+Starts ``catgrasp serve --model <the shipped mug model>`` as its own process twice on one
+compilation-cache folder: first empty (cold), then as the first start left it (warm). For each
+start it records the seconds from launch until ``GET /health`` answers (loading + the warm-up plans,
+which compile), the first ``POST /plan`` after it, and then ``--requests`` more requests, each a depth
+image (16-bit PNG) of a novel mug (generator seeds 200+, in no training set) from a Kinect-like camera
+at a random pose, with a camera-to-base transform; the latency measured by the client (encode, HTTP,
+decode, segment, register, solve, validate, answer) and the server's own ``total``.
+
+    python benchmarks/bench_service.py                 # CPU (the 2-core figure of the README)
+    python benchmarks/bench_service.py --requests 20 --task side
+
+Writes ``benchmarks/results/service_<device>.json`` and ``.md``; keys: ``{"device", "task",
+"starts": [{"cache", "startup_s", "first_answer_s", "latency_s": {"median", "p90", "max"},
+"server_total_s": {"median", ...}, "statuses"}]}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def _views(count: int, seed: int) -> list[dict]:
+    from catgrasp_jax.geometry import pose_to_matrix
+    from catgrasp_jax.objects import make_object
+    from catgrasp_jax.perception import partial_view
+    from catgrasp_jax.perception.camera import kinect_camera
+
+    rng = np.random.default_rng([97, seed])
+    base_from_table = np.asarray(pose_to_matrix(np.array([0.6, -0.1, 0.02, 0.0, 0.0, 0.3]), np))
+    views = []
+    for k in range(count):
+        pose = np.array([*rng.uniform(-0.05, 0.05, 2), 0.0, 0.0, 0.0, rng.uniform(-np.pi, np.pi)])
+        camera = kinect_camera(
+            target=pose[:3] + np.array([0.0, 0.0, 0.05]),
+            distance=rng.uniform(0.65, 0.95),
+            elevation_deg=rng.uniform(32.0, 48.0),
+            azimuth_deg=rng.uniform(120.0, 240.0),
+        )
+        view = partial_view(make_object("mug", 200 + k), pose, camera, seed=k)
+        views.append(
+            {
+                "depth": np.round(view.depth * 1000.0).astype(np.uint16),
+                "intrinsics": {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy},
+                "camera_to_base": base_from_table @ camera.pose,
+            }
+        )
+    return views
+
+
+def _summary(values: list[float]) -> dict:
+    a = np.asarray(values, dtype=float)
+    return {"median": round(float(np.median(a)), 3), "p90": round(float(np.percentile(a, 90)), 3),
+            "max": round(float(a.max()), 3), "n": len(a)}  # fmt: skip
+
+
+def _start(cache: Path, port: int, task_timeout: float) -> tuple[subprocess.Popen, float]:
+    from catgrasp_jax.data import default_model_path
+    from catgrasp_jax.robot.client import PlanClient
+
+    env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(cache), JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
+    cmd = [sys.executable, "-m", "catgrasp_jax", "serve", "--model", str(default_model_path("mug")),
+           "--port", str(port), "--backend", "mujoco"]  # fmt: skip
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    client = PlanClient(f"http://127.0.0.1:{port}", timeout=10)
+    while True:
+        if proc.poll() is not None:
+            raise RuntimeError(f"the service exited: {proc.stderr.read()[-2000:]}")
+        try:
+            if client.health()["ready"]:
+                return proc, time.perf_counter() - t0
+        except OSError:
+            pass
+        if time.perf_counter() - t0 > task_timeout:
+            proc.kill()
+            raise RuntimeError("the service did not start in time")
+        time.sleep(0.2)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--requests", type=int, default=12, help="requests after the first (default 12)")
+    parser.add_argument("--task", default="top")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args(argv)
+
+    from machine import device_name
+
+    from catgrasp_jax.robot.client import PlanClient
+
+    views = _views(args.requests + 1, args.seed)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    starts = []
+    with tempfile.TemporaryDirectory() as cache:
+        for label in ("cold", "warm"):
+            proc, startup = _start(Path(cache), port, 900.0)
+            try:
+                client = PlanClient(f"http://127.0.0.1:{port}", timeout=300)
+                latencies, totals, statuses = [], [], []
+                for k, v in enumerate(views if label == "cold" else views[:1]):
+                    t0 = time.perf_counter()
+                    answer = client.plan("mug", args.task, v["camera_to_base"], v["depth"], v["intrinsics"])
+                    latencies.append(time.perf_counter() - t0)
+                    totals.append(answer["timings"]["total"])
+                    statuses.append(answer["status"])
+                    print(f"{label} request {k}: {latencies[-1]:.3f} s (server {totals[-1]:.3f} s) {answer['status']}")
+                row = {"cache": label, "startup_s": round(startup, 2), "first_answer_s": round(latencies[0], 3)}
+                if len(latencies) > 1:
+                    row["latency_s"] = _summary(latencies[1:])
+                    row["server_total_s"] = _summary(totals[1:])
+                    row["statuses"] = {s: statuses[1:].count(s) for s in sorted(set(statuses[1:]))}
+                starts.append(row)
+                print(row)
+            finally:
+                proc.terminate()
+                proc.wait(timeout=60)
+    device = device_name()
+    out = {
+        "device": device,
+        "task": args.task,
+        "requests": args.requests,
+        "command": "python benchmarks/bench_service.py " + " ".join(argv or sys.argv[1:]),
+        "starts": starts,
+    }
+    slug = device.lower().replace("(", "").replace(")", "").replace(",", "").replace(" ", "_")
+    path = args.json or RESULTS / f"service_{slug}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    lines = [
+        f"# Planning service on {device}",
+        "",
+        f"`{out['command'].strip()}`: one mug model, task `{args.task}`, depth PNG requests of novel mugs.",
+        "",
+        "| compilation cache | start-up [s] | first answer [s] | latency median / p90 / max [s] | server total median [s] |",
+        "|---|---|---|---|---|",
+    ]
+    for r in starts:
+        lat, tot = r.get("latency_s"), r.get("server_total_s")
+        lat_s = f"{lat['median']} / {lat['p90']} / {lat['max']}" if lat else "-"
+        lines.append(
+            f"| {r['cache']} | {r['startup_s']} | {r['first_answer_s']} | {lat_s} | {tot['median'] if tot else '-'} |"
+        )
+    path.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {path} and {path.with_suffix('.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
