@@ -117,7 +117,9 @@ def main(argv: list[str] | None = None) -> int:
                 latencies, totals, statuses = [], [], []
                 for k, v in enumerate(views if label == "cold" else views[:1]):
                     t0 = time.perf_counter()
-                    answer = client.plan("mug", args.task, v["camera_to_base"], v["depth"], v["intrinsics"])
+                    answer = client.plan(
+                        "mug", args.task, v["camera_to_base"], depth=v["depth"], intrinsics=v["intrinsics"]
+                    )
                     latencies.append(time.perf_counter() - t0)
                     totals.append(answer["timings"]["total"])
                     statuses.append(answer["status"])
@@ -149,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"`{out['command'].strip()}`: one mug model, task `{args.task}`, depth PNG requests of novel mugs.",
         "",
-        "| compilation cache | start-up [s] | first answer [s] | latency median / p90 / max [s] | server total median [s] |",
+        "| compilation cache | start-up [s] | first answer [s] | latency median / p90 / max [s] "
+        "| server total median [s] |",
         "|---|---|---|---|---|",
     ]
     for r in starts:

@@ -113,7 +113,9 @@ def test_a_depth_image_gets_the_table_frame_plan_mapped_to_the_base(server, view
     assert answer["expected_stability"] == pytest.approx(p.candidate.stability)
     assert answer["spread"] == pytest.approx(p.spread)
     # the client sends the same image as a 16-bit PNG: the same answer
-    again = PlanClient(server["url"]).plan("mug", "top", view["camera_to_base"], view["depth"], view["intrinsics"])
+    again = PlanClient(server["url"]).plan(
+        "mug", "top", view["camera_to_base"], depth=view["depth"], intrinsics=view["intrinsics"]
+    )
     assert again["grasp"]["matrix"] == answer["grasp"]["matrix"]
 
 

@@ -71,8 +71,8 @@ class PlanClient:
         """``GET /health``."""
         return self._call("GET", "/health")
 
-    def plan(
-        self,
+    @staticmethod
+    def request_body(
         model: str,
         task: str,
         camera_to_base: np.ndarray,
@@ -84,8 +84,8 @@ class PlanClient:
         approach_distance: float | None = None,
         **fields,
     ) -> dict:
-        """``POST /plan``: a depth image (sent as a 16-bit PNG) with ``intrinsics``, or a camera-frame
-        ``cloud``; returns the answer (``status`` "ok" or "refused"); raises ``ServiceError`` on 4xx/5xx."""
+        """The ``POST /plan`` body (e.g. to save as ``request.json`` for ``curl -d @request.json``): a
+        depth image goes as a base64 16-bit PNG."""
         body: dict = {"model": model, "task": task, "camera_to_base": np.asarray(camera_to_base).tolist(), **fields}
         if depth is not None:
             body.update(depth_png=encode_depth_png(depth), intrinsics=intrinsics, depth_scale=depth_scale)
@@ -95,4 +95,10 @@ class PlanClient:
             body["workspace"] = workspace
         if approach_distance is not None:
             body["approach_distance"] = approach_distance
-        return self._call("POST", "/plan", body)
+        return body
+
+    def plan(self, model: str, task: str, camera_to_base: np.ndarray, **inputs) -> dict:
+        """``POST /plan`` with the body of ``request_body(model, task, camera_to_base, **inputs)``: a
+        depth image with ``intrinsics``, or a camera-frame ``cloud``; returns the answer (``status``
+        "ok" or "refused"); raises ``ServiceError`` on 4xx/5xx."""
+        return self._call("POST", "/plan", self.request_body(model, task, camera_to_base, **inputs))
