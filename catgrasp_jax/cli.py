@@ -464,6 +464,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     # JAX's persistent compilation cache: the second run of a command skips most compiles.
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path.home() / ".cache" / "catgrasp-jax" / "jax"))
+    # ... every program, not only those over JAX's default 1 s of compile time: the service's warm
+    # start-up took 20.8 s with the default and 12.5 s with this on the 2-core CPU (bench_service.py).
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
