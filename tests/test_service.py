@@ -247,3 +247,38 @@ def test_plan_command_takes_robot_inputs_and_exits_3_on_refusal(tmp_path, view):
     data = json.loads((tmp_path / "grasp.json").read_text())
     assert data["status"] == "refused" and data["reason"] and "grasp" not in data
     assert main(args[:-4] + ["--intrinsics", str(tmp_path / "missing.json")]) == 2
+
+
+def test_serve_command_starts_answers_health_and_stops(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from catgrasp_jax.data import default_model_path
+    from catgrasp_jax.robot.client import PlanClient
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(tmp_path / "cache"))
+    cmd = [sys.executable, "-m", "catgrasp_jax", "serve", "--model", str(default_model_path("bottle")),
+           "--port", str(port), "--no-warmup"]  # fmt: skip
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        client = PlanClient(f"http://127.0.0.1:{port}", timeout=10)
+        deadline = time.time() + 120
+        while True:
+            assert proc.poll() is None, proc.stderr.read()[-2000:]
+            try:
+                health = client.health()
+                break
+            except OSError:
+                assert time.time() < deadline, "catgrasp serve did not answer"
+                time.sleep(0.2)
+        assert health["ready"] and list(health["models"]) == ["bottle"]
+    finally:
+        proc.terminate()  # uvicorn shuts down, then ends by the signal it caught (SIGTERM)
+        assert proc.wait(timeout=60) in (0, -15)
+    bad = subprocess.run(cmd[:5] + [str(tmp_path / "missing"), "--port", str(port)], env=env, capture_output=True,
+                         text=True, timeout=120)  # fmt: skip
+    assert bad.returncode == 2 and "catgrasp: error:" in bad.stderr
