@@ -114,7 +114,10 @@ class PlannerConfig:
       lazy_validation: validate the candidates one at a time, best objective first (unrejected ones
         before rejected ones), and stop at the first unrejected one that passes the threshold: the
         same choice as validating all (it is the best objective among the stable ones), in fewer
-        trials; the candidates after it keep NaN stability. One trial call per round.
+        trials; the candidates after it keep NaN stability. One trial call per round. None (the
+        default): lazy with C MuJoCo, where a trial costs the same in any call (a bottle, whose
+        symmetric starts end at 3-8 distinct yaws, validated 9-24 trials a scene instead of about 3),
+        all at once with MJX, where one batched call beats sequential rounds.
     """
 
     density: str = "laplace"
@@ -137,7 +140,7 @@ class PlannerConfig:
     seed: int = 0
     workspace: Workspace | None = None
     approach_distance: float = 0.0
-    lazy_validation: bool = False
+    lazy_validation: bool | None = None
 
 
 #: Spacing [m] of the open-hand checks along the approach path.
@@ -681,7 +684,12 @@ def plan_batch(
         return float(np.sum(w * (outs == SUCCESS)) / np.sum(w))
 
     trials: dict[tuple[int, int], list[tuple[int, float]]] = {}
-    if not config.lazy_validation:
+    lazy = config.lazy_validation
+    if lazy is None:
+        from catgrasp_jax.sim.api import resolve_backend
+
+        lazy = resolve_backend(config.backend) == "mujoco"
+    if not lazy:
         run(jobs)
     else:  # best objective first, unrejected before rejected; a scene stops at its first stable free one
         queue = {

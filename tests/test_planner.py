@@ -44,7 +44,7 @@ def novel_scene():
 
 @pytest.fixture(scope="module")
 def side_plan(mug_model, novel_scene):
-    return plan(novel_scene.cloud, mug_model, "side", backend="mujoco")
+    return plan(novel_scene.cloud, mug_model, "side", backend="mujoco", lazy_validation=False)
 
 
 def test_plan_holds_candidates_fits_and_a_consistent_choice(side_plan, mug_model):

@@ -351,7 +351,7 @@ def test_lazy_validation_chooses_what_validating_all_chooses(mug_model, robot_pl
 
     cloud = robot_plan.observation.cloud
     for task in ("top", "side"):
-        eager = plan(cloud, mug_model, task, backend="mujoco")
+        eager = plan(cloud, mug_model, task, backend="mujoco", lazy_validation=False)
         lazy = plan(cloud, mug_model, task, backend="mujoco", lazy_validation=True)
         assert eager.chosen == lazy.chosen and eager.rule == lazy.rule and eager.status == lazy.status
         np.testing.assert_array_equal(eager.pose, lazy.pose)
