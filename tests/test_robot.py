@@ -360,3 +360,36 @@ def test_lazy_validation_chooses_what_validating_all_chooses(mug_model, robot_pl
         for c in done:
             match = [e for e in eager.candidates if np.array_equal(e.pose, c.pose)][0]
             assert c.stability == match.stability
+
+
+def test_the_same_view_gets_the_same_plan_bit_for_bit_in_separate_processes(tmp_path, robot_view):
+    """Table plane, segmentation, registration, solve and validation are deterministic for a seed:
+    two fresh interpreters (run side by side) plan one depth image to identical bytes."""
+    import subprocess
+    import sys
+
+    np.save(tmp_path / "depth.npy", robot_view["depth_mm"])
+    np.save(tmp_path / "camera_to_base.npy", robot_view["camera_to_base"])
+    intr = robot_view["intrinsics"]
+    code = f"""
+import numpy as np
+from catgrasp_jax.data import default_model
+from catgrasp_jax.perception.depth import Intrinsics
+from catgrasp_jax.robot.planning import plan_robot
+g = plan_robot(default_model("mug"), "side", np.load({str(tmp_path / "camera_to_base.npy")!r}),
+               depth=np.load({str(tmp_path / "depth.npy")!r}),
+               intrinsics=Intrinsics({intr.fx!r}, {intr.fy!r}, {intr.cx!r}, {intr.cy!r}), backend="mujoco")
+print(g.table_to_base.tobytes().hex(), g.plan.pose.tobytes().hex(), g.status, g.plan.chosen)
+print([c.pose.tobytes().hex() for c in g.plan.candidates])
+"""
+    env = {**__import__("os").environ, "JAX_PLATFORMS": "cpu"}
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+        )
+        for _ in range(2)
+    ]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (_out, err) in zip(procs, outs, strict=True):
+        assert p.returncode == 0, err[-2000:]
+    assert outs[0][0] == outs[1][0] and len(outs[0][0]) > 100
