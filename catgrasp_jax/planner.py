@@ -21,11 +21,13 @@ returns a ``Plan``:
    that the full one sees twist out of the hand) on the ``validation_models`` best-fitting
    registered training models (model i placed at T_i). Its *expected stability* is the φ-weighted
    share of those models on which it succeeded. A candidate is rejected when the open hand contains
-   more than ``max_penetrating_points`` observed points (``sim.clearance``) or its palm is below
-   ``z_min``.
+   more than ``max_penetrating_points`` observed points (``sim.clearance``; with ``approach_distance``
+   also anywhere along the approach), its palm is below ``z_min`` or it leaves the ``workspace``.
+   With C MuJoCo the candidates are validated lazily (``PlannerConfig.lazy_validation``).
 5. **Choice**: the candidate with the highest objective among the unrejected ones whose expected
    stability is at least ``stability_threshold``; when none passes, the most stable unrejected one;
-   when every candidate is rejected, the most stable of all. ``Plan.rule`` says which rule chose.
+   when every candidate is rejected, the most stable of all. ``Plan.rule`` says which rule chose;
+   ``Plan.status`` is "ok" for the first rule and "refused" (with ``Plan.reason``) otherwise.
 
 The planner never sees the true object: it takes only the cloud, the model and the settings (a test
 runs it with every evaluation-only object absent from its inputs).
