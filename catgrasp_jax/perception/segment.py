@@ -1,6 +1,8 @@
 """Segment the object from the table: the paper's planar-support heuristic (§3.4).
 
-1. fit the dominant plane with RANSAC (open3d ``segment_plane``, seeded), orient its normal up;
+1. fit the dominant plane with a seeded RANSAC in NumPy (``fit_plane``; open3d's ``segment_plane``, used
+   before, runs its hypotheses on threads and returned another plane for the same points now and then:
+   the placement study then differed between two runs on one seed), orient its normal up;
 2. keep the points more than ``min_height`` above it (and below ``max_height``);
 3. cluster them (DBSCAN) and keep the largest cluster, or the one nearest ``near`` if given.
 """
@@ -18,21 +20,12 @@ __all__ = ["fit_plane", "fit_table_plane", "object_mask", "segment_object"]
 def fit_table_plane(
     points: np.ndarray, distance: float = 0.004, seed: int = 0, toward: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Plane (a, b, c, d) with a unit normal and the inlier mask (N,).
+    """Plane (a, b, c, d) with a unit normal and the inlier mask (N,): ``fit_plane`` (the same plane
+    for the same points and seed in every process).
 
     The normal points up (c > 0) in a z-up frame, or, with ``toward`` (3,) given (e.g. the camera's
     origin for a camera-frame cloud), to the side of the plane that ``toward`` is on."""
-    o3d.utility.random.seed(int(seed))
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
-    plane, inliers = pcd.segment_plane(distance_threshold=distance, ransac_n=3, num_iterations=500)
-    plane = np.asarray(plane, dtype=float)
-    plane /= np.linalg.norm(plane[:3])
-    side = plane[2] if toward is None else float(np.dot(plane[:3], toward) + plane[3])
-    if side < 0:
-        plane = -plane
-    mask = np.zeros(len(points), dtype=bool)
-    mask[np.asarray(inliers, dtype=int)] = True
-    return plane, mask
+    return fit_plane(points, distance, seed, toward)
 
 
 def fit_plane(
@@ -49,8 +42,9 @@ def fit_plane(
 
     ``hypotheses`` planes through seeded random point triples are scored on a seeded subset of at most
     ``score_points`` points (inliers within ``distance`` [m]); the best is refined twice by a least-
-    squares fit (SVD) to its inliers among a seeded subset of at most 5 x ``score_points``. The normal is oriented as in
-    ``fit_table_plane``. With a table in 30 % of the view, 500 triples all miss it with probability 1e-6.
+    squares fit (SVD) to its inliers among a seeded subset of at most 5 x ``score_points``. The normal
+    points up (c > 0), or toward ``toward``. With a table in 30 % of the view, 500 triples all miss it
+    with probability 1e-6.
     """
     points = np.asarray(points, dtype=np.float64)
     if len(points) < 3:
