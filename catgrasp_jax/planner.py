@@ -699,11 +699,15 @@ def plan_batch(
             for s, rows in enumerate(cands)
         }
         queue = {s: [c for c in q if len(cands[s][c]["vmodels"])] for s, q in queue.items()}
+        queue = {s: q for s, q in queue.items() if q}
         while queue:
             batch = {s: q.pop(0) for s, q in queue.items()}
             run([job for job in jobs if batch.get(job[0]) == job[1]])
             for s, c in batch.items():
-                if not queue[s] or (not cands[s][c]["rejected"] and stability(s, c) >= config.stability_threshold):
+                passed = not cands[s][c]["rejected"] and stability(s, c) >= config.stability_threshold
+                # the rejected ones matter only when every candidate is rejected (the last fallback)
+                only_rejected_left = not queue[s] or (cands[s][queue[s][0]]["rejected"] and not cands[s][c]["rejected"])
+                if passed or only_rejected_left:
                     del queue[s]
     timings["validation"] = time.perf_counter() - t0
 

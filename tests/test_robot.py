@@ -360,6 +360,8 @@ def test_lazy_validation_chooses_what_validating_all_chooses(mug_model, robot_pl
         for c in done:
             match = [e for e in eager.candidates if np.array_equal(e.pose, c.pose)][0]
             assert c.stability == match.stability
+    unvalidated = plan(cloud, mug_model, "top", backend="mujoco", validate=False)  # lazy with nothing to run
+    assert unvalidated.rule == "objective (not validated)" and not any(c.validated_on for c in unvalidated.candidates)
 
 
 def test_the_same_view_gets_the_same_plan_bit_for_bit_in_separate_processes(tmp_path, robot_view):
