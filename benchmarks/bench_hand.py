@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 import time
 from pathlib import Path
@@ -31,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from machine import device_name  # noqa: E402
+from machine import device_name, device_slug  # noqa: E402
 
 from catgrasp_jax.objects import DEFAULT_SET_SIZES, default_set  # noqa: E402
 from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
@@ -143,7 +142,7 @@ def main(argv=None) -> int:
     text = markdown(report)
     print(text)
     if not args.no_save:
-        tag = re.sub(r"[^a-z0-9]+", "_", report["device"].lower()).strip("_")
+        tag = device_slug(report["device"])
         base = ROOT / "benchmarks" / "results" / f"hand_{tag}"
         base.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
         base.with_suffix(".md").write_text(text)

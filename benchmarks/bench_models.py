@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
 
-    from machine import device_name
+    from machine import device_name, device_slug
 
     from catgrasp_jax.data import default_model
     from catgrasp_jax.experiments.scenes import make_test_scene
@@ -70,8 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     device = device_name()
     out = {"device": device, "command": "python benchmarks/bench_models.py " + " ".join(argv or sys.argv[1:]),
            "rows": rows}  # fmt: skip
-    slug = device.lower().replace("(", "").replace(")", "").replace(",", "").replace(" ", "_")
-    path = args.json or RESULTS / f"models_{slug}.json"
+    path = args.json or RESULTS / f"models_{device_slug(device)}.json"
     path.write_text(json.dumps(out, indent=1) + "\n")
     lines = [
         f"# One scene with each default model on {device}",

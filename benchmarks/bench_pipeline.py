@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 import time
 from pathlib import Path
@@ -103,7 +102,7 @@ def main(argv=None) -> int:
 
     import logging
 
-    from machine import device_name
+    from machine import device_name, device_slug
 
     logging.basicConfig(format="%(name)s: %(message)s")
     logging.getLogger("catgrasp_jax.sim.mjx_backend").setLevel(logging.INFO)
@@ -165,7 +164,7 @@ def main(argv=None) -> int:
     print(json.dumps(out, indent=1))
     if not args.quick:
         args.out.mkdir(parents=True, exist_ok=True)
-        slug = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
+        slug = device_slug(out["device"])
         mode = "novalidation" if args.no_validate else args.schedule
         base = args.out / f"pipeline_{slug}_{mode}"
         base.with_suffix(".json").write_text(json.dumps(out, indent=1))

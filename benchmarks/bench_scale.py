@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import sys
 import tempfile
 import time
@@ -122,7 +121,7 @@ def main(argv=None) -> int:
 
     import jax
     from bench_pipeline import VIEWS, load_scenes
-    from machine import device_name
+    from machine import device_name, device_slug
 
     from catgrasp_jax.data import default_model, default_model_path
     from catgrasp_jax.planner import PlannerConfig, register_many
@@ -171,7 +170,7 @@ def main(argv=None) -> int:
         "ray_registration": {"scenes": args.ray_scenes, "runs": ray_rows},
     }
     args.out.mkdir(parents=True, exist_ok=True)
-    slug = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
+    slug = device_slug(out["device"])
     base = args.out / f"scale_{slug}"
     out["command"] = "python benchmarks/bench_scale.py " + " ".join(argv if argv is not None else sys.argv[1:])
     base.with_suffix(".json").write_text(json.dumps(out, indent=1))

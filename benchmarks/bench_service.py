@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
 
-    from machine import device_name
+    from machine import device_name, device_slug
 
     from catgrasp_jax.robot.client import PlanClient
 
@@ -142,8 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": "python benchmarks/bench_service.py " + " ".join(argv or sys.argv[1:]),
         "starts": starts,
     }
-    slug = device.lower().replace("(", "").replace(")", "").replace(",", "").replace(" ", "_")
-    path = args.json or RESULTS / f"service_{slug}.json"
+    path = args.json or RESULTS / f"service_{device_slug(device)}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1) + "\n")
     lines = [

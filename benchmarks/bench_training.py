@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import sys
 import time
 from pathlib import Path
@@ -24,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from machine import device_name  # noqa: E402
+from machine import device_name, device_slug  # noqa: E402
 
 from catgrasp_jax.sim import resolve_backend  # noqa: E402
 from catgrasp_jax.sim.scene import build_scene  # noqa: E402
@@ -92,7 +91,7 @@ def main(argv=None) -> int:
 def _write(out: dict, model, args) -> None:
     """``training_<device>[_tag].json`` + ``.md`` (full runs of the whole default set only), ``--json``."""
     if not args.quick and args.objects is None:
-        tag = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_") + (f"_{args.tag}" if args.tag else "")
+        tag = device_slug(out["device"]) + (f"_{args.tag}" if args.tag else "")
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / f"training_{tag}.json").write_text(json.dumps(out, indent=2))
         cache = os.environ.get("JAX_COMPILATION_CACHE_DIR", "off")

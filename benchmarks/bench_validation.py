@@ -18,7 +18,6 @@ import argparse
 import dataclasses
 import json
 import os
-import re
 import sys
 import time
 from pathlib import Path
@@ -30,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from machine import device_name  # noqa: E402
+from machine import device_name, device_slug  # noqa: E402
 
 from catgrasp_jax.objects import make_object  # noqa: E402
 from catgrasp_jax.sim.mjx_backend import run_trials_mjx  # noqa: E402
@@ -185,7 +184,7 @@ def main(argv=None) -> int:
     out["mjx_best_over_mujoco_serial"] = best_mjx / serial
     print(f"best MJX / C MuJoCo on one core: {out['mjx_best_over_mujoco_serial']:.1f}x", flush=True)
 
-    tag = re.sub(r"[^a-z0-9]+", "_", out["device"].lower()).strip("_")
+    tag = device_slug(out["device"])
     tag = ("quick_" if args.quick else "") + tag + (f"_{args.tag}" if args.tag else "")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / f"validation_{tag}.json").write_text(json.dumps(out, indent=2))

@@ -8,6 +8,7 @@ with status 2; no traceback. ``catgrasp plan`` exits with 3 when it refuses
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 
@@ -54,9 +55,9 @@ def _workspace_from_args(args: argparse.Namespace):
 
     if not any(v is not None for v in (args.workspace_min, args.workspace_max, args.approach_axis)):
         return None
-    angle = None if args.approach_angle_deg is None else float(args.approach_angle_deg) * 3.141592653589793 / 180.0
-    if args.approach_axis is not None and angle is None:
-        angle = 3.141592653589793 / 4.0
+    angle = None
+    if args.approach_axis is not None:  # the cone's half-angle, 45 deg unless given
+        angle = math.radians(45.0 if args.approach_angle_deg is None else args.approach_angle_deg)
     return Workspace.make(
         args.workspace_min or (float("-inf"),) * 3, args.workspace_max or (float("inf"),) * 3, args.approach_axis, angle
     )

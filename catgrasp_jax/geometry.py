@@ -154,12 +154,12 @@ def inverse_pose(pose: ArrayLike) -> Array:
     return matrix_to_pose(inverse(pose_to_matrix(pose)))
 
 
-def transform_points(transform: ArrayLike, points: ArrayLike) -> Array:
+def transform_points(transform: ArrayLike, points: ArrayLike, xp: Any = jnp) -> Array:
     """Apply ``(..., 4, 4)`` transforms to ``(..., N, 3)`` points (metres)."""
-    transform = jnp.asarray(transform)
-    points = jnp.asarray(points)
+    transform = xp.asarray(transform)
+    points = xp.asarray(points)
     rot = transform[..., None, :3, :3]
-    return jnp.einsum("...ij,...j->...i", rot, points) + transform[..., None, :3, 3]
+    return xp.einsum("...ij,...j->...i", rot, points) + transform[..., None, :3, 3]
 
 
 def matrix_to_quaternion(rotation: ArrayLike, xp: Any = jnp) -> Array:

@@ -148,7 +148,7 @@ class Bounds:
             if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
                 raise CatgraspInputError(f"cone_axis must be a finite non-zero 3-vector, got {cone_axis}")
             if not (0.0 < float(cone_angle) <= math.pi):
-                raise CatgraspInputError(f"cone_angle must be in (0, pi] rad, got {cone_angle}")
+                raise CatgraspInputError(f"cone_angle (the cone's half-angle) must be in (0, pi] rad, got {cone_angle}")
             axis = axis / np.linalg.norm(axis)
             bounds = cls(lo, hi, jnp.asarray(axis), jnp.asarray(math.cos(float(cone_angle))))
         bounds.validate()

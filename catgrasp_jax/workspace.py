@@ -61,17 +61,9 @@ class Workspace(NamedTuple):
             raise CatgraspInputError(f"workspace min and max must be 3 numbers each, got {lower} and {upper}")
         if np.any(lo >= hi):
             raise CatgraspInputError(f"workspace min must be below max on every axis: {lo.tolist()} vs {hi.tolist()}")
-        if (approach_axis is None) != (approach_angle is None):
-            raise CatgraspInputError("an approach cone needs both its axis and its half-angle")
-        axis = None
-        if approach_axis is not None:
-            axis = np.asarray(approach_axis, dtype=float)
-            if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
-                raise CatgraspInputError(f"approach axis must be a finite non-zero 3-vector, got {approach_axis}")
-            axis = axis / np.linalg.norm(axis)
-            if not (0.0 < float(approach_angle) <= math.pi):
-                raise CatgraspInputError(f"approach half-angle must be in (0, pi] rad, got {approach_angle}")
-            approach_angle = float(approach_angle)
+        cone = Bounds.box(cone_axis=approach_axis, cone_angle=approach_angle)  # checks the cone
+        axis = np.asarray(cone.cone_axis, dtype=float) if approach_axis is not None else None
+        approach_angle = None if approach_angle is None else float(approach_angle)
         return cls(lo, hi, np.eye(4), axis, approach_angle)
 
     def in_frame(self, frame_to_new: np.ndarray) -> Workspace:

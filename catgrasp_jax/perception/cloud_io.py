@@ -9,7 +9,15 @@ import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError, CatgraspWarning
 
-__all__ = ["MIN_POINTS", "OBJECT_EXTENT_M", "load_cloud", "read_points", "table_in_cloud", "validate_cloud"]
+__all__ = [
+    "MIN_POINTS",
+    "OBJECT_EXTENT_M",
+    "load_cloud",
+    "read_points",
+    "table_in_cloud",
+    "units_that_fit",
+    "validate_cloud",
+]
 
 MIN_POINTS = 50
 MAX_EXTENT_M = 2.0
@@ -21,6 +29,12 @@ TABLE_BAND_M = 0.005
 TABLE_SHARE, TABLE_SPREAD = 0.25, 1.5
 
 _UNITS = ((100.0, "centimetres", "divide by 100"), (1000.0, "millimetres", "divide by 1000"))
+
+
+def units_that_fit(value: float, lo: float, hi: float) -> list[tuple[str, str]]:
+    """(name, what to do) of each unit (centimetres, millimetres) in which a length ``value`` that
+    should lie in [lo, hi] metres does."""
+    return [(name, how) for factor, name, how in _UNITS if lo <= value / factor <= hi]
 
 
 def validate_cloud(
@@ -61,7 +75,7 @@ def validate_cloud(
     extent = float(np.max(points.max(axis=0) - points.min(axis=0)))
     lo, hi = size_range or OBJECT_EXTENT_M
     if extent > MAX_EXTENT_M or (size_range is not None and extent > hi):
-        fits = [(name, how) for factor, name, how in _UNITS if lo <= extent / factor <= hi]
+        fits = units_that_fit(extent, lo, hi)
         if fits:
             name, how = " or ".join(f[0] for f in fits), "; ".join(f[1] for f in fits)
             raise CatgraspInputError(

@@ -1,6 +1,6 @@
 """Segment the object from the table: the paper's planar-support heuristic (§3.4).
 
-1. fit the dominant plane with a seeded RANSAC in NumPy (``fit_plane``; open3d's ``segment_plane``, used
+1. fit the dominant plane with a seeded RANSAC in NumPy (``fit_table_plane``; open3d's ``segment_plane``, used
    before, runs its hypotheses on threads and returned another plane for the same points now and then:
    the placement study then differed between two runs on one seed), orient its normal up;
 2. keep the points more than ``min_height`` above it (and below ``max_height``);
@@ -14,21 +14,10 @@ import open3d as o3d
 
 from catgrasp_jax.errors import CatgraspInputError
 
-__all__ = ["fit_plane", "fit_table_plane", "object_mask", "segment_object"]
+__all__ = ["fit_table_plane", "object_mask", "segment_object"]
 
 
 def fit_table_plane(
-    points: np.ndarray, distance: float = 0.004, seed: int = 0, toward: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """Plane (a, b, c, d) with a unit normal and the inlier mask (N,): ``fit_plane`` (the same plane
-    for the same points and seed in every process).
-
-    The normal points up (c > 0) in a z-up frame, or, with ``toward`` (3,) given (e.g. the camera's
-    origin for a camera-frame cloud), to the side of the plane that ``toward`` is on."""
-    return fit_plane(points, distance, seed, toward)
-
-
-def fit_plane(
     points: np.ndarray,
     distance: float = 0.004,
     seed: int = 0,
@@ -43,14 +32,19 @@ def fit_plane(
     ``hypotheses`` planes through seeded random point triples are scored on a seeded subset of at most
     ``score_points`` points (inliers within ``distance`` [m]); the best is refined twice by a least-
     squares fit (SVD) to its inliers among a seeded subset of at most 5 x ``score_points``. The normal
-    points up (c > 0), or toward ``toward``. With a table in 30 % of the view, 500 triples all miss it
-    with probability 1e-6.
+    points up (c > 0) in a z-up frame, or, with ``toward`` (3,) given (e.g. the camera's origin for a
+    camera-frame cloud), to the side of the plane that ``toward`` is on. With a table in 30 % of the
+    view, 500 triples all miss it with probability 1e-6.
     """
     points = np.asarray(points, dtype=np.float64)
     if len(points) < 3:
         raise CatgraspInputError(f"a plane needs at least 3 points, got {len(points)}")
     rng = np.random.default_rng([41, int(seed)])
-    score = points if len(points) <= score_points else points[rng.choice(len(points), score_points, replace=False)]
+
+    def subset(size: int) -> np.ndarray:
+        return points if len(points) <= size else points[rng.choice(len(points), size, replace=False)]
+
+    score = subset(score_points)
     tri = points[rng.integers(0, len(points), size=(hypotheses, 3))]  # (H, 3, 3)
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norms = np.linalg.norm(normals, axis=1)
@@ -60,7 +54,7 @@ def fit_plane(
     counts = np.sum(np.abs(score @ normals.T + offsets) < distance, axis=0)
     best = int(np.argmax(counts))
     plane = np.concatenate([normals[best], [offsets[best]]])
-    refine = points if len(points) <= 5 * score_points else points[rng.choice(len(points), 5 * score_points, False)]
+    refine = subset(5 * score_points)
     for _ in range(2):
         inliers = refine[np.abs(refine @ plane[:3] + plane[3]) < distance]
         if len(inliers) < 3:

@@ -26,7 +26,7 @@ import numpy as np
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import quaternion_to_matrix
 
-__all__ = ["MAX_TABLE_TILT_DEG", "load_transform", "parse_transform", "plane_in_frame", "table_frame"]
+__all__ = ["MAX_TABLE_TILT_DEG", "load_transform", "parse_transform", "plane_in_frame", "table_frame", "table_tilt_deg"]
 
 #: The table's normal may be at most this far [deg] from the base's +z (else camera_to_base is wrong).
 MAX_TABLE_TILT_DEG = 30.0
@@ -107,6 +107,12 @@ def plane_in_frame(plane: np.ndarray, transform: np.ndarray) -> np.ndarray:
     return np.concatenate([normal, [plane[3] - normal @ transform[:3, 3]]])
 
 
+def table_tilt_deg(plane_base: np.ndarray) -> float:
+    """Degrees between a plane's normal (a, b, c) and the base's +z."""
+    normal = np.asarray(plane_base[:3], dtype=float)
+    return math.degrees(math.acos(float(np.clip(normal[2] / np.linalg.norm(normal), -1.0, 1.0))))
+
+
 def table_frame(
     plane_base: np.ndarray, object_points_base: np.ndarray, max_tilt_deg: float | None = MAX_TABLE_TILT_DEG
 ) -> np.ndarray:
@@ -114,7 +120,7 @@ def table_frame(
     side) and the object's points (N, 3) in the base frame (module docstring)."""
     normal = np.asarray(plane_base[:3], dtype=float)
     normal = normal / np.linalg.norm(normal)
-    tilt = math.degrees(math.acos(float(np.clip(normal[2], -1.0, 1.0))))
+    tilt = table_tilt_deg(plane_base)
     if max_tilt_deg is not None and tilt > max_tilt_deg:
         raise CatgraspInputError(
             f"the table's normal is {tilt:.0f} deg from the base's z axis (at most {max_tilt_deg:g}): check "

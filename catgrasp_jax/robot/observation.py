@@ -3,7 +3,7 @@
 ``observe_depth(depth, intrinsics, camera_to_base)`` back-projects a depth image
 (``perception.depth``), ``observe_cloud(points, camera_to_base)`` takes a camera-frame cloud; both
 
-1. fit the table plane in the camera frame (``perception.segment.fit_plane``: a seeded RANSAC that gives
+1. fit the table plane in the camera frame (``perception.segment.fit_table_plane``: a seeded RANSAC that gives
    the same plane in every process, refined by least squares; its normal turned toward the camera) and
    refuse a view
    where it is not a table (fewer than ``MIN_TABLE_SHARE`` of the points on it, or tilted more than
@@ -23,9 +23,10 @@ from typing import NamedTuple
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError, CatgraspWarning
-from catgrasp_jax.geometry import inverse
+from catgrasp_jax.geometry import inverse, transform_points
+from catgrasp_jax.perception.cloud_io import units_that_fit
 from catgrasp_jax.perception.depth import DEPTH_RANGE_M, Intrinsics, depth_to_points, touches_border
-from catgrasp_jax.robot.frames import MAX_TABLE_TILT_DEG, plane_in_frame, table_frame
+from catgrasp_jax.robot.frames import MAX_TABLE_TILT_DEG, plane_in_frame, table_frame, table_tilt_deg
 
 __all__ = ["MIN_TABLE_SHARE", "Observation", "observe_cloud", "observe_depth"]
 
@@ -54,10 +55,6 @@ class Observation(NamedTuple):
     timings: dict[str, float]
 
 
-def _transform(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
-    return points @ matrix[:3, :3].T + matrix[:3, 3]
-
-
 def observe_cloud(
     points: np.ndarray,
     camera_to_base: np.ndarray,
@@ -74,7 +71,7 @@ def observe_cloud(
     ``pixels`` (N, 2) (row, column) and ``image_shape`` (H, W), when the cloud comes from an image,
     let it refuse an object cut by the border.
     """
-    from catgrasp_jax.perception.segment import fit_plane, object_mask
+    from catgrasp_jax.perception.segment import fit_table_plane, object_mask
 
     t0 = time.perf_counter()
     points = np.asarray(points, dtype=np.float64)
@@ -91,28 +88,21 @@ def observe_cloud(
     distance = float(np.median(np.linalg.norm(points, axis=1)))
     lo, hi = DEPTH_RANGE_M
     if not (lo <= distance <= hi):
-        hint = next(
-            (
-                f": it looks like {n}, not metres"
-                for f, n in ((1000.0, "millimetres"), (100.0, "centimetres"))
-                if lo <= distance / f <= hi
-            ),
-            "",
-        )
+        fits = units_that_fit(distance, lo, hi)
         raise CatgraspInputError(
             f"the cloud's median distance from the camera is {distance:g}, outside a depth camera's {lo:g}-{hi:g} m"
-            + hint
+            + (f": it looks like {' or '.join(n for n, _ in fits)}, not metres" if fits else "")
         )
-    plane_cam, _ = fit_plane(points, distance=TABLE_BAND_M, seed=seed, toward=np.zeros(3))
+    plane_cam, _ = fit_table_plane(points, distance=TABLE_BAND_M, seed=seed, toward=np.zeros(3))
     on_plane = np.abs(points @ plane_cam[:3] + plane_cam[3]) < TABLE_BAND_M
     if np.mean(on_plane) < MIN_TABLE_SHARE:
         raise CatgraspInputError(
             f"no table plane found: the largest plane holds {np.mean(on_plane):.0%} of the view's points (at least "
             f"{MIN_TABLE_SHARE:.0%} needed); the camera must see the table around the object"
         )
-    points_base = _transform(camera_to_base, points)
+    points_base = transform_points(camera_to_base, points, np)
     plane_base = plane_in_frame(plane_cam, camera_to_base)
-    tilt = float(np.degrees(np.arccos(np.clip(plane_base[2] / np.linalg.norm(plane_base[:3]), -1.0, 1.0))))
+    tilt = table_tilt_deg(plane_base)
     if max_tilt_deg is not None and tilt > max_tilt_deg:
         raise CatgraspInputError(
             f"no table plane found: the largest plane in view ({np.mean(on_plane):.0%} of the points) is {tilt:.0f} "
@@ -120,11 +110,15 @@ def observe_cloud(
             "object, and camera_to_base must map camera points into the robot base (metres, base z up)"
         )
     # A provisional table frame (origin under the camera) to segment in z-up coordinates.
-    provisional = table_frame(plane_base, camera_to_base[None, :3, 3], max_tilt_deg)
-    to_table = np.asarray(inverse(provisional, np))
-    near_table = None if near is None else _transform(to_table, np.asarray(near, dtype=float)[None])[0]
+    provisional = table_frame(plane_base, camera_to_base[None, :3, 3], max_tilt_deg=None)  # checked above
+    to_table = inverse(provisional, np)
+    near_table = None if near is None else transform_points(to_table, np.asarray(near, dtype=float)[None], np)[0]
     mask = object_mask(
-        _transform(to_table, points_base), np.array([0.0, 0.0, 1.0, 0.0]), min_height, max_height, near=near_table
+        transform_points(to_table, points_base, np),
+        np.array([0.0, 0.0, 1.0, 0.0]),
+        min_height,
+        max_height,
+        near=near_table,
     )
     if pixels is not None and image_shape is not None:
         edge = touches_border(np.asarray(pixels)[mask], image_shape)
@@ -133,8 +127,8 @@ def observe_cloud(
                 f"the object is cut by the image border ({edge} of its {int(mask.sum())} pixels lie at the edge): "
                 "move the camera so that the whole object is in view"
             )
-    table_to_base = table_frame(plane_base, points_base[mask], max_tilt_deg)
-    cloud = _transform(np.asarray(inverse(table_to_base, np)), points_base[mask])
+    table_to_base = table_frame(plane_base, points_base[mask], max_tilt_deg=None)
+    cloud = transform_points(inverse(table_to_base, np), points_base[mask], np)
     timings = {"segment": time.perf_counter() - t0}
     return Observation(cloud, table_to_base, np.asarray(camera_to_base, float), points_base, mask, plane_cam, timings)
 

@@ -26,6 +26,7 @@ from catgrasp_jax.geometry import matrix_to_quaternion, pose_to_matrix
 from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.planner import Plan
 from catgrasp_jax.robot.observation import Observation
+from catgrasp_jax.sim.trial import TrialConfig
 
 __all__ = ["APPROACH_DISTANCE", "RobotGrasp", "StampedPose", "robot_grasp"]
 
@@ -126,8 +127,6 @@ def robot_grasp(
     timings: dict[str, float] | None = None,
 ) -> RobotGrasp:
     """The base-frame ``RobotGrasp`` of a table-frame ``plan`` of ``observation``'s cloud."""
-    from catgrasp_jax.sim.trial import TrialConfig
-
     lift_height = TrialConfig().lift_height if lift_height is None else float(lift_height)
     table_to_base = np.asarray(observation.table_to_base, dtype=np.float64)
     grasp = table_to_base @ pose_to_matrix(np.asarray(plan.pose, dtype=np.float64), np)

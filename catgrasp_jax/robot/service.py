@@ -30,7 +30,10 @@ from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
 
 from catgrasp_jax.errors import CatgraspError, CatgraspInputError
+from catgrasp_jax.geometry import inverse, transform_points
+from catgrasp_jax.perception.camera import kinect_camera
 from catgrasp_jax.planner import PlannerConfig
+from catgrasp_jax.robot.planning import plan_robot
 from catgrasp_jax.robot.request import parse_request
 from catgrasp_jax.training.store import CategoryModel, load_model
 
@@ -45,9 +48,6 @@ log = logging.getLogger("catgrasp.serve")
 def warmup_view(model: CategoryModel) -> tuple[np.ndarray, np.ndarray]:
     """A camera-frame cloud (with a table) of the model's first object and its camera_to_base: the
     input the warm-up plans on (the base frame is the table frame here)."""
-    from catgrasp_jax.geometry import inverse
-    from catgrasp_jax.perception.camera import kinect_camera
-
     obj_cloud = np.asarray(model.clouds[0], dtype=float)
     height = float(obj_cloud[:, 2].max())
     camera = kinect_camera(target=np.array([0.0, 0.0, 0.5 * height]), distance=0.7, elevation_deg=40.0)
@@ -55,8 +55,7 @@ def warmup_view(model: CategoryModel) -> tuple[np.ndarray, np.ndarray]:
     table = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
     table = np.concatenate([table, np.zeros((len(table), 1))], axis=1)
     world = np.concatenate([table, obj_cloud])
-    to_camera = np.asarray(inverse(camera.pose, np))
-    return world @ to_camera[:3, :3].T + to_camera[:3, 3], camera.pose
+    return transform_points(inverse(camera.pose, np), world, np), camera.pose
 
 
 class PlanService:
@@ -84,8 +83,6 @@ class PlanService:
 
     def warm_up(self) -> float:
         """Plan once per model and task (compiles; builds the trial scenes). Returns seconds."""
-        from catgrasp_jax.robot.planning import plan_robot
-
         t0 = time.perf_counter()
         for name, model in self.models.items():
             cloud, camera_to_base = warmup_view(model)
@@ -110,8 +107,6 @@ class PlanService:
 
     def plan(self, body) -> dict:
         """Answer a decoded request body; ``CatgraspInputError`` for a bad one."""
-        from catgrasp_jax.robot.planning import plan_robot
-
         t0 = time.perf_counter()
         request = parse_request(body)
         if request.model not in self.models:
