@@ -69,7 +69,7 @@ def run_demo(
     scene = make_test_scene(mug, seed=int(seed), name=mug.name)
     bar.update(1)
     bar.set_postfix_str("planning (the first run compiles)")
-    p = plan(scene.cloud, model, task, density=density, solver=solver)
+    p = plan(scene.cloud, model, task, density=density, solver=solver, viewpoint=scene.camera_position)
     bar.update(1)
     bar.set_postfix_str("scoring on the true mug")
     chosen, single = score_grasps(

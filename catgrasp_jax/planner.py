@@ -24,10 +24,14 @@ returns a ``Plan``:
    more than ``max_penetrating_points`` observed points (``sim.clearance``; with ``approach_distance``
    also anywhere along the approach), its palm is below ``z_min`` or it leaves the ``workspace``.
    With C MuJoCo the candidates are validated lazily (``PlannerConfig.lazy_validation``).
+   Membership (beyond the paper): the registration's two-sided fit (``perception.membership``)
+   says whether the cloud looks like an object of the category at all; below ``min_membership``
+   the plan is refused ("no model fits") whatever the candidates' checks.
 5. **Choice**: the candidate with the highest objective among the unrejected ones whose expected
    stability is at least ``stability_threshold``; when none passes, the most stable unrejected one;
    when every candidate is rejected, the most stable of all. ``Plan.rule`` says which rule chose;
-   ``Plan.status`` is "ok" for the first rule and "refused" (with ``Plan.reason``) otherwise.
+   ``Plan.status`` is "ok" for the first rule and "refused" (with ``Plan.reason``) otherwise, or
+   when the cloud is no member of the category.
 
 The planner never sees the true object: it takes only the cloud, the model and the settings (a test
 runs it with every evaluation-only object absent from its inputs).
@@ -40,10 +44,8 @@ of every scene.
 from __future__ import annotations
 
 import os
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from typing import NamedTuple
@@ -56,7 +58,9 @@ from catgrasp_jax.geometry import compose_poses, euler_to_matrix
 from catgrasp_jax.objective import ObjectiveConfig, log_phi, make_scene
 from catgrasp_jax.optimize import Bounds, MultistartResult, SolverOptions, solve
 from catgrasp_jax.perception.cloud_io import table_in_cloud, validate_cloud
+from catgrasp_jax.perception.membership import membership_score
 from catgrasp_jax.perception.registration import Fit, RegistrationParams, register_all
+from catgrasp_jax.processes import caller_script_hidden
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.store import CategoryModel
 from catgrasp_jax.workspace import Workspace
@@ -120,6 +124,10 @@ class PlannerConfig:
         default): lazy with C MuJoCo, where a trial costs the same in any call (a bottle, whose
         symmetric starts end at 3-8 distinct yaws, validated 9-24 trials a scene instead of about 3),
         all at once with MJX, where one batched call beats sequential rounds.
+      min_membership: the least membership score (``perception.membership``) of a cloud the plan is
+        not refused for; None: the model's calibrated threshold (``info["min_membership"]``, written
+        by ``benchmarks/bench_membership.py --write-models``), else ``DEFAULT_MIN_MEMBERSHIP``; 0: never
+        refuse for membership.
     """
 
     density: str = "laplace"
@@ -143,8 +151,11 @@ class PlannerConfig:
     workspace: Workspace | None = None
     approach_distance: float = 0.0
     lazy_validation: bool | None = None
+    min_membership: float | None = None
 
 
+#: The membership threshold of a model without a calibrated one.
+DEFAULT_MIN_MEMBERSHIP = 0.8
 #: Spacing [m] of the open-hand checks along the approach path.
 APPROACH_STEP = 0.01
 #: ``Plan.status`` values.
@@ -197,6 +208,8 @@ class Plan:
         workspace, expected stability >= the threshold; or, unvalidated, unrejected), else
         ``"refused"``: ``pose`` is then the best of what failed, for inspection, not for a robot.
       reason: why it was refused ("" when ok).
+      membership: the cloud's membership score in the category (``perception.membership``; NaN when
+        the fits given lack it) and membership_threshold the threshold it was held to.
     """
 
     pose: np.ndarray
@@ -214,6 +227,8 @@ class Plan:
     timings: dict[str, float]
     status: str = "ok"
     reason: str = ""
+    membership: float = float("nan")
+    membership_threshold: float = 0.0
 
     @property
     def candidate(self) -> Candidate:
@@ -244,6 +259,8 @@ class Plan:
         return {
             "status": self.status,
             "reason": self.reason,
+            "membership": None if np.isnan(self.membership) else float(self.membership),
+            "membership_threshold": float(self.membership_threshold),
             "pose": [float(x) for x in self.pose],
             "spread": float(self.spread),
             "task": self.task,
@@ -272,6 +289,8 @@ class Plan:
                     "epsilon": f.epsilon,
                     "sigma": f.sigma,
                     "inlier_fraction": f.inlier_fraction,
+                    "explained": None if np.isnan(f.explained) else f.explained,
+                    "coverage": None if np.isnan(f.coverage) else f.coverage,
                 }
                 for f in self.fits
             ],
@@ -394,33 +413,9 @@ def _init_worker(clouds: list[np.ndarray]) -> None:
     _WORKER_MODELS = clouds
 
 
-def _register_one(args: tuple[np.ndarray, RegistrationParams, int]) -> list[Fit]:
-    cloud, params, seed = args
-    return register_all(cloud, _WORKER_MODELS, params, seed)
-
-
-@contextmanager
-def _caller_script_hidden():
-    """Start spawned workers without re-running the caller's ``__main__`` script in each of them.
-
-    A spawned process imports the parent's main module (by path or module name) before it runs its
-    task. The registration workers need nothing from it (their functions live here), and a script
-    that calls the planner at module level, with no ``if __name__ == "__main__":`` guard, would run
-    again in every worker: the nested pool there raises and the parent's pool waits forever (seen
-    with Python 3.11). So the main module's ``__spec__`` and ``__file__`` are set aside while the
-    processes start, and put back after.
-    """
-    main = sys.modules.get("__main__")
-    saved = {k: main.__dict__[k] for k in ("__spec__", "__file__") if main is not None and k in main.__dict__}
-    try:
-        if main is not None:
-            main.__dict__.pop("__file__", None)
-            if "__spec__" in saved:
-                main.__spec__ = None
-        yield
-    finally:
-        if main is not None:
-            main.__dict__.update(saved)
+def _register_one(args: tuple[np.ndarray, RegistrationParams, int, np.ndarray | None]) -> list[Fit]:
+    cloud, params, seed, viewpoint = args
+    return register_all(cloud, _WORKER_MODELS, params, seed, viewpoint=viewpoint)
 
 
 def object_size_range(model: CategoryModel) -> tuple[float, float]:
@@ -446,17 +441,24 @@ def check_cloud(cloud: np.ndarray, model: CategoryModel, source: str = "cloud") 
 
 
 def register_many(
-    clouds: list[np.ndarray], model: CategoryModel, params: RegistrationParams, seed: int = 0, workers: int = 0
+    clouds: list[np.ndarray],
+    model: CategoryModel,
+    params: RegistrationParams,
+    seed: int = 0,
+    workers: int = 0,
+    viewpoints: list[np.ndarray | None] | None = None,
 ) -> list[list[Fit]]:
     """Register every cloud to every model cloud; several clouds go to a pool of spawned processes.
 
     Every cloud is checked first (``check_cloud``: shape, units by the objects' size, non-finite rows,
-    the table still in it)."""
+    the table still in it). ``viewpoints``: each cloud's camera position (3,) [m] or None, for the
+    fits' coverage (``perception.membership``)."""
+    viewpoints = _viewpoints(viewpoints, len(clouds))
     clouds = [check_cloud(c, model, f"cloud {i}" if len(clouds) > 1 else "cloud") for i, c in enumerate(clouds)]
     workers = workers or min(16, os.cpu_count() or 1)
     models = list(model.clouds)
     if workers <= 1 or len(clouds) < 2 * workers:  # few clouds: the models of each on threads instead
-        return [register_all(c, models, params, seed, threads=workers) for c in clouds]
+        return [register_all(c, models, params, seed, workers, v) for c, v in zip(clouds, viewpoints, strict=True)]
     # The workers inherit the environment at spawn: keep their JAX on the CPU (no GPU claimed).
     saved = {k: os.environ.get(k) for k in ("JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")}
     os.environ.update(JAX_PLATFORMS="cpu", XLA_PYTHON_CLIENT_PREALLOCATE="false")
@@ -464,8 +466,9 @@ def register_many(
         with ProcessPoolExecutor(
             workers, mp_context=get_context("spawn"), initializer=_init_worker, initargs=(models,)
         ) as pool:
-            with _caller_script_hidden():  # the workers start at the first submit, inside map
-                results = pool.map(_register_one, [(c, params, seed) for c in clouds], chunksize=4)
+            with caller_script_hidden():  # the workers start at the first submit, inside map
+                jobs = [(c, params, seed, v) for c, v in zip(clouds, viewpoints, strict=True)]
+                results = pool.map(_register_one, jobs, chunksize=4)
             return list(results)
     finally:
         for k, v in saved.items():
@@ -473,6 +476,39 @@ def register_many(
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def _viewpoints(viewpoints: list | None, count: int) -> list[np.ndarray | None]:
+    """One checked camera position (3,) [m] or None per cloud."""
+    if viewpoints is None:
+        return [None] * count
+    if len(viewpoints) != count:
+        raise CatgraspInputError(f"{len(viewpoints)} viewpoints for {count} clouds")
+    out = []
+    for v in viewpoints:
+        if v is not None:
+            v = np.asarray(v, dtype=float)
+            if v.shape != (3,) or not np.all(np.isfinite(v)):
+                raise CatgraspInputError(f"a viewpoint must be 3 finite numbers (the camera's position, m), got {v}")
+        out.append(v)
+    return out
+
+
+def membership_threshold(model: CategoryModel, config: PlannerConfig) -> float:
+    """The membership threshold ``config`` holds ``model``'s clouds to (``PlannerConfig.min_membership``)."""
+    if config.min_membership is not None:
+        return float(config.min_membership)
+    return float(model.info.get("min_membership", DEFAULT_MIN_MEMBERSHIP))
+
+
+def membership(fits: list[Fit]) -> float:
+    """A cloud's membership score from its fits (``perception.membership.membership_score``; NaN when
+    the fits lack the two-sided scores, e.g. fits made before they existed)."""
+    explained = np.array([f.explained for f in fits])
+    cover = np.array([f.coverage for f in fits])
+    if not (np.all(np.isfinite(explained)) and np.all(np.isfinite(cover))):
+        return float("nan")
+    return membership_score(explained, cover)[0]
 
 
 # --------------------------------------------------------------------------- candidates
@@ -508,19 +544,25 @@ def plan(
     task: str,
     config: PlannerConfig | None = None,
     fits: list[Fit] | None = None,
+    viewpoint: np.ndarray | None = None,
     **changes,
 ) -> Plan:
     """Plan a ``task`` grasp for the object seen as ``cloud`` (N, 3) [m, world, table removed].
 
     Keyword arguments override ``PlannerConfig`` fields, e.g. ``plan(cloud, model, "top",
     density="gaussian", solver="nelder_mead")``. See the module docstring for the stages.
+    ``viewpoint`` (3,): the camera's position in the cloud's frame [m], when known: the membership
+    test then checks the model's surface that this camera sees (without it, the most charitable of
+    ``perception.membership.BLIND_VIEWS``).
 
     Raises:
       CatgraspInputError: a bad cloud (``check_cloud``: too few points, transposed, centimetres or
         millimetres, the table still in it), an unknown task, density or
         solver, or a model without a demonstration of the task.
     """
-    return plan_batch([cloud], model, task, config, fits=None if fits is None else [fits], **changes)[0]
+    viewpoints = None if viewpoint is None else [viewpoint]
+    fits_ = None if fits is None else [fits]
+    return plan_batch([cloud], model, task, config, fits=fits_, viewpoints=viewpoints, **changes)[0]
 
 
 def plan_batch(
@@ -530,6 +572,7 @@ def plan_batch(
     config: PlannerConfig | None = None,
     fits: list[list[Fit]] | None = None,
     workspaces: list[Workspace | None] | None = None,
+    viewpoints: list[np.ndarray | None] | None = None,
     **changes,
 ) -> list[Plan]:
     """``plan`` for many clouds: registration over processes, one solve, one batch of trials.
@@ -537,7 +580,7 @@ def plan_batch(
     ``fits`` (one list per cloud, e.g. from ``register_many``) skips the registration, to plan the same
     views with several densities or solvers. ``workspaces`` (one per cloud, in each cloud's table
     frame) replaces ``config.workspace`` scene by scene (views from robots or cameras placed
-    differently).
+    differently). ``viewpoints``: each cloud's camera position [m] or None (``plan``'s ``viewpoint``).
     """
     import dataclasses
 
@@ -547,6 +590,7 @@ def plan_batch(
     config = dataclasses.replace(config or PlannerConfig(), **changes)
     _check_task(model, task)
     obj_cfg = _objective_config(model, config)
+    threshold = membership_threshold(model, config)
     trial = config.trial if config.trial is not None else TrialConfig()
     if len(clouds) == 0:
         return []
@@ -560,7 +604,7 @@ def plan_batch(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if fits is None:
-        all_fits = register_many(list(clouds), model, config.registration, config.seed, config.workers)
+        all_fits = register_many(list(clouds), model, config.registration, config.seed, config.workers, viewpoints)
     else:
         if len(fits) != len(clouds):
             raise CatgraspInputError(f"{len(fits)} fit lists for {len(clouds)} clouds")
@@ -739,6 +783,16 @@ def plan_batch(
             )
         chosen, rule = _choose(candidates, config)
         status, reason = _verdict(candidates[chosen], rule, config)
+        score = membership(all_fits[s])
+        if score < threshold:  # NaN (no two-sided scores) never refuses
+            status, reason = (
+                STATUSES[1],
+                (
+                    f"no model fits: membership {score:.2f} < {threshold:.2f} (the shares of the cloud near the "
+                    f"best-fitting {model.category} model and of that model's visible surface near the cloud): "
+                    f"not a {model.category}, or too partial a view to tell"
+                ),
+            )
         scene_result = MultistartResult(*[None if a is None else a[s] for a in result])
         plans.append(
             Plan(
@@ -757,6 +811,8 @@ def plan_batch(
                 timings=dict(share) if n_scenes > 1 else dict(timings),
                 status=status,
                 reason=reason,
+                membership=score,
+                membership_threshold=threshold,
             )
         )
     return plans

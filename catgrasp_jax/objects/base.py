@@ -103,6 +103,9 @@ class GraspObject:
         types are fixed, so MJX can batch over objects by swapping sizes and positions.
       parts: watertight visual pieces with densities; ``mesh`` is their concatenation.
       mass [kg], com (3,) [m], inertia (3, 3) [kg m^2] about the centre of mass, object frame.
+      surface: the visual surface when it is not the parts' (an imported mesh that is still open
+        after repair: rendered, sampled and registered as it is, while its mass properties come
+        from a closed version; ``objects.mesh_import``); None: ``mesh`` is the parts'.
     """
 
     name: str
@@ -113,16 +116,20 @@ class GraspObject:
     mass: float
     com: np.ndarray
     inertia: np.ndarray
+    surface: trimesh.Trimesh | None = None
 
     @property
     def mesh(self) -> trimesh.Trimesh:
-        """All parts as one triangle mesh (every part is watertight on its own)."""
+        """The visual surface: ``surface`` when given, else all parts as one triangle mesh (every
+        part is watertight on its own)."""
+        if self.surface is not None:
+            return self.surface
         return trimesh.util.concatenate([p.mesh for p in self.parts])
 
     @property
     def max_radius(self) -> float:
         """Largest distance [m] from the centre of mass to the surface (GraspIt's torque scale)."""
-        vertices = np.concatenate([p.mesh.vertices for p in self.parts])
+        vertices = np.asarray(self.mesh.vertices)
         return float(np.max(np.linalg.norm(vertices - self.com, axis=1)))
 
     @property
@@ -142,11 +149,15 @@ def build_object(
     params: dict[str, float],
     primitives: list[Primitive],
     parts: list[Part],
+    surface: trimesh.Trimesh | None = None,
 ) -> GraspObject:
-    """Assemble and check a ``GraspObject``; mass properties come from the parts."""
+    """Assemble and check a ``GraspObject``; mass properties come from the (watertight) parts, the
+    visual surface is ``surface`` when given (it may be open), else the parts."""
     for part in parts:
         if not part.mesh.is_watertight:
             raise CatgraspInputError(f"object {name!r}: a visual part is not watertight")
+    if not parts:
+        raise CatgraspInputError(f"object {name!r}: no watertight part to take the mass from")
     mass, com, inertia = mass_properties(parts)
     if not (np.isfinite(mass) and mass > 0):
         raise CatgraspInputError(f"object {name!r}: mass {mass} is not positive")
@@ -159,4 +170,5 @@ def build_object(
         mass=mass,
         com=com,
         inertia=inertia,
+        surface=surface,
     )

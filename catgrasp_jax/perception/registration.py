@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import matrix_to_pose
 from catgrasp_jax.perception.cloud_io import validate_cloud
+from catgrasp_jax.perception.membership import coverage
 
 __all__ = [
     "Fit",
@@ -73,7 +74,12 @@ def voxel_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RegistrationParams:
-    """Registration settings (fractions of the model's bounding-box diagonal, counts)."""
+    """Registration settings (fractions of the model's bounding-box diagonal, counts).
+
+    ``coverage_factor`` (voxels) is the membership radius of ``Fit.explained`` / ``Fit.coverage``;
+    ``coverage_floor`` [m] (plus one voxel) the height below which model points are not expected in
+    the segmented cloud (``perception.segment.segment_object``'s ``min_height``).
+    """
 
     voxel_fraction: float = 0.035
     normal_factor: float = 2.0
@@ -87,6 +93,8 @@ class RegistrationParams:
     yaw_hypotheses: int = 12
     icp_points: int = 300
     deterministic: bool = True
+    coverage_factor: float = 3.0
+    coverage_floor: float = 0.006
 
 
 class Fit(NamedTuple):
@@ -97,6 +105,10 @@ class Fit(NamedTuple):
       epsilon: sum of truncated squared distances [m^2]; epsilon_mean: their mean [m^2].
       sigma: standard deviation of the squared distances [m^2]. inlier_fraction: in [0, 1].
       seconds: wall time of this registration.
+      explained: the share of observed points within the membership radius (``coverage_factor``
+        voxels, looser than ``d_max``: novel shapes differ from the models) of the registered model.
+      coverage: the share of the registered model's visible surface within that radius of an
+        observed point (``perception.membership``). NaN when not computed.
     """
 
     transform: np.ndarray
@@ -106,6 +118,8 @@ class Fit(NamedTuple):
     sigma: float
     inlier_fraction: float
     seconds: float
+    explained: float = float("nan")
+    coverage: float = float("nan")
 
 
 def _pcd(points: np.ndarray):
@@ -219,7 +233,12 @@ def model_voxel(models: list[np.ndarray], params: RegistrationParams) -> float:
 
 
 def register_prepared(
-    observed: Prepared, model: Prepared, voxel: float, params: RegistrationParams = RegistrationParams(), seed: int = 0
+    observed: Prepared,
+    model: Prepared,
+    voxel: float,
+    params: RegistrationParams = RegistrationParams(),
+    seed: int = 0,
+    viewpoint: np.ndarray | None = None,
 ) -> Fit:
     """``register`` on prepared clouds (reuse them across models and scenes)."""
     t0 = time.perf_counter()
@@ -277,11 +296,19 @@ def register_prepared(
             best, best_scores = transform, scores
     eps, eps_mean, sigma, inliers = best_scores
     pose = np.asarray(matrix_to_pose(best), dtype=float)
-    return Fit(best, pose, eps, eps_mean, sigma, inliers, time.perf_counter() - t0)
+    radius = params.coverage_factor * voxel
+    explained = _scores(observed.points, model.tree, best, radius)[3]
+    moved = model.points @ best[:3, :3].T + best[:3, 3]
+    share = coverage(observed.tree, moved, 2.0 * voxel, radius, params.coverage_floor + voxel, viewpoint)
+    return Fit(best, pose, eps, eps_mean, sigma, inliers, time.perf_counter() - t0, explained, share)
 
 
 def register(
-    cloud: np.ndarray, model: np.ndarray, params: RegistrationParams = RegistrationParams(), seed: int = 0
+    cloud: np.ndarray,
+    model: np.ndarray,
+    params: RegistrationParams = RegistrationParams(),
+    seed: int = 0,
+    viewpoint: np.ndarray | None = None,
 ) -> Fit:
     """Register ``model`` (M, 3) points in its object frame [m] to the observed ``cloud`` (N, 3) [m].
 
@@ -296,6 +323,7 @@ def register(
         voxel,
         params,
         seed,
+        viewpoint,
     )
     return fit._replace(seconds=time.perf_counter() - t0)
 
@@ -306,6 +334,7 @@ def register_all(
     params: RegistrationParams = RegistrationParams(),
     seed: int = 0,
     threads: int = 1,
+    viewpoint: np.ndarray | None = None,
 ) -> list[Fit]:
     """Register the cloud to every model (one voxel size for the category; the cloud prepared once).
 
@@ -316,7 +345,8 @@ def register_all(
     observed = prepare(cloud, voxel, params, "observed cloud")
 
     def one(i: int) -> Fit:
-        return register_prepared(observed, prepare(models[i], voxel, params, f"model cloud {i}"), voxel, params, seed)
+        model = prepare(models[i], voxel, params, f"model cloud {i}")
+        return register_prepared(observed, model, voxel, params, seed, viewpoint)
 
     if threads <= 1 or not params.upright or len(models) < 2:
         return [one(i) for i in range(len(models))]

@@ -88,11 +88,13 @@ def plan_robot(
     obs = observe(np.asarray(camera_to_base, dtype=float), depth, intrinsics, cloud, near, seed)
     base_to_table = np.asarray(inverse(obs.table_to_base, np))
     table_workspace = None if workspace is None else workspace.in_frame(base_to_table)
+    camera_in_table = base_to_table[:3, :3] @ obs.camera_to_base[:3, 3] + base_to_table[:3, 3]
     p = plan(
         obs.cloud,
         model,
         task,
         config,
+        viewpoint=camera_in_table,  # the membership test knows what the camera saw
         workspace=table_workspace,
         approach_distance=float(approach_distance),
         **changes,

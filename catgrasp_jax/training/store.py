@@ -31,7 +31,7 @@ import trimesh
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive
 
-__all__ = ["SCHEMA_VERSION", "CategoryModel", "Demonstration", "load_model", "save_model"]
+__all__ = ["SCHEMA_VERSION", "CategoryModel", "Demonstration", "load_model", "save_model", "update_info"]
 
 SCHEMA_VERSION = 1
 
@@ -133,9 +133,15 @@ def _object_json(obj: GraspObject, k: int, arrays: dict[str, np.ndarray]) -> dic
         arrays[f"o{k}_part{j}_vertices"] = np.asarray(part.mesh.vertices, dtype=np.float64)
         arrays[f"o{k}_part{j}_faces"] = np.asarray(part.mesh.faces, dtype=np.int64)
         parts.append({"density": part.density, "vertices": f"o{k}_part{j}_vertices", "faces": f"o{k}_part{j}_faces"})
+    surface = None
+    if obj.surface is not None:
+        arrays[f"o{k}_surface_vertices"] = np.asarray(obj.surface.vertices, dtype=np.float64)
+        arrays[f"o{k}_surface_faces"] = np.asarray(obj.surface.faces, dtype=np.int64)
+        surface = {"vertices": f"o{k}_surface_vertices", "faces": f"o{k}_surface_faces"}
     return {
         "name": obj.name,
         "category": obj.category,
+        "surface": surface,
         "params": {k_: float(v) for k_, v in obj.params.items()},
         "primitives": prims,
         "parts": parts,
@@ -197,6 +203,18 @@ def save_model(model: CategoryModel, path: str | Path) -> Path:
     return path
 
 
+def update_info(path: str | Path, items: dict[str, str | float]) -> None:
+    """Merge ``items`` into the ``info`` of the store at ``path`` (e.g. a calibrated threshold), rewriting
+    only ``model.json`` (atomically: a temporary file renamed over it)."""
+    load_model(path)  # a valid store, or the clear error
+    meta_path = Path(path) / "model.json"
+    meta = json.loads(meta_path.read_text())
+    meta["info"] = {**meta.get("info", {}), **items}
+    tmp = meta_path.with_name(".model.json.tmp")
+    tmp.write_text(json.dumps(meta, indent=1))
+    os.replace(tmp, meta_path)
+
+
 def _need(d: dict, key: str, where: str):
     if key not in d:
         raise CatgraspInputError(f"{where}: missing field {key!r} (a truncated or hand-edited store?)")
@@ -253,6 +271,8 @@ def load_model(path: str | Path) -> CategoryModel:
             Part(trimesh.Trimesh(array(p["vertices"]), array(p["faces"]), process=False), float(p["density"]))
             for p in _need(rec, "parts", where)
         ]
+        surf = rec.get("surface")
+        surface = None if not surf else trimesh.Trimesh(array(surf["vertices"]), array(surf["faces"]), process=False)
         objects.append(
             GraspObject(
                 name=_need(rec, "name", where),
@@ -263,6 +283,7 @@ def load_model(path: str | Path) -> CategoryModel:
                 mass=float(_need(rec, "mass", where)),
                 com=np.asarray(_need(rec, "com", where), dtype=float),
                 inertia=np.asarray(_need(rec, "inertia", where), dtype=float),
+                surface=surface,
             )
         )
     clouds = tuple(array(f"cloud{k}") for k in range(len(objects)))

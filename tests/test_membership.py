@@ -1,0 +1,91 @@
+"""Category membership: the two-sided fit, its visibility model, and the planner's refusal."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from catgrasp_jax.data import default_model
+from catgrasp_jax.experiments.scenes import make_test_scene
+from catgrasp_jax.objects import make_object
+from catgrasp_jax.objects.distractors import make_distractor
+from catgrasp_jax.perception.membership import BLIND_VIEWS, coverage, membership_score, visible_mask
+from catgrasp_jax.planner import DEFAULT_MIN_MEMBERSHIP, PlannerConfig, membership_threshold, plan
+from catgrasp_jax.training.store import load_model, save_model, update_info
+
+
+def _sphere(n: int = 4000, radius: float = 0.05) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(n, 3))
+    return radius * v / np.linalg.norm(v, axis=1, keepdims=True) + np.array([0.0, 0.0, 0.2])
+
+
+def test_a_sphere_shows_its_near_half_only():
+    pts = _sphere()
+    centre = np.array([0.0, 0.0, 0.2])
+    for mask, toward in (
+        (visible_mask(pts, 0.01, toward=np.array([1.0, 0.0, 0.0])), np.array([1.0, 0.0, 0.0])),
+        (visible_mask(pts, 0.01, eye=centre + np.array([0.0, -0.8, 0.0])), np.array([0.0, -1.0, 0.0])),
+    ):
+        side = (pts - centre) @ toward
+        assert np.all(side[mask] > -0.01)  # nothing from the far half (up to the tolerance at the rim)
+        assert np.mean(mask[side > 0.02]) > 0.95  # the near cap is seen
+        assert 0.35 < np.mean(mask) < 0.5
+
+
+def test_a_point_behind_another_is_hidden():
+    pts = np.array([[0.0, 0.0, 0.1], [-0.05, 0.0, 0.1], [0.0, 0.05, 0.1]])
+    mask = visible_mask(pts, 0.005, toward=np.array([1.0, 0.0, 0.0]))
+    assert mask.tolist() == [True, False, True]
+    with pytest.raises(ValueError, match="exactly one"):
+        visible_mask(pts, 0.005)
+
+
+def test_coverage_counts_the_seen_surface_the_cloud_explains():
+    pts = _sphere()
+    eye = np.array([0.0, -0.8, 0.2])
+    seen = pts[visible_mask(pts, 0.01, eye=eye)]
+    assert coverage(cKDTree(seen), pts, 0.01, 0.01, 0.0, viewpoint=eye) == pytest.approx(1.0, abs=0.01)
+    half = seen[seen[:, 0] > 0]  # half of what the camera saw is missing from the cloud
+    assert coverage(cKDTree(half), pts, 0.01, 0.01, 0.0, viewpoint=eye) == pytest.approx(0.5, abs=0.1)
+    # blind: the most charitable direction (the cloud's own side) explains almost everything seen
+    assert coverage(cKDTree(seen), pts, 0.01, 0.01, 0.0) > 0.9
+    assert BLIND_VIEWS.shape == (54, 3) and np.allclose(np.linalg.norm(BLIND_VIEWS, axis=1), 1.0)
+    # everything under the floor: nothing to miss
+    assert coverage(cKDTree(seen), pts, 0.01, 0.01, 1.0, viewpoint=eye) == 1.0
+    assert membership_score(np.array([0.9, 0.99]), np.array([0.95, 0.5])) == (pytest.approx(0.9), 0)
+
+
+def test_the_planner_refuses_a_box_and_plans_a_novel_mug():
+    model = default_model("mug")
+    threshold = membership_threshold(model, PlannerConfig())
+    assert threshold == model.info["min_membership"] and 0.5 <= threshold < 1.0
+    mug = make_test_scene(make_object("mug", 900), seed=5)
+    box = make_test_scene(make_distractor(4), seed=5)  # a box of household size
+    p_mug = plan(mug.cloud, model, "top", validate=False, viewpoint=mug.camera_position)
+    p_box = plan(box.cloud, model, "top", validate=False, viewpoint=box.camera_position)
+    assert p_mug.status == "ok" and p_mug.membership >= threshold
+    assert p_box.status == "refused" and p_box.membership < threshold
+    assert p_box.reason.startswith("no model fits") and "not a mug" in p_box.reason
+    data = p_box.to_json()
+    assert data["membership"] == pytest.approx(p_box.membership) and data["membership_threshold"] == threshold
+    assert all(0.0 <= f["coverage"] <= 1.0 and 0.0 <= f["explained"] <= 1.0 for f in data["fits"])
+    # the same fits, membership test off: the same pose, no refusal for membership
+    off = plan(box.cloud, model, "top", validate=False, fits=p_box.fits, min_membership=0.0)
+    assert not off.reason.startswith("no model fits") and np.array_equal(off.pose, p_box.pose)
+    with pytest.raises(Exception, match="viewpoint"):
+        plan(box.cloud, model, "top", validate=False, viewpoint=[0.0, 1.0])
+
+
+def test_a_calibrated_threshold_is_stored_and_read(tmp_path):
+    model = default_model("knife")
+    path = save_model(model, tmp_path / "knife")
+    update_info(path, {"min_membership": 0.42})
+    again = load_model(path)
+    assert membership_threshold(again, PlannerConfig()) == 0.42
+    assert membership_threshold(again, PlannerConfig(min_membership=0.7)) == 0.7
+    meta = json.loads((path / "model.json").read_text())
+    meta["info"].pop("min_membership")
+    (path / "model.json").write_text(json.dumps(meta))
+    assert membership_threshold(load_model(path), PlannerConfig()) == DEFAULT_MIN_MEMBERSHIP
