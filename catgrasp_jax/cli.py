@@ -111,12 +111,14 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             from .perception import segment_object
 
             cloud = segment_object(cloud)
-        p = plan(cloud, model, args.task, **options)
+        p = plan(cloud, model, args.task, viewpoint=args.camera_position, **options)
         answer = p.to_json()
         print(f"{args.cloud}: {len(cloud)} points")
     print(f"{model.category} model of {len(model.objects)} objects; task {args.task}")
     print(p.table())
-    print(f"\nchosen by: {p.rule}")
+    print(
+        f"\nchosen by: {p.rule}; membership in the category {p.membership:.2f} (threshold {p.membership_threshold:.2f})"
+    )
     print(f"pose [m, rad] (table frame): {[round(float(x), 4) for x in p.pose]}, spread {p.spread:.3f} rad")
     if robot and grasp.grasp is not None:
         pos, quat = grasp.grasp.position, grasp.grasp.quaternion
@@ -216,7 +218,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     if args.mesh:
         from .objects.mesh_import import import_mesh
 
-        obj = import_mesh(args.mesh, scale=args.scale)
+        obj = import_mesh(args.mesh, scale=args.scale, mass=args.mass)
     else:
         obj = make_object(args.category, args.seed)
     if args.pose is None:
@@ -233,21 +235,72 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mesh_objects(args: argparse.Namespace) -> list:
+    """Every mesh of ``--meshes`` imported into the same object frame (``objects.import_mesh``)."""
+    import glob
+    from pathlib import Path
+
+    from .errors import CatgraspInputError
+    from .objects.mesh_import import import_mesh
+
+    paths = sorted(glob.glob(args.meshes)) or ([args.meshes] if Path(args.meshes).is_file() else [])
+    paths = [p for p in paths if Path(p).is_file()]
+    if not paths:
+        raise CatgraspInputError(f"--meshes {args.meshes!r} matches no file")
+    objects = []
+    bar = None
+    if not args.no_progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(paths), desc="importing meshes", unit="mesh")
+    for path in paths:
+        objects.append(
+            import_mesh(
+                path,
+                scale=args.scale,
+                density=args.density,
+                category=args.category,
+                up=args.up,
+                rest_height=args.rest_height,
+                fast=args.quick,
+            )
+        )
+        if bar:
+            bar.update(1)
+    if bar:
+        bar.close()
+    names = [o.name for o in objects]
+    if len(set(names)) != len(names):
+        raise CatgraspInputError("--meshes: two meshes have the same file name; give each object its own name")
+    return objects
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from .errors import CatgraspInputError
     from .objects import CATEGORIES
     from .sim.trial import TrialConfig
     from .training.store import save_model
+    from .training.tasks import load_tasks
     from .training.train import train_category
 
+    if args.meshes and not args.category:
+        raise CatgraspInputError("--meshes needs --category NAME (the category the meshes are of)")
+    if args.meshes and not args.tasks and args.category not in CATEGORIES:
+        raise CatgraspInputError(f"category {args.category!r} has no built-in tasks: give --tasks tasks.json")
+    if args.tasks and not args.meshes:
+        raise CatgraspInputError("--tasks is for a category of your own meshes: give --meshes too")
     categories = [args.category] if args.category else list(CATEGORIES)
     out = Path(args.out)
     config = TrialConfig.quick() if args.quick else TrialConfig()
+    objects = _mesh_objects(args) if args.meshes else None
+    tasks = load_tasks(args.tasks, args.category) if args.tasks else None
     for category in categories:
         report: list[str] = []
         model = train_category(
             category,
+            objects=objects,
             num_objects=args.objects,
             seed=args.seed,
             demonstrations=args.demos,
@@ -256,7 +309,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
             backend=args.backend,
             progress=not args.no_progress,
             report=report,
+            tasks=tasks,
         )
+        if not model.demonstrations:
+            raise CatgraspInputError(
+                f"{category}: no stable grasp was found for any object and task ({len(report)} left out); "
+                "check the task rules (seed poses, search regions) with `catgrasp render --mesh ... --pose ...`"
+            )
         target = out if args.category else out / category
         save_model(model, target)
         print(
@@ -364,6 +423,13 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--approach-axis", type=float, nargs=3, metavar=("X", "Y", "Z"), help="allowed approach (base)")
     plan.add_argument("--approach-angle-deg", type=float, help="half-angle of the approach cone, deg (default 45)")
     plan.add_argument("--near", type=float, nargs=3, metavar=("X", "Y", "Z"), help="plan for the object nearest this")
+    plan.add_argument(
+        "--camera-position",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="where the camera was, in the --cloud's table frame, m (sharpens the category-membership check)",
+    )
     _add_planner_arguments(plan)
     plan.add_argument("--json", help="write the plan as JSON here")
     plan.add_argument("--png", help="write a picture of the plan here")
@@ -424,6 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0, help="object seed (default: 0)")
     render.add_argument("--mesh", help="an OBJ/STL/PLY file to grasp instead (metres, or give --scale)")
     render.add_argument("--scale", type=float, help="mesh units to metres (0.001 for millimetres)")
+    render.add_argument("--mass", type=float, help="the mesh object's mass, kg (default: from 700 kg/m^3)")
     render.add_argument("--pose", type=float, nargs=6, metavar=("X", "Y", "Z", "AX", "AY", "AZ"), help="palm pose")
     render.add_argument("--spread", type=float, default=0.0, help="finger spread, rad in [0, pi] (default: 0)")
     render.add_argument("--quick", action="store_true", help="short trial schedule")
@@ -439,13 +506,21 @@ def build_parser() -> argparse.ArgumentParser:
         "object's registration cloud, and save the category model directory. Without --category: all four "
         "default categories into OUT/<category>.",
     )
-    train.add_argument("--category", help="mug, bottle, hammer or knife (default: all four)")
+    train.add_argument("--category", help="mug, bottle, hammer or knife (default: all four); with --meshes, any name")
+    train.add_argument("--meshes", help="a glob of OBJ/STL/PLY files: train on your own objects ('dir/*.obj')")
+    train.add_argument("--tasks", help="JSON task rules of your category (see training.tasks)")
+    train.add_argument("--scale", type=float, help="mesh units to metres (0.001 for millimetres)")
+    train.add_argument("--up", default="z", help="the meshes' up axis: z, y, x, -z, -y or -x (default: z)")
+    train.add_argument("--rest-height", type=float, help="the objects lie on a rest this high above the table, m")
+    train.add_argument("--density", type=float, default=700.0, help="the meshes' density, kg/m^3 (default: 700)")
     train.add_argument("--objects", type=int, help="use the first N objects of the default set")
     train.add_argument("--seed", type=int, default=0, help="search seed (default: 0)")
     train.add_argument("--demos", help="JSON file of demonstrations to use instead of the search")
     train.add_argument("--samples", type=int, default=32, help="trials per task in the search (default: 32)")
     train.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
-    train.add_argument("--quick", action="store_true", help="the short trial schedule (faster, for trying out)")
+    train.add_argument(
+        "--quick", action="store_true", help="the short trial schedule and quick mesh decomposition (for trying out)"
+    )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.add_argument("--out", required=True, help="output directory")
     train.set_defaults(func=_cmd_train)

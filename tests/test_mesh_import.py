@@ -59,10 +59,10 @@ def test_imported_mug_decomposes_and_grasps(tmp_path):
     assert res.outcome.tolist() == [0, 3]  # side grasp holds; a palm inside the mug is a collision
 
 
-def test_an_open_mesh_is_repaired_and_the_public_names_import():
-    """A box with one side missing (an open container, as downloaded meshes often are) is closed by
-    trimesh's hole filling, which needs networkx: a pinned dependency, so this must not fail with
-    ModuleNotFoundError; ``import_mesh`` is importable from ``catgrasp_jax.objects``."""
+def test_an_open_mesh_stays_open_and_takes_its_mass_from_a_closed_version():
+    """A box with one side missing (an open container, as downloaded meshes often are) keeps its
+    opening for rendering (no lid from hole filling); its mass comes from the voxelised shell, or
+    from ``mass=``; ``import_mesh`` is importable from ``catgrasp_jax.objects``."""
     from catgrasp_jax.objects import import_mesh as exported
 
     assert exported is import_mesh
@@ -72,8 +72,106 @@ def test_an_open_mesh_is_repaired_and_the_public_names_import():
     open_box = trimesh.Trimesh(box.vertices, box.faces[keep], process=False)
     assert not open_box.is_watertight
     out = normalise_mesh(open_box)
-    assert out.is_watertight
+    assert not out.is_watertight and len(out.faces) == 10
     np.testing.assert_allclose(out.extents, [0.06, 0.06, 0.06], atol=1e-9)
+    # the closed version: five 6 cm walls one voxel (6 cm / 96) thick, far from the solid 0.216 kg
+    from catgrasp_jax.objects.mesh_import import voxel_mass_properties
+
+    shell, com, inertia = voxel_mass_properties(out, 1000.0)
+    assert shell == pytest.approx(5 * 0.06 * 0.06 * (0.06 / 96) * 1000.0, rel=0.5) and shell < 0.05
+    assert np.all(np.linalg.eigvalsh(inertia) > 0)
+    obj = import_mesh(open_box, mass=0.3, fast=True, category="mug")  # a stated mass
+    assert obj.surface is not None and obj.parts == () and len(obj.mesh.faces) == 10
+    assert obj.params["open_surface"] == 1.0
+    assert obj.mass == pytest.approx(0.3) and obj.params["density"] == pytest.approx(1000.0 * 0.3 / shell)
+    np.testing.assert_allclose(obj.com, com, atol=1e-9)
+    np.testing.assert_allclose(obj.inertia, inertia * 0.3 / shell, rtol=1e-9)
+
+
+def test_decomposition_failures_fall_back_to_the_hull_with_a_warning(monkeypatch):
+    from catgrasp_jax.errors import CatgraspWarning
+    from catgrasp_jax.objects import mesh_import
+    from catgrasp_jax.processes import WorkerFailed
+
+    calls = []
+
+    def crash(*args, **kwargs):
+        calls.append(args[5] if len(args) > 5 else kwargs.get("fast"))
+        raise WorkerFailed("the worker crashed (exit code -11)")
+
+    monkeypatch.setattr(mesh_import, "decompose", crash)
+    with pytest.warns(CatgraspWarning, match="convex decomposition failed.*convex hull"):
+        obj = mesh_import.import_mesh(trimesh.creation.box(extents=[0.05, 0.05, 0.08]))
+    assert calls == [False, True]  # full settings, then the quick ones
+    assert obj.params["decomposition"] == 2.0 and len(obj.primitives) == 1
+
+
+def test_an_isolated_call_survives_crashes_hangs_and_errors():
+    import math
+    import os
+    import time
+
+    from catgrasp_jax.processes import WorkerFailed, call_isolated
+
+    assert call_isolated(math.hypot, 3.0, 4.0, timeout=60) == 5.0
+    with pytest.raises(WorkerFailed, match="crashed"):
+        call_isolated(os.abort, timeout=60)
+    with pytest.raises(WorkerFailed, match="no answer within 2 s"):
+        call_isolated(time.sleep, 30, timeout=2)
+    with pytest.raises(WorkerFailed, match="ValueError: math domain error"):
+        call_isolated(math.sqrt, -1.0, timeout=60)
+
+
+def _defective_corpus() -> dict[str, trimesh.Trimesh]:
+    """Meshes with the faults of downloaded ones, built here (metres unless named otherwise)."""
+    mug = make_mug(1).mesh
+    body = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=32)
+    open_cup = body.copy()
+    top = open_cup.face_normals[:, 2] > 0.9
+    open_cup = trimesh.Trimesh(open_cup.vertices, open_cup.faces[~top])  # no top: a single open surface
+    two = trimesh.util.concatenate(
+        [trimesh.creation.box(extents=[0.04, 0.04, 0.1]), trimesh.creation.box(extents=[0.02, 0.02, 0.05])]
+    )
+    two.vertices[len(two.vertices) // 2 :] += [0.06, 0.0, 0.0]  # two disjoint parts
+    inward = body.copy()
+    inward.invert()  # every face pointing in
+    soup = trimesh.Trimesh(
+        body.vertices[body.faces].reshape(-1, 3), np.arange(3 * len(body.faces)).reshape(-1, 3), process=False
+    )
+    mm = mug.copy()
+    mm.apply_scale(1000.0)
+    sliver = trimesh.Trimesh(
+        [[0, 0, 0], [0.1, 0, 0], [0.1, 1e-9, 0], [0, 1e-9, 0]], [[0, 1, 2], [0, 2, 3]], process=False
+    )
+    return {
+        "open_cup": open_cup,
+        "multi_part": two,
+        "inward_faces": inward,
+        "duplicate_vertices": soup,
+        "millimetres": mm,
+        "sliver": sliver,
+    }
+
+
+def test_the_defective_corpus_imports_or_is_refused_in_one_line():
+    outcomes = {}
+    for name, mesh in _defective_corpus().items():
+        try:
+            obj = import_mesh(mesh, name=name, scale=0.001 if name == "millimetres" else None, fast=True)
+            outcomes[name] = "imported"
+            assert obj.mass > 0 and len(obj.primitives) >= 1
+            np.testing.assert_allclose(obj.mesh.bounds[0][2], 0.0, atol=1e-9)
+        except CatgraspInputError as exc:
+            outcomes[name] = "refused"
+            assert "\n" not in str(exc) and name in str(exc) or "mesh" in str(exc)
+    assert outcomes == {
+        "open_cup": "imported",
+        "multi_part": "imported",
+        "inward_faces": "imported",
+        "duplicate_vertices": "imported",
+        "millimetres": "imported",
+        "sliver": "refused",
+    }
 
 
 def test_open3d_still_imports_after_a_decomposition():

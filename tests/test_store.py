@@ -111,6 +111,22 @@ def test_round_trip_of_an_imported_mesh_object(tmp_path):
     _assert_same(model, load_model(save_model(model, tmp_path / "m")))
 
 
+def test_an_open_surface_survives_the_store(tmp_path):
+    """An imported open mesh keeps its own visual surface (no parts) through save and load."""
+    import dataclasses
+
+    import trimesh
+
+    box = trimesh.creation.box(extents=[0.05, 0.05, 0.05])
+    box.apply_translation([0.0, 0.0, 0.025])
+    opened = trimesh.Trimesh(box.vertices, box.faces[2:], process=False)
+    obj = dataclasses.replace(make_object("mug", 0), parts=(), surface=opened)
+    back = load_model(save_model(_model([obj]), tmp_path / "m")).objects[0]
+    assert back.parts == () and not back.surface.is_watertight
+    np.testing.assert_array_equal(back.mesh.vertices, opened.vertices)
+    np.testing.assert_array_equal(back.mesh.faces, opened.faces)
+
+
 def test_bad_stores_fail_clearly(tmp_path):
     with pytest.raises(FileNotFoundError, match="catgrasp train"):
         load_model(tmp_path / "nothing")

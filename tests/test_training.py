@@ -151,3 +151,69 @@ def test_task_tightness_orders_tasks_by_their_sigmas():
     assert t["handle"]["geometric_mean_scaled"] < t["top"]["geometric_mean_scaled"] < t["side"]["geometric_mean_scaled"]
     np.testing.assert_allclose(t["side"]["median_sigma"], 0.004)
     assert "handle" in tightness_table(model)
+
+
+def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
+    """``catgrasp train --meshes --category --tasks``: y-up millimetre OBJ files of a category with no
+    built-in rules, one box-relative task rule, the stored model plans a novel member and refuses a box."""
+    import json
+
+    from catgrasp_jax.cli import main
+    from catgrasp_jax.experiments.scenes import make_test_scene
+    from catgrasp_jax.objects.distractors import make_distractor
+    from catgrasp_jax.planner import plan
+    from catgrasp_jax.training import load_model
+
+    y_up = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
+    mesh = make_object("mug", 3).mesh.copy()
+    mesh.apply_transform(y_up)
+    mesh.apply_scale(1000.0)
+    (tmp_path / "meshes").mkdir()
+    mesh.export(tmp_path / "meshes" / "cup_a.obj")
+    tasks = {
+        "side": {
+            "box": [-1, 0, 0.1],
+            "offset": [-0.025, 0, 0],
+            "euler": [0, 1.5708, 0],
+            "half_width": [0.01, 0.012, 0.015, 0.1, 0.1, 0.25],
+        }
+    }
+    (tmp_path / "tasks.json").write_text(json.dumps({"tasks": tasks}))
+    base = ["train", "--category", "cup", "--quick", "--no-progress", "--backend", "mujoco", "--samples", "8"]
+    files = ["--meshes", str(tmp_path / "meshes" / "*.obj"), "--scale", "0.001", "--up", "y"]
+    out = tmp_path / "cup"
+    assert main([*base, *files, "--tasks", str(tmp_path / "tasks.json"), "--out", str(out)]) == 0
+    model = load_model(out)
+    assert model.category == "cup" and model.tasks == ("side",) and len(model.demonstrations) == 1
+    lo, hi = model.objects[0].mesh.bounds  # z up, on the table, metres
+    assert lo[2] == pytest.approx(0.0, abs=1e-9) and 0.08 < hi[2] < 0.12
+    mug = make_test_scene(make_object("mug", 6), seed=2)
+    assert plan(mug.cloud, model, "side", viewpoint=mug.camera_position, backend="mujoco").status == "ok"
+    box = make_test_scene(make_distractor(2), seed=2)
+    refused = plan(box.cloud, model, "side", viewpoint=box.camera_position, validate=False)
+    assert refused.status == "refused" and refused.reason.startswith("no model fits")
+    # a category without built-in rules needs its tasks; bad task files say what is wrong
+    assert main([*base, *files, "--out", str(tmp_path / "x")]) == 2
+    (tmp_path / "bad.json").write_text(json.dumps({"tasks": {"side": {"box": [0, 0], "half_width": [0] * 6}}}))
+    assert main([*base, *files, "--tasks", str(tmp_path / "bad.json"), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "give --tasks" in err and "box: expected 3 finite numbers" in err
+
+
+def test_an_objects_rest_is_its_scene_everywhere():
+    """An imported hammer lies on the tools' rest like the shipped hammer model's objects; a stated
+    ``rest_height`` replaces the category's rule (``sim.scene.table_height``)."""
+    from catgrasp_jax.sim.scene import TOOL_REST_HEIGHT, table_height
+
+    assert table_height("hammer") == -TOOL_REST_HEIGHT and table_height("mug") == 0.0
+    assert table_height("cup", 0.05) == -0.05 and table_height("hammer", 0.0) == 0.0
+    for obj, want in ((make_object("hammer", 0), -TOOL_REST_HEIGHT), (make_object("mug", 0), 0.0)):
+        scene = build_scene(obj)
+        top = scene.model.geom_pos[scene.table_geom][2]  # a plane
+        assert top == pytest.approx(want, abs=1e-9)
+    import dataclasses
+
+    raised = dataclasses.replace(make_object("mug", 0), params={**make_object("mug", 0).params, "rest_height": 0.05})
+    scene = build_scene(raised)
+    top = scene.model.geom_pos[scene.table_geom][2]
+    assert top == pytest.approx(-0.05, abs=1e-9)

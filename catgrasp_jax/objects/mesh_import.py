@@ -6,15 +6,24 @@ Steps (metres, kilograms):
 2. units: a mesh whose largest extent is over 2 m is refused as "plainly millimetres" unless
    ``scale`` is given (``scale=0.001`` converts millimetres); under 5 mm or over 1 m after scaling is
    refused as an absurd size for a hand-held object;
-3. repair: merge duplicate vertices, drop degenerate faces, fix winding and normals, fill holes; a
-   mesh that is still not watertight is replaced by its convex hull for mass properties (and the
-   caller is told through ``params["hull_for_mass"] = 1``);
-4. object frame (DESIGN.md): resting on z = 0 (its lowest point), origin at the centre of its
-   footprint (the xy bounding-box centre of the points within 5 mm of the table), z up as given;
+3. repair: merge duplicate vertices, drop degenerate faces, fix winding and normals. Holes are not
+   filled: a downloaded mug is often one open surface, and closing its rim would put a lid on it.
+   A mesh that is still open is rendered, sampled and registered as it is (``GraspObject.surface``);
+4. object frame (DESIGN.md): ``up`` (the mesh's axis that points up, "z" by default; "y" for the
+   many exports with y up) turned onto +z, resting on z = 0 (its lowest point), origin at the centre
+   of its footprint (the xy bounding-box centre of the points within 5 mm of the table); the same
+   rule for every mesh of a category, so that one task rule (``training.tasks.BoxSeed``) fits all;
 5. collision: approximate convex decomposition with CoACD (``coacd``, maintained; MJX collides meshes
    as their convex hulls, so a mug needs pieces to keep its cavity and handle hole), each piece capped
-   at ``max_vertices`` hull vertices (MJX's guidance: keep convex meshes to ~64-200 vertices);
-6. mass from ``density`` (default 700 kg/m^3) and the watertight mesh (or its hull).
+   at ``max_vertices`` hull vertices (MJX's guidance: keep convex meshes to ~64-200 vertices). CoACD
+   runs in a spawned process with a time limit (``processes.call_isolated``): a crash inside it (seen
+   on some downloaded meshes) or a hang cannot take the caller down. On failure it is retried with
+   the quick settings, then the collision shape falls back to the convex hull, with a
+   ``CatgraspWarning`` saying so (``params["decomposition"]``: 0 CoACD, 1 CoACD quick, 2 hull);
+6. mass: from ``density`` (default 700 kg/m^3) and the watertight mesh, or for an open one its closed
+   version (the surface voxelised at ``MASS_VOXELS`` cells across its largest extent and the enclosed
+   cells filled: an open wall counts one cell thick), unless ``mass`` is given (kg: the density is
+   scaled to match). A mass outside the category's ``MASS_RANGES`` gives a ``CatgraspWarning``.
 
 Imported objects have their own topology (a list of convex mesh pieces): MJX batches them over
 poses, not together with the procedural categories.
@@ -22,19 +31,33 @@ poses, not together with the procedural categories.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.errors import CatgraspInputError, CatgraspWarning
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object
+from catgrasp_jax.processes import WorkerFailed, call_isolated
 
-__all__ = ["decompose", "import_mesh", "load_mesh", "normalise_mesh"]
+__all__ = ["MASS_RANGES", "decompose", "import_mesh", "load_mesh", "normalise_mesh", "voxel_mass_properties"]
 
 MAX_EXTENT_M = 2.0
 MIN_SIZE_M = 0.005
 MAX_SIZE_M = 1.0
+#: Plausible masses [kg] per category; outside them ``import_mesh`` warns (check ``mass``/``density``).
+MASS_RANGES: dict[str, tuple[float, float]] = {
+    "mug": (0.1, 1.0),
+    "bottle": (0.05, 2.0),
+    "hammer": (0.2, 2.0),
+    "knife": (0.02, 0.5),
+    "imported": (0.005, 10.0),
+}
+#: Voxel cells across the largest extent for an open mesh's closed version (``voxel_mass_properties``).
+MASS_VOXELS = 96
+#: Seconds one CoACD run may take before it is stopped.
+DECOMPOSE_TIMEOUT_S = 300.0
 
 
 def load_mesh(path: str | Path) -> trimesh.Trimesh:
@@ -51,11 +74,27 @@ def load_mesh(path: str | Path) -> trimesh.Trimesh:
     return loaded
 
 
-def normalise_mesh(mesh: trimesh.Trimesh, scale: float | None = None, source: str = "mesh") -> trimesh.Trimesh:
-    """Check, repair, scale and move ``mesh`` into the object frame (see the module docstring)."""
+#: ``up`` axis names -> the rotation turning that axis onto +z (right-handed, a quarter or half turn).
+UP_AXES: dict[str, np.ndarray] = {
+    "z": np.eye(3),
+    "-z": np.diag([1.0, -1.0, -1.0]),
+    "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
+    "-y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
+    "x": np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]),
+    "-x": np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]),
+}
+
+
+def normalise_mesh(
+    mesh: trimesh.Trimesh, scale: float | None = None, source: str = "mesh", up: str = "z"
+) -> trimesh.Trimesh:
+    """Check, repair, scale and move ``mesh`` into the object frame (see the module docstring); an open
+    mesh stays open."""
     mesh = mesh.copy()
     if len(mesh.faces) == 0:
         raise CatgraspInputError(f"{source}: empty mesh")
+    if up not in UP_AXES:
+        raise CatgraspInputError(f"{source}: up must be one of {sorted(UP_AXES)}, got {up!r}")
     if not np.all(np.isfinite(mesh.vertices)):
         raise CatgraspInputError(f"{source}: vertices contain NaN or inf")
     extent = float(np.max(mesh.extents))
@@ -69,6 +108,9 @@ def normalise_mesh(mesh: trimesh.Trimesh, scale: float | None = None, source: st
     if not (np.isfinite(scale) and scale > 0):
         raise CatgraspInputError(f"{source}: scale must be a positive number, got {scale}")
     mesh.apply_scale(scale)
+    turn = np.eye(4)
+    turn[:3, :3] = UP_AXES[up]
+    mesh.apply_transform(turn)
     extent = float(np.max(mesh.extents))
     if not (MIN_SIZE_M <= extent <= MAX_SIZE_M):
         raise CatgraspInputError(
@@ -78,15 +120,38 @@ def normalise_mesh(mesh: trimesh.Trimesh, scale: float | None = None, source: st
     mesh.merge_vertices()
     mesh.update_faces(mesh.nondegenerate_faces())
     mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) == 0:
+        raise CatgraspInputError(f"{source}: every face is degenerate (zero area)")
     trimesh.repair.fix_winding(mesh)
     trimesh.repair.fix_normals(mesh)
-    trimesh.repair.fill_holes(mesh)
     v = mesh.vertices
     z0 = float(v[:, 2].min())
     foot = v[v[:, 2] < z0 + 0.005]
     centre = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
     mesh.apply_translation([-centre[0], -centre[1], -z0])
     return mesh
+
+
+def _coacd_parts(vertices: np.ndarray, faces: np.ndarray, options: dict) -> list[tuple[np.ndarray, np.ndarray]]:
+    """CoACD's convex parts (vertices, faces) of a mesh: the part of ``decompose`` that may crash."""
+    import coacd
+    import open3d  # noqa: F401  (open3d must load before coacd: the other order breaks open3d's import)
+
+    coacd.set_log_level("error")
+    parts = coacd.run_coacd(coacd.Mesh(vertices, faces), **options)
+    return [(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)) for v, f in parts]
+
+
+def _cap_vertices(v: np.ndarray, max_vertices: int) -> np.ndarray:
+    """At most ``max_vertices`` of a hull's vertices ``v`` (V, 3): the farthest-spread ones."""
+    if len(v) <= max_vertices:
+        return v
+    keep = [int(np.argmax(np.linalg.norm(v - v.mean(0), axis=1)))]
+    d = np.linalg.norm(v - v[keep[0]], axis=1)
+    while len(keep) < max_vertices:
+        keep.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(v - v[keep[-1]], axis=1))
+    return v[keep]
 
 
 def decompose(
@@ -96,18 +161,18 @@ def decompose(
     max_vertices: int = 64,
     seed: int = 0,
     fast: bool = False,
+    isolate: bool = True,
+    timeout: float = DECOMPOSE_TIMEOUT_S,
 ) -> list[np.ndarray]:
     """Convex pieces (list of (V, 3) hull vertices, V <= ``max_vertices``) of ``mesh`` via CoACD.
 
     ``fast`` trades accuracy for time (coarser voxels and a shallower tree search: seconds, not a
-    minute, for a mug).
-    """
-    import coacd
-    import open3d  # noqa: F401  (open3d must load before coacd: the other order breaks open3d's import)
+    minute, for a mug). ``isolate`` runs CoACD in a spawned process stopped after ``timeout`` s.
 
-    coacd.set_log_level("error")
-    parts = coacd.run_coacd(
-        coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)),
+    Raises:
+      WorkerFailed: CoACD crashed, raised or timed out. CatgraspInputError: it gave no usable piece.
+    """
+    options = dict(
         threshold=threshold,
         max_convex_hull=max_pieces,
         max_ch_vertex=max_vertices,
@@ -115,17 +180,11 @@ def decompose(
         seed=seed,
         **(dict(preprocess_resolution=30, resolution=500, mcts_nodes=10, mcts_iterations=30) if fast else {}),
     )
+    args = (np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64), options)
+    parts = call_isolated(_coacd_parts, *args, timeout=timeout) if isolate else _coacd_parts(*args)
     pieces = []
-    for verts, _faces in parts:
-        hull = trimesh.Trimesh(verts, _faces).convex_hull
-        v = np.asarray(hull.vertices)
-        if len(v) > max_vertices:  # CoACD's cap is approximate: keep the farthest-spread vertices
-            keep = [int(np.argmax(np.linalg.norm(v - v.mean(0), axis=1)))]
-            d = np.linalg.norm(v - v[keep[0]], axis=1)
-            while len(keep) < max_vertices:
-                keep.append(int(np.argmax(d)))
-                d = np.minimum(d, np.linalg.norm(v - v[keep[-1]], axis=1))
-            v = v[keep]
+    for verts, faces in parts:
+        v = _cap_vertices(np.asarray(trimesh.Trimesh(verts, faces).convex_hull.vertices), max_vertices)
         if len(v) >= 4 and trimesh.Trimesh(v).convex_hull.volume > 1e-12:
             pieces.append(v)
     if not pieces:
@@ -133,11 +192,49 @@ def decompose(
     return pieces
 
 
+def voxel_mass_properties(mesh: trimesh.Trimesh, density: float, cells: int = MASS_VOXELS):
+    """Mass [kg], centre of mass (3,) and inertia (3, 3) about it of ``mesh``'s closed version: its
+    surface voxelised at ``cells`` cells across the largest extent, enclosed cells filled, each cell a
+    cube of ``density`` (an open wall counts one cell thick)."""
+    pitch = float(np.max(mesh.extents)) / cells
+    grid = mesh.voxelized(pitch).fill()
+    centres = np.asarray(grid.points)
+    cell_mass = density * pitch**3
+    mass = cell_mass * len(centres)
+    com = centres.mean(axis=0)
+    r = centres - com
+    inertia = cell_mass * (np.sum(r * r) * np.eye(3) - r.T @ r) + len(centres) * cell_mass * pitch**2 / 6.0 * np.eye(3)
+    return float(mass), com, inertia
+
+
+def _collision_pieces(mesh, label, threshold, max_pieces, max_vertices, seed, fast) -> tuple[list[np.ndarray], int]:
+    """``decompose``, retried quick, then the convex hull (warned): (pieces, params code 0/1/2)."""
+    reasons = []
+    for code, quick in ((0, fast), (1, True)):
+        if code == 1 and fast:
+            continue
+        try:
+            return decompose(mesh, threshold, max_pieces, max_vertices, seed, quick), int(quick)
+        except (WorkerFailed, CatgraspInputError) as exc:
+            reasons.append(f"{'quick ' if quick else ''}CoACD: {exc}")
+    warnings.warn(
+        f"{label}: convex decomposition failed ({'; '.join(reasons)}); the collision shape is the convex hull "
+        "(cavities and handle holes are solid to the hand)",
+        CatgraspWarning,
+        stacklevel=3,
+    )
+    return [_cap_vertices(np.asarray(mesh.convex_hull.vertices), max_vertices)], 2
+
+
 def import_mesh(
     source: str | Path | trimesh.Trimesh,
     name: str | None = None,
     scale: float | None = None,
     density: float = 700.0,
+    mass: float | None = None,
+    category: str = "imported",
+    up: str = "z",
+    rest_height: float | None = None,
     threshold: float = 0.08,
     max_pieces: int = 16,
     max_vertices: int = 64,
@@ -149,24 +246,64 @@ def import_mesh(
     Args:
       source: path to an OBJ/STL/PLY file, or a mesh.
       scale: factor to metres (0.001 for millimetres); required when the mesh is plainly in mm.
-      density: kg/m^3 for the mass properties. threshold, max_pieces, max_vertices, seed, fast: CoACD's
-        concavity threshold, piece and vertex caps, its seed (the result is deterministic) and the
-        quick setting (``decompose``).
+      density: kg/m^3 for the mass properties; mass: the object's mass [kg] instead (the density is
+        scaled to it). category: the object's category label, also choosing the plausible-mass range
+        (``MASS_RANGES``) and, for the tools, their rest (``sim.scene.table_height``). up: the
+        mesh's up axis (``normalise_mesh``). rest_height: how far above the table the object lies on a
+        rest [m] (stored as ``params["rest_height"]``, used by every scene of it); None: the category's
+        rule. threshold, max_pieces, max_vertices, seed, fast: CoACD's concavity
+        threshold, piece and vertex caps, its seed (the result is deterministic) and the quick
+        setting (``decompose``).
+
+    Warns ``CatgraspWarning`` when the decomposition fell back to the hull or the mass is implausible
+    for the category; raises ``CatgraspInputError`` with a one-line reason for what cannot be imported.
     """
     if isinstance(source, trimesh.Trimesh):
         mesh, label = source, name or "mesh"
     else:
         mesh, label = load_mesh(source), str(source)
-    mesh = normalise_mesh(mesh, scale=scale, source=label)
+    if not (np.isfinite(density) and density > 0):
+        raise CatgraspInputError(f"{label}: density must be a positive number of kg/m^3, got {density}")
+    if mass is not None and not (np.isfinite(mass) and mass > 0):
+        raise CatgraspInputError(f"{label}: mass must be a positive number of kg, got {mass}")
+    if rest_height is not None and not (np.isfinite(rest_height) and 0.0 <= rest_height <= 1.0):
+        raise CatgraspInputError(f"{label}: rest_height must be 0-1 m, got {rest_height}")
+    mesh = normalise_mesh(mesh, scale=scale, source=label, up=up)
     watertight = bool(mesh.is_watertight)
-    mass_mesh = mesh if watertight else mesh.convex_hull
-    pieces = decompose(mesh, threshold, max_pieces, max_vertices, seed, fast)
+    if watertight and mesh.volume <= 0:
+        raise CatgraspInputError(f"{label}: the closed mesh encloses no volume (a flat or inside-out sliver)")
+    if watertight:
+        closed_mass = float(mesh.volume) * density
+    else:
+        closed_mass, com, inertia = voxel_mass_properties(mesh, density)
+    if not closed_mass > 0:
+        raise CatgraspInputError(f"{label}: the mesh encloses no volume to take a mass from; give mass=")
+    ratio = 1.0 if mass is None else mass / closed_mass  # a stated mass: the density scaled to it
+    density *= ratio
+    pieces, method = _collision_pieces(mesh, label, threshold, max_pieces, max_vertices, seed, fast)
     prims = [Primitive("mesh", np.zeros(3), np.zeros(3), vertices=v) for v in pieces]
     params = {
         "scale": float(scale or 1.0),
         "density": float(density),
         "pieces": float(len(pieces)),
-        "hull_for_mass": float(not watertight),
+        "open_surface": float(not watertight),
+        "decomposition": float(method),
     }
+    if rest_height is not None:
+        params["rest_height"] = float(rest_height)
     label = name or (Path(str(source)).stem if not isinstance(source, trimesh.Trimesh) else "mesh")
-    return build_object(label, "imported", params, prims, [Part(mass_mesh, density)])
+    if watertight:
+        obj = build_object(label, category, params, prims, [Part(mesh, density)])
+    else:
+        obj = GraspObject(
+            label, category, params, tuple(prims), (), closed_mass * ratio, com, inertia * ratio, surface=mesh
+        )
+    lo, hi = MASS_RANGES.get(category, MASS_RANGES["imported"])
+    if not lo <= obj.mass <= hi:
+        warnings.warn(
+            f"{label}: mass {obj.mass:.3g} kg is outside {lo:g}-{hi:g} kg, plausible for a {category}; "
+            "give mass= (kg) or density= (kg/m^3)",
+            CatgraspWarning,
+            stacklevel=2,
+        )
+    return obj

@@ -56,7 +56,7 @@ class PhysicsConfig:
     max_geom_pairs: int = 64
     max_contact_points: int = 48
     table_size: float = 1.0
-    table_z: float | None = None  # the table plane's height [m]; None: ``table_height(category)``
+    table_z: float | None = None  # the table plane's height [m]; None: ``table_height`` of the object
 
 
 @dataclass(frozen=True)
@@ -98,9 +98,13 @@ TOOL_REST_HEIGHT = 0.15
 _ON_A_REST = ("hammer", "knife")
 
 
-def table_height(category: str) -> float:
+def table_height(category: str, rest_height: float | None = None) -> float:
     """The table plane's height [m] in the scene of an object of ``category``: 0 (the object stands on
-    it), or ``-TOOL_REST_HEIGHT`` for the tools, which lie on a rest (module docstring)."""
+    it), or ``-TOOL_REST_HEIGHT`` for the tools, which lie on a rest (module docstring);
+    ``rest_height`` [m] (an object's ``params["rest_height"]``: an imported object or a user's
+    category states its own) replaces the category's rule."""
+    if rest_height is not None:
+        return -float(rest_height)
     return -TOOL_REST_HEIGHT if category in _ON_A_REST else 0.0
 
 
@@ -158,7 +162,7 @@ def scene_spec(
     opt.gravity = [0.0, 0.0, -9.81]
     spec.add_numeric(name="max_geom_pairs", data=[float(physics.max_geom_pairs)])
     spec.add_numeric(name="max_contact_points", data=[float(physics.max_contact_points)])
-    table_z = table_height(obj.category) if physics.table_z is None else physics.table_z
+    table_z = table_height(obj.category, obj.params.get("rest_height")) if physics.table_z is None else physics.table_z
     spec.worldbody.add_geom(
         name="table",
         pos=[0.0, 0.0, table_z],

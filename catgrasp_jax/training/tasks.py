@@ -16,34 +16,72 @@ R = Rz Ry Rx); the palm approaches along its +z.
   toward the head.
 
 ``TaskRule.sample`` draws candidate poses uniformly in the search region around the seed.
+
+A category of the user's own (``catgrasp train --meshes ... --tasks tasks.json``) states its seeds the
+same way for every object, in its bounding box (``BoxSeed``): the palm at a point given in units of
+the box's half extents from its centre (``[0, 0, 1]`` is the top's centre, ``[-1, 0, 0]`` the middle
+of the -x side) plus an offset in metres, turned by ``euler`` (R = Rz Ry Rx; the palm approaches
+along its +z). ``load_tasks`` reads them::
+
+    {"tasks": {"top": {"box": [0, 0, 1], "offset": [0, 0, 0.04], "euler": [3.1416, 0, 0],
+                       "half_width": [0.01, 0.01, 0.015, 0.12, 0.12, 3.1416], "spreads": [0.0]}}}
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject
 
-__all__ = ["CATEGORY_TASKS", "TaskRule", "task_rule"]
+__all__ = ["CATEGORY_TASKS", "BoxSeed", "TaskRule", "load_tasks", "task_rule"]
 
 TOP_CLEARANCE = 0.117
 TOOL_PALM_GAP = 0.04  # the tools' seed: palm this far above the grip's top [m]
 
 
 @dataclass(frozen=True)
+class BoxSeed:
+    """A seed pose rule in the object's bounding box (module docstring).
+
+    Attributes:
+      box: (3,) the palm's position in half extents from the box's centre (-1..1 spans the box).
+      offset: (3,) metres added to it. euler: (3,) the palm's orientation [rad] (R = Rz Ry Rx).
+    """
+
+    box: tuple[float, float, float]
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    euler: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def pose(self, obj: GraspObject) -> np.ndarray:
+        """The seed pose (6,) for ``obj`` in its object frame."""
+        lo, hi = obj.mesh.bounds
+        centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        position = centre + np.asarray(self.box) * half + np.asarray(self.offset)
+        return np.concatenate([position, np.asarray(self.euler, dtype=float)])
+
+
+@dataclass(frozen=True)
 class TaskRule:
-    """A task's seed pose and search region (half-widths per DOF: m, m, m, rad, rad, rad)."""
+    """A task's seed pose and search region (half-widths per DOF: m, m, m, rad, rad, rad).
+
+    ``box_seed`` (a user's category) replaces the built-in seed rules of the default categories.
+    """
 
     category: str
     task: str
     half_width: tuple[float, float, float, float, float, float]
     spreads: tuple[float, ...] = (0.0,)
+    box_seed: BoxSeed | None = None
 
     def seed(self, obj: GraspObject) -> np.ndarray:
         """The seed pose (6,) for ``obj`` in its object frame."""
+        if self.box_seed is not None:
+            return self.box_seed.pose(obj)
         lo, hi = obj.mesh.bounds
         h = float(hi[2])
         r = 0.5 * float(min(hi[0] - lo[0], hi[1] - lo[1]))
@@ -72,7 +110,7 @@ class TaskRule:
         seed = self.seed(obj)
         poses = seed + rng.uniform(-1.0, 1.0, size=(n, 6)) * np.asarray(self.half_width)
         poses[0] = seed
-        if self.task == "top":
+        if self.task == "top" and self.box_seed is None:
             poses[:, 2] = np.maximum(poses[:, 2], TOP_CLEARANCE - 0.002)
         spreads = rng.choice(np.asarray(self.spreads), size=n)
         spreads[0] = self.spreads[0]
@@ -99,3 +137,48 @@ def task_rule(category: str, task: str) -> TaskRule:
     if task not in tasks:
         raise CatgraspInputError(f"unknown task {task!r} for {category!r}; choose one of {sorted(tasks)}")
     return tasks[task]
+
+
+def _numbers(value, count: int, where: str) -> tuple[float, ...]:
+    try:
+        out = tuple(float(x) for x in value)
+    except (TypeError, ValueError):
+        out = ()
+    if len(out) != count or not all(np.isfinite(out)):
+        raise CatgraspInputError(f"{where}: expected {count} finite numbers, got {value!r}")
+    return out
+
+
+def load_tasks(path: str | Path, category: str) -> dict[str, TaskRule]:
+    """The task rules of a user's category from a JSON file (module docstring), checked field by field."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"task file {path} does not exist")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise CatgraspInputError(f"{path}: not valid JSON ({exc})") from exc
+    tasks = data.get("tasks") if isinstance(data, dict) else None
+    if not isinstance(tasks, dict) or not tasks:
+        raise CatgraspInputError(f'{path}: expected {{"tasks": {{"name": {{"box": [..], "half_width": [..]}}}}}}')
+    rules = {}
+    for name, rec in tasks.items():
+        where = f"{path} task {name!r}"
+        if not isinstance(rec, dict) or "box" not in rec or "half_width" not in rec:
+            raise CatgraspInputError(f"{where}: needs 'box' (3 numbers) and 'half_width' (6 numbers)")
+        unknown = set(rec) - {"box", "offset", "euler", "half_width", "spreads"}
+        if unknown:
+            raise CatgraspInputError(f"{where}: unknown fields {sorted(unknown)}")
+        half = _numbers(rec["half_width"], 6, f"{where} half_width")
+        if min(half) < 0:
+            raise CatgraspInputError(f"{where}: half_width must not be negative")
+        spreads = tuple(float(x) for x in rec.get("spreads", [0.0]))
+        if not spreads or not all(0.0 <= x <= np.pi for x in spreads):
+            raise CatgraspInputError(f"{where}: spreads must be finger spreads in [0, pi] rad")
+        seed = BoxSeed(
+            _numbers(rec["box"], 3, f"{where} box"),
+            _numbers(rec.get("offset", [0, 0, 0]), 3, f"{where} offset"),
+            _numbers(rec.get("euler", [0, 0, 0]), 3, f"{where} euler"),
+        )
+        rules[str(name)] = TaskRule(category, str(name), half, spreads, seed)
+    return rules

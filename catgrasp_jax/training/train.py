@@ -26,7 +26,7 @@ from catgrasp_jax.sim.scene import build_scene
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstrations
 from catgrasp_jax.training.store import CategoryModel, Demonstration
-from catgrasp_jax.training.tasks import CATEGORY_TASKS
+from catgrasp_jax.training.tasks import CATEGORY_TASKS, TaskRule
 
 __all__ = ["CLOUD_POINTS", "load_demonstrations", "train_category"]
 
@@ -81,6 +81,7 @@ def train_category(
     backend: str = "auto",
     progress: bool = True,
     report: list[str] | None = None,
+    tasks: dict[str, TaskRule] | None = None,
 ) -> CategoryModel:
     """The category model of ``category`` trained on ``objects`` (default: its embedded default set).
 
@@ -90,15 +91,23 @@ def train_category(
         the (object, task) pairs it covers.
       samples, refine: trials per task in the search and its refinement. exploration: Eq. 6 grids.
       report: a list that receives one line per (object, task) with no stable demonstration.
+      tasks: the task rules of a category of the user's own (``tasks.load_tasks``), with its
+        ``objects`` (e.g. ``objects.import_mesh`` of each mesh); default: the built-in rules.
     """
-    if category not in CATEGORY_TASKS:
-        raise CatgraspInputError(f"no tasks for category {category!r}; known: {sorted(CATEGORY_TASKS)}")
+    if tasks is None:
+        if category not in CATEGORY_TASKS:
+            raise CatgraspInputError(
+                f"no built-in tasks for category {category!r} (known: {sorted(CATEGORY_TASKS)}); give its tasks "
+                "(a tasks JSON: training.tasks.load_tasks)"
+            )
+        tasks = CATEGORY_TASKS[category]
+    if objects is None and category not in CATEGORY_TASKS:
+        raise CatgraspInputError(f"category {category!r} has no default set: give its objects (meshes)")
     objects = list(objects) if objects is not None else default_set(category)
     if num_objects is not None:
         if num_objects < 1:
             raise CatgraspInputError("num_objects must be at least 1")
         objects = objects[:num_objects]
-    tasks = CATEGORY_TASKS[category]
     given = load_demonstrations(demonstrations, objects, tasks) if demonstrations else []
     report = report if report is not None else []
     t0 = time.perf_counter()
