@@ -19,7 +19,6 @@ Writes ``benchmarks/results/membership.json`` (``{"thresholds", "rows": [{"model
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -86,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from report import write_report
     from tqdm.auto import tqdm
 
     from catgrasp_jax.data import default_model, default_model_path
@@ -151,14 +151,15 @@ def main(argv: list[str] | None = None) -> int:
         axes[0, col].set_xlabel("membership score (camera known)")
         axes[0, col].legend(fontsize=7)
     fig.tight_layout()
-    args.out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out / "membership.png", dpi=110)
-    (args.out / "membership.json").write_text(json.dumps({"thresholds": thresholds, "rows": rows}, indent=1))
-    table = "\n".join(lines)
-    (args.out / "membership.md").write_text(
-        "# Category membership\n\n`python benchmarks/bench_membership.py --write-models`\n\n" + table + "\n"
+    write_report(
+        args.out,
+        "membership",
+        {"thresholds": thresholds, "rows": rows},
+        "Category membership",
+        "python benchmarks/bench_membership.py --write-models",
+        "\n".join(lines),
+        fig,
     )
-    print(table)
     return 0
 
 

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 from . import __version__
 from .errors import CatgraspError
+from .names import BACKENDS, DENSITIES, SOLVERS
 
 __all__ = ["main", "build_parser"]
 
@@ -116,9 +117,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         print(f"{args.cloud}: {len(cloud)} points")
     print(f"{model.category} model of {len(model.objects)} objects; task {args.task}")
     print(p.table())
-    print(
-        f"\nchosen by: {p.rule}; membership in the category {p.membership:.2f} (threshold {p.membership_threshold:.2f})"
-    )
+    print(f"\nchosen by: {p.rule}; expected success {p.expected_success:.2f} (stability {p.candidate.stability:.2f})")
+    print(f"membership in the category {p.membership:.2f} (threshold {p.membership_threshold:.2f})")
     print(f"pose [m, rad] (table frame): {[round(float(x), 4) for x in p.pose]}, spread {p.spread:.3f} rad")
     if robot and grasp.grasp is not None:
         pos, quat = grasp.grasp.position, grasp.grasp.quaternion
@@ -345,11 +345,11 @@ def _add_planner_arguments(p: argparse.ArgumentParser) -> None:
     """The options ``plan`` and ``batch`` share: model, task, density, solver, table removal, validation."""
     p.add_argument("--model", required=True, help="a category model directory (`catgrasp train`)")
     p.add_argument("--task", required=True, help="a task of the model (e.g. top, side, handle, use)")
-    p.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
-    p.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
+    p.add_argument("--density", default="laplace", choices=DENSITIES)
+    p.add_argument("--solver", default="lbfgs", choices=SOLVERS)
     p.add_argument("--segment", action="store_true", help="the clouds include the table: remove it first")
     p.add_argument("--no-validate", action="store_true", help="skip the validation trials")
-    p.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
+    p.add_argument("--backend", default="auto", choices=BACKENDS, help="trial back end")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -376,8 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument(
         "--task", default="top", choices=["top", "side", "handle"], help="task (default: top, the paper's robot task)"
     )
-    demo.add_argument("--density", default="laplace", choices=["gaussian", "gaussian_r", "laplace"])
-    demo.add_argument("--solver", default="lbfgs", choices=["lbfgs", "optax_lbfgs", "adam", "nelder_mead"])
+    demo.add_argument("--density", default="laplace", choices=DENSITIES)
+    demo.add_argument("--solver", default="lbfgs", choices=SOLVERS)
     demo.add_argument("--quick", action="store_true", help="short trial schedule for the evaluation")
     demo.add_argument("--no-progress", action="store_true", help="no progress bar")
     demo.set_defaults(func=_cmd_demo)
@@ -444,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--model", action="append", required=True, help="a model directory (repeat for several)")
     srv.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     srv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
-    srv.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
+    srv.add_argument("--backend", default="auto", choices=BACKENDS, help="trial back end")
     srv.add_argument("--no-warmup", action="store_true", help="skip the start-up plans (the first answer compiles)")
     srv.set_defaults(func=_cmd_serve)
 
@@ -517,7 +517,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=int, default=0, help="search seed (default: 0)")
     train.add_argument("--demos", help="JSON file of demonstrations to use instead of the search")
     train.add_argument("--samples", type=int, default=32, help="trials per task in the search (default: 32)")
-    train.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"], help="trial back end")
+    train.add_argument("--backend", default="auto", choices=BACKENDS, help="trial back end")
     train.add_argument(
         "--quick", action="store_true", help="the short trial schedule and quick mesh decomposition (for trying out)"
     )

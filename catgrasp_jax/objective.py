@@ -70,6 +70,7 @@ from jax.typing import ArrayLike
 
 from .errors import CatgraspInputError
 from .geometry import pose_difference
+from .names import DENSITIES
 
 __all__ = [
     "DENSITIES",
@@ -95,8 +96,6 @@ __all__ = [
     "objective",
 ]
 
-DENSITIES = ("gaussian", "gaussian_r", "laplace")
-"""Density names of Eq. (5a), (5b) and (5c)."""
 
 FIT_WEIGHTS = ("eps", "eps_sigma")
 """Fit-weight forms: Eq. (4a) ``exp(-λε ε)`` and Eq. (4b) ``exp(-λε (ε + σ))``."""

@@ -53,6 +53,7 @@ from jax.typing import ArrayLike
 
 from .errors import CatgraspInputError
 from .geometry import euler_to_matrix, pose_difference, wrap_angle
+from .names import SOLVERS
 from .objective import (
     Mixture,
     ObjectiveConfig,
@@ -87,8 +88,6 @@ __all__ = [
     "solve",
 ]
 
-SOLVERS = ("lbfgs", "optax_lbfgs", "adam", "nelder_mead")
-"""Solver names: jaxopt L-BFGS (default), optax L-BFGS, optax Adam ascent, scipy Nelder-Mead."""
 
 _ROT = slice(3, 6)
 

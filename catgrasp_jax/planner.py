@@ -210,6 +210,9 @@ class Plan:
       reason: why it was refused ("" when ok).
       membership: the cloud's membership score in the category (``perception.membership``; NaN when
         the fits given lack it) and membership_threshold the threshold it was held to.
+      expected_success: the chance that the grasp holds the true object: the chosen candidate's
+        expected stability (which the choice rules use) times the model's calibration factor for the
+        task (``success_scale``; 1 for an uncalibrated model); NaN when not validated.
     """
 
     pose: np.ndarray
@@ -229,6 +232,7 @@ class Plan:
     reason: str = ""
     membership: float = float("nan")
     membership_threshold: float = 0.0
+    expected_success: float = float("nan")
 
     @property
     def candidate(self) -> Candidate:
@@ -261,6 +265,7 @@ class Plan:
             "reason": self.reason,
             "membership": None if np.isnan(self.membership) else float(self.membership),
             "membership_threshold": float(self.membership_threshold),
+            "expected_success": None if np.isnan(self.expected_success) else float(self.expected_success),
             "pose": [float(x) for x in self.pose],
             "spread": float(self.spread),
             "task": self.task,
@@ -501,14 +506,17 @@ def membership_threshold(model: CategoryModel, config: PlannerConfig) -> float:
     return float(model.info.get("min_membership", DEFAULT_MIN_MEMBERSHIP))
 
 
+def success_scale(model: CategoryModel, task: str) -> float:
+    """The model's calibration factor for ``task``: the success rate on novel objects' true shapes
+    over the mean expected stability of their plans (``info["success_scale_<task>"]``, written by
+    ``benchmarks/bench_calibration.py --write-models``); 1.0 when the model is not calibrated."""
+    return float(model.info.get(f"success_scale_{task}", 1.0))
+
+
 def membership(fits: list[Fit]) -> float:
     """A cloud's membership score from its fits (``perception.membership.membership_score``; NaN when
     the fits lack the two-sided scores, e.g. fits made before they existed)."""
-    explained = np.array([f.explained for f in fits])
-    cover = np.array([f.coverage for f in fits])
-    if not (np.all(np.isfinite(explained)) and np.all(np.isfinite(cover))):
-        return float("nan")
-    return membership_score(explained, cover)[0]
+    return membership_score(np.array([f.explained for f in fits]), np.array([f.coverage for f in fits]))[0]
 
 
 # --------------------------------------------------------------------------- candidates
@@ -591,6 +599,7 @@ def plan_batch(
     _check_task(model, task)
     obj_cfg = _objective_config(model, config)
     threshold = membership_threshold(model, config)
+    scale = success_scale(model, task)
     trial = config.trial if config.trial is not None else TrialConfig()
     if len(clouds) == 0:
         return []
@@ -813,6 +822,7 @@ def plan_batch(
                 reason=reason,
                 membership=score,
                 membership_threshold=threshold,
+                expected_success=float(np.minimum(1.0, scale * candidates[chosen].stability)),  # NaN stays NaN
             )
         )
     return plans

@@ -1,4 +1,5 @@
-"""Category membership: the two-sided fit, its visibility model, and the planner's refusal."""
+"""Category membership (the two-sided fit, its visibility model, the planner's refusal) and the
+models' calibrations (membership threshold, expected success)."""
 
 import json
 
@@ -11,7 +12,7 @@ from catgrasp_jax.experiments.scenes import make_test_scene
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.objects.distractors import make_distractor
 from catgrasp_jax.perception.membership import BLIND_VIEWS, coverage, membership_score, visible_mask
-from catgrasp_jax.planner import DEFAULT_MIN_MEMBERSHIP, PlannerConfig, membership_threshold, plan
+from catgrasp_jax.planner import DEFAULT_MIN_MEMBERSHIP, PlannerConfig, membership_threshold, plan, success_scale
 from catgrasp_jax.training.store import load_model, save_model, update_info
 
 
@@ -55,6 +56,9 @@ def test_coverage_counts_the_seen_surface_the_cloud_explains():
     # everything under the floor: nothing to miss
     assert coverage(cKDTree(seen), pts, 0.01, 0.01, 1.0, viewpoint=eye) == 1.0
     assert membership_score(np.array([0.9, 0.99]), np.array([0.95, 0.5])) == (pytest.approx(0.9), 0)
+    assert membership_score(np.array([0.9, 0.99]), np.array([np.nan, 0.5])) == (pytest.approx(0.5), 1)
+    score, best = membership_score(np.array([0.9]), np.array([np.nan]))
+    assert np.isnan(score) and best == -1
 
 
 def test_the_planner_refuses_a_box_and_plans_a_novel_mug():
@@ -63,14 +67,26 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug():
     assert threshold == model.info["min_membership"] and 0.5 <= threshold < 1.0
     mug = make_test_scene(make_object("mug", 900), seed=5)
     box = make_test_scene(make_distractor(4), seed=5)  # a box of household size
-    p_mug = plan(mug.cloud, model, "top", validate=False, viewpoint=mug.camera_position)
+    p_mug = plan(mug.cloud, model, "top", backend="mujoco", viewpoint=mug.camera_position)
     p_box = plan(box.cloud, model, "top", validate=False, viewpoint=box.camera_position)
     assert p_mug.status == "ok" and p_mug.membership >= threshold
+    # the calibrated chance of success: the expected stability times the task's factor
+    scale = success_scale(model, "top")
+    assert 0.05 <= scale <= 1.0
+    assert p_mug.expected_success == pytest.approx(min(1.0, scale * p_mug.candidate.stability))
+    assert p_mug.to_json()["expected_success"] == pytest.approx(p_mug.expected_success)
     assert p_box.status == "refused" and p_box.membership < threshold
+    assert np.isnan(p_box.expected_success) and p_box.to_json()["expected_success"] is None  # not validated
     assert p_box.reason.startswith("no model fits") and "not a mug" in p_box.reason
     data = p_box.to_json()
     assert data["membership"] == pytest.approx(p_box.membership) and data["membership_threshold"] == threshold
-    assert all(0.0 <= f["coverage"] <= 1.0 and 0.0 <= f["explained"] <= 1.0 for f in data["fits"])
+    assert all(0.0 <= f["explained"] <= 1.0 for f in data["fits"])
+    # coverage only where it can decide the score: the models in order of explained until none can beat it
+    covered = [f for f in data["fits"] if f["coverage"] is not None]
+    assert covered and all(0.0 <= f["coverage"] <= 1.0 for f in covered)
+    assert p_box.membership == pytest.approx(max(min(f["explained"], f["coverage"]) for f in covered))
+    skipped = [f["explained"] for f in data["fits"] if f["coverage"] is None]
+    assert all(e <= p_box.membership + 1e-12 for e in skipped)
     # the same fits, membership test off: the same pose, no refusal for membership
     off = plan(box.cloud, model, "top", validate=False, fits=p_box.fits, min_membership=0.0)
     assert not off.reason.startswith("no model fits") and np.array_equal(off.pose, p_box.pose)
@@ -78,14 +94,17 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug():
         plan(box.cloud, model, "top", validate=False, viewpoint=[0.0, 1.0])
 
 
-def test_a_calibrated_threshold_is_stored_and_read(tmp_path):
+def test_calibrations_are_stored_and_read(tmp_path):
     model = default_model("knife")
     path = save_model(model, tmp_path / "knife")
-    update_info(path, {"min_membership": 0.42})
+    update_info(path, {"min_membership": 0.42, "success_scale_use": 0.4})
     again = load_model(path)
     assert membership_threshold(again, PlannerConfig()) == 0.42
+    assert success_scale(again, "use") == 0.4 and success_scale(again, "other") == 1.0
     assert membership_threshold(again, PlannerConfig(min_membership=0.7)) == 0.7
     meta = json.loads((path / "model.json").read_text())
     meta["info"].pop("min_membership")
+    meta["info"].pop("success_scale_use")
     (path / "model.json").write_text(json.dumps(meta))
     assert membership_threshold(load_model(path), PlannerConfig()) == DEFAULT_MIN_MEMBERSHIP
+    assert success_scale(load_model(path), "use") == 1.0  # not calibrated

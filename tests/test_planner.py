@@ -18,7 +18,6 @@ from catgrasp_jax.objects import make_object
 from catgrasp_jax.planner import (
     RULES,
     PlannerConfig,
-    _caller_script_hidden,
     best_single,
     build_scene_for,
     build_scenes_for,
@@ -26,6 +25,7 @@ from catgrasp_jax.planner import (
     plan_batch,
     register_many,
 )
+from catgrasp_jax.processes import caller_script_hidden
 from catgrasp_jax.sim.clearance import hand_shape, points_in_hand
 from catgrasp_jax.sim.scene import build_scene
 
@@ -118,7 +118,7 @@ def test_registration_pool_runs_from_a_script_without_a_main_guard(tmp_path, mug
     np.testing.assert_allclose(pooled, np.stack([[f.transform for f in fs] for fs in threaded]), atol=1e-6)
     main = sys.modules["__main__"]
     before = {k: main.__dict__.get(k) for k in ("__spec__", "__file__")}
-    with _caller_script_hidden():
+    with caller_script_hidden():
         assert "__file__" not in main.__dict__ and getattr(main, "__spec__", None) is None
     assert {k: main.__dict__.get(k) for k in ("__spec__", "__file__")} == before
 

@@ -16,13 +16,14 @@ import numpy as np
 
 from catgrasp_jax.experiments.scenes import TestScene
 from catgrasp_jax.experiments.scoring import Score, score_grasps
+from catgrasp_jax.names import DENSITIES
 from catgrasp_jax.planner import Plan, PlannerConfig, plan_batch, register_many
 from catgrasp_jax.sim.trial import TrialConfig
 from catgrasp_jax.training.store import CategoryModel
 
 __all__ = ["DENSITY_METHODS", "METHODS", "MethodRun", "run_methods"]
 
-DENSITY_METHODS = ("gaussian", "gaussian_r", "laplace")
+DENSITY_METHODS = DENSITIES
 METHODS = DENSITY_METHODS + ("best_single",)
 
 

@@ -110,8 +110,12 @@ def coverage(
     return best
 
 
-def membership_score(inlier_fractions: np.ndarray, coverages: np.ndarray) -> tuple[float, int]:
-    """The cloud's membership (the best model's ``min(inlier_fraction, coverage)``) and that model."""
-    score = np.minimum(np.asarray(inlier_fractions, dtype=float), np.asarray(coverages, dtype=float))
+def membership_score(explained: np.ndarray, coverages: np.ndarray) -> tuple[float, int]:
+    """The cloud's membership (the best model's ``min(explained, coverage)``) and that model; models
+    with a NaN coverage (not computed) are left out; (NaN, -1) when none has one."""
+    cover = np.asarray(coverages, dtype=float)
+    score = np.where(np.isfinite(cover), np.minimum(np.asarray(explained, dtype=float), cover), -np.inf)
     best = int(np.argmax(score))
+    if not np.isfinite(score[best]):
+        return float("nan"), -1
     return float(score[best]), best

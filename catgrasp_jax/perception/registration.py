@@ -108,7 +108,8 @@ class Fit(NamedTuple):
       explained: the share of observed points within the membership radius (``coverage_factor``
         voxels, looser than ``d_max``: novel shapes differ from the models) of the registered model.
       coverage: the share of the registered model's visible surface within that radius of an
-        observed point (``perception.membership``). NaN when not computed.
+        observed point (``perception.membership``). NaN when not computed (``register_all`` skips
+        models whose ``explained`` shows they cannot give the cloud's membership score).
     """
 
     transform: np.ndarray
@@ -239,8 +240,10 @@ def register_prepared(
     params: RegistrationParams = RegistrationParams(),
     seed: int = 0,
     viewpoint: np.ndarray | None = None,
+    with_coverage: bool = True,
 ) -> Fit:
-    """``register`` on prepared clouds (reuse them across models and scenes)."""
+    """``register`` on prepared clouds (reuse them across models and scenes); ``with_coverage=False``
+    leaves ``Fit.coverage`` NaN (``register_all`` computes it only where it can matter)."""
     t0 = time.perf_counter()
     d_max = params.icp_factor * voxel
     candidates = []
@@ -296,11 +299,34 @@ def register_prepared(
             best, best_scores = transform, scores
     eps, eps_mean, sigma, inliers = best_scores
     pose = np.asarray(matrix_to_pose(best), dtype=float)
+    explained = _scores(observed.points, model.tree, best, params.coverage_factor * voxel)[3]
+    fit = Fit(best, pose, eps, eps_mean, sigma, inliers, time.perf_counter() - t0, explained)
+    if with_coverage:
+        fit = fit._replace(coverage=_coverage(fit, observed, model, voxel, params, viewpoint))
+    return fit
+
+
+def _coverage(
+    fit: Fit, observed: Prepared, model: Prepared, voxel: float, params: RegistrationParams, viewpoint
+) -> float:
+    """``Fit.coverage`` of ``model`` registered by ``fit`` (``perception.membership.coverage``)."""
+    moved = model.points @ fit.transform[:3, :3].T + fit.transform[:3, 3]
     radius = params.coverage_factor * voxel
-    explained = _scores(observed.points, model.tree, best, radius)[3]
-    moved = model.points @ best[:3, :3].T + best[:3, 3]
-    share = coverage(observed.tree, moved, 2.0 * voxel, radius, params.coverage_floor + voxel, viewpoint)
-    return Fit(best, pose, eps, eps_mean, sigma, inliers, time.perf_counter() - t0, explained, share)
+    return coverage(observed.tree, moved, 2.0 * voxel, radius, params.coverage_floor + voxel, viewpoint)
+
+
+def _with_coverages(fits, observed: Prepared, models: list[Prepared], voxel, params, viewpoint) -> list[Fit]:
+    """The fits with ``coverage`` for the models that can give the cloud's membership score: in order of
+    ``explained``, until the next one's ``explained`` is no more than the best min(explained, coverage)
+    so far (its score could not be higher); the others keep NaN."""
+    out = list(fits)
+    best = -1.0
+    for i in np.argsort([-f.explained for f in fits], kind="stable"):
+        if fits[i].explained <= best:
+            break
+        out[i] = fits[i]._replace(coverage=_coverage(fits[i], observed, models[i], voxel, params, viewpoint))
+        best = max(best, min(out[i].explained, out[i].coverage))
+    return out
 
 
 def register(
@@ -344,13 +370,16 @@ def register_all(
     voxel = model_voxel(models, params)
     observed = prepare(cloud, voxel, params, "observed cloud")
 
+    prepared = [prepare(m, voxel, params, f"model cloud {i}") for i, m in enumerate(models)]
+
     def one(i: int) -> Fit:
-        model = prepare(models[i], voxel, params, f"model cloud {i}")
-        return register_prepared(observed, model, voxel, params, seed, viewpoint)
+        return register_prepared(observed, prepared[i], voxel, params, seed, viewpoint, with_coverage=False)
 
     if threads <= 1 or not params.upright or len(models) < 2:
-        return [one(i) for i in range(len(models))]
-    from concurrent.futures import ThreadPoolExecutor
+        fits = [one(i) for i in range(len(models))]
+    else:
+        from concurrent.futures import ThreadPoolExecutor
 
-    with ThreadPoolExecutor(min(threads, len(models))) as pool:
-        return list(pool.map(one, range(len(models))))
+        with ThreadPoolExecutor(min(threads, len(models))) as pool:
+            fits = list(pool.map(one, range(len(models))))
+    return _with_coverages(fits, observed, prepared, voxel, params, viewpoint)

@@ -80,7 +80,7 @@ def plot_robot_grasp(grasp: RobotGrasp, path: str | Path, observation: Observati
         square = at[:3, 3] + corners[:, :1] * at[:3, 0] + corners[:, 1:] * at[:3, 1]
         ax.plot(*square.T, color="tab:blue", lw=1.5)
         title = (
-            f"task {grasp.plan.task}: {grasp.status}, expected stability {grasp.expected_stability:.2f}, "
+            f"task {grasp.plan.task}: {grasp.status}, expected success {grasp.expected_success:.2f}, "
             f"spread {np.rad2deg(grasp.spread):.0f} deg"
         )
         ax.legend(fontsize=7, loc="upper left")

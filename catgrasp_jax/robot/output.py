@@ -72,7 +72,8 @@ class RobotGrasp:
       grasp, pre_grasp, lift: base-frame palm poses (None when refused).
       spread: finger spread [rad]; close_command: each finger's proximal closing command [rad];
         close_torque: its torque limit [N m]. expected_stability: the chosen candidate's (NaN if not
-        validated). table_to_base: (4, 4). plan: the table-frame ``Plan``. timings: seconds per stage.
+        validated); expected_success: the calibrated chance that it holds (``planner.Plan``).
+        table_to_base: (4, 4). plan: the table-frame ``Plan``. timings: seconds per stage.
       observation: the view it was planned from (``robot.observation.Observation``).
     """
 
@@ -85,6 +86,7 @@ class RobotGrasp:
     close_command: float
     close_torque: float
     expected_stability: float
+    expected_success: float
     table_to_base: np.ndarray
     plan: Plan
     timings: dict[str, float] = field(default_factory=dict)
@@ -99,6 +101,7 @@ class RobotGrasp:
             "task": self.plan.task,
             "rule": self.plan.rule,
             "expected_stability": None if np.isnan(stability) else float(stability),
+            "expected_success": None if np.isnan(self.expected_success) else float(self.expected_success),
             "spread": float(self.spread),
             "hand": {
                 "spread": float(self.spread),
@@ -147,6 +150,7 @@ def robot_grasp(
         close_command=float(BARRETT.flex_max),
         close_torque=float(BARRETT.flex_force),
         expected_stability=float(plan.candidate.stability),
+        expected_success=float(plan.expected_success),
         table_to_base=table_to_base,
         plan=plan,
         timings={**observation.timings, **plan.timings, **(timings or {})},

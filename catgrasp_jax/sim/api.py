@@ -8,13 +8,12 @@ import jax
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.names import BACKENDS
 from catgrasp_jax.sim.quality import QualityOptions
 from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import TrialConfig, TrialResult
 
 __all__ = ["available_backends", "resolve_backend", "run_trials"]
-
-BACKENDS = ("auto", "mjx", "mujoco")
 
 
 def available_backends() -> tuple[str, ...]:
