@@ -18,8 +18,11 @@ same rotation); like the paper, the densities compare triples per axis, so the
 components' triples should come from one consistent extraction
 (:func:`matrix_to_pose` returns ``αy ∈ [-π/2, π/2]``).
 
-Quaternions are ``[x, y, z, w]`` (scalar last, ROS ``geometry_msgs/Quaternion`` order), unit
-norm, with ``w >= 0`` from :func:`matrix_to_quaternion` (``q`` and ``-q`` are one rotation).
+Quaternions are ``[x, y, z, w]`` (scalar last, ROS ``geometry_msgs/Quaternion`` order) unless
+``scalar_first=True`` asks for MuJoCo's ``[w, x, y, z]`` (its ``qpos``, ``body_quat``, ``mocap_quat``),
+unit norm, with ``w >= 0`` from :func:`matrix_to_quaternion` (``q`` and ``-q`` are one rotation).
+Every quaternion formula of the package lives here (the trial's palm-frame quantities, the
+capsules' and the hand's link orientations).
 
 Every function takes any leading batch shape (``(..., 6)`` poses,
 ``(..., 4, 4)`` matrices), works on NumPy or JAX arrays, and is jit-able.
@@ -51,6 +54,11 @@ __all__ = [
     "transform_points",
     "matrix_to_quaternion",
     "quaternion_to_matrix",
+    "quaternion_multiply",
+    "quaternion_conjugate",
+    "quaternion_rotate",
+    "axis_angle_to_quaternion",
+    "quaternion_from_z",
 ]
 
 _PI = float(jnp.pi)
@@ -162,8 +170,20 @@ def transform_points(transform: ArrayLike, points: ArrayLike, xp: Any = jnp) -> 
     return xp.einsum("...ij,...j->...i", rot, points) + transform[..., None, :3, 3]
 
 
-def matrix_to_quaternion(rotation: ArrayLike, xp: Any = jnp) -> Array:
-    """``(..., 3, 3)`` rotation matrices -> ``(..., 4)`` unit quaternions ``[x, y, z, w]``, ``w >= 0``.
+def _order(wxyz: Array, scalar_first: bool, xp: Any) -> Array:
+    """``[w, x, y, z]`` -> the requested order."""
+    return wxyz if scalar_first else xp.concatenate([wxyz[..., 1:], wxyz[..., :1]], axis=-1)
+
+
+def _wxyz(q: Array, scalar_first: bool, xp: Any) -> Array:
+    """A quaternion in the given order -> ``[w, x, y, z]``."""
+    q = xp.asarray(q)
+    return q if scalar_first else xp.concatenate([q[..., 3:], q[..., :3]], axis=-1)
+
+
+def matrix_to_quaternion(rotation: ArrayLike, xp: Any = jnp, scalar_first: bool = False) -> Array:
+    """``(..., 3, 3)`` rotation matrices -> ``(..., 4)`` unit quaternions ``[x, y, z, w]``, ``w >= 0``
+    (``[w, x, y, z]`` with ``scalar_first``).
 
     Shepperd's method: the largest of ``w, x, y, z`` is taken from the trace (or a diagonal entry) and
     the other three from the off-diagonal sums, so no branch divides by a small number.
@@ -190,15 +210,69 @@ def matrix_to_quaternion(rotation: ArrayLike, xp: Any = jnp) -> Array:
     wxyz = xp.take_along_axis(rows, pick[..., None, None], axis=-2)[..., 0, :] / (2.0 * big[..., None])
     wxyz = wxyz / xp.linalg.norm(wxyz, axis=-1, keepdims=True)
     wxyz = xp.where(wxyz[..., :1] < 0, -wxyz, wxyz)
-    return xp.concatenate([wxyz[..., 1:], wxyz[..., :1]], axis=-1)
+    return _order(wxyz, scalar_first, xp)
 
 
-def quaternion_to_matrix(quaternion: ArrayLike, xp: Any = jnp) -> Array:
-    """``(..., 4)`` quaternions ``[x, y, z, w]`` (normalised here) -> ``(..., 3, 3)`` rotations."""
-    q = xp.asarray(quaternion)
+def quaternion_to_matrix(quaternion: ArrayLike, xp: Any = jnp, scalar_first: bool = False) -> Array:
+    """``(..., 4)`` quaternions ``[x, y, z, w]`` (``[w, x, y, z]`` with ``scalar_first``; normalised
+    here) -> ``(..., 3, 3)`` rotations."""
+    q = _wxyz(quaternion, scalar_first, xp)
     q = q / xp.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = (q[..., i] for i in range(4))
+    w, x, y, z = (q[..., i] for i in range(4))
     row0 = xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1)
     row1 = xp.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1)
     row2 = xp.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1)
     return xp.stack([row0, row1, row2], axis=-2)
+
+
+def quaternion_multiply(a: ArrayLike, b: ArrayLike, xp: Any = jnp, scalar_first: bool = False) -> Array:
+    """The Hamilton product ``a ⊗ b`` (``(..., 4)`` each): the rotation ``b`` followed by ``a``."""
+    aw, ax, ay, az = (_wxyz(a, scalar_first, xp)[..., i] for i in range(4))
+    bw, bx, by, bz = (_wxyz(b, scalar_first, xp)[..., i] for i in range(4))
+    wxyz = xp.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+    return _order(wxyz, scalar_first, xp)
+
+
+def quaternion_conjugate(q: ArrayLike, xp: Any = jnp, scalar_first: bool = False) -> Array:
+    """``(..., 4)`` -> its conjugate (the inverse rotation of a unit quaternion)."""
+    wxyz = _wxyz(q, scalar_first, xp)
+    return _order(xp.concatenate([wxyz[..., :1], -wxyz[..., 1:]], axis=-1), scalar_first, xp)
+
+
+def quaternion_rotate(q: ArrayLike, v: ArrayLike, xp: Any = jnp, scalar_first: bool = False) -> Array:
+    """``(..., 3)`` vectors ``v`` rotated by the unit quaternions ``q`` (``q v q*``)."""
+    v = xp.asarray(v)
+    wxyz = _wxyz(q, scalar_first, xp)
+    qv = xp.concatenate([xp.zeros(v.shape[:-1] + (1,), dtype=v.dtype), v], axis=-1)
+    turned = quaternion_multiply(
+        quaternion_multiply(wxyz, qv, xp, True), quaternion_conjugate(wxyz, xp, True), xp, True
+    )
+    return turned[..., 1:]
+
+
+def axis_angle_to_quaternion(axis: ArrayLike, angle: ArrayLike, xp: Any = jnp, scalar_first: bool = False) -> Array:
+    """The rotation by ``angle`` [rad] about ``axis`` (``(..., 3)``, normalised here) as a quaternion."""
+    axis = xp.asarray(axis)
+    axis = axis / xp.linalg.norm(axis, axis=-1, keepdims=True)
+    half = 0.5 * xp.asarray(angle)[..., None]
+    return _order(xp.concatenate([xp.cos(half), xp.sin(half) * axis], axis=-1), scalar_first, xp)
+
+
+def quaternion_from_z(direction: ArrayLike, xp: Any = jnp, scalar_first: bool = False) -> Array:
+    """The shortest rotation turning +z onto ``direction`` (3,) as a quaternion (a half turn about x
+    when ``direction`` points down -z)."""
+    d = xp.asarray(direction)
+    d = d / xp.linalg.norm(d)
+    c = d[2]
+    half_turn = xp.asarray([0.0, 1.0, 0.0, 0.0], dtype=d.dtype)
+    q = xp.stack([1.0 + c, -d[1], d[0], xp.zeros_like(c)])  # [1 + z.d, z x d]
+    q = xp.where(c < -1.0 + 1e-12, half_turn, q / xp.maximum(xp.linalg.norm(q), 1e-30))
+    return _order(q, scalar_first, xp)

@@ -111,3 +111,44 @@ def test_gimbal_lock_round_trips():
     pose = jnp.array([0.0, 0.0, 0.0, 0.4, np.pi / 2, 0.3])
     m = g.pose_to_matrix(pose)
     np.testing.assert_allclose(np.asarray(g.pose_to_matrix(g.matrix_to_pose(m))), np.asarray(m), atol=1e-5)
+
+
+def test_quaternion_maths_matches_scipy_in_both_orders():
+    """Hamilton product, conjugate, rotation, axis-angle and +z-to-direction against SciPy, in the ROS
+    order and MuJoCo's scalar-first one."""
+    from scipy.spatial.transform import Rotation
+
+    from catgrasp_jax.geometry import (
+        axis_angle_to_quaternion,
+        quaternion_conjugate,
+        quaternion_from_z,
+        quaternion_multiply,
+        quaternion_rotate,
+        quaternion_to_matrix,
+    )
+
+    rng = np.random.default_rng(3)
+    ra, rb = Rotation.random(50, random_state=1), Rotation.random(50, random_state=2)
+    qa, qb = ra.as_quat(), rb.as_quat()
+    v = rng.normal(size=(50, 3))
+    for first in (False, True):
+        a = qa[:, [3, 0, 1, 2]] if first else qa
+        b = qb[:, [3, 0, 1, 2]] if first else qb
+        ab = quaternion_multiply(a, b, np, first)
+        np.testing.assert_allclose(quaternion_to_matrix(ab, np, first), (ra * rb).as_matrix(), atol=1e-12)
+        np.testing.assert_allclose(quaternion_rotate(a, v, np, first), ra.apply(v), atol=1e-12)
+        inv = quaternion_multiply(a, quaternion_conjugate(a, np, first), np, first)
+        identity = [1.0, 0, 0, 0] if first else [0, 0, 0, 1.0]
+        np.testing.assert_allclose(inv, np.broadcast_to(identity, inv.shape), atol=1e-12)
+        axis, angle = rng.normal(size=3), 0.7
+        q = axis_angle_to_quaternion(axis, angle, np, first)
+        np.testing.assert_allclose(
+            quaternion_to_matrix(q, np, first),
+            Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix(),
+            atol=1e-12,
+        )
+        for d in (rng.normal(size=3), np.array([0.0, 0.0, -1.0]), np.array([0.0, 0.0, 2.0])):
+            q = quaternion_from_z(d, np, first)
+            np.testing.assert_allclose(
+                quaternion_to_matrix(q, np, first) @ [0, 0, 1.0], d / np.linalg.norm(d), atol=1e-12
+            )

@@ -70,6 +70,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from catgrasp_jax.geometry import axis_angle_to_quaternion
+
 __all__ = ["BARRETT", "BarrettDims", "HandNames", "add_barrett", "barrett_spec", "coupled_distal", "servo_table"]
 
 
@@ -134,12 +136,6 @@ def coupled_distal(proximal, dims: BarrettDims = BARRETT):
     return dims.distal_offset + dims.distal_ratio * proximal
 
 
-def _axis_angle_quat(axis: np.ndarray, angle: float) -> np.ndarray:
-    axis = np.asarray(axis, dtype=float)
-    axis = axis / np.linalg.norm(axis)
-    return np.concatenate([[np.cos(angle / 2.0)], np.sin(angle / 2.0) * axis])
-
-
 def _angle_unit(spec: mujoco.MjSpec) -> float:
     """Factor from radians to the spec's angle unit (MJCF reads joint angles in degrees by default)."""
     return float(np.rad2deg(1.0)) if spec.compiler.degree else 1.0
@@ -166,7 +162,12 @@ def _add_link(
     """One finger link: a body turned ``offset`` about its hinge, the hinge, and its capsule along
     ``direction`` from ``start`` to ``length`` (angles already in the spec's unit where they go to MJCF)."""
     body = parent.add_body(
-        name=name, pos=pos, quat=_axis_angle_quat(axis, offset), gravcomp=1.0, mass=mass, inertia=[inertia] * 3
+        name=name,
+        pos=pos,
+        quat=axis_angle_to_quaternion(np.asarray(axis, float), offset, np, scalar_first=True),
+        gravcomp=1.0,
+        mass=mass,
+        inertia=[inertia] * 3,
     )
     body.explicitinertial = True
     body.add_joint(

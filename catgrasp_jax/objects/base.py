@@ -13,6 +13,7 @@ import numpy as np
 import trimesh
 
 from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.geometry import quaternion_from_z
 
 __all__ = ["Part", "Primitive", "GraspObject", "capsule_between", "mass_properties"]
 
@@ -44,23 +45,11 @@ class Part:
     density: float
 
 
-def _quat_from_z(direction: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w first) turning +z onto ``direction``."""
-    d = direction / np.linalg.norm(direction)
-    z = np.array([0.0, 0.0, 1.0])
-    c = float(np.dot(z, d))
-    if c < -1.0 + 1e-12:
-        return np.array([0.0, 1.0, 0.0, 0.0])
-    axis = np.cross(z, d)
-    q = np.concatenate([[1.0 + c], axis])
-    return q / np.linalg.norm(q)
-
-
 def capsule_between(a: np.ndarray, b: np.ndarray, radius: float) -> tuple[Primitive, trimesh.Trimesh]:
     """A capsule primitive from point ``a`` to ``b`` [m] and its watertight mesh."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     length = float(np.linalg.norm(b - a))
-    quat = _quat_from_z(b - a) if length > 1e-12 else np.array([1.0, 0.0, 0.0, 0.0])
+    quat = quaternion_from_z(b - a, np, scalar_first=True) if length > 1e-12 else np.array([1.0, 0.0, 0.0, 0.0])
     prim = Primitive("capsule", np.array([radius, length / 2.0, 0.0]), (a + b) / 2.0, quat)
     mesh = trimesh.creation.capsule(height=length, radius=radius, count=[12, 12])
     transform = np.eye(4)

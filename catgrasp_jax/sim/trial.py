@@ -50,7 +50,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from catgrasp_jax.geometry import euler_to_matrix
+from catgrasp_jax.geometry import (
+    euler_to_matrix,
+    matrix_to_quaternion,
+    quaternion_conjugate,
+    quaternion_multiply,
+    quaternion_rotate,
+)
 from catgrasp_jax.hand.barrett import BARRETT, coupled_distal, servo_table
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
 from catgrasp_jax.sim.scene import SceneModel
@@ -252,7 +258,7 @@ def step_controls(
 def pose_to_qpos7(pose: jnp.ndarray) -> jnp.ndarray:
     """(..., 6) pose [x, y, z, ax, ay, az] -> (..., 7) free-joint qpos [x, y, z, qw, qx, qy, qz]."""
     rot = euler_to_matrix(pose[..., 3:])
-    return jnp.concatenate([pose[..., :3], _matrix_to_quat(rot)], axis=-1)
+    return jnp.concatenate([pose[..., :3], matrix_to_quaternion(rot, jnp, scalar_first=True)], axis=-1)
 
 
 def pose_to_qpos7_numpy(pose: np.ndarray) -> np.ndarray:
@@ -265,17 +271,6 @@ def pose_to_qpos7_numpy(pose: np.ndarray) -> np.ndarray:
     q = Rotation.from_euler("xyz", flat[:, 3:]).as_quat()[:, [3, 0, 1, 2]]
     q *= np.where(q[:, :1] < 0, -1.0, 1.0)
     return np.concatenate([flat[:, :3], q], axis=-1).reshape(pose.shape[:-1] + (7,))
-
-
-def _matrix_to_quat(r: jnp.ndarray) -> jnp.ndarray:
-    """Rotation matrices (..., 3, 3) -> unit quaternions (..., 4), w first, w >= 0 (branch-free)."""
-    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
-    w = 0.5 * jnp.sqrt(jnp.maximum(1.0 + m00 + m11 + m22, 0.0))
-    x = 0.5 * jnp.sqrt(jnp.maximum(1.0 + m00 - m11 - m22, 0.0)) * jnp.sign(r[..., 2, 1] - r[..., 1, 2] + 1e-30)
-    y = 0.5 * jnp.sqrt(jnp.maximum(1.0 - m00 + m11 - m22, 0.0)) * jnp.sign(r[..., 0, 2] - r[..., 2, 0] + 1e-30)
-    z = 0.5 * jnp.sqrt(jnp.maximum(1.0 - m00 - m11 + m22, 0.0)) * jnp.sign(r[..., 1, 0] - r[..., 0, 1] + 1e-30)
-    q = jnp.stack([w, x, y, z], axis=-1)
-    return q / jnp.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def initial_qpos(scene: SceneModel, hand7: jnp.ndarray, object7: jnp.ndarray, spread: jnp.ndarray) -> jnp.ndarray:
@@ -357,34 +352,12 @@ def merge_results(n: int, parts: list[tuple[np.ndarray, TrialResult]]) -> TrialR
     return TrialResult(**fields)
 
 
-def _quat_conj(q):
-    return q * jnp.array([1.0, -1.0, -1.0, -1.0], q.dtype)
-
-
-def _quat_mul(a, b):
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return jnp.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def _rotate(q, v):
-    qv = jnp.concatenate([jnp.zeros(v.shape[:-1] + (1,), v.dtype), v], axis=-1)
-    return _quat_mul(_quat_mul(q, qv), _quat_conj(q))[..., 1:]
-
-
 def relative_pose(palm7: jnp.ndarray, object7: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """The object's position (3,) and orientation (4,) in the palm frame, from free-joint qpos."""
     qp = palm7[3:] / jnp.linalg.norm(palm7[3:])
     qo = object7[3:] / jnp.linalg.norm(object7[3:])
-    return _rotate(_quat_conj(qp), object7[:3] - palm7[:3]), _quat_mul(_quat_conj(qp), qo)
+    inv = quaternion_conjugate(qp, jnp, scalar_first=True)
+    return quaternion_rotate(inv, object7[:3] - palm7[:3], jnp, True), quaternion_multiply(inv, qo, jnp, True)
 
 
 def classify(
@@ -407,7 +380,7 @@ def classify(
     pos0, rot0 = relative_pose(qpos_carried[p : p + 7], qpos_carried[o : o + 7])
     pos1, rot1 = relative_pose(qpos_end[p : p + 7], qpos_end[o : o + 7])
     shift = jnp.linalg.norm(pos1 - pos0)
-    dq = _quat_mul(_quat_conj(rot0), rot1)
+    dq = quaternion_multiply(quaternion_conjugate(rot0, jnp, True), rot1, jnp, True)
     rotation = 2.0 * jnp.arctan2(jnp.linalg.norm(dq[1:]), jnp.abs(dq[0]))
     rise = 0.5 * config.lift_height
     lifted = (qpos_carried[o + 2] - qpos_start[o + 2] > rise) & (qpos_end[o + 2] - qpos_start[o + 2] > rise)
