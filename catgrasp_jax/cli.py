@@ -117,7 +117,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         print(f"{args.cloud}: {len(cloud)} points")
     print(f"{model.category} model of {len(model.objects)} objects; task {args.task}")
     print(p.table())
-    print(f"\nchosen by: {p.rule}; expected success {p.expected_success:.2f} (stability {p.candidate.stability:.2f})")
+    print(f"\nstatus: {p.status}; chosen by: {p.rule}")
+    print(f"expected success {p.expected_success:.2f} (expected stability {p.candidate.stability:.2f})")
     print(f"membership in the category {p.membership:.2f} (threshold {p.membership_threshold:.2f})")
     print(f"pose [m, rad] (table frame): {[round(float(x), 4) for x in p.pose]}, spread {p.spread:.3f} rad")
     if robot and grasp.grasp is not None:

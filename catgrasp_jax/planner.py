@@ -212,7 +212,8 @@ class Plan:
         the fits given lack it) and membership_threshold the threshold it was held to.
       expected_success: the chance that the grasp holds the true object: the chosen candidate's
         expected stability (which the choice rules use) times the model's calibration factor for the
-        task (``success_scale``; 1 for an uncalibrated model); NaN when not validated.
+        task (``success_scale``; 1 for an uncalibrated model); NaN when not validated or when no
+        model fits the cloud.
     """
 
     pose: np.ndarray
@@ -793,6 +794,7 @@ def plan_batch(
         chosen, rule = _choose(candidates, config)
         status, reason = _verdict(candidates[chosen], rule, config)
         score = membership(all_fits[s])
+        success = float(np.minimum(1.0, scale * candidates[chosen].stability))  # NaN stays NaN
         if score < threshold:  # NaN (no two-sided scores) never refuses
             status, reason = (
                 STATUSES[1],
@@ -802,6 +804,7 @@ def plan_batch(
                     f"not a {model.category}, or too partial a view to tell"
                 ),
             )
+            success = float("nan")  # the models it was validated on are not this object's kind
         scene_result = MultistartResult(*[None if a is None else a[s] for a in result])
         plans.append(
             Plan(
@@ -822,7 +825,7 @@ def plan_batch(
                 reason=reason,
                 membership=score,
                 membership_threshold=threshold,
-                expected_success=float(np.minimum(1.0, scale * candidates[chosen].stability)),  # NaN stays NaN
+                expected_success=success,
             )
         )
     return plans

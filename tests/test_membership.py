@@ -76,7 +76,7 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug():
     assert p_mug.expected_success == pytest.approx(min(1.0, scale * p_mug.candidate.stability))
     assert p_mug.to_json()["expected_success"] == pytest.approx(p_mug.expected_success)
     assert p_box.status == "refused" and p_box.membership < threshold
-    assert np.isnan(p_box.expected_success) and p_box.to_json()["expected_success"] is None  # not validated
+    assert np.isnan(p_box.expected_success) and p_box.to_json()["expected_success"] is None
     assert p_box.reason.startswith("no model fits") and "not a mug" in p_box.reason
     data = p_box.to_json()
     assert data["membership"] == pytest.approx(p_box.membership) and data["membership_threshold"] == threshold
