@@ -114,6 +114,30 @@ def test_other_mugs_register_upright_on_the_table(mug_models):
         assert 0.0 < fit.epsilon_mean < fit.epsilon and fit.sigma > 0 and 0.5 < fit.inlier_fraction <= 1.0
 
 
+def test_jax_registration_matches_the_numpy_path(mug_models):
+    """``registration_jax.register_batch`` (the device program) gives the NumPy path's upright fits: the
+    same hypotheses, iterations and scores, to float32 rounding (issue target: 2 mm / 2 deg)."""
+    from catgrasp_jax.perception.registration_jax import register_batch
+
+    rng = np.random.default_rng(11)
+    clouds = []
+    for seed in (4, 5):
+        target = make_object("mug", seed)
+        pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
+        clouds.append(segment_object(partial_view(target, pose, cam, seed=seed).points))
+    models = mug_models[:3]
+    got = register_batch(clouds, models)
+    for cloud, row in zip(clouds, got, strict=True):
+        for ref, fit in zip(register_all(cloud, models), row, strict=True):
+            assert np.linalg.norm(ref.transform[:3, 3] - fit.transform[:3, 3]) < 2e-4
+            np.testing.assert_allclose(fit.transform[:3, :3], ref.transform[:3, :3], atol=1e-4)
+            assert fit.epsilon == pytest.approx(ref.epsilon, rel=1e-3)
+            assert fit.inlier_fraction == pytest.approx(ref.inlier_fraction, abs=0.01)
+            assert fit.explained == pytest.approx(ref.explained, abs=0.01) and np.isnan(fit.coverage)
+    with pytest.raises(ValueError, match="upright"):
+        register_batch(clouds, models, RegistrationParams(upright=False))
+
+
 def test_full_6dof_registration_is_deterministic(mug_models):
     view = partial_view(make_object("mug", 0), np.zeros(6), seed=0)
     seg = segment_object(view.points)

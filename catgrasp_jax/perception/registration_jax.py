@@ -1,0 +1,226 @@
+"""The upright registration on an accelerator: ``registration``'s 4-DOF ICP in JAX, batched.
+
+``register_batch(clouds, models)`` registers every cloud to every model cloud at once, scenes x models
+x yaw hypotheses in one jitted program (``jax.vmap`` over scenes and models, ``lax.fori_loop`` over
+the ICP iterations), for the table-top default (``RegistrationParams(upright=True)``): the same
+algorithm as ``registration._upright_icp`` and ``register_prepared``:
+
+1. both clouds down-sampled at the category's voxel on the host (``voxel_down_sample``), the ICP
+   subset of ``icp_points`` observed points drawn with the same seeded generator;
+2. coarse: every one of ``yaw_hypotheses`` initial yaws (the model's footprint centred on the cloud's)
+   for 6 iterations on the subset; the 3 with the lowest truncated error go on for
+   ``icp_iterations``; correspondences bounded at 3 d_max for the first third of each run, then d_max;
+3. the fit with the lowest truncated error over every observed point, and its scores.
+
+Nearest neighbours are found by brute force (every subset point against every model point), which
+suits a GPU; the NumPy path uses KD-trees and stops an ICP run once it has converged, where this one
+runs the fixed count (a converged run stays where it is). The fits agree to float32 rounding
+(``tests/test_perception.py``). ``Fit.coverage`` (the membership's second side) is left NaN: it is a
+z-buffer over a handful of models, computed on the host (``registration._with_coverages``).
+
+The 6-DOF mode (FPFH + RANSAC) stays with open3d in ``registration``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from catgrasp_jax.geometry import matrix_to_pose
+from catgrasp_jax.perception.cloud_io import validate_cloud
+from catgrasp_jax.perception.registration import Fit, RegistrationParams, model_voxel, voxel_down_sample
+
+__all__ = ["BatchFits", "pad_clouds", "register_batch", "register_padded"]
+
+#: Where padded points sit [m]: far from everything, so that they are never a nearest neighbour.
+FAR = 1.0e3
+#: Coarse ICP iterations per yaw hypothesis and the hypotheses refined (as ``register_prepared``).
+COARSE_ITERATIONS, REFINED = 6, 3
+
+
+class BatchFits(NamedTuple):
+    """Fits of S clouds to M models (``Fit``'s fields, batched).
+
+    Attributes:
+      transform: (S, M, 4, 4) model frame -> world. epsilon, epsilon_mean, sigma, inlier_fraction,
+      explained: (S, M), as in ``registration.Fit``.
+    """
+
+    transform: Array
+    epsilon: Array
+    epsilon_mean: Array
+    sigma: Array
+    inlier_fraction: Array
+    explained: Array
+
+
+def pad_clouds(clouds: list[np.ndarray], size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P, 3) float32 points padded at ``FAR`` to ``size`` (default: the largest) and (K, P) masks."""
+    size = size or max(len(c) for c in clouds)
+    points = np.full((len(clouds), size, 3), FAR, dtype=np.float32)
+    mask = np.zeros((len(clouds), size), dtype=bool)
+    for k, c in enumerate(clouds):
+        n = min(len(c), size)
+        points[k, :n] = c[:n]
+        mask[k, :n] = True
+    return points, mask
+
+
+def _nearest(local: Array, model: Array, model_mask: Array) -> tuple[Array, Array]:
+    """Distance (N,) and index (N,) of each point's nearest unmasked model point (brute force)."""
+    d2 = jnp.sum((local[:, None, :] - model[None, :, :]) ** 2, axis=-1)
+    d2 = jnp.where(model_mask[None, :], d2, jnp.inf)
+    idx = jnp.argmin(d2, axis=1)
+    return jnp.sqrt(jnp.take_along_axis(d2, idx[:, None], axis=1)[:, 0]), idx
+
+
+def _to_model(points: Array, yaw: Array, t: Array) -> Array:
+    """World points (N, 3) into the model frame of the upright pose (yaw, t = (x, y))."""
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    dx, dy = points[:, 0] - t[0], points[:, 1] - t[1]
+    return jnp.stack([c * dx + s * dy, -s * dx + c * dy, points[:, 2]], axis=-1)
+
+
+def _icp(obs, obs_mask, model, model_mask, yaw, t, d_max, iters: int):
+    """One 4-DOF ICP run (``registration._upright_icp`` for one hypothesis), ``iters`` iterations."""
+    weight = obs_mask.astype(obs.dtype)
+    o_xy = obs[:, :2]
+
+    def body(k, state):
+        yaw, t = state
+        bound = jnp.where(k < iters // 3, 3.0 * d_max, d_max)
+        d, idx = _nearest(_to_model(obs, yaw, t), model, model_mask)
+        w = (d < bound) * weight
+        cnt = jnp.maximum(w.sum(), 1.0)
+        m_xy = model[idx, :2]
+        mc = (w[:, None] * m_xy).sum(0) / cnt
+        oc = (w[:, None] * o_xy).sum(0) / cnt
+        a, b = m_xy - mc, o_xy - oc
+        num = jnp.sum(w * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+        den = jnp.sum(w * (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
+        new_yaw = jnp.arctan2(num, den)
+        c, s = jnp.cos(new_yaw), jnp.sin(new_yaw)
+        new_t = oc - jnp.stack([c * mc[0] - s * mc[1], s * mc[0] + c * mc[1]])
+        keep = w.sum() >= 10
+        return jnp.where(keep, new_yaw, yaw), jnp.where(keep, new_t, t)
+
+    return jax.lax.fori_loop(0, iters, body, (yaw, t))
+
+
+def _truncated(obs, obs_mask, model, model_mask, yaw, t, d_max):
+    """Sum of min(d, d_max)^2 over the unmasked observed points, and the distances d (N,)."""
+    d, _ = _nearest(_to_model(obs, yaw, t), model, model_mask)
+    return jnp.sum(jnp.where(obs_mask, jnp.minimum(d, d_max) ** 2, 0.0)), d
+
+
+def _register_one(sub, sub_mask, obs, obs_mask, model, model_mask, yaws, d_max, radius, iters: int):
+    """One cloud to one model: coarse hypotheses, refined best three, scores. Returns (yaw, t, scores)."""
+    centre = jnp.sum(jnp.where(sub_mask[:, None], sub[:, :2], 0.0), 0) / jnp.maximum(sub_mask.sum(), 1)
+    offset = jnp.sum(jnp.where(model_mask[:, None], model[:, :2], 0.0), 0) / jnp.maximum(model_mask.sum(), 1)
+    c, s = jnp.cos(yaws), jnp.sin(yaws)
+    t0 = centre[None] - jnp.stack([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]], axis=1)
+    run = jax.vmap(_icp, in_axes=(None, None, None, None, 0, 0, None, None))
+    yaw1, t1 = run(sub, sub_mask, model, model_mask, yaws, t0, d_max, COARSE_ITERATIONS)
+    score = jax.vmap(_truncated, in_axes=(None, None, None, None, 0, 0, None))
+    coarse, _ = score(sub, sub_mask, model, model_mask, yaw1, t1, d_max)
+    best = jnp.argsort(coarse)[:REFINED]
+    yaw2, t2 = run(sub, sub_mask, model, model_mask, yaw1[best], t1[best], d_max, iters)
+    full, dists = score(obs, obs_mask, model, model_mask, yaw2, t2, d_max)
+    k = jnp.argmin(full)
+    d = dists[k]
+    n = jnp.maximum(obs_mask.sum(), 1)
+    sq = jnp.where(obs_mask, jnp.minimum(d, d_max) ** 2, 0.0)
+    mean = sq.sum() / n
+    sigma = jnp.sqrt(jnp.sum(jnp.where(obs_mask, (sq - mean) ** 2, 0.0)) / n)
+    inliers = jnp.sum(obs_mask & (d < d_max)) / n
+    explained = jnp.sum(obs_mask & (d < radius)) / n
+    return yaw2[k], t2[k], jnp.stack([full[k], mean, sigma, inliers, explained])
+
+
+@jax.jit
+def _batch(sub, sub_mask, obs, obs_mask, models, model_mask, yaws, d_max, radius, iters_arr):
+    iters = iters_arr.shape[0]  # static through the array's shape
+    per_model = jax.vmap(_register_one, in_axes=(None, None, None, None, 0, 0, None, None, None, None))
+    per_scene = jax.vmap(per_model, in_axes=(0, 0, 0, 0, None, None, None, None, None, None))
+    return per_scene(sub, sub_mask, obs, obs_mask, models, model_mask, yaws, d_max, radius, iters)
+
+
+def register_padded(
+    sub: Array,
+    sub_mask: Array,
+    obs: Array,
+    obs_mask: Array,
+    models: Array,
+    model_mask: Array,
+    voxel: float,
+    params: RegistrationParams = RegistrationParams(),
+) -> BatchFits:
+    """``register_batch`` on padded device arrays (the compiled program alone, for benchmarks).
+
+    Args:
+      sub, sub_mask: (S, n, 3) / (S, n) the ICP subsets; obs, obs_mask: (S, N, 3) / (S, N) the
+        down-sampled clouds; models, model_mask: (M, P, 3) / (M, P) the down-sampled model clouds.
+      voxel: the category's voxel [m] (``registration.model_voxel``).
+    """
+    yaws = 2.0 * jnp.pi * jnp.arange(params.yaw_hypotheses, dtype=jnp.float32) / params.yaw_hypotheses
+    d_max = jnp.float32(params.icp_factor * voxel)
+    radius = jnp.float32(params.coverage_factor * voxel)
+    yaw, t, scores = _batch(
+        sub, sub_mask, obs, obs_mask, models, model_mask, yaws, d_max, radius, jnp.zeros(params.icp_iterations)
+    )
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    transform = jnp.zeros(yaw.shape + (4, 4), jnp.float32)
+    transform = transform.at[..., 0, 0].set(c).at[..., 0, 1].set(-s).at[..., 1, 0].set(s).at[..., 1, 1].set(c)
+    transform = transform.at[..., 2, 2].set(1.0).at[..., 3, 3].set(1.0)
+    transform = transform.at[..., 0, 3].set(t[..., 0]).at[..., 1, 3].set(t[..., 1])
+    return BatchFits(transform, *(scores[..., j] for j in range(5)))
+
+
+def register_batch(
+    clouds: list[np.ndarray], models: list[np.ndarray], params: RegistrationParams = RegistrationParams(), seed: int = 0
+) -> list[list[Fit]]:
+    """Register every cloud (N_s, 3) [m] to every model cloud (M_i, 3) [m]: ``registration.register_all``
+    for many clouds in one device program (module docstring). Returns one list of ``Fit`` per cloud
+    (``coverage`` NaN, ``seconds`` the batch's wall time shared out)."""
+    import time
+
+    if not params.upright:
+        raise ValueError("register_batch implements the upright mode only; use registration.register_all")
+    t0 = time.perf_counter()
+    voxel = model_voxel(models, params)
+    model_pts = [voxel_down_sample(validate_cloud(m, f"model cloud {i}"), voxel) for i, m in enumerate(models)]
+    observed, subsets = [], []
+    for i, c in enumerate(clouds):
+        pts = voxel_down_sample(validate_cloud(c, f"cloud {i}"), voxel)
+        rng = np.random.default_rng([13, int(seed)])  # the subset register_prepared draws
+        subsets.append(pts[rng.choice(len(pts), size=min(len(pts), params.icp_points), replace=False)])
+        observed.append(pts)
+    sub, sub_mask = pad_clouds(subsets, params.icp_points)
+    obs, obs_mask = pad_clouds(observed)
+    mod, mod_mask = pad_clouds(model_pts)
+    fits = register_padded(sub, sub_mask, obs, obs_mask, mod, mod_mask, voxel, params)
+    host = BatchFits(*(np.asarray(a, dtype=np.float64) for a in fits))
+    seconds = (time.perf_counter() - t0) / max(1, len(clouds) * len(models))
+    out = []
+    for s in range(len(clouds)):
+        row = []
+        for m in range(len(models)):
+            tr = host.transform[s, m]
+            row.append(
+                Fit(
+                    tr,
+                    np.asarray(matrix_to_pose(tr, np), dtype=float),
+                    float(host.epsilon[s, m]),
+                    float(host.epsilon_mean[s, m]),
+                    float(host.sigma[s, m]),
+                    float(host.inlier_fraction[s, m]),
+                    seconds,
+                    float(host.explained[s, m]),
+                )
+            )
+        out.append(row)
+    return out
