@@ -108,6 +108,10 @@ class PlannerConfig:
       trial: the validation trial's schedule (default: the full ``TrialConfig()``; ``TrialConfig.quick()``
         is 3x faster and more optimistic). backend: ``"auto"``, ``"mjx"`` or ``"mujoco"``.
       workers: registration processes in ``plan_batch`` (0: one per CPU core, at most 16).
+      registration_device: ``"numpy"`` (KD-trees on the CPU, over ``workers`` processes), ``"jax"``
+        (``perception.registration_jax``: every cloud of the batch in one device program; upright
+        mode only) or ``"auto"``: JAX when the default device is an accelerator, the registration is
+        upright and there are several clouds, NumPy otherwise.
       devices: local devices for the batched solve and MJX validation, the scene axis sharded over
         them (``sharding``; 0: all; 1: no sharding).
       seed: registration seed.
@@ -146,6 +150,7 @@ class PlannerConfig:
     trial: TrialConfig | None = None  # None: TrialConfig(), the evaluation's own schedule
     backend: str = "auto"
     workers: int = 0
+    registration_device: str = "auto"
     devices: int = 0
     seed: int = 0
     workspace: Workspace | None = None
@@ -453,14 +458,23 @@ def register_many(
     seed: int = 0,
     workers: int = 0,
     viewpoints: list[np.ndarray | None] | None = None,
+    device: str = "auto",
 ) -> list[list[Fit]]:
     """Register every cloud to every model cloud; several clouds go to a pool of spawned processes.
 
     Every cloud is checked first (``check_cloud``: shape, units by the objects' size, non-finite rows,
     the table still in it). ``viewpoints``: each cloud's camera position (3,) [m] or None, for the
-    fits' coverage (``perception.membership``)."""
+    fits' coverage (``perception.membership``). ``device``: ``PlannerConfig.registration_device``."""
+    if device not in ("auto", "jax", "numpy"):
+        raise CatgraspInputError(f"registration device must be auto, jax or numpy, got {device!r}")
     viewpoints = _viewpoints(viewpoints, len(clouds))
     clouds = [check_cloud(c, model, f"cloud {i}" if len(clouds) > 1 else "cloud") for i, c in enumerate(clouds)]
+    if device == "auto":
+        device = "jax" if jax.default_backend() != "cpu" and params.upright and len(clouds) > 1 else "numpy"
+    if device == "jax":
+        from catgrasp_jax.perception.registration_jax import register_batch
+
+        return register_batch(clouds, list(model.clouds), params, seed, viewpoints)
     workers = workers or min(16, os.cpu_count() or 1)
     models = list(model.clouds)
     if workers <= 1 or len(clouds) < 2 * workers:  # few clouds: the models of each on threads instead
@@ -614,7 +628,15 @@ def plan_batch(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if fits is None:
-        all_fits = register_many(list(clouds), model, config.registration, config.seed, config.workers, viewpoints)
+        all_fits = register_many(
+            list(clouds),
+            model,
+            config.registration,
+            config.seed,
+            config.workers,
+            viewpoints,
+            config.registration_device,
+        )
     else:
         if len(fits) != len(clouds):
             raise CatgraspInputError(f"{len(fits)} fit lists for {len(clouds)} clouds")

@@ -126,16 +126,24 @@ def test_jax_registration_matches_the_numpy_path(mug_models):
         pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
         clouds.append(segment_object(partial_view(target, pose, cam, seed=seed).points))
     models = mug_models[:3]
-    got = register_batch(clouds, models)
+    got = register_batch(clouds, models, chunk=1)  # two device calls of one program
     for cloud, row in zip(clouds, got, strict=True):
         for ref, fit in zip(register_all(cloud, models), row, strict=True):
             assert np.linalg.norm(ref.transform[:3, 3] - fit.transform[:3, 3]) < 2e-4
             np.testing.assert_allclose(fit.transform[:3, :3], ref.transform[:3, :3], atol=1e-4)
             assert fit.epsilon == pytest.approx(ref.epsilon, rel=1e-3)
             assert fit.inlier_fraction == pytest.approx(ref.inlier_fraction, abs=0.01)
-            assert fit.explained == pytest.approx(ref.explained, abs=0.01) and np.isnan(fit.coverage)
+            assert fit.explained == pytest.approx(ref.explained, abs=0.01)
+            assert np.isnan(fit.coverage) == np.isnan(ref.coverage)  # the same models decide membership
+            if not np.isnan(ref.coverage):
+                assert fit.coverage == pytest.approx(ref.coverage, abs=0.01)
     with pytest.raises(ValueError, match="upright"):
         register_batch(clouds, models, RegistrationParams(upright=False))
+    from catgrasp_jax.data import default_model
+    from catgrasp_jax.planner import register_many
+
+    with pytest.raises(CatgraspInputError, match="auto, jax or numpy"):
+        register_many(clouds, default_model("mug"), RegistrationParams(), device="gpu")
 
 
 def test_full_6dof_registration_is_deterministic(mug_models):

@@ -40,6 +40,7 @@ from catgrasp_jax.perception.membership import coverage
 __all__ = [
     "Fit",
     "Prepared",
+    "add_coverages",
     "voxel_down_sample",
     "RegistrationParams",
     "model_voxel",
@@ -315,7 +316,7 @@ def _coverage(
     return coverage(observed.tree, moved, 2.0 * voxel, radius, params.coverage_floor + voxel, viewpoint)
 
 
-def _with_coverages(fits, observed: Prepared, models: list[Prepared], voxel, params, viewpoint) -> list[Fit]:
+def add_coverages(fits, observed: Prepared, models: list[Prepared], voxel, params, viewpoint) -> list[Fit]:
     """The fits with ``coverage`` for the models that can give the cloud's membership score: in order of
     ``explained``, until the next one's ``explained`` is no more than the best min(explained, coverage)
     so far (its score could not be higher); the others keep NaN."""
@@ -382,4 +383,4 @@ def register_all(
 
         with ThreadPoolExecutor(min(threads, len(models))) as pool:
             fits = list(pool.map(one, range(len(models))))
-    return _with_coverages(fits, observed, prepared, voxel, params, viewpoint)
+    return add_coverages(fits, observed, prepared, voxel, params, viewpoint)

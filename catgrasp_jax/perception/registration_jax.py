@@ -15,8 +15,9 @@ algorithm as ``registration._upright_icp`` and ``register_prepared``:
 Nearest neighbours are found by brute force (every subset point against every model point), which
 suits a GPU; the NumPy path uses KD-trees and stops an ICP run once it has converged, where this one
 runs the fixed count (a converged run stays where it is). The fits agree to float32 rounding
-(``tests/test_perception.py``). ``Fit.coverage`` (the membership's second side) is left NaN: it is a
-z-buffer over a handful of models, computed on the host (``registration._with_coverages``).
+(``tests/test_perception.py``). ``Fit.coverage`` (the membership's second side, a z-buffer over the
+few models that can decide the score) is computed on the host (``registration.add_coverages``).
+Scenes go to the device ``chunk`` at a time, the last chunk padded, so one program serves any count.
 
 The 6-DOF mode (FPFH + RANSAC) stays with open3d in ``registration``.
 """
@@ -32,7 +33,14 @@ from jax import Array
 
 from catgrasp_jax.geometry import matrix_to_pose
 from catgrasp_jax.perception.cloud_io import validate_cloud
-from catgrasp_jax.perception.registration import Fit, RegistrationParams, model_voxel, voxel_down_sample
+from catgrasp_jax.perception.registration import (
+    Fit,
+    Prepared,
+    RegistrationParams,
+    add_coverages,
+    model_voxel,
+    voxel_down_sample,
+)
 
 __all__ = ["BatchFits", "pad_clouds", "register_batch", "register_padded"]
 
@@ -180,16 +188,30 @@ def register_padded(
     return BatchFits(transform, *(scores[..., j] for j in range(5)))
 
 
+def _pad_rows(a: np.ndarray, rows: int) -> np.ndarray:
+    """``a`` with its first row repeated up to ``rows`` rows (the last chunk at the compiled shape)."""
+    return a if len(a) == rows else np.concatenate([a, np.repeat(a[:1], rows - len(a), axis=0)])
+
+
 def register_batch(
-    clouds: list[np.ndarray], models: list[np.ndarray], params: RegistrationParams = RegistrationParams(), seed: int = 0
+    clouds: list[np.ndarray],
+    models: list[np.ndarray],
+    params: RegistrationParams = RegistrationParams(),
+    seed: int = 0,
+    viewpoints: list[np.ndarray | None] | None = None,
+    chunk: int = 128,
 ) -> list[list[Fit]]:
     """Register every cloud (N_s, 3) [m] to every model cloud (M_i, 3) [m]: ``registration.register_all``
-    for many clouds in one device program (module docstring). Returns one list of ``Fit`` per cloud
-    (``coverage`` NaN, ``seconds`` the batch's wall time shared out)."""
+    for many clouds in one device program (module docstring), ``chunk`` clouds per call. Returns one
+    list of ``Fit`` per cloud (``seconds``: the batch's wall time shared out); ``viewpoints`` (one
+    camera position or None per cloud) for the coverage, as in ``register_all``."""
     import time
+
+    from scipy.spatial import cKDTree
 
     if not params.upright:
         raise ValueError("register_batch implements the upright mode only; use registration.register_all")
+    viewpoints = [None] * len(clouds) if viewpoints is None else list(viewpoints)
     t0 = time.perf_counter()
     voxel = model_voxel(models, params)
     model_pts = [voxel_down_sample(validate_cloud(m, f"model cloud {i}"), voxel) for i, m in enumerate(models)]
@@ -199,12 +221,18 @@ def register_batch(
         rng = np.random.default_rng([13, int(seed)])  # the subset register_prepared draws
         subsets.append(pts[rng.choice(len(pts), size=min(len(pts), params.icp_points), replace=False)])
         observed.append(pts)
-    sub, sub_mask = pad_clouds(subsets, params.icp_points)
-    obs, obs_mask = pad_clouds(observed)
-    mod, mod_mask = pad_clouds(model_pts)
-    fits = register_padded(sub, sub_mask, obs, obs_mask, mod, mod_mask, voxel, params)
-    host = BatchFits(*(np.asarray(a, dtype=np.float64) for a in fits))
+    mod, mod_mask = jax.device_put(pad_clouds(model_pts))
+    size = max(len(o) for o in observed)
+    chunk = max(1, min(chunk, len(clouds)))
+    parts = []
+    for a in range(0, len(clouds), chunk):
+        sub, sub_mask = pad_clouds(subsets[a : a + chunk], params.icp_points)
+        obs, obs_mask = pad_clouds(observed[a : a + chunk], size)
+        arrays = [_pad_rows(x, chunk) for x in (sub, sub_mask, obs, obs_mask)]
+        parts.append(register_padded(*arrays, mod, mod_mask, voxel, params))
+    host = BatchFits(*(np.concatenate([np.asarray(p[j], dtype=np.float64) for p in parts]) for j in range(6)))
     seconds = (time.perf_counter() - t0) / max(1, len(clouds) * len(models))
+    prepared_models = [Prepared(None, None, m, cKDTree(m)) for m in model_pts]
     out = []
     for s in range(len(clouds)):
         row = []
@@ -222,5 +250,6 @@ def register_batch(
                     float(host.explained[s, m]),
                 )
             )
-        out.append(row)
+        prepared = Prepared(None, None, observed[s], cKDTree(observed[s]))
+        out.append(add_coverages(row, prepared, prepared_models, voxel, params, viewpoints[s]))
     return out
