@@ -295,8 +295,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     categories = [args.category] if args.category else list(CATEGORIES)
     out = Path(args.out)
     config = TrialConfig.quick() if args.quick else TrialConfig()
+    tasks = load_tasks(args.tasks, args.category) if args.tasks else None  # a bad file fails before the imports
     objects = _mesh_objects(args) if args.meshes else None
-    tasks = load_tasks(args.tasks, args.category) if args.tasks else None
     for category in categories:
         report: list[str] = []
         model = train_category(

@@ -61,8 +61,8 @@ def test_imported_mug_decomposes_and_grasps(tmp_path):
 
 def test_an_open_mesh_stays_open_and_takes_its_mass_from_a_closed_version():
     """A box with one side missing (an open container, as downloaded meshes often are) keeps its
-    opening for rendering (no lid from hole filling); its mass comes from the voxelised shell, or
-    from ``mass=``; ``import_mesh`` is importable from ``catgrasp_jax.objects``."""
+    opening (no lid from hole filling); its closed version for the mass is the voxelised shell;
+    ``import_mesh`` is importable from ``catgrasp_jax.objects``."""
     from catgrasp_jax.objects import import_mesh as exported
 
     assert exported is import_mesh
@@ -80,12 +80,7 @@ def test_an_open_mesh_stays_open_and_takes_its_mass_from_a_closed_version():
     shell, com, inertia = voxel_mass_properties(out, 1000.0)
     assert shell == pytest.approx(5 * 0.06 * 0.06 * (0.06 / 96) * 1000.0, rel=0.5) and shell < 0.05
     assert np.all(np.linalg.eigvalsh(inertia) > 0)
-    obj = import_mesh(open_box, mass=0.3, fast=True, category="mug")  # a stated mass
-    assert obj.surface is not None and obj.parts == () and len(obj.mesh.faces) == 10
-    assert obj.params["open_surface"] == 1.0
-    assert obj.mass == pytest.approx(0.3) and obj.params["density"] == pytest.approx(1000.0 * 0.3 / shell)
-    np.testing.assert_allclose(obj.com, com, atol=1e-9)
-    np.testing.assert_allclose(obj.inertia, inertia * 0.3 / shell, rtol=1e-9)
+    # importing an open mesh (with a stated mass): the defective corpus's open cup below
 
 
 def test_decomposition_failures_fall_back_to_the_hull_with_a_warning(monkeypatch):
@@ -124,7 +119,6 @@ def test_an_isolated_call_survives_crashes_hangs_and_errors():
 
 def _defective_corpus() -> dict[str, trimesh.Trimesh]:
     """Meshes with the faults of downloaded ones, built here (metres unless named otherwise)."""
-    mug = make_mug(1).mesh
     body = trimesh.creation.cylinder(radius=0.035, height=0.1, sections=32)
     open_cup = body.copy()
     top = open_cup.face_normals[:, 2] > 0.9
@@ -138,8 +132,7 @@ def _defective_corpus() -> dict[str, trimesh.Trimesh]:
     soup = trimesh.Trimesh(
         body.vertices[body.faces].reshape(-1, 3), np.arange(3 * len(body.faces)).reshape(-1, 3), process=False
     )
-    mm = mug.copy()
-    mm.apply_scale(1000.0)
+    mm = trimesh.creation.box(extents=[60.0, 40.0, 90.0])  # (the millimetre mug: test_imported_mug_...)
     sliver = trimesh.Trimesh(
         [[0, 0, 0], [0.1, 0, 0], [0.1, 1e-9, 0], [0, 1e-9, 0]], [[0, 1, 2], [0, 2, 3]], process=False
     )
@@ -154,13 +147,23 @@ def _defective_corpus() -> dict[str, trimesh.Trimesh]:
 
 
 def test_the_defective_corpus_imports_or_is_refused_in_one_line():
+    from catgrasp_jax.objects.mesh_import import normalise_mesh, voxel_mass_properties
+
     outcomes = {}
+    options = {"millimetres": {"scale": 0.001}, "open_cup": {"mass": 0.3, "category": "mug"}}
     for name, mesh in _defective_corpus().items():
         try:
-            obj = import_mesh(mesh, name=name, scale=0.001 if name == "millimetres" else None, fast=True)
+            obj = import_mesh(mesh, name=name, fast=True, **options.get(name, {}))
             outcomes[name] = "imported"
             assert obj.mass > 0 and len(obj.primitives) >= 1
             np.testing.assert_allclose(obj.mesh.bounds[0][2], 0.0, atol=1e-9)
+            if name == "open_cup":  # rendered as it is; the stated mass, the density scaled to it
+                assert obj.surface is not None and obj.parts == () and not obj.mesh.is_watertight
+                assert obj.params["open_surface"] == 1.0 and obj.mass == pytest.approx(0.3)
+                shell, com, inertia = voxel_mass_properties(normalise_mesh(mesh), 700.0)
+                assert obj.params["density"] == pytest.approx(700.0 * 0.3 / shell)
+                np.testing.assert_allclose(obj.com, com, atol=1e-9)
+                np.testing.assert_allclose(obj.inertia, inertia * 0.3 / shell, rtol=1e-9)
         except CatgraspInputError as exc:
             outcomes[name] = "refused"
             assert "\n" not in str(exc) and name in str(exc) or "mesh" in str(exc)
