@@ -31,14 +31,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 def _scores(job: tuple[str, str, int, str]) -> tuple[float, float]:
     """(score with the camera known, blind score) of one view: (model, "own" or "distractor", seed, split)."""
-    from scipy.spatial import cKDTree
-
     from catgrasp_jax.data import default_model
     from catgrasp_jax.experiments.scenes import make_test_scene
     from catgrasp_jax.objects import make_object
     from catgrasp_jax.objects.distractors import make_distractor
-    from catgrasp_jax.perception.membership import coverage, membership_score
-    from catgrasp_jax.perception.registration import RegistrationParams, model_voxel, register_all, voxel_down_sample
+    from catgrasp_jax.perception.membership import membership_score
+    from catgrasp_jax.perception.registration import (
+        RegistrationParams,
+        fit_coverage,
+        model_voxel,
+        prepare,
+        register_all,
+    )
 
     name, kind, seed, _ = job
     model = default_model(name)
@@ -47,13 +51,13 @@ def _scores(job: tuple[str, str, int, str]) -> tuple[float, float]:
     params = RegistrationParams()
     fits = register_all(scene.cloud, list(model.clouds), params, viewpoint=scene.camera_position)
     voxel = model_voxel(list(model.clouds), params)
-    tree = cKDTree(voxel_down_sample(scene.cloud, voxel))
-    blind = []
-    for f, cloud in zip(fits, model.clouds, strict=True):
-        pts = voxel_down_sample(cloud, voxel) @ f.transform[:3, :3].T + f.transform[:3, 3]
-        blind.append(coverage(tree, pts, 2.0 * voxel, params.coverage_factor * voxel, params.coverage_floor + voxel))
-    inliers = [f.explained for f in fits]
-    return membership_score(inliers, [f.coverage for f in fits])[0], membership_score(inliers, blind)[0]
+    observed = prepare(scene.cloud, voxel, params)
+    blind = [  # every model's coverage for the most charitable camera
+        fit_coverage(f, observed, prepare(cloud, voxel, params), voxel, params, None)
+        for f, cloud in zip(fits, model.clouds, strict=True)
+    ]
+    explained = [f.explained for f in fits]
+    return membership_score(explained, [f.coverage for f in fits])[0], membership_score(explained, blind)[0]
 
 
 PLURAL = {"knife": "knives"}

@@ -53,35 +53,17 @@ def main(argv: list[str] | None = None) -> int:
     from report import write_report
 
     from catgrasp_jax.data import default_model_path
-    from catgrasp_jax.perception.registration import RegistrationParams, model_voxel, register_all, voxel_down_sample
-    from catgrasp_jax.perception.registration_jax import pad_clouds, register_batch, register_padded
+    from catgrasp_jax.perception.registration import RegistrationParams, register_all
+    from catgrasp_jax.perception.registration_jax import prepare_batch, register_batch, register_padded
 
     params = RegistrationParams()
     clouds = load_scenes(args.scenes)
     models = model_clouds(default_model_path("mug"))
     t0 = time.perf_counter()
-    voxel = model_voxel(models, params)
-    mod, mod_mask = pad_clouds([voxel_down_sample(m, voxel) for m in models])
-    observed, subsets = [], []
-    for c in clouds:
-        pts = voxel_down_sample(c, voxel)
-        rng = np.random.default_rng([13, 0])
-        subsets.append(pts[rng.choice(len(pts), size=min(len(pts), params.icp_points), replace=False)])
-        observed.append(pts)
-    size = max(len(o) for o in observed)
-    chunks = []
-    for a in range(0, len(clouds), args.chunk):
-        sub, sub_mask = pad_clouds(subsets[a : a + args.chunk], params.icp_points)
-        obs, obs_mask = pad_clouds(observed[a : a + args.chunk], size)
-        if len(sub) < args.chunk:  # pad the last chunk to the compiled shape
-            extra = args.chunk - len(sub)
-            sub = np.concatenate([sub, np.repeat(sub[:1], extra, 0)])
-            sub_mask = np.concatenate([sub_mask, np.repeat(sub_mask[:1], extra, 0)])
-            obs = np.concatenate([obs, np.repeat(obs[:1], extra, 0)])
-            obs_mask = np.concatenate([obs_mask, np.repeat(obs_mask[:1], extra, 0)])
-        chunks.append(jax.device_put((sub, sub_mask, obs, obs_mask)))
-    mod_d = jax.device_put((mod, mod_mask))
+    batch = prepare_batch(clouds, models, params, chunk=args.chunk)
+    jax.block_until_ready(batch.chunks)
     host_seconds = time.perf_counter() - t0
+    chunks, mod_d, voxel = batch.chunks, batch.models, batch.voxel
 
     def run_all():
         out = [register_padded(*c, *mod_d, voxel, params) for c in chunks]

@@ -210,9 +210,7 @@ def voxel_mass_properties(mesh: trimesh.Trimesh, density: float, cells: int = MA
 def _collision_pieces(mesh, label, threshold, max_pieces, max_vertices, seed, fast) -> tuple[list[np.ndarray], int]:
     """``decompose``, retried quick, then the convex hull (warned): (pieces, params code 0/1/2)."""
     reasons = []
-    for code, quick in ((0, fast), (1, True)):
-        if code == 1 and fast:
-            continue
+    for quick in (True,) if fast else (False, True):
         try:
             return decompose(mesh, threshold, max_pieces, max_vertices, seed, quick), int(quick)
         except (WorkerFailed, CatgraspInputError) as exc:

@@ -12,7 +12,6 @@ with ROS ``CameraInfo`` field names (``K``/``k``: the row-major 3x3, ``width``, 
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.json_file import read_json
 
 __all__ = ["DEPTH_RANGE_M", "Intrinsics", "depth_to_points", "load_depth", "load_intrinsics", "touches_border"]
 
@@ -87,14 +87,7 @@ class Intrinsics:
 
 def load_intrinsics(path: str | Path, depth_scale: float | None = None) -> Intrinsics:
     """Read an intrinsics JSON file (module docstring)."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"intrinsics file {path} does not exist")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise CatgraspInputError(f"{path}: not JSON ({exc})") from exc
-    return Intrinsics.from_dict(data, depth_scale)
+    return Intrinsics.from_dict(read_json(path, "intrinsics"), depth_scale)
 
 
 def load_depth(path: str | Path) -> np.ndarray:

@@ -41,6 +41,7 @@ __all__ = [
     "Fit",
     "Prepared",
     "add_coverages",
+    "fit_coverage",
     "voxel_down_sample",
     "RegistrationParams",
     "model_voxel",
@@ -303,11 +304,11 @@ def register_prepared(
     explained = _scores(observed.points, model.tree, best, params.coverage_factor * voxel)[3]
     fit = Fit(best, pose, eps, eps_mean, sigma, inliers, time.perf_counter() - t0, explained)
     if with_coverage:
-        fit = fit._replace(coverage=_coverage(fit, observed, model, voxel, params, viewpoint))
+        fit = fit._replace(coverage=fit_coverage(fit, observed, model, voxel, params, viewpoint))
     return fit
 
 
-def _coverage(
+def fit_coverage(
     fit: Fit, observed: Prepared, model: Prepared, voxel: float, params: RegistrationParams, viewpoint
 ) -> float:
     """``Fit.coverage`` of ``model`` registered by ``fit`` (``perception.membership.coverage``)."""
@@ -325,7 +326,7 @@ def add_coverages(fits, observed: Prepared, models: list[Prepared], voxel, param
     for i in np.argsort([-f.explained for f in fits], kind="stable"):
         if fits[i].explained <= best:
             break
-        out[i] = fits[i]._replace(coverage=_coverage(fits[i], observed, models[i], voxel, params, viewpoint))
+        out[i] = fits[i]._replace(coverage=fit_coverage(fits[i], observed, models[i], voxel, params, viewpoint))
         best = max(best, min(out[i].explained, out[i].coverage))
     return out
 

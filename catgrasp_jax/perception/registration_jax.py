@@ -42,7 +42,7 @@ from catgrasp_jax.perception.registration import (
     voxel_down_sample,
 )
 
-__all__ = ["BatchFits", "pad_clouds", "register_batch", "register_padded"]
+__all__ = ["BatchFits", "DeviceBatch", "pad_clouds", "prepare_batch", "register_batch", "register_padded"]
 
 #: Where padded points sit [m]: far from everything, so that they are never a nearest neighbour.
 FAR = 1.0e3
@@ -193,6 +193,50 @@ def _pad_rows(a: np.ndarray, rows: int) -> np.ndarray:
     return a if len(a) == rows else np.concatenate([a, np.repeat(a[:1], rows - len(a), axis=0)])
 
 
+class DeviceBatch(NamedTuple):
+    """Clouds and models ready for ``register_padded`` (``prepare_batch``).
+
+    Attributes:
+      voxel: the category's voxel [m]. observed: each cloud's down-sampled points (host).
+      model_points: each model's down-sampled points (host). models: (points, mask) on the device.
+      chunks: per device call, (sub, sub_mask, obs, obs_mask) on the device, the last chunk padded.
+    """
+
+    voxel: float
+    observed: list[np.ndarray]
+    model_points: list[np.ndarray]
+    models: tuple[Array, Array]
+    chunks: list[tuple[Array, Array, Array, Array]]
+
+
+def prepare_batch(
+    clouds: list[np.ndarray],
+    models: list[np.ndarray],
+    params: RegistrationParams = RegistrationParams(),
+    seed: int = 0,
+    chunk: int = 128,
+) -> DeviceBatch:
+    """The host's part of ``register_batch``: check and down-sample every cloud and model at the
+    category's voxel, draw each cloud's ICP subset (``register_prepared``'s seeded draw), pad them into
+    ``chunk``-cloud device arrays of one shape."""
+    voxel = model_voxel(models, params)
+    model_pts = [voxel_down_sample(validate_cloud(m, f"model cloud {i}"), voxel) for i, m in enumerate(models)]
+    observed, subsets = [], []
+    for i, c in enumerate(clouds):
+        pts = voxel_down_sample(validate_cloud(c, f"cloud {i}"), voxel)
+        rng = np.random.default_rng([13, int(seed)])  # the subset register_prepared draws
+        subsets.append(pts[rng.choice(len(pts), size=min(len(pts), params.icp_points), replace=False)])
+        observed.append(pts)
+    size = max(len(o) for o in observed)
+    chunk = max(1, min(chunk, len(clouds)))
+    chunks = []
+    for a in range(0, len(clouds), chunk):
+        sub, sub_mask = pad_clouds(subsets[a : a + chunk], params.icp_points)
+        obs, obs_mask = pad_clouds(observed[a : a + chunk], size)
+        chunks.append(jax.device_put(tuple(_pad_rows(x, chunk) for x in (sub, sub_mask, obs, obs_mask))))
+    return DeviceBatch(voxel, observed, model_pts, jax.device_put(pad_clouds(model_pts)), chunks)
+
+
 def register_batch(
     clouds: list[np.ndarray],
     models: list[np.ndarray],
@@ -213,23 +257,9 @@ def register_batch(
         raise ValueError("register_batch implements the upright mode only; use registration.register_all")
     viewpoints = [None] * len(clouds) if viewpoints is None else list(viewpoints)
     t0 = time.perf_counter()
-    voxel = model_voxel(models, params)
-    model_pts = [voxel_down_sample(validate_cloud(m, f"model cloud {i}"), voxel) for i, m in enumerate(models)]
-    observed, subsets = [], []
-    for i, c in enumerate(clouds):
-        pts = voxel_down_sample(validate_cloud(c, f"cloud {i}"), voxel)
-        rng = np.random.default_rng([13, int(seed)])  # the subset register_prepared draws
-        subsets.append(pts[rng.choice(len(pts), size=min(len(pts), params.icp_points), replace=False)])
-        observed.append(pts)
-    mod, mod_mask = jax.device_put(pad_clouds(model_pts))
-    size = max(len(o) for o in observed)
-    chunk = max(1, min(chunk, len(clouds)))
-    parts = []
-    for a in range(0, len(clouds), chunk):
-        sub, sub_mask = pad_clouds(subsets[a : a + chunk], params.icp_points)
-        obs, obs_mask = pad_clouds(observed[a : a + chunk], size)
-        arrays = [_pad_rows(x, chunk) for x in (sub, sub_mask, obs, obs_mask)]
-        parts.append(register_padded(*arrays, mod, mod_mask, voxel, params))
+    batch = prepare_batch(clouds, models, params, seed, chunk)
+    voxel, observed, model_pts = batch.voxel, batch.observed, batch.model_points
+    parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]
     host = BatchFits(*(np.concatenate([np.asarray(p[j], dtype=np.float64) for p in parts]) for j in range(6)))
     seconds = (time.perf_counter() - t0) / max(1, len(clouds) * len(models))
     prepared_models = [Prepared(None, None, m, cKDTree(m)) for m in model_pts]

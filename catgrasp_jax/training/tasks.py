@@ -29,13 +29,13 @@ along its +z). ``load_tasks`` reads them::
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.json_file import read_json
 from catgrasp_jax.objects.base import GraspObject
 
 __all__ = ["CATEGORY_TASKS", "BoxSeed", "TaskRule", "load_tasks", "task_rule"]
@@ -151,13 +151,7 @@ def _numbers(value, count: int, where: str) -> tuple[float, ...]:
 
 def load_tasks(path: str | Path, category: str) -> dict[str, TaskRule]:
     """The task rules of a user's category from a JSON file (module docstring), checked field by field."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"task file {path} does not exist")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise CatgraspInputError(f"{path}: not valid JSON ({exc})") from exc
+    data = read_json(path, "task")
     tasks = data.get("tasks") if isinstance(data, dict) else None
     if not isinstance(tasks, dict) or not tasks:
         raise CatgraspInputError(f'{path}: expected {{"tasks": {{"name": {{"box": [..], "half_width": [..]}}}}}}')

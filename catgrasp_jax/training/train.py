@@ -11,13 +11,13 @@ objects); samples each object's registration cloud (3 000 surface points); retur
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.json_file import read_json
 from catgrasp_jax.objective import ObjectiveConfig
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.objects.base import GraspObject
@@ -38,13 +38,7 @@ def load_demonstrations(path: str | Path, objects: list[GraspObject], tasks: dic
 
     The trial and the quality come later (``train_category`` replays each in the physics).
     """
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"demonstration file {path} does not exist")
-    try:
-        records = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise CatgraspInputError(f"{path}: not valid JSON ({exc})") from exc
+    records = read_json(path, "demonstration")
     if not isinstance(records, list):
         raise CatgraspInputError(f"{path}: expected a list of demonstrations")
     names = {o.name: i for i, o in enumerate(objects)}
