@@ -1,5 +1,7 @@
 """The grasp trial: the C MuJoCo reference, the MJX batch, their parity, pictures, errors."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -66,6 +68,68 @@ def test_step_loop_matches_rollout(mug_scene):
     assert float(single.epsilon) == pytest.approx(float(batch.epsilon[0]), abs=0.02)
     assert float(single.shift) == pytest.approx(float(batch.shift[0]), abs=2e-3)
     assert traj.qpos.shape[1] == mug_scene.model.nq
+
+
+def test_parallel_schedule_has_six_worlds_of_one_disturbance_each(mug_scene):
+    """Parallel disturbances: one world's schedule ends after one disturbance and six worlds add one
+    direction each; the sequential schedule holds the six pulses in turn in its one world."""
+    from catgrasp_jax.sim.trial import make_schedule
+
+    config = TrialConfig.quick()
+    seq = make_schedule(mug_scene, config)
+    par = make_schedule(mug_scene, dataclasses.replace(config, disturbances="parallel"))
+    d = int(round(config.disturb_time / mug_scene.model.opt.timestep))
+    assert (seq.worlds, par.worlds) == (1, 6)
+    assert seq.steps - par.steps == 5 * d and par.close_steps == seq.close_steps and par.lift_steps == seq.lift_steps
+    assert not np.any(par.accel) and np.all(seq.world_accel == 0.0)
+    six = config.disturb_accel * np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+    np.testing.assert_array_equal(par.world_accel, six)
+    pulses = seq.accel[seq.close_steps + seq.lift_steps :].reshape(6, d, 3)
+    np.testing.assert_array_equal(pulses, np.repeat(six[:, None], d, axis=1))
+    flex, lift, accel, hold = par.disturbance_rows()
+    assert flex.shape == lift.shape == hold.shape == (6, d) and accel.shape == (6, d, 3)
+    np.testing.assert_array_equal(accel, np.repeat(six[:, None], d, axis=1))
+    assert np.all(lift == config.lift_height) and not np.any(hold)
+    with pytest.raises(ValueError, match="disturbances"):
+        TrialConfig(disturbances="random")
+
+
+def test_worst_of_worlds_takes_the_worst_outcome_and_the_largest_motion():
+    from catgrasp_jax.sim.trial import PARTIAL, TrialResult, worst_of_worlds
+
+    worlds = TrialResult(
+        outcome=np.array([[SUCCESS, PARTIAL, SUCCESS], [SUCCESS, SUCCESS, SUCCESS]]),
+        epsilon=np.full((2, 3), 0.2),
+        contacts=np.full((2, 3), 5),
+        shift=np.array([[0.001, 0.03, 0.002], [0.004, 0.001, 0.002]]),
+        rotation=np.array([[0.1, 0.0, 0.05], [0.0, 0.2, 0.0]]),
+        lifted=np.array([[True, True, True], [True, False, True]]),
+        penetration=np.zeros((2, 3)),
+        nonfinite=np.array([[False, False, False], [False, False, True]]),
+    )
+    res = worst_of_worlds(worlds, xp=np)
+    assert res.outcome.tolist() == [PARTIAL, SUCCESS]
+    np.testing.assert_allclose(res.shift, [0.03, 0.004])
+    np.testing.assert_allclose(res.rotation, [0.1, 0.2])
+    assert res.lifted.tolist() == [True, False] and res.nonfinite.tolist() == [False, True]
+    assert res.contacts.tolist() == [5, 5] and res.epsilon.shape == (2,)
+
+
+@pytest.mark.timeout(900)
+def test_parallel_disturbances_agree_between_the_step_loop_the_rollout_and_mjx(mug_scene):
+    """The same six-world trial in the plain step loop, the batched C rollout and MJX."""
+    config = dataclasses.replace(TrialConfig.quick(), disturbances="parallel")
+    poses, spreads, _ = probe_poses(mug_scene.obj, 16, seed=0)
+    keep = [1, 3, 5, 8, 12, 13, 14, 15]  # successes, partial, failure and a collision
+    poses, spreads = poses[keep], spreads[keep]
+    batch = run_trials_mujoco(mug_scene, poses, spread=spreads, config=config)
+    single, traj = run_trial_steps(mug_scene, poses[1], spread=spreads[1], config=config, record_every=25)
+    assert int(single.outcome) == int(batch.outcome[1]) == int(np.max(traj.world_outcomes))
+    assert float(single.shift) == pytest.approx(float(batch.shift[1]), abs=2e-3)
+    assert traj.world_ends.shape == (6, mug_scene.model.nq) and traj.world_outcomes.shape == (6,)
+    mjx = run_trials(mug_scene, poses, spread=spreads, config=config, backend="mjx")
+    assert np.mean(mjx.outcome == batch.outcome) >= 0.9, (mjx.outcome, batch.outcome)
+    assert len(set(batch.outcome.tolist())) >= 3 and not np.any(mjx.nonfinite)
 
 
 def test_a_colliding_placement_stops_at_step_one(mug_scene):

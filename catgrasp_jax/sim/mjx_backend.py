@@ -46,6 +46,7 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     padded_batch_size,
     step_controls,
+    worst_of_worlds,
 )
 
 __all__ = ["MAX_BATCH", "OBJECT_FIELDS", "object_fields", "padded_batch_size", "run_trials_mjx", "trial_function"]
@@ -104,57 +105,75 @@ def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptio
     model = mjx.put_model(scene.model)
     sched = make_schedule(scene, config)
     inputs = tuple(jnp.asarray(a) for a in (sched.flex, sched.lift, sched.accel, sched.hold))
+    worlds = tuple(jnp.asarray(a) for a in sched.disturbance_rows())  # (W, D, ...) each
     close = sched.close_steps
     carried = sched.close_steps + sched.lift_steps
     hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
 
-    def trial(hand7, obj7, spread, fingers, fields):
+    def rollout(m, d, rows, hand7, obj7, spread, fingers, fields, lock):
+        def step(d, row):
+            c = step_controls(scene, *row, hand7, obj7, spread, fields["mass"], fingers=fingers, lock=lock, xp=jnp)
+            d = d.replace(
+                ctrl=c.ctrl,
+                mocap_pos=c.mocap_pos,
+                mocap_quat=c.mocap_quat,
+                xfrc_applied=c.xfrc_applied,
+                eq_active=c.eq_active > 0.5,
+            )
+            return mjx.step(m, d), None
+
+        return jax.lax.scan(step, d, rows)[0]
+
+    def grasp(hand7, obj7, spread, fingers, fields):
+        """Place, close, read the contacts, lock the drives, lift and hold: the shared part of a trial."""
         m, qpos, d = _placed(scene, model, hand7, obj7, spread, fields)
         _, _, _, depth0 = contact_readout(hand_geoms, object_geoms, *_contacts(d))
-
-        def rollout(d, rows, lock):
-            def step(d, row):
-                c = step_controls(scene, *row, hand7, obj7, spread, fields["mass"], fingers=fingers, lock=lock, xp=jnp)
-                d = d.replace(
-                    ctrl=c.ctrl,
-                    mocap_pos=c.mocap_pos,
-                    mocap_quat=c.mocap_quat,
-                    xfrc_applied=c.xfrc_applied,
-                    eq_active=c.eq_active > 0.5,
-                )
-                return mjx.step(m, d), None
-
-            return jax.lax.scan(step, d, rows)[0]
-
-        d = rollout(d, jax.tree_util.tree_map(lambda x: x[:close], inputs), None)
+        args = (hand7, obj7, spread, fingers, fields)
+        d = rollout(m, d, jax.tree_util.tree_map(lambda x: x[:close], inputs), *args, None)
         d = mjx.forward(m, d)
         dist, pos, normal, g1, g2 = _contacts(d)
         mask, inward, count, _ = contact_readout(hand_geoms, object_geoms, dist, pos, normal, g1, g2)
         com = d.xipos[scene.object_body]
         eps = epsilon_quality(pos, inward, mask, com, fields["max_radius"], options=quality)
-        finite_a = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
         lock = lock_targets(scene, d.qpos, xp=jnp)
-        d = rollout(d, jax.tree_util.tree_map(lambda x: x[close:carried], inputs), lock)
-        qpos_carried = d.qpos
-        d = rollout(d, jax.tree_util.tree_map(lambda x: x[carried:], inputs), lock)
-        finite = finite_a & jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
-        result = classify(
-            scene.palm_qpos, scene.object_qpos, config, qpos, qpos_carried, d.qpos, depth0, eps, count, finite
-        )
+        d = rollout(m, d, jax.tree_util.tree_map(lambda x: x[close:carried], inputs), *args, lock)
         # The closed grasp's contacts go back too, for the host's exact small epsilons.
-        return result, (pos, inward, mask, com)
+        return d, (qpos, d.qpos, depth0, eps, count, finite, lock), (pos, inward, mask, com)
+
+    def disturb(d, hand7, obj7, spread, fingers, fields, world, qpos, qpos_carried, depth0, eps, count, finite, lock):
+        """One disturbance world from the lifted state ``d``, classified."""
+        m = _object_model(model, fields)
+        rows = jax.tree_util.tree_map(lambda x: x[world], worlds)
+        end = rollout(m, d, rows, hand7, obj7, spread, fingers, fields, lock)
+        finite = finite & jnp.all(jnp.isfinite(end.qpos)) & jnp.all(jnp.isfinite(end.qvel))
+        return classify(
+            scene.palm_qpos, scene.object_qpos, config, qpos, qpos_carried, end.qpos, depth0, eps, count, finite
+        )
 
     def batched(hand7, obj7, spread, fingers, object_index, fields):
         per_trial = jax.tree_util.tree_map(lambda x: x[object_index], fields)
-        return jax.vmap(trial)(hand7, obj7, spread, fingers, per_trial)
+        d, shared, contacts = jax.vmap(grasp)(hand7, obj7, spread, fingers, per_trial)
+        # Every trial's W disturbance worlds side by side in one flat batch (N * W, trial-major).
+        n, w = hand7.shape[0], sched.worlds
+        rep = functools.partial(jax.tree_util.tree_map, lambda x: jnp.repeat(x, w, axis=0))
+        world = jnp.tile(jnp.arange(w), n)
+        per_world = jax.vmap(disturb)(rep(d), *rep((hand7, obj7, spread, fingers, per_trial)), world, *rep(shared))
+        per_world = jax.tree_util.tree_map(lambda x: x.reshape((n, w) + x.shape[1:]), per_world)
+        return worst_of_worlds(per_world), contacts
 
     return jax.jit(batched)
+
+
+def _object_model(model, fields):
+    """The MJX model with one object's fields (``OBJECT_FIELDS``) swapped in."""
+    return model.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
 
 
 def _placed(scene: SceneModel, model, hand7, obj7, spread, fields):
     """Step 1 of the trial: the object's model fields swapped in, the hand placed open; after
     ``mjx.forward``. Returns (model, initial qpos, data)."""
-    m = model.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
+    m = _object_model(model, fields)
     qpos = initial_qpos(scene, hand7, obj7, spread)
     d = mjx.make_data(m)
     mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
@@ -245,6 +264,10 @@ def run_trials_mjx(
     if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
     fields = object_fields(scenes)
+    if config.disturbances == "parallel" and jax.default_backend() == "cpu":
+        # XLA on the CPU (jaxlib 0.10.2) never returned from a call of 16 trials x 6 worlds (idle, no
+        # error; 8 x 6 ran, as did 64 trials of one world): such calls run in chunks of 8 there.
+        max_batch = 8
     if mesh is not None and mesh.size > 1:
         from jax.sharding import NamedSharding
         from jax.sharding import PartitionSpec as P

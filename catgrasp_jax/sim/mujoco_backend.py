@@ -2,7 +2,8 @@
 
 ``run_trials_mujoco`` runs a batch with the multithreaded ``mujoco.rollout``: the initial state of
 every trial first (those that collide stop there), then one chunk of the others at a time, three
-rollouts per chunk (closing; lift and hold; disturbances) with the contact read-out after the first;
+rollouts per chunk (closing; lift and hold; the disturbances, one row per trial and world) with the
+contact read-out after the first;
 ``run_trial_steps`` runs one trial with a plain ``mj_step`` loop and can record the trajectory (for
 pictures and debugging). Both follow ``catgrasp_jax.sim.trial`` step for step. The mocap pose travels
 as a rollout control, not in the initial state: ``mujoco.rollout`` does not carry it in the state.
@@ -10,6 +11,8 @@ as a rollout control, not in the initial state: ``mujoco.rollout`` does not carr
 
 from __future__ import annotations
 
+import copy
+import functools
 import os
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -39,6 +42,7 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     padded_batch_size,
     step_controls,
+    worst_of_worlds,
 )
 
 __all__ = ["ContactSet", "read_contacts", "run_trial_steps", "run_trials_mujoco"]
@@ -100,12 +104,16 @@ def _controls(
     stop: int,
     lock: np.ndarray | None = None,
     fingers: np.ndarray | None = None,
+    world: np.ndarray | None = None,
 ) -> np.ndarray:
     """Rollout controls (N, stop - start, nctrl) of steps ``start:stop``: ``trial.step_controls`` laid
     out as mj_getState orders them (ctrl, xfrc_applied, eq_active, mocap_pos, mocap_quat).
     ``lock``: (N, 6) finger targets once the hand has closed (``trial.lock_targets``); ``fingers``:
-    (N, 3) finger shares (None: all close)."""
+    (N, 3) finger shares (None: all close); ``world``: (N, 3) each row's disturbance world
+    (``Schedule.world_accel``, added to the shared rows: only for steps of the disturbance phase)."""
     rows = [a[None, start:stop] for a in (sched.flex, sched.lift, sched.accel, sched.hold)]
+    if world is not None:
+        rows[2] = rows[2] + world[:, None, :]
     c = step_controls(
         scene,
         *rows,
@@ -391,40 +399,53 @@ def _run_scene(
             states_b, _ = runner.rollout(
                 m, datas, state_grasp, ctrl_b, control_spec=_CONTROL_SPEC, initial_warmstart=warm
             )
-            ctrl_c = _controls(scene, sched, h7, o7, sp, carried, sched.steps, lock)
-            states_c, _ = runner.rollout(m, datas, states_b[:, -1], ctrl_c, control_spec=_CONTROL_SPEC)
+            # The disturbances: W worlds per trial from its lifted state (rows trial-major).
+            w = sched.worlds
+            rep = functools.partial(np.repeat, repeats=w, axis=0)
+            world = np.tile(sched.world_accel, (n, 1))
+            ctrl_c = _controls(scene, sched, rep(h7), rep(o7), rep(sp), carried, sched.steps, rep(lock), world=world)
+            states_c, _ = runner.rollout(m, datas, rep(states_b[:, -1]), ctrl_c, control_spec=_CONTROL_SPEC)
             qpos_carried = states_b[:, -1, 1 : 1 + m.nq]
             qpos_end = states_c[:, -1, 1 : 1 + m.nq]
             finite = np.all(np.isfinite(states_a), axis=(1, 2)) & np.all(np.isfinite(states_b), axis=(1, 2))
-            finite &= np.all(np.isfinite(states_c), axis=(1, 2))
+            finite = rep(finite) & np.all(np.isfinite(states_c), axis=(1, 2))
             # The classification compiles once per bucket size too; the epsilon search, the costly
             # read-out, picks its own shapes (``_quality_batch``).
-            size = min(chunk, padded_batch_size(n))
-            pad = list(range(n)) + [0] * (size - n)
+            rows = n * w
+            size = min(chunk * w, padded_batch_size(rows))
+            pad = list(range(rows)) + [0] * (size - rows)
             eps, count = _quality_batch(scene, grasp_contacts, com, quality)
-            res = _classify(
+            per_world = _classify(
                 scene,
                 config,
-                q0[sel][pad],
-                qpos_carried[pad],
+                rep(q0[sel])[pad],
+                rep(qpos_carried)[pad],
                 qpos_end[pad],
-                depth0[sel][pad],
-                eps[pad],
-                count[pad],
+                rep(depth0[sel])[pad],
+                rep(eps)[pad],
+                rep(count)[pad],
                 finite[pad],
             )
-            parts.append((sel, jax.tree_util.tree_map(lambda a, n=n: np.asarray(a)[:n], res)))
+            shape = (n, w)
+            per_world = jax.tree_util.tree_map(lambda a, s=shape: np.asarray(a)[: s[0] * s[1]].reshape(s), per_world)
+            parts.append((sel, worst_of_worlds(per_world, xp=np)))
     return merge_results(total, parts)
 
 
 class Trajectory(NamedTuple):
-    """Recorded single trial: qpos (T, nq), the contact sets at the start and at the grasp, and the
-    object's centre of mass at the grasp (world frame, m)."""
+    """Recorded single trial: qpos (T', nq) every ``record_every`` steps (the shared steps, then each
+    disturbance world's steps in turn: with parallel disturbances every world starts again from the
+    lifted state), the contact sets at the start and at the grasp, the object's centre of mass at the
+    grasp (world frame, m), the qpos (nq,) as carried (the end of the lift's hold), and each disturbance
+    world's final qpos (W, nq) and outcome (W,)."""
 
     qpos: np.ndarray
     start_contacts: ContactSet
     grasp_contacts: ContactSet
     grasp_com: np.ndarray
+    carried: np.ndarray
+    world_ends: np.ndarray
+    world_outcomes: np.ndarray
 
 
 def run_trial_steps(
@@ -452,34 +473,63 @@ def run_trial_steps(
     _set_initial(scene, data, q0, h7, o7, sp)
     start = read_contacts(data, _slots(scene))
     frames = []
-    finite = True
-    grasp, qpos_carried, com, lock = None, None, None, None
-    for t in range(sched.steps):
-        if t == sched.close_steps + sched.lift_steps:
-            qpos_carried = data.qpos.copy()
-        if t == sched.close_steps:
-            mujoco.mj_forward(m, data)
-            grasp = read_contacts(data, _slots(scene))
-            com = data.xipos[scene.object_body].copy()
-            lock = lock_targets(scene, data.qpos.copy())
-        rows = (sched.flex[t], sched.lift[t], sched.accel[t], sched.hold[t])
-        c = step_controls(scene, *rows, h7, o7, sp, scene.obj.mass, fingers=fg, lock=lock)
-        data.ctrl[:] = c.ctrl
-        data.xfrc_applied[:] = c.xfrc_applied
-        data.mocap_pos[:] = c.mocap_pos
-        data.mocap_quat[:] = c.mocap_quat
-        data.eq_active[:] = c.eq_active > 0.5
-        mujoco.mj_step(m, data)
-        if record_every and t % record_every == 0:
-            frames.append(data.qpos.copy())
-        finite = finite and bool(np.all(np.isfinite(data.qpos)))
+    state = {"grasp": None, "com": None, "lock": None}
+
+    def advance(d: mujoco.MjData, steps: range, extra: np.ndarray) -> bool:
+        finite = True
+        for t in steps:
+            if t == sched.close_steps:
+                mujoco.mj_forward(m, d)
+                state["grasp"] = read_contacts(d, _slots(scene))
+                state["com"] = d.xipos[scene.object_body].copy()
+                state["lock"] = lock_targets(scene, d.qpos.copy())
+            rows = (sched.flex[t], sched.lift[t], sched.accel[t] + extra, sched.hold[t])
+            c = step_controls(scene, *rows, h7, o7, sp, scene.obj.mass, fingers=fg, lock=state["lock"])
+            d.ctrl[:] = c.ctrl
+            d.xfrc_applied[:] = c.xfrc_applied
+            d.mocap_pos[:] = c.mocap_pos
+            d.mocap_quat[:] = c.mocap_quat
+            d.eq_active[:] = c.eq_active > 0.5
+            mujoco.mj_step(m, d)
+            if record_every and t % record_every == 0:
+                frames.append(d.qpos.copy())
+            finite = finite and bool(np.all(np.isfinite(d.qpos)))
+        return finite
+
+    carried = sched.close_steps + sched.lift_steps
+    finite = advance(data, range(carried), np.zeros(3))
+    qpos_carried = data.qpos.copy()
+    lifted = copy.copy(data)
+    ends, world_finite = [], []
+    for extra in sched.world_accel:
+        world = copy.copy(lifted)
+        world_finite.append(finite and advance(world, range(carried, sched.steps), extra))
+        ends.append(world.qpos.copy())
+    w = sched.worlds
     depth0 = _penetration(scene, [start])
-    eps, count = _quality_batch(scene, [grasp], com[None], quality)
-    res = _classify(
-        scene, config, q0[None], qpos_carried[None], data.qpos[None], depth0, eps, count, np.array([finite])
+    eps, count = _quality_batch(scene, [state["grasp"]], state["com"][None], quality)
+    per_world = _classify(
+        scene,
+        config,
+        np.repeat(q0[None], w, 0),
+        np.repeat(qpos_carried[None], w, 0),
+        np.array(ends),
+        np.repeat(depth0, w),
+        np.repeat(eps, w),
+        np.repeat(count, w),
+        np.array(world_finite),
     )
+    res = worst_of_worlds(jax.tree_util.tree_map(lambda x: x[None], per_world), xp=np)
     if depth0[0] > config.collision_depth:  # the batched path stops such a trial at placement
         res = collision_result(depth0)
     res = jax.tree_util.tree_map(lambda x: x[0], res)
-    traj = Trajectory(np.array(frames) if frames else np.empty((0, m.nq)), start, grasp, com)
+    traj = Trajectory(
+        np.array(frames) if frames else np.empty((0, m.nq)),
+        start,
+        state["grasp"],
+        state["com"],
+        qpos_carried,
+        np.array(ends),
+        np.asarray(per_world.outcome),
+    )
     return res, traj

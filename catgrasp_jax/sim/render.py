@@ -121,15 +121,18 @@ def render_trial(
     sched = make_schedule(scene, config)
     every = 10
     res, traj = run_trial_steps(scene, pose, object_pose, spread, config, record_every=every)
+    worst = int(np.argmax(traj.world_outcomes))
+    directions = ("+x", "-x", "+y", "-y", "+z", "-z")
+    end = "end" if sched.worlds == 1 else f"end of the worst disturbance ({directions[worst]})"
     frames = {
-        "placed": 0,
-        "closed": sched.close_steps // every - 1,
-        "end": len(traj.qpos) - 1,
+        "placed": traj.qpos[0],
+        "closed": traj.qpos[sched.close_steps // every - 1],
+        end: traj.world_ends[worst],
     }
     fig = plt.figure(figsize=(12, 4.4))
-    for k, (label, idx) in enumerate(frames.items()):
+    for k, (label, qpos) in enumerate(frames.items()):
         ax = fig.add_subplot(1, 3, k + 1, projection="3d")
-        draw_state(ax, scene, traj.qpos[idx], title=label)
+        draw_state(ax, scene, qpos, title=label)
         ax.view_init(*views)
     fig.suptitle(
         f"{scene.obj.name}: {OUTCOME_NAMES[int(res.outcome)]}, epsilon {float(res.epsilon):.3f}, "

@@ -25,12 +25,22 @@ Both back ends (``mjx_backend``: batched MJX; ``mujoco_backend``: C MuJoCo) run 
    Gravity acts on the object throughout; lifting takes the table's support away.
 5. disturb (DexGraspBench style): a force of ``disturb_accel x mass`` (10 m/s^2: about the object's own
    weight) on the object's centre of mass along +x, -x, +y, -y, +z, -z, each held ``disturb_time``.
+   ``disturbances="sequential"`` (the default, the judge the planner and the shipped models were
+   calibrated with) runs them one after another in one world. ``"parallel"`` runs six worlds from the
+   lifted state, one direction each (DexGraspNet's validation runs one world per gravity direction), so
+   that a trial's sequential length is close + lift + one disturbance; the trial takes the worst of
+   the six. It is another judge, not a faster form of this one: on the default sets' task regions and
+   probes it gives the same outcome in 0.83 of trials (the sequential judge against itself with a
+   1e-6 s change of timestep: 0.99), mostly PARTIAL -> SUCCESS where the slip accumulated over six
+   seconds stays under 2 cm in any one second (``benchmarks/bench_trial_variants.py``).
 6. classify (paper §6.2): FAILURE if the object is not held: it rose less than half the lift height
    by the end of the lift's hold or by the end, or it ended more than ``held_shift`` (8 cm) from where
    the palm carried it (a mug tipped over on the table can keep its origin above half the lift height,
    0.4 m from the hand); otherwise SUCCESS if its pose relative to the palm moved less than 2 cm and
    15 deg between the end of the lift's hold (the grasp as carried, after the release has settled)
-   and the end of the disturbances, else PARTIAL (moved, still held). A non-finite state
+   and the end of the disturbances, else PARTIAL (moved, still held). With parallel disturbances each
+   world is classified so, and the trial takes the worst outcome, the largest shift and rotation, and
+   is lifted only if every world held it (``worst_of_worlds``). A non-finite state
    anywhere counts as FAILURE and sets ``nonfinite``; it never raises.
 
 What a step applies (servo targets, the palm's mocap pose, the object's force and hold weld) is
@@ -63,6 +73,7 @@ from catgrasp_jax.sim.scene import SceneModel
 
 __all__ = [
     "COLLISION",
+    "DISTURBANCES",
     "FAILURE",
     "OUTCOME_NAMES",
     "PARTIAL",
@@ -83,12 +94,15 @@ __all__ = [
     "lock_targets",
     "step_controls",
     "make_schedule",
+    "worst_of_worlds",
     "pose_to_qpos7",
     "pose_to_qpos7_numpy",
 ]
 
 SUCCESS, PARTIAL, FAILURE, COLLISION = 0, 1, 2, 3
 OUTCOME_NAMES = ("success", "partial", "failure", "collision")
+#: How the six disturbances run: six worlds from the lifted state, or one after another in one world.
+DISTURBANCES = ("parallel", "sequential")
 
 
 @dataclass(frozen=True)
@@ -108,6 +122,11 @@ class TrialConfig:
     held_shift: float = 0.08
     spread: float = 0.0
     free_settle: float = 0.04
+    disturbances: str = "sequential"
+
+    def __post_init__(self):
+        if self.disturbances not in DISTURBANCES:
+            raise ValueError(f"disturbances must be one of {DISTURBANCES}; got {self.disturbances!r}")
 
     @classmethod
     def quick(cls) -> TrialConfig:
@@ -116,14 +135,18 @@ class TrialConfig:
 
 
 class Schedule(NamedTuple):
-    """Per-step inputs shared by both back ends (T = steps of the whole trial).
+    """Per-step inputs shared by both back ends (T = steps of one world's trial, W = its worlds).
 
     Attributes:
       flex: (T,) motor command [rad] of a closing finger (GraspIt!'s DOF value: the proximal target,
         the distal target is ``coupled_distal`` of it; each trial scales it by its finger shares,
         ``step_controls``). lift: (T,) mocap height offset [m].
-      accel: (T, 3) the disturbance per unit of the object's mass [m/s^2] (world frame; the force on
-        its centre of mass is ``accel x mass``, ``step_controls``).
+      accel: (T, 3) the disturbance per unit of the object's mass [m/s^2] shared by every world (world
+        frame; the force on its centre of mass is ``accel x mass``, ``step_controls``): the six pulses
+        in turn for sequential disturbances, zero for parallel ones.
+      world_accel: (W, 3) [m/s^2] what world w adds to ``accel`` in the disturbance phase (the rows
+        from ``close_steps + lift_steps`` on): the six directions for parallel disturbances, (1, 3)
+        zeros for sequential ones.
       hold: (T,) 1 while the object is welded in place (closing), 0 after.
       close_steps: steps of phase 2 (close + settle); lift_steps: steps of the lift and its hold; the
       rest are the disturbances.
@@ -132,6 +155,7 @@ class Schedule(NamedTuple):
     flex: np.ndarray
     lift: np.ndarray
     accel: np.ndarray
+    world_accel: np.ndarray
     hold: np.ndarray
     close_steps: int
     lift_steps: int
@@ -139,6 +163,18 @@ class Schedule(NamedTuple):
     @property
     def steps(self) -> int:
         return int(self.flex.shape[0])
+
+    @property
+    def worlds(self) -> int:
+        return int(self.world_accel.shape[0])
+
+    def disturbance_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(flex, lift, accel, hold) of the disturbance phase, each with a leading world axis (W, D, ...)."""
+        start = self.close_steps + self.lift_steps
+        rows = (self.flex[start:], self.lift[start:], self.hold[start:])
+        flex, lift, hold = (np.broadcast_to(a, (self.worlds,) + a.shape) for a in rows)
+        accel = self.accel[None, start:] + self.world_accel[:, None, :]
+        return flex, lift, accel.astype(np.float32), hold
 
 
 def make_schedule(scene: SceneModel, config: TrialConfig = TrialConfig()) -> Schedule:
@@ -149,27 +185,34 @@ def make_schedule(scene: SceneModel, config: TrialConfig = TrialConfig()) -> Sch
         return int(round(t / dt))
 
     fmax = BARRETT.flex_max
+    parallel = config.disturbances == "parallel"
+    disturb = n(config.disturb_time) * (1 if parallel else 6)
     flex = [np.linspace(0.0, fmax, n(config.close_time)), np.full(n(config.settle_time), fmax)]
     close_steps = sum(len(a) for a in flex)
     ramp = 0.5 - 0.5 * np.cos(np.pi * np.linspace(0.0, 1.0, n(config.lift_time)))
     lift = [np.zeros(close_steps), config.lift_height * ramp]
-    rest = n(config.hold_time) + 6 * n(config.disturb_time)
+    rest = n(config.hold_time) + disturb
     lift.append(np.full(rest, config.lift_height))
     flex.append(np.full(n(config.lift_time) + rest, fmax))
-    accel = np.zeros((close_steps + n(config.lift_time) + n(config.hold_time), 3))
-    pulses = []
-    for axis in range(3):
-        for sign in (1.0, -1.0):
-            pulse = np.zeros((n(config.disturb_time), 3))
-            pulse[:, axis] = sign * config.disturb_accel
-            pulses.append(pulse)
-    accel = np.concatenate([accel, *pulses])
+    directions = np.concatenate([np.eye(3), -np.eye(3)])[[0, 3, 1, 4, 2, 5]] * config.disturb_accel  # +x -x +y ...
+    accel = np.zeros((close_steps + n(config.lift_time) + n(config.hold_time) + disturb, 3))
+    if parallel:
+        world_accel = directions
+    else:
+        accel[-disturb:] = np.repeat(directions, n(config.disturb_time), axis=0)
+        world_accel = np.zeros((1, 3))
     flex, lift = np.concatenate(flex), np.concatenate(lift)
     assert flex.shape[0] == lift.shape[0] == accel.shape[0]
     hold = (np.arange(flex.shape[0]) < close_steps - n(config.free_settle)).astype(np.float32)
     lift_steps = n(config.lift_time) + n(config.hold_time)
     return Schedule(
-        flex.astype(np.float32), lift.astype(np.float32), accel.astype(np.float32), hold, close_steps, lift_steps
+        flex.astype(np.float32),
+        lift.astype(np.float32),
+        accel.astype(np.float32),
+        world_accel.astype(np.float32),
+        hold,
+        close_steps,
+        lift_steps,
     )
 
 
@@ -400,6 +443,23 @@ def classify(
         lifted=lifted & finite,
         penetration=jnp.maximum(clean(penetration), 0.0),
         nonfinite=~finite,
+    )
+
+
+def worst_of_worlds(results: TrialResult, xp=jnp) -> TrialResult:
+    """Trial results from their W disturbance worlds (every field (..., W): the worlds last): the worst
+    outcome (SUCCESS < PARTIAL < FAILURE < COLLISION), the largest shift and rotation, lifted only if
+    every world held the object, non-finite if any world was; epsilon, contacts and penetration are the
+    closed grasp's, the same in every world. ``xp``: ``numpy`` or ``jax.numpy``."""
+    return TrialResult(
+        outcome=xp.max(results.outcome, axis=-1),
+        epsilon=results.epsilon[..., 0],
+        contacts=results.contacts[..., 0],
+        shift=xp.max(results.shift, axis=-1),
+        rotation=xp.max(results.rotation, axis=-1),
+        lifted=xp.all(results.lifted, axis=-1),
+        penetration=results.penetration[..., 0],
+        nonfinite=xp.any(results.nonfinite, axis=-1),
     )
 
 
