@@ -5,7 +5,7 @@
 
 Scene: default mug 0 (``catgrasp_jax.objects.make_mug(0)``), probe poses from
 ``catgrasp_jax.sim.probes.probe_poses`` (good and bad). Throughput counts whole trials of the chosen
-schedule (default: 3.8 s simulated, 1 900 steps of 2 ms) after compilation. Parity: the share of
+schedule (default: six parallel disturbance worlds, ``TrialConfig``) after compilation. Parity: the share of
 probe poses on which both back ends give the same outcome; the disagreements are listed.
 
 Writes ``benchmarks/results/validation_<device>.json`` + ``.md`` (and ``--json PATH``) with at least
@@ -36,7 +36,7 @@ from catgrasp_jax.sim.mjx_backend import run_trials_mjx  # noqa: E402
 from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
 from catgrasp_jax.sim.probes import probe_poses  # noqa: E402
 from catgrasp_jax.sim.scene import PhysicsConfig, build_scene  # noqa: E402
-from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig  # noqa: E402
+from catgrasp_jax.sim.trial import DISTURBANCES, OUTCOME_NAMES, TrialConfig, make_schedule  # noqa: E402
 
 
 def tiled(poses, spreads, batch):
@@ -44,7 +44,7 @@ def tiled(poses, spreads, batch):
     return np.tile(poses, (reps, 1))[:batch], np.tile(spreads, reps)[:batch]
 
 
-def time_mjx(scene, poses, spreads, batch, config, repeats=2):
+def time_mjx(scene, poses, spreads, batch, config, repeats=1):
     p, s = tiled(poses, spreads, batch)
     t0 = time.perf_counter()
     res = run_trials_mjx(scene, p, spread=s, config=config)
@@ -78,7 +78,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="small CPU run (<= 5 min): parity 32, batch 32")
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--batches", type=int, nargs="*", help="MJX batch sizes (default 1 8 32 on CPU; up to 4096 on GPU)")
-    ap.add_argument("--parity", type=int, default=None, help="number of probe poses for parity (>= 32)")
+    ap.add_argument("--parity", type=int, default=None, help="number of probe poses for parity (0: none)")
     ap.add_argument(
         "--schedule",
         choices=["default", "quick"],
@@ -86,6 +86,11 @@ def main(argv=None) -> int:
         help="trial schedule (default: 'default'; --quick uses 'quick')",
     )
     ap.add_argument("--mujoco-batch", type=int, default=None, help="trials for the C MuJoCo timing")
+    ap.add_argument(
+        "--disturbances", choices=list(DISTURBANCES), help="six parallel worlds or one after another (TrialConfig's)"
+    )
+    ap.add_argument("--timestep", type=float, help="the physics timestep [s] (default: PhysicsConfig's)")
+    ap.add_argument("--repeats", type=int, default=1, help="timed MJX calls after the first (best of them)")
     ap.add_argument("--iterations", type=int, help="solver iterations (default: PhysicsConfig's 10)")
     ap.add_argument("--ls-iterations", type=int, help="line-search iterations (default 10)")
     ap.add_argument("--max-contacts", type=int, help="MJX contact slots (max_contact_points, default 48)")
@@ -96,7 +101,9 @@ def main(argv=None) -> int:
     on_gpu = jax.devices()[0].platform == "gpu"
     schedule = args.schedule or ("quick" if args.quick else "default")
     config = TrialConfig.quick() if schedule == "quick" else TrialConfig()
-    n_parity = args.parity or (32 if args.quick else 64)
+    if args.disturbances:
+        config = dataclasses.replace(config, disturbances=args.disturbances)
+    n_parity = args.parity if args.parity is not None else (32 if args.quick else 64)
     if args.batches is not None:
         batches = args.batches
     elif args.quick:
@@ -111,26 +118,52 @@ def main(argv=None) -> int:
         "iterations": args.iterations,
         "ls_iterations": args.ls_iterations,
         "max_contact_points": args.max_contacts,
+        "timestep": args.timestep,
     }
     physics = dataclasses.replace(physics, **{k: v for k, v in overrides.items() if v is not None})
     scene = build_scene(obj, physics=physics)
-    poses, spreads, labels = probe_poses(obj, n_parity, seed=0)
+    poses, spreads, labels = probe_poses(obj, max(n_parity, 32), seed=0)
+    sched = make_schedule(scene, config)
     out = {
         "device": device_name(),
         "jax": jax.__version__,
         "schedule": schedule,
-        "steps_per_trial": int(
-            round(
-                (config.close_time + config.settle_time + config.lift_time + config.hold_time + 6 * config.disturb_time)
-                / scene.model.opt.timestep
-            )
-        ),
+        "disturbances": config.disturbances,
+        "timestep": scene.model.opt.timestep,
+        "physics": {k: v for k, v in overrides.items() if v is not None},
+        "steps_per_trial": sched.steps,
+        "worlds": sched.worlds,
         "scene": obj.name,
         "runs": [],
     }
-    print(f"device: {out['device']}; schedule {schedule}: {out['steps_per_trial']} steps per trial", flush=True)
+    print(
+        f"device: {out['device']}; schedule {schedule}: {sched.steps} steps per world, {sched.worlds} world(s) "
+        "in the disturbances",
+        flush=True,
+    )
+    if n_parity:
+        out["parity"] = parity(scene, poses[:n_parity], spreads[:n_parity], labels, config)
+    for batch in batches:
+        run = time_mjx(scene, poses, spreads, batch, config, args.repeats)
+        out["runs"].append(run)
+        print(
+            f"mjx    batch {batch:6d}: {run['trials_per_s']:10.1f} trials/s (first call {run['first_call_s']:.1f} s)",
+            flush=True,
+        )
+    for nthread in sorted({1, len(os.sched_getaffinity(0))}):
+        run = time_mujoco(scene, poses, spreads, mujoco_batch, config, nthread)
+        out["runs"].append(run)
+        print(f"mujoco batch {mujoco_batch:6d}, {nthread} thread(s): {run['trials_per_s']:10.1f} trials/s", flush=True)
+    serial = next(r["trials_per_s"] for r in out["runs"] if r["backend"] == "mujoco" and r["threads"] == 1)
+    best_mjx = max((r["trials_per_s"] for r in out["runs"] if r["backend"] == "mjx"), default=float("nan"))
+    out["mjx_best_over_mujoco_serial"] = best_mjx / serial
+    print(f"best MJX / C MuJoCo on one core: {out['mjx_best_over_mujoco_serial']:.1f}x", flush=True)
+    write(out, args, argv, obj.name)
+    return 0
 
-    # Parity (also compiles the MJX trial for batch n_parity).
+
+def parity(scene, poses, spreads, labels, config) -> dict:
+    """The share of probe poses on which C MuJoCo and MJX give the same outcome (also compiles MJX)."""
     t0 = time.perf_counter()
     ref = run_trials_mujoco(scene, poses, spread=spreads, config=config)
     t_ref = time.perf_counter() - t0
@@ -151,7 +184,7 @@ def main(argv=None) -> int:
     ]
     both_pos = (ref.epsilon > 0) & (mjx_res.epsilon > 0)
     eps_rel = np.abs(ref.epsilon - mjx_res.epsilon)[both_pos] / ref.epsilon[both_pos]
-    out["parity"] = {
+    result = {
         "n": int(len(poses)),
         "agreement": float(np.mean(agree)),
         "outcomes_mujoco": {name: int(np.sum(ref.outcome == k)) for k, name in enumerate(OUTCOME_NAMES)},
@@ -167,23 +200,10 @@ def main(argv=None) -> int:
     )
     for d in disagreements:
         print("  disagree:", d, flush=True)
+    return result
 
-    for batch in batches:
-        run = time_mjx(scene, poses, spreads, batch, config)
-        out["runs"].append(run)
-        print(
-            f"mjx    batch {batch:6d}: {run['trials_per_s']:10.1f} trials/s (first call {run['first_call_s']:.1f} s)",
-            flush=True,
-        )
-    for nthread in sorted({1, len(os.sched_getaffinity(0))}):
-        run = time_mujoco(scene, poses, spreads, mujoco_batch, config, nthread)
-        out["runs"].append(run)
-        print(f"mujoco batch {mujoco_batch:6d}, {nthread} thread(s): {run['trials_per_s']:10.1f} trials/s", flush=True)
-    serial = next(r["trials_per_s"] for r in out["runs"] if r["backend"] == "mujoco" and r["threads"] == 1)
-    best_mjx = max(r["trials_per_s"] for r in out["runs"] if r["backend"] == "mjx")
-    out["mjx_best_over_mujoco_serial"] = best_mjx / serial
-    print(f"best MJX / C MuJoCo on one core: {out['mjx_best_over_mujoco_serial']:.1f}x", flush=True)
 
+def write(out: dict, args, argv, scene_name: str) -> None:
     tag = device_slug(out["device"])
     tag = ("quick_" if args.quick else "") + tag + (f"_{args.tag}" if args.tag else "")
     args.out.mkdir(parents=True, exist_ok=True)
@@ -191,21 +211,24 @@ def main(argv=None) -> int:
     lines = [
         f"# Grasp-trial throughput: {out['device']}",
         "",
-        f"Schedule `{schedule}` ({out['steps_per_trial']} steps of 2 ms per trial), scene {obj.name}, JAX "
-        f"{jax.__version__}. Command: `python benchmarks/bench_validation.py {' '.join(argv or sys.argv[1:])}`.",
+        f"Schedule `{out['schedule']}`, {out['disturbances']} disturbances ({out['steps_per_trial']} steps of "
+        f"{1000 * out['timestep']:g} ms per world, {out['worlds']} world(s) in the disturbances), scene "
+        f"{scene_name}, JAX {jax.__version__}. Command: "
+        f"`python benchmarks/bench_validation.py {' '.join(argv or sys.argv[1:])}`.",
         "",
         "| backend | batch | threads | trials/s |",
         "|---|---:|---:|---:|",
     ]
     for r in out["runs"]:
         lines.append(f"| {r['backend']} | {r['batch']} | {r.get('threads', '')} | {r['trials_per_s']:.1f} |")
-    p = out["parity"]
-    lines += [
-        "",
-        f"Parity: {p['agreement']:.3f} of {p['n']} probe poses give the same outcome "
-        f"(C: {p['outcomes_mujoco']}, MJX: {p['outcomes_mjx']}).",
-        "",
-    ]
+    p = out.get("parity", {"disagreements": []})
+    if "n" in p:
+        lines += [
+            "",
+            f"Parity: {p['agreement']:.3f} of {p['n']} probe poses give the same outcome "
+            f"(C: {p['outcomes_mujoco']}, MJX: {p['outcomes_mjx']}).",
+            "",
+        ]
     for d in p["disagreements"]:
         lines.append(
             f"- pose {d['pose']} ({d['kind']}): C {d['mujoco']}, MJX {d['mjx']}; shift mm {d['shift_mm']}, "
@@ -215,7 +238,6 @@ def main(argv=None) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=2))
-    return 0
 
 
 if __name__ == "__main__":
