@@ -1,6 +1,7 @@
 """The four shipped default models: they load, match the current schema, and every stored
 demonstration is stable again in the C MuJoCo reference trial."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,7 +11,7 @@ from catgrasp_jax.data import DEFAULT_MODELS, default_model, default_model_path
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.sim import run_trials
-from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.scene import PhysicsConfig, build_scene, describe_physics
 from catgrasp_jax.sim.trial import SUCCESS
 from catgrasp_jax.training.store import SCHEMA_VERSION
 from catgrasp_jax.training.tasks import CATEGORY_TASKS
@@ -43,24 +44,29 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(category):
                 assert f"{obj.name} / {task}" in model.info["skipped"]
     if not model.demonstrations:
         return
-    scenes = [build_scene(o) for o in model.objects]
+    # Replayed in the physics the model states it was trained in: the same verdicts and qualities.
+    trained = dataclasses.replace(PhysicsConfig(), iterations=10, ls_iterations=10)
+    assert model.info["physics"] == describe_physics(trained)
     demos = model.demonstrations
-    res = run_trials(
-        scenes,
-        np.stack([d.theta for d in demos]),
-        spread=np.array([d.spread for d in demos]),
-        backend="mujoco",
-        object_index=np.array([d.object_index for d in demos]),
-    )
-    assert np.all(res.outcome == SUCCESS), [
-        (d.object_index, d.task) for d, o in zip(demos, res.outcome, strict=True) if o
-    ]
-    # The stored q is the epsilon of the same trial. Above ``QualityOptions.exact_below`` it is the
-    # annealed JAX search's (float32, in a padded batch: a different batch size moves it by up to
-    # ~1 %); below, qhull's exact value in both runs (the tools' grasps, 0.05-0.08).
     stored = np.array([d.quality for d in demos])
-    np.testing.assert_allclose(res.epsilon, stored, rtol=0.02, atol=1e-4)
-    assert np.all(res.epsilon > 0)
+    for physics, rtol in ((trained, 0.02), (PhysicsConfig(), 0.06)):
+        scenes = [build_scene(o, physics) for o in model.objects]
+        res = run_trials(
+            scenes,
+            np.stack([d.theta for d in demos]),
+            spread=np.array([d.spread for d in demos]),
+            backend="mujoco",
+            object_index=np.array([d.object_index for d in demos]),
+        )
+        assert np.all(res.outcome == SUCCESS), [
+            (d.object_index, d.task) for d, o in zip(demos, res.outcome, strict=True) if o
+        ]
+        # The stored q is the epsilon of the same trial. Above ``QualityOptions.exact_below`` it is the
+        # annealed JAX search's (float32, in a padded batch: a different batch size moves it by up to
+        # ~1 %); below, qhull's exact value in both runs (the tools' grasps, 0.05-0.08). The default
+        # solver now (5 and 5 iterations) closes the hand a little differently: up to 4.7 % (bottle).
+        np.testing.assert_allclose(res.epsilon, stored, rtol=rtol, atol=1e-4)
+        assert np.all(res.epsilon > 0)
 
 
 def test_unknown_default_model_fails_clearly():

@@ -211,7 +211,8 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     small = np.flatnonzero((search > 0) & (search < 0.1))
     assert len(small) >= 1  # 3 of the 17 free placements here
     for i in small:
-        assert out[i] == pytest.approx(epsilon_qhull(pos[i][mask[i]], inward[i][mask[i]], com[i], rho[i]), rel=1e-5)
+        exact = epsilon_qhull(pos[i][mask[i]], inward[i][mask[i]], com[i], rho[i])
+        assert out[i] == pytest.approx(exact if exact > 1e-5 else -1.0, rel=1e-5)  # below 1e-5: no closure
         assert search[i] >= out[i] * (1 - 1e-4)
     agree = np.mean(ref.outcome == mjx.outcome)
     assert agree >= 0.9, (ref.outcome, mjx.outcome)

@@ -4,7 +4,12 @@ Physics settings and why (tuned on the default mugs' top and side grasps; DESIGN
 prototype found the same):
 
 * ``timestep`` 2 ms, ``implicitfast`` integrator: stable with stiff position servos and the 10 ms weld.
-* Newton solver, 10 iterations, 10 line-search iterations: 4 iterations changed outcomes.
+* Newton solver, 5 iterations, 5 line-search iterations: the same outcome as 10 and 10 on 0.994 of
+  1 056 trials over the default sets' task regions and probes (C MuJoCo; the 10/10 judge against
+  itself with its timestep moved by 1e-6 s: 0.991); 4 and 4: 0.984. MJX runs every line-search
+  iteration of every trial of a batch, so they cost it in proportion. A 3 ms timestep gave 0.94 and
+  4 ms 0.90 (the hand contacts' 5 ms time constant is clamped to two timesteps): 2 ms stays.
+  ``benchmarks/bench_trial_variants.py`` measures these.
 * pyramidal friction cones, condim 3, impratio 1: elliptic cones with impratio 10 gave NaN
   accelerations in MJX and cost 4.5x per step.
 * hand-object contacts: ``solref`` (0.005 s, 1.0), four times stiffer than MuJoCo's default (0.02 s;
@@ -37,7 +42,15 @@ import numpy as np
 from catgrasp_jax.hand.barrett import BARRETT, BarrettDims, HandNames, add_barrett
 from catgrasp_jax.objects.base import GraspObject
 
-__all__ = ["TOOL_REST_HEIGHT", "PhysicsConfig", "SceneModel", "build_scene", "scene_spec", "table_height"]
+__all__ = [
+    "TOOL_REST_HEIGHT",
+    "PhysicsConfig",
+    "SceneModel",
+    "build_scene",
+    "describe_physics",
+    "scene_spec",
+    "table_height",
+]
 
 
 @dataclass(frozen=True)
@@ -45,8 +58,8 @@ class PhysicsConfig:
     """Solver and contact settings of the grasp scene (see the module docstring for the reasons)."""
 
     timestep: float = 0.002
-    iterations: int = 10
-    ls_iterations: int = 10
+    iterations: int = 5
+    ls_iterations: int = 5
     hand_friction: float = 1.0
     table_friction: float = 0.5
     hand_condim: int = 3  # condim 4 (torsional friction) measured: no gain (module docstring)
@@ -57,6 +70,14 @@ class PhysicsConfig:
     max_contact_points: int = 48
     table_size: float = 1.0
     table_z: float | None = None  # the table plane's height [m]; None: ``table_height`` of the object
+
+
+def describe_physics(physics: PhysicsConfig = PhysicsConfig()) -> str:
+    """The settings that move a trial's verdict, in one line (a category model states the physics its
+    demonstrations were found stable in: ``info["physics"]``)."""
+    return (
+        f"timestep {physics.timestep:g} s, Newton {physics.iterations} iterations, {physics.ls_iterations} line-search"
+    )
 
 
 @dataclass(frozen=True)

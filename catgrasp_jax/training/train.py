@@ -22,7 +22,7 @@ from catgrasp_jax.objective import ObjectiveConfig
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.sim import run_trials
-from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.scene import build_scene, describe_physics
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstrations
 from catgrasp_jax.training.store import CategoryModel, Demonstration
@@ -172,5 +172,6 @@ def train_category(
         "samples": samples,
         "refine": refine,
         "skipped": " | ".join(report),
+        "physics": describe_physics(),
     }
     return CategoryModel(category, tuple(objects), clouds, tuple(demos), objective, tasks=tuple(tasks), info=info)
