@@ -265,8 +265,8 @@ def run_trials_mjx(
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
     fields = object_fields(scenes)
     if config.disturbances == "parallel" and jax.default_backend() == "cpu":
-        # XLA on the CPU (jaxlib 0.10.2) never returned from a call of 16 trials x 6 worlds (idle, no
-        # error; 8 x 6 ran, as did 64 trials of one world): such calls run in chunks of 8 there.
+        # XLA on the CPU (jaxlib 0.10.2) never returned from a call of 16 trials x 6 worlds (threads
+        # idle, no error), while 8 x 6 and 64 x 1 ran: such calls run in chunks of 8 there.
         max_batch = 8
     if mesh is not None and mesh.size > 1:
         from jax.sharding import NamedSharding

@@ -4,12 +4,11 @@ Physics settings and why (tuned on the default mugs' top and side grasps; DESIGN
 prototype found the same):
 
 * ``timestep`` 2 ms, ``implicitfast`` integrator: stable with stiff position servos and the 10 ms weld.
-* Newton solver, 5 iterations, 5 line-search iterations: the same outcome as 10 and 10 on 0.994 of
-  1 056 trials over the default sets' task regions and probes (C MuJoCo; the 10/10 judge against
-  itself with its timestep moved by 1e-6 s: 0.991); 4 and 4: 0.984. MJX runs every line-search
-  iteration of every trial of a batch, so they cost it in proportion. A 3 ms timestep gave 0.94 and
-  4 ms 0.90 (the hand contacts' 5 ms time constant is clamped to two timesteps): 2 ms stays.
-  ``benchmarks/bench_trial_variants.py`` measures these.
+* Newton solver, 5 iterations, 5 line-search iterations: the verdicts of 10 and 10 within the judge's
+  own noise (MJX runs every line-search iteration of every trial of a batch, so they cost it in
+  proportion); coarser timesteps soften the stiff hand contacts below (their 5 ms time constant is
+  clamped to two timesteps) and change verdicts, so 2 ms stays. ``benchmarks/bench_trial_variants.py``
+  measures both (``benchmarks/README.md``).
 * pyramidal friction cones, condim 3, impratio 1: elliptic cones with impratio 10 gave NaN
   accelerations in MJX and cost 4.5x per step.
 * hand-object contacts: ``solref`` (0.005 s, 1.0), four times stiffer than MuJoCo's default (0.02 s;

@@ -29,10 +29,9 @@ Both back ends (``mjx_backend``: batched MJX; ``mujoco_backend``: C MuJoCo) run 
    calibrated with) runs them one after another in one world. ``"parallel"`` runs six worlds from the
    lifted state, one direction each (DexGraspNet's validation runs one world per gravity direction), so
    that a trial's sequential length is close + lift + one disturbance; the trial takes the worst of
-   the six. It is another judge, not a faster form of this one: on the default sets' task regions and
-   probes it gives the same outcome in 0.83 of trials (the sequential judge against itself with a
-   1e-6 s change of timestep: 0.99), mostly PARTIAL -> SUCCESS where the slip accumulated over six
-   seconds stays under 2 cm in any one second (``benchmarks/bench_trial_variants.py``).
+   the six. It is another judge, not a faster form of this one (a slip that accumulates over six
+   seconds can stay under 2 cm within any one of them): ``benchmarks/bench_trial_variants.py``
+   measures how often the two agree (``benchmarks/README.md``).
 6. classify (paper §6.2): FAILURE if the object is not held: it rose less than half the lift height
    by the end of the lift's hold or by the end, or it ended more than ``held_shift`` (8 cm) from where
    the palm carried it (a mug tipped over on the table can keep its origin above half the lift height,
