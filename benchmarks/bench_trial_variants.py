@@ -17,7 +17,7 @@ listed with both outcomes and the object's shift.
 The time per variant is that of the whole run on this machine and back end (the same trials), so
 the ratio to the reference is the variant's speed-up for this mix of trials.
 
-Writes ``benchmarks/results/trial_variants_<backend>_<device>.{json,md}``:
+Writes ``benchmarks/results/trial_variants_<backend>_<device>.{json,md}`` (and ``--json PATH``):
 ``{"reference": {...}, "variants": {name: {"trial", "physics", "seconds", "speedup", "agreement",
 "sets": {"probes/mug": {"n", "agreement", "reference", "variant"}, "mug/top": ...},
 "disagreements": [...]}}}``.
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 import time
 from pathlib import Path
@@ -213,6 +214,7 @@ def main(argv=None) -> int:
     ap.add_argument("--probes", type=int, default=32, help="probe poses per category (default 32)")
     ap.add_argument("--per-object-scale", type=float, default=1.0, help="times bench_hand.py's poses per object")
     ap.add_argument("--batch", type=int, help="MJX: repeat each category's trials to this batch for the timing")
+    ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
     sets = trial_sets(args.categories, args.probes, args.per_object_scale)
@@ -244,13 +246,12 @@ def main(argv=None) -> int:
             "disagreements": disagreements,
         }
         print(f"{name}: agreement {agreement:.3f}, {secs:.0f} s ({ref_s / secs:.2f}x)", flush=True)
-        write(report, args, argv)  # after every variant: a long run that is cut short keeps what it had
-    if not args.variants:
-        write(report, args, argv)
+        write(report, args, argv, echo=False)  # after every variant: a run cut short keeps what it had
+    write(report, args, argv)
     return 0
 
 
-def write(report: dict, args, argv) -> None:
+def write(report: dict, args, argv, echo: bool = True) -> None:
     report["defaults"] = {
         "trial": dataclasses.asdict(TrialConfig()),
         "physics": {k: v for k, v in dataclasses.asdict(PhysicsConfig()).items() if not isinstance(v, tuple)},
@@ -258,7 +259,9 @@ def write(report: dict, args, argv) -> None:
     command = "python benchmarks/bench_trial_variants.py " + " ".join(argv if argv is not None else sys.argv[1:])
     stem = f"trial_variants_{args.backend}_{device_slug(report['device'])}"
     title = f"Trial variants against the reference judge ({report['device']})"
-    write_report(args.out, stem, report, title, command, markdown(report))
+    write_report(args.out, stem, report, title, command, markdown(report), echo=echo)
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=1))
 
 
 if __name__ == "__main__":

@@ -68,6 +68,19 @@ def test_benchmark_scripts_write_their_stable_keys(tmp_path):
     assert all(r["scenes_per_s"] > 0 and r["compile_s"] >= 0 for r in report["runs"])
 
 
+def test_trial_variants_benchmark_writes_its_stable_keys(tmp_path):
+    """The variant benchmark on ten knife trials: every set with both outcome counts, one listed
+    disagreement per trial that differs, and the result files."""
+    args = ("--variants", "iter5", "--categories", "knife", "--probes", "4", "--per-object-scale", "0.1")
+    report = _run_benchmark("bench_trial_variants.py", tmp_path / "tv.json", *args, "--out", str(tmp_path))
+    assert report["trials"] == 10 and report["reference"]["seconds"] > 0
+    row = report["variants"]["iter5"]
+    assert set(row["sets"]) == {"probes/knife", "knife/use"} and 0.0 <= row["agreement"] <= 1.0
+    assert all(sum(s["reference"]) == s["n"] == sum(s["variant"]) for s in row["sets"].values())
+    assert len(row["disagreements"]) == round((1 - row["agreement"]) * report["trials"])
+    assert list(tmp_path.glob("trial_variants_mujoco_*.md")) and list(tmp_path.glob("trial_variants_mujoco_*.json"))
+
+
 def test_render_command_writes_pngs(tmp_path):
     assert main(["render", "--hand-only", "--out", str(tmp_path / "hand.png")]) == 0
     assert (tmp_path / "hand.png").stat().st_size > 10_000
