@@ -57,7 +57,7 @@ REFERENCE_PHYSICS = {
     "max_geom_pairs": 64,
     "max_contact_points": 48,
 }
-REFERENCE = ({"disturbances": "sequential"}, {})
+REFERENCE = ({"disturbances": "sequential"}, REFERENCE_PHYSICS)
 
 #: name -> (TrialConfig fields, PhysicsConfig fields) changed from the default ones.
 SEQ, PAR = {"disturbances": "sequential"}, {"disturbances": "parallel"}

@@ -267,7 +267,7 @@ def run_trials_mjx(
     if config.disturbances == "parallel" and jax.default_backend() == "cpu":
         # XLA on the CPU (jaxlib 0.10.2) never returned from a call of 16 trials x 6 worlds (threads
         # idle, no error), while 8 x 6 and 64 x 1 ran: such calls run in chunks of 8 there.
-        max_batch = 8
+        max_batch = min(max_batch or 8, 8)
     if mesh is not None and mesh.size > 1:
         from jax.sharding import NamedSharding
         from jax.sharding import PartitionSpec as P
