@@ -5,7 +5,7 @@
 
 Scene: default mug 0 (``catgrasp_jax.objects.make_mug(0)``), probe poses from
 ``catgrasp_jax.sim.probes.probe_poses`` (good and bad). Throughput counts whole trials of the chosen
-schedule (default: six parallel disturbance worlds, ``TrialConfig``) after compilation. Parity: the share of
+schedule (default: ``TrialConfig``'s, the six disturbances one after another) after compilation. Parity: the share of
 probe poses on which both back ends give the same outcome; the disagreements are listed.
 
 Writes ``benchmarks/results/validation_<device>.json`` + ``.md`` (and ``--json PATH``) with at least
@@ -91,9 +91,9 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--timestep", type=float, help="the physics timestep [s] (default: PhysicsConfig's)")
     ap.add_argument("--repeats", type=int, default=1, help="timed MJX calls after the first (best of them)")
-    ap.add_argument("--iterations", type=int, help="solver iterations (default: PhysicsConfig's 10)")
-    ap.add_argument("--ls-iterations", type=int, help="line-search iterations (default 10)")
-    ap.add_argument("--max-contacts", type=int, help="MJX contact slots (max_contact_points, default 48)")
+    ap.add_argument("--iterations", type=int, help="solver iterations (default: PhysicsConfig's)")
+    ap.add_argument("--ls-iterations", type=int, help="line-search iterations (default: PhysicsConfig's)")
+    ap.add_argument("--max-contacts", type=int, help="MJX contact slots (max_contact_points; default: PhysicsConfig's)")
     ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
