@@ -7,7 +7,7 @@ For every (category, task) of ``training.tasks.CATEGORY_TASKS`` it draws poses u
 search region around its seed (``TaskRule.sample``, the first pose of each object is the seed) on every
 object of the default set, runs the full grasp trial (``TrialConfig()``) and counts the outcomes; then
 the same in a region three times as wide (``"<category>/<task>/wide"``). The negative controls are
-trials that must never succeed (``sim.probes.negative_controls``): an open hand at the task seed,
+trials that must never succeed (``testing.probes.negative_controls``): an open hand at the task seed,
 the hand 5 cm back from the seed, fingers closing on air far from the object, and one finger touching
 the object.
 
@@ -34,9 +34,9 @@ from machine import device_name, device_slug  # noqa: E402
 
 from catgrasp_jax.objects import DEFAULT_SET_SIZES, default_set  # noqa: E402
 from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
-from catgrasp_jax.sim.probes import negative_controls  # noqa: E402
 from catgrasp_jax.sim.scene import build_scene  # noqa: E402
 from catgrasp_jax.sim.trial import COLLISION, FAILURE, PARTIAL, SUCCESS, TrialConfig  # noqa: E402
+from catgrasp_jax.testing.probes import negative_controls  # noqa: E402
 from catgrasp_jax.training.tasks import CATEGORY_TASKS, TaskRule  # noqa: E402
 
 #: Poses per object and task: 32 on the small sets (mug top, knives), else chosen so that every task

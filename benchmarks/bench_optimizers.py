@@ -1,6 +1,6 @@
 """Solver quality and cost on synthetic scenes: L-BFGS (jaxopt, optax), Adam, Nelder-Mead.
 
-For each density and each solver, on the same scenes (:mod:`catgrasp_jax.synthetic`:
+For each density and each solver, on the same scenes (:mod:`catgrasp_jax.testing.synthetic`:
 7 mug models, 1-3 grasps per model and task, tasks cycled top/side/handle
 over the scenes, table bound z >= 0.05 m):
 
@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 
 from catgrasp_jax.objective import DENSITIES, ObjectiveConfig  # noqa: E402
 from catgrasp_jax.optimize import SOLVERS, Bounds, SolverOptions, solve  # noqa: E402
-from catgrasp_jax.synthetic import MUG_TASKS, synthetic_scenes  # noqa: E402
+from catgrasp_jax.testing.synthetic import MUG_TASKS, synthetic_scenes  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from catgrasp_jax.objective import ObjectiveConfig
     from catgrasp_jax.optimize import Bounds, solve
-    from catgrasp_jax.synthetic import synthetic_scenes
+    from catgrasp_jax.testing.synthetic import synthetic_scenes
 
     dev = jax.devices()[0]
     if dev.platform == "cpu":

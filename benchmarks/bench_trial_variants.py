@@ -8,7 +8,7 @@ The reference is the judge the planner was tuned with: six disturbances one afte
 world (``TrialConfig(disturbances="sequential")``) on the physics of ``REFERENCE_PHYSICS`` (2 ms,
 10 solver and 10 line-search iterations, 64 candidate pairs and 48 contact slots per MJX collision
 group). Every variant changes one or more of these (``VARIANTS``) and runs the same
-trials: the probe poses of each category's first default object (``sim.probes.probe_poses``: good and
+trials: the probe poses of each category's first default object (``testing.probes.probe_poses``: good and
 bad palms around it) and the poses of ``bench_hand.py`` in every default task region (uniform in the
 task's search region on every object of the default set, the same seeds). Agreement is the share of
 trials with the same outcome (success / partial / failure / collision), per set; each disagreement is
@@ -43,9 +43,9 @@ from machine import device_name, device_slug  # noqa: E402
 from report import write_report  # noqa: E402
 
 from catgrasp_jax.objects import default_set  # noqa: E402
-from catgrasp_jax.sim.probes import probe_poses  # noqa: E402
 from catgrasp_jax.sim.scene import PhysicsConfig, build_scene  # noqa: E402
 from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig  # noqa: E402
+from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
 from catgrasp_jax.training.tasks import CATEGORY_TASKS  # noqa: E402
 
 #: The judge the planner and the shipped models were tuned with (the defaults before the solver

@@ -5,7 +5,7 @@
 
 MJX runs a model through JAX (``impl="jax"``, the trial back end today) or through MuJoCo Warp's CUDA
 kernels (``impl="warp"``, needs ``warp-lang``). This measures what the second would give the trial
-before it is built as a back end: the default mug scene, the probe poses (``sim.probes``) tiled to
+before it is built as a back end: the default mug scene, the probe poses (``testing.probes``) tiled to
 ``--batch`` worlds, the hand placed and then driven by the trial's controls (``trial.step_controls``:
 the close, the lift and the first disturbance of the default schedule, ``--steps`` of them) as one
 ``lax.scan`` of a ``vmap``-ed ``mjx.step``, compiled once, then timed. Both implementations get the
@@ -44,9 +44,9 @@ with contextlib.redirect_stdout(io.StringIO()):
 
 from catgrasp_jax.hand.barrett import BARRETT  # noqa: E402
 from catgrasp_jax.objects import make_object  # noqa: E402
-from catgrasp_jax.sim.probes import probe_poses  # noqa: E402
 from catgrasp_jax.sim.scene import build_scene  # noqa: E402
 from catgrasp_jax.sim.trial import TrialConfig, batch_inputs, initial_qpos, make_schedule, step_controls  # noqa: E402
+from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
 
 
 def rollout_function(scene, impl: str, steps: int, batch: int, njmax: int):
@@ -63,13 +63,20 @@ def rollout_function(scene, impl: str, steps: int, batch: int, njmax: int):
         mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
         mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
         ctrl0 = jnp.zeros(m.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
-        d = d.replace(qpos=initial_qpos(scene, hand7, obj7, spread), mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
+        d = d.replace(
+            qpos=initial_qpos(scene, hand7, obj7, spread), mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0
+        )
         return mjx.forward(mx, d)
 
     def controlled_step(d, row, hand7, obj7, spread):
         c = step_controls(scene, *row, hand7, obj7, spread, mass, fingers=jnp.ones(3), xp=jnp)
-        d = d.replace(ctrl=c.ctrl, mocap_pos=c.mocap_pos, mocap_quat=c.mocap_quat, xfrc_applied=c.xfrc_applied,
-                      eq_active=c.eq_active > 0.5)
+        d = d.replace(
+            ctrl=c.ctrl,
+            mocap_pos=c.mocap_pos,
+            mocap_quat=c.mocap_quat,
+            xfrc_applied=c.xfrc_applied,
+            eq_active=c.eq_active > 0.5,
+        )
         return mjx.step(mx, d)
 
     def run(hand7, obj7, spread):
@@ -98,15 +105,23 @@ def main(argv=None) -> dict:
     obj = make_object("mug", 0)
     scene = build_scene(obj)
     sched = make_schedule(scene, TrialConfig())
-    steps = args.steps or (sched.close_steps + sched.lift_steps + int(round(TrialConfig().disturb_time / scene.model.opt.timestep)))
+    steps = args.steps or (
+        sched.close_steps + sched.lift_steps + int(round(TrialConfig().disturb_time / scene.model.opt.timestep))
+    )
     poses, spreads, _ = probe_poses(obj)
     reps = -(-args.batch // len(poses))
     poses, spreads = np.tile(poses, (reps, 1))[: args.batch], np.tile(spreads, reps)[: args.batch]
     hand7, obj7, spread, _ = batch_inputs(scene, poses, None, spreads, TrialConfig())
     inputs = tuple(jnp.asarray(a, jnp.float32) for a in (hand7, obj7, spread))
-    out = {"device": device_name(), "scene": obj.name, "batch": args.batch, "steps": steps,
-           "trial_steps": int(sched.steps), "command": "python benchmarks/bench_warp.py " + " ".join(argv or sys.argv[1:]),
-           "runs": []}
+    out = {
+        "device": device_name(),
+        "scene": obj.name,
+        "batch": args.batch,
+        "steps": steps,
+        "trial_steps": int(sched.steps),
+        "command": "python benchmarks/bench_warp.py " + " ".join(argv or sys.argv[1:]),
+        "runs": [],
+    }
     finals = {}
     for impl in args.impls:
         fn = rollout_function(scene, impl, steps, args.batch, args.njmax)
@@ -120,8 +135,14 @@ def main(argv=None) -> dict:
             best = min(best, time.perf_counter() - t0)
         finals[impl] = q
         sps = args.batch * steps / best
-        run = {"impl": impl, "compile_s": round(compile_s, 2), "seconds": round(best, 3), "steps_per_s": round(sps),
-               "trials_per_s": round(sps / sched.steps, 1), "finite": float(np.mean(np.all(np.isfinite(q), axis=1)))}
+        run = {
+            "impl": impl,
+            "compile_s": round(compile_s, 2),
+            "seconds": round(best, 3),
+            "steps_per_s": round(sps),
+            "trials_per_s": round(sps / sched.steps, 1),
+            "finite": float(np.mean(np.all(np.isfinite(q), axis=1))),
+        }
         out["runs"].append(run)
         print(json.dumps(run), flush=True)
     if len(finals) == 2:
@@ -140,11 +161,19 @@ def main(argv=None) -> dict:
     dest.mkdir(parents=True, exist_ok=True)
     slug = device_slug(out["device"])
     (dest / f"warp_{slug}.json").write_text(json.dumps(out, indent=2) + "\n")
-    lines = [f"# MJX JAX vs MJX Warp on the trial scene: {out['device']}", "",
-             f"Scene {obj.name}, batch {args.batch}, {steps} steps of the trial's controls per world "
-             f"(a whole default trial is {sched.steps}). Command: `{out['command']}`.", "",
-             "| impl | compile [s] | run [s] | steps/s | trials/s equivalent |", "|---|---:|---:|---:|---:|"]
-    lines += [f"| {r['impl']} | {r['compile_s']} | {r['seconds']} | {r['steps_per_s']} | {r['trials_per_s']} |" for r in out["runs"]]
+    lines = [
+        f"# MJX JAX vs MJX Warp on the trial scene: {out['device']}",
+        "",
+        f"Scene {obj.name}, batch {args.batch}, {steps} steps of the trial's controls per world "
+        f"(a whole default trial is {sched.steps}). Command: `{out['command']}`.",
+        "",
+        "| impl | compile [s] | run [s] | steps/s | trials/s equivalent |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {r['impl']} | {r['compile_s']} | {r['seconds']} | {r['steps_per_s']} | {r['trials_per_s']} |"
+        for r in out["runs"]
+    ]
     if "agreement" in out:
         lines += ["", f"Agreement at the end: {out['agreement']}"]
     (dest / f"warp_{slug}.md").write_text("\n".join(lines) + "\n")

@@ -130,7 +130,7 @@ def prepare_scene(path: str, model_dir: str, params, seed: int, segment: bool, m
     retry them (it retries only crashed workers).
     """
     from catgrasp_jax.perception import load_cloud, register_all
-    from catgrasp_jax.planner import check_cloud
+    from catgrasp_jax.perception.fanout import check_cloud
 
     try:
         model = _model(model_dir)
@@ -227,7 +227,7 @@ def run_batch(
     import ray
     from tqdm.auto import tqdm
 
-    from catgrasp_jax.planner import PlannerConfig, _check_task, plan_batch
+    from catgrasp_jax.planner import PlannerConfig, check_task, plan_batch
     from catgrasp_jax.training.store import load_model
 
     if batch_size < 1:
@@ -235,7 +235,7 @@ def run_batch(
     config = config or PlannerConfig()
     model_dir = str(Path(model_dir).resolve())
     model = load_model(model_dir)
-    _check_task(model, task)
+    check_task(model, task)
     files = scene_files(scenes)
     names = scene_names(files)
     out = Path(out)

@@ -20,9 +20,9 @@ __all__ = ["main", "build_parser"]
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo
+    from .apps.grasp_demo import run_grasp_demo
 
-    result = run_demo(
+    result = run_grasp_demo(
         args.out,
         seed=args.seed,
         task=args.task,
@@ -37,9 +37,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_landscape(args: argparse.Namespace) -> int:
-    from .landscape_demo import format_table, run_demo
+    from .apps.landscape_demo import format_table, run_landscape_demo
 
-    rows, png = run_demo(
+    rows, png = run_landscape_demo(
         args.out, seed=args.seed, task=args.task, z_min=args.z_min, quick=args.quick, show_progress=not args.no_progress
     )
     print(format_table(rows))
@@ -135,7 +135,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
             print(f"wrote {plot_robot_grasp(grasp, args.png)}")
         else:
-            from .plan_figure import plot_plan
+            from .plots.plan_figure import plot_plan
 
             print(f"wrote {plot_plan(p, cloud, model, args.png)}")
     if p.status != "ok":

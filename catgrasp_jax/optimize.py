@@ -49,6 +49,7 @@ import numpy as np
 import optax
 import scipy.optimize
 from jax import Array
+from jax.sharding import Mesh
 from jax.typing import ArrayLike
 
 from .errors import CatgraspInputError
@@ -65,6 +66,7 @@ from .objective import (
     task_mixture,
     validate_scene,
 )
+from .sharding import pad_leading, shard_leading
 
 with warnings.catch_warnings():
     # jaxopt is archived and warns on import ("JAXopt is no longer
@@ -792,6 +794,7 @@ def solve(
     solver: str = "lbfgs",
     bounds: Bounds | None = None,
     options: SolverOptions | None = None,
+    mesh: Mesh | None = None,
 ) -> MultistartResult:
     """Maximise Eq. (2) for one scene or a batch of scenes.
 
@@ -808,6 +811,11 @@ def solve(
       bounds: position bounds (default: none); e.g. ``Bounds.table(0.05)``.
         ``(6,)`` for all scenes or ``(..., 6)`` per scene.
       options: :class:`SolverOptions`.
+      mesh: a ``sharding.scene_mesh``: the scenes (flattened batch) are split
+        over its devices, padded to a multiple of their count, per-scene
+        bounds with them; the same program, partitioned, so the results equal
+        one device's. Ignored by Nelder-Mead (a host loop) and for a mesh of
+        one device.
 
     Returns:
       :class:`MultistartResult` with the scenes' batch shape.  Units: metres
@@ -854,6 +862,14 @@ def solve(
             bounds_b = jax.tree.map(lambda a, b=b: a[b], bounds) if bounds_batched else bounds
             rows.append(_nelder_mead(scene_b, config, label, bounds_b, options, size))
         out = jax.tree.map(lambda *xs: np.stack(xs), *rows)
+    elif mesh is not None and mesh.size > 1:
+        n = int(jnp.shape(flat.means)[0])
+        flat, _ = pad_leading(flat, mesh.size)
+        flat = shard_leading(flat, mesh)
+        if bounds_batched:
+            bounds = shard_leading(pad_leading(bounds, mesh.size)[0], mesh)
+        out = _batched_multistart(solver, options, bounds_batched, size)(flat, config, label, bounds)
+        out = jax.tree.map(lambda a: a[:n], out)
     else:
         out = _batched_multistart(solver, options, bounds_batched, size)(flat, config, label, bounds)
     return jax.tree.map(lambda a: jnp.reshape(jnp.asarray(a), batch_shape + a.shape[1:]), out)

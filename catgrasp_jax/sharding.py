@@ -5,9 +5,9 @@ axis is sharded over a one-axis mesh ``("scenes",)`` and ``jit`` partitions the 
 the computation follows the data; no ``pmap``, no hand-written collectives). ``pad_leading`` repeats
 the last row so that any count divides over the devices; callers slice the padding off again.
 
-``solve_sharded`` is ``optimize.solve`` with its scenes sharded; ``sim.mjx_backend.run_trials_mjx``
-takes ``mesh=`` to shard its trials the same way, and ``planner.plan_batch`` uses both when
-``PlannerConfig.devices`` allows more than one device. On a CPU machine,
+``optimize.solve(..., mesh=)`` shards its scenes and ``sim.run_trials(..., mesh=)`` its MJX trials
+with these helpers; ``planner.plan_batch`` passes the mesh to both when ``PlannerConfig.devices``
+allows more than one device. On a CPU machine,
 ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` makes four host devices to test with.
 """
 
@@ -21,7 +21,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-__all__ = ["AXIS", "pad_leading", "scene_mesh", "shard_leading", "solve_sharded"]
+__all__ = ["AXIS", "pad_leading", "scene_mesh", "shard_leading"]
 
 AXIS = "scenes"
 
@@ -56,21 +56,3 @@ def shard_leading(tree: Any, mesh: Mesh) -> Any:
     """Place every leaf with its leading axis split over the mesh (the rest replicated)."""
     sharding = NamedSharding(mesh, P(AXIS))
     return jax.tree.map(lambda a: jax.device_put(jnp.asarray(a), sharding), tree)
-
-
-def solve_sharded(scene, config=None, task: str | int = 0, *, mesh: Mesh | None = None, **kwargs):
-    """``optimize.solve`` for a batch of scenes ``(S, M, K, 6)`` with the scene axis sharded.
-
-    Results equal the single-device call's (the same program, partitioned); ``kwargs`` go to
-    ``solve`` (``solver``, ``bounds``, ``options``). Per-scene bounds are not supported here.
-    """
-    from catgrasp_jax.optimize import solve
-
-    mesh = mesh or scene_mesh()
-    if len(scene.batch_shape) != 1:
-        raise ValueError(f"solve_sharded takes a 1-D batch of scenes; got batch shape {scene.batch_shape}")
-    if kwargs.get("solver", "lbfgs") == "nelder_mead" or mesh.size == 1:
-        return solve(scene, config, task, **kwargs)
-    padded, n = pad_leading(scene, mesh.size)
-    out = solve(shard_leading(padded, mesh), config, task, **kwargs)
-    return jax.tree.map(lambda a: a[:n], out)

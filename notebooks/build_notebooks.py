@@ -34,8 +34,8 @@ OBJECTIVE = [
         "import matplotlib.pyplot as plt\n"
         "from catgrasp_jax.objective import ObjectiveConfig, DENSITIES, resolve_task, task_mixture\n"
         "from catgrasp_jax.optimize import solve, SolverOptions, Bounds\n"
-        "from catgrasp_jax.synthetic import synthetic_scenes\n"
-        "from catgrasp_jax.landscape import landscape_slice, plot_slice\n\n"
+        "from catgrasp_jax.testing.synthetic import synthetic_scenes\n"
+        "from catgrasp_jax.plots.landscape import landscape_slice, plot_slice\n\n"
         "SMALL = bool(os.environ.get('CATGRASP_NOTEBOOK_SMALL'))\n"
         "RES = 31 if SMALL else 101\n"
         "scene = jax.tree.map(lambda a: a[0], synthetic_scenes(1, seed=3))\n"
@@ -189,7 +189,7 @@ END_TO_END = [
     ),
     new_code_cell(
         "from catgrasp_jax.planner import plan\n"
-        "from catgrasp_jax.plan_figure import plot_plan\n"
+        "from catgrasp_jax.plots.plan_figure import plot_plan\n"
         "p = plan(scene.cloud, model, 'side', backend='mujoco')\n"
         "print(p.table())\n"
         "print('chosen by:', p.rule)\n"
@@ -389,7 +389,7 @@ ON_A_ROBOT = [
         "print(json.dumps(grasp.to_json()['grasp']['pose'], indent=1))"
     ),
     new_code_cell(
-        "from catgrasp_jax.plan_figure import plot_plan\n\n"
+        "from catgrasp_jax.plots.plan_figure import plot_plan\n\n"
         "Show(filename=str(plot_plan(grasp.plan, grasp.observation.cloud, model, out / 'table_frame.png')))"
     ),
     new_markdown_cell(

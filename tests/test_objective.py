@@ -21,7 +21,7 @@ from catgrasp_jax.objective import (
     resolve_task,
     stack_scenes,
 )
-from catgrasp_jax.synthetic import synthetic_scenes
+from catgrasp_jax.testing.synthetic import synthetic_scenes
 
 
 def small_scene(seed=0, m=3, k=2, spread=0.02):

@@ -15,7 +15,7 @@ from catgrasp_jax.optimize import (
     solve,
     to_unconstrained,
 )
-from catgrasp_jax.synthetic import synthetic_scenes
+from catgrasp_jax.testing.synthetic import synthetic_scenes
 
 JAX_SOLVERS = ["lbfgs", "optax_lbfgs", "adam"]
 ALL_SOLVERS = JAX_SOLVERS + ["nelder_mead"]

@@ -241,9 +241,10 @@ print("ok")
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert out.returncode == 0 and "ok" in out.stdout, out.stderr[-2000:]
-    source = (ROOT / "catgrasp_jax" / "planner.py").read_text()
-    for forbidden in ("experiments", "perception.views", "perception.evaluation", "make_object", "default_set"):
-        assert forbidden not in source.split('"""', 2)[2]  # not in the code after the module docstring
+    for path in sorted((ROOT / "catgrasp_jax" / "planner").glob("*.py")):
+        code_only = path.read_text().split('"""', 2)[2]  # the code after the module docstring
+        for forbidden in ("experiments", "perception.views", "perception.evaluation", "make_object", "default_set"):
+            assert forbidden not in code_only, (path.name, forbidden)
 
 
 def test_plan_command_prints_the_table_and_writes_json_and_png(tmp_path, novel_scene, capsys):

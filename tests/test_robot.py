@@ -330,7 +330,7 @@ def test_workspace_in_another_frame_and_its_solver_bounds():
 
 def test_approach_cone_penalty_is_zero_inside_and_steers_the_solver():
     from catgrasp_jax.optimize import Bounds, approach_penalty, solve
-    from catgrasp_jax.synthetic import synthetic_scenes
+    from catgrasp_jax.testing.synthetic import synthetic_scenes
 
     cone = Bounds.box(cone_axis=(0.0, 0.0, -1.0), cone_angle=math.radians(20.0))
     assert float(approach_penalty(np.array([0, 0, 0, math.pi, 0, 0]), cone)) == 0.0

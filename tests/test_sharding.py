@@ -29,19 +29,29 @@ import jax
 assert len(jax.devices()) == 4, jax.devices()
 from catgrasp_jax.objective import ObjectiveConfig
 from catgrasp_jax.optimize import Bounds, solve
-from catgrasp_jax.sharding import scene_mesh, solve_sharded
-from catgrasp_jax.synthetic import synthetic_scenes
+from catgrasp_jax.sharding import scene_mesh
+from catgrasp_jax.testing.synthetic import synthetic_scenes
 scenes = synthetic_scenes(10, seed=4)  # 10 scenes: not a multiple of 4 devices
 cfg = ObjectiveConfig(density="gaussian_r")
 one = solve(scenes, cfg, "top", bounds=Bounds.table(0.05))
-four = solve_sharded(scenes, cfg, "top", bounds=Bounds.table(0.05), mesh=scene_mesh(4))
+four = solve(scenes, cfg, "top", bounds=Bounds.table(0.05), mesh=scene_mesh(4))
 np.testing.assert_allclose(np.asarray(four.pose), np.asarray(one.pose), atol=1e-5)
 np.testing.assert_allclose(np.asarray(four.log_objective), np.asarray(one.log_objective), atol=1e-5)
+# Per-scene bounds (workspaces) are split with their scenes.
+table = Bounds.table(0.05)
+lower = np.tile(np.asarray(table.lower), (10, 1))
+lower[:, 2] = np.linspace(0.05, 0.12, 10)
+per = Bounds(lower, np.tile(np.asarray(table.upper), (10, 1)))
+one = solve(scenes, cfg, "top", bounds=per)
+four = solve(scenes, cfg, "top", bounds=per, mesh=scene_mesh(4))
+np.testing.assert_allclose(np.asarray(four.log_objective), np.asarray(one.log_objective), atol=1e-5)
+np.testing.assert_allclose(np.asarray(four.pose), np.asarray(one.pose), atol=2e-4)  # float32 L-BFGS, partitioned
+assert np.all(np.asarray(four.pose)[:, 2] >= lower[:, 2] - 1e-4)
 print("solve ok")
 if os.environ.get("WITH_MJX"):
     from catgrasp_jax.objects import make_object
     from catgrasp_jax.sim.mjx_backend import run_trials_mjx
-    from catgrasp_jax.sim.probes import probe_poses
+    from catgrasp_jax.testing.probes import probe_poses
     from catgrasp_jax.sim.scene import build_scene
     from catgrasp_jax.sim.trial import TrialConfig
     scene = build_scene(make_object("mug", 2))

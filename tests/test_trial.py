@@ -9,9 +9,9 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.sim import resolve_backend, run_trials
 from catgrasp_jax.sim.mujoco_backend import run_trial_steps, run_trials_mujoco
-from catgrasp_jax.sim.probes import probe_poses
 from catgrasp_jax.sim.scene import build_scene
 from catgrasp_jax.sim.trial import COLLISION, FAILURE, SUCCESS, TrialConfig
+from catgrasp_jax.testing.probes import probe_poses
 
 
 @pytest.fixture(scope="module")
@@ -409,7 +409,7 @@ def test_locked_worm_drives_hold_the_fingers_where_they_stalled():
 def test_negative_controls_never_succeed_in_c_mujoco(category):
     """An open hand, a hand 5 cm out of reach, fingers closing on air and a one-finger touch never hold
     the object (full schedule): physics that makes everything stick would pass them."""
-    from catgrasp_jax.sim.probes import negative_controls
+    from catgrasp_jax.testing.probes import negative_controls
 
     cases = negative_controls(category)
     assert {c.name.rsplit("/", 1)[1] for c in cases} == {"open", "5cm", "air", "one_finger"}
@@ -423,7 +423,7 @@ def test_negative_controls_never_succeed_in_c_mujoco(category):
 def test_negative_controls_never_succeed_in_mjx(mug_pair):
     """The same controls in MJX (short schedule; the mug's top task and the side task's open hand and
     one finger), in the program the parity test compiles (the same scenes, 32 trials or fewer live)."""
-    from catgrasp_jax.sim.probes import negative_controls
+    from catgrasp_jax.testing.probes import negative_controls
 
     cases = [c for c in negative_controls("mug", scene=mug_pair[0]) if "/handle/" not in c.name]
     cases = [c for c in cases if "/top/" in c.name or c.name.endswith(("/open", "/one_finger"))]

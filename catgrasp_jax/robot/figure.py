@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from catgrasp_jax.plots.files import save_figure  # noqa: E402
 from catgrasp_jax.robot.observation import Observation  # noqa: E402
 from catgrasp_jax.robot.output import RobotGrasp  # noqa: E402
 
@@ -89,9 +90,4 @@ def plot_robot_grasp(grasp: RobotGrasp, path: str | Path, observation: Observati
     _limits(ax, obj.mean(axis=0) + np.array([0.0, 0.0, 0.04]), 0.14)
     ax.set_title(title, fontsize=9, wrap=True)
     ax.view_init(25, -60)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -41,9 +41,6 @@ class HandShape(NamedTuple):
     box_half: np.ndarray
 
 
-_CACHE: dict[tuple[int, float], tuple[mujoco.MjModel, HandShape]] = {}
-
-
 def _shape(scene: SceneModel, spread: float) -> HandShape:
     model = scene.model
     data = mujoco.MjData(model)
@@ -77,13 +74,8 @@ def _shape(scene: SceneModel, spread: float) -> HandShape:
 
 def hand_shape(scene: SceneModel, spread: float = 0.0) -> HandShape:
     """The open pre-shape (flexion 0, distal at its coupling offset) at ``spread`` [rad], palm frame."""
-    key = (id(scene.model), float(spread))
-    hit = _CACHE.get(key)
-    if hit is None or hit[0] is not scene.model:
-        if len(_CACHE) > 64:
-            _CACHE.clear()
-        hit = _CACHE[key] = (scene.model, _shape(scene, float(spread)))
-    return hit[1]
+    spread = float(spread)
+    return scene.compiled.get_or_build(("hand_shape", spread), lambda: _shape(scene, spread))
 
 
 def points_in_hand(poses: np.ndarray, points: np.ndarray, shape: HandShape, margin: float = 0.003) -> np.ndarray:

@@ -49,7 +49,15 @@ from catgrasp_jax.sim.trial import (
     worst_of_worlds,
 )
 
-__all__ = ["MAX_BATCH", "OBJECT_FIELDS", "object_fields", "padded_batch_size", "run_trials_mjx", "trial_function"]
+__all__ = [
+    "MAX_BATCH",
+    "OBJECT_FIELDS",
+    "object_fields",
+    "padded_batch_size",
+    "run_trials_mjx",
+    "screen_function",
+    "trial_function",
+]
 
 _log = logging.getLogger(__name__)
 
@@ -99,9 +107,7 @@ def _contacts(d):
     return c.dist, c.pos, c.frame[..., 0, :], c.geom1, c.geom2
 
 
-@functools.lru_cache(maxsize=16)
-def _trial_function_cached(scene_key, config: TrialConfig, quality: QualityOptions):
-    scene = scene_key.scene
+def _build_trial_function(scene: SceneModel, config: TrialConfig, quality: QualityOptions):
     model = mjx.put_model(scene.model)
     sched = make_schedule(scene, config)
     inputs = tuple(jnp.asarray(a) for a in (sched.flex, sched.lift, sched.accel, sched.hold))
@@ -183,10 +189,8 @@ def _placed(scene: SceneModel, model, hand7, obj7, spread, fields):
     return m, qpos, mjx.forward(m, d)
 
 
-@functools.lru_cache(maxsize=16)
-def _screen_function_cached(scene_key):
+def _build_screen_function(scene: SceneModel):
     """The jitted batched placement check: (N,) initial penetration [m], one ``mjx.forward`` each."""
-    scene = scene_key.scene
     model = mjx.put_model(scene.model)
     hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
 
@@ -201,19 +205,6 @@ def _screen_function_cached(scene_key):
     return jax.jit(batched)
 
 
-class _SceneKey:
-    """Hashable by identity: the cache keeps one compiled trial per scene object (16 at most)."""
-
-    def __init__(self, scene: SceneModel):
-        self.scene = scene
-
-    def __hash__(self) -> int:
-        return id(self.scene)
-
-    def __eq__(self, other) -> bool:
-        return isinstance(other, _SceneKey) and other.scene is self.scene
-
-
 def trial_function(scene: SceneModel, config: TrialConfig = TrialConfig(), quality: QualityOptions = QualityOptions()):
     """The jitted batched trial ``f(hand7 (N,7), obj7 (N,7), spread (N,), fingers (N,3), object_index (N,),
     fields)``.
@@ -221,9 +212,17 @@ def trial_function(scene: SceneModel, config: TrialConfig = TrialConfig(), quali
     Returns (``TrialResult``, (pos (N, K, 3), inward normals (N, K, 3), mask (N, K), com (N, 3))): the
     results with the JAX search's epsilon, and the closed grasp's contacts (hand-object slots in
     ``mask``) for ``quality.exact_small_epsilon``. Compiled once per (scene, config, quality);
-    ``fields`` comes from ``object_fields``.
+    ``fields`` comes from ``object_fields``. The program is kept in ``scene.compiled``.
     """
-    return _trial_function_cached(_SceneKey(scene), config, quality)
+    return scene.compiled.get_or_build(
+        ("mjx_trial", config, quality), lambda: _build_trial_function(scene, config, quality)
+    )
+
+
+def screen_function(scene: SceneModel):
+    """The jitted batched placement check ``f(hand7, obj7, spread, object_index, fields)`` -> (N,)
+    initial penetration [m]; kept in ``scene.compiled``."""
+    return scene.compiled.get_or_build("mjx_screen", lambda: _build_screen_function(scene))
 
 
 def run_trials_mjx(
@@ -276,7 +275,7 @@ def run_trials_mjx(
     # Step 1 for all trials in one cheap call (one forward each); the colliding ones stop there and
     # only the rest run the full trial (``trial.collision_result``).
     t0 = time.perf_counter()
-    screen = _screen_function_cached(_SceneKey(base))
+    screen = screen_function(base)
     depth0 = np.concatenate(
         [np.asarray(out)[:m] for m, out in _dispatch(screen, (hand7, obj7, spread, index), fields, max_batch, mesh)]
     )

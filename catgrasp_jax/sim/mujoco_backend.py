@@ -255,22 +255,16 @@ def _classify(scene, config, *arrays) -> TrialResult:
     return jax.tree_util.tree_map(np.asarray, res)
 
 
-_QPOS_FNS: dict[int, tuple[mujoco.MjModel, object]] = {}
-
-
 def _initial_qpos_batch(scene: SceneModel, h7: np.ndarray, o7: np.ndarray, sp: np.ndarray, size: int) -> np.ndarray:
     """(n, nq) ``trial.initial_qpos`` rows by one jitted vmap over ``size`` (padded) rows: it compiles
     once per scene model instead of once per primitive and batch size in eager mode."""
-    hit = _QPOS_FNS.get(id(scene.model))
-    if hit is None or hit[0] is not scene.model:
-        if len(_QPOS_FNS) > 32:
-            _QPOS_FNS.clear()
-        fn = jax.jit(jax.vmap(lambda a, b, c: initial_qpos(scene, a, b, c)))
-        hit = _QPOS_FNS[id(scene.model)] = (scene.model, fn)
+    fn = scene.compiled.get_or_build(
+        "initial_qpos", lambda: jax.jit(jax.vmap(lambda a, b, c: initial_qpos(scene, a, b, c)))
+    )
     n = len(h7)
     pad = list(range(n)) + [0] * (size - n)
     with jax.default_device(jax.devices("cpu")[0]):
-        q0 = hit[1](jnp.asarray(h7[pad]), jnp.asarray(o7[pad]), jnp.asarray(sp[pad]))
+        q0 = fn(jnp.asarray(h7[pad]), jnp.asarray(o7[pad]), jnp.asarray(sp[pad]))
     return np.asarray(q0, dtype=np.float64)[:n]
 
 
@@ -296,8 +290,8 @@ def run_trials_mujoco(
         MuJoCo runs each object's trials in a rollout of its own model); then ``object_index`` (N,)
         says which object each trial grasps (default: all the first).
       poses: palm poses in the world frame. object_poses: optional (N, 6) or (6,) object placements
-        (default: upright at the origin). spread: finger spread [rad], scalar or (N,) (default
-        ``config.spread``). quality: the epsilon settings. fingers: (N, 3) or (3,) share of the closing
+        (default: upright at the origin). spread: finger spread [rad], scalar or (N,) (default 0,
+        the fingers side by side). quality: the epsilon settings. fingers: (N, 3) or (3,) share of the closing
         command per finger (default all 1; 0 keeps a finger open: the negative controls).
       nthread: rollout threads (default: the CPUs this process may use).
       chunk: trials per rollout call (bounds the control arrays' memory). progress: a progress bar.

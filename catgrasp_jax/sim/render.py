@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from catgrasp_jax.plots.files import save_figure
 from catgrasp_jax.sim.scene import SceneModel
 
 __all__ = ["draw_state", "render_hand", "render_trial"]
@@ -138,12 +139,7 @@ def render_trial(
         f"{scene.obj.name}: {OUTCOME_NAMES[int(res.outcome)]}, epsilon {float(res.epsilon):.3f}, "
         f"{int(res.contacts)} contacts, shift {1000 * float(res.shift):.1f} mm"
     )
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def render_hand(path: str | Path, spread: float = 0.0, flexions: tuple[float, ...] = (0.0, 1.2, 2.2)) -> Path:
@@ -181,9 +177,4 @@ def render_hand(path: str | Path, spread: float = 0.0, flexions: tuple[float, ..
         ax.view_init(22, -55)
         ax.set_title(f"flexion {np.rad2deg(flex):.0f} deg, spread {np.rad2deg(spread):.0f} deg", fontsize=9)
     fig.suptitle("Barrett BH8-282 (collision geometry; red arrow: approach +z)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

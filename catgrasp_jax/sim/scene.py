@@ -33,11 +33,12 @@ prototype found the same):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
+from catgrasp_jax.compiled import Compiled
 from catgrasp_jax.hand.barrett import BARRETT, BarrettDims, HandNames, add_barrett
 from catgrasp_jax.objects.base import GraspObject
 
@@ -93,6 +94,8 @@ class SceneModel:
       hand_geoms, object_geoms: geom ids. table_geom: id.
       finger_qpos: qpos addresses of (spread1, spread2, prox1, prox2, prox3, dist1, dist2, dist3).
       max_radius: the object's largest centre-of-mass-to-surface distance [m] (epsilon's torque scale).
+      compiled: what the back ends compiled for this scene (jitted trials, open-hand shapes), built on
+        first use and kept with it (``catgrasp_jax.compiled``).
     """
 
     model: mujoco.MjModel
@@ -111,6 +114,7 @@ class SceneModel:
     table_geom: int
     finger_qpos: np.ndarray
     max_radius: float
+    compiled: Compiled = field(default_factory=Compiled, init=False, compare=False, repr=False)
 
 
 #: How far below the object frame's z = 0 the table lies under a tool on its rest [m].

@@ -119,7 +119,6 @@ class TrialConfig:
     success_shift: float = 0.02
     success_angle: float = float(np.deg2rad(15.0))
     held_shift: float = 0.08
-    spread: float = 0.0
     free_settle: float = 0.04
     disturbances: str = "sequential"
 
@@ -517,7 +516,7 @@ def batch_inputs(
         obj7 = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (n, 1))
     else:
         obj7 = pose_to_qpos7_numpy(np.broadcast_to(np.asarray(object_poses, dtype=np.float64), (n, 6)))
-    spread = np.broadcast_to(np.asarray(config.spread if spread is None else spread, dtype=np.float64), (n,))
+    spread = np.broadcast_to(np.asarray(0.0 if spread is None else spread, dtype=np.float64), (n,))
     if np.any((spread < 0) | (spread > BARRETT.spread_max)):
         raise CatgraspInputError(f"spread must lie in [0, pi] rad; got {spread.min()}..{spread.max()}")
     shares = np.ones((n, 3)) if fingers is None else np.asarray(fingers, dtype=np.float64)

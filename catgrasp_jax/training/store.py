@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from catgrasp_jax.compiled import Compiled
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive
 
@@ -99,6 +100,9 @@ class CategoryModel:
     hand: str = "barrett_bh8_282"
     tasks: tuple[str, ...] = ()
     info: dict[str, str | float] = field(default_factory=dict)
+    #: What was built for this model to run (its trial scenes, ``sim.category.simulated``), kept with
+    #: it; not compared, not saved, and new for every ``replace``/``subset``.
+    compiled: Compiled = field(default_factory=Compiled, init=False, compare=False, repr=False)
 
     def demos_for(self, task: str) -> list[Demonstration]:
         return [d for d in self.demonstrations if d.task == task]

@@ -44,8 +44,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from .geometry import compose_poses
-from .objective import Scene, validate_scene
+from catgrasp_jax.geometry import compose_poses
+from catgrasp_jax.objective import Scene, validate_scene
 
 __all__ = ["MUG_TASKS", "synthetic_scenes"]
 

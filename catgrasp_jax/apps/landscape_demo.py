@@ -2,7 +2,7 @@
 
 ``catgrasp landscape`` (the demo of the foundation stage; ``catgrasp demo`` is now the end-to-end
 pipeline) draws one synthetic mug scene (7 training models, tasks
-top/side/handle: :mod:`catgrasp_jax.synthetic`), maximises the objective of
+top/side/handle: :mod:`catgrasp_jax.testing.synthetic`), maximises the objective of
 Eq. (2) with each density (Gaussian, Gaussian-R, Laplace) and each solver
 (jaxopt L-BFGS, optax L-BFGS, Adam ascent, scipy Nelder-Mead), prints a table
 and writes ``landscape.png``: for each density, the x-y slice of ``log f``
@@ -21,12 +21,12 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from .geometry import wrap_angle
-from .objective import DENSITIES, ObjectiveConfig, Scene, resolve_task, task_mixture
-from .optimize import SOLVERS, Bounds, MultistartResult, SolverOptions, solve
-from .synthetic import synthetic_scenes
+from catgrasp_jax.geometry import wrap_angle
+from catgrasp_jax.objective import DENSITIES, ObjectiveConfig, Scene, resolve_task, task_mixture
+from catgrasp_jax.optimize import SOLVERS, Bounds, MultistartResult, SolverOptions, solve
+from catgrasp_jax.testing.synthetic import synthetic_scenes
 
-__all__ = ["DemoRow", "run_demo", "format_table"]
+__all__ = ["DemoRow", "format_table", "run_landscape_demo"]
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ def format_table(rows: list[DemoRow]) -> str:
     return "\n".join(lines)
 
 
-def run_demo(
+def run_landscape_demo(
     out_dir: str | Path = "out/demo",
     seed: int = 0,
     task: str = "top",
@@ -93,7 +93,7 @@ def run_demo(
     """
     from matplotlib import pyplot as plt
 
-    from .landscape import landscape_slice, plot_slice
+    from catgrasp_jax.plots.landscape import landscape_slice, plot_slice
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
-from .objective import ObjectiveConfig, Scene, log_objective
+from catgrasp_jax.objective import ObjectiveConfig, Scene, log_objective
 
 __all__ = ["DOF_NAMES", "landscape_slice", "plot_slice", "dof_to_display"]
 

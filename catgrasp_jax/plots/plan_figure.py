@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 
 from catgrasp_jax.geometry import euler_to_matrix, transform_points  # noqa: E402
 from catgrasp_jax.planner import Plan  # noqa: E402
+from catgrasp_jax.plots.files import save_figure  # noqa: E402
 from catgrasp_jax.training.store import CategoryModel  # noqa: E402
 
 __all__ = ["plot_plan"]
@@ -77,9 +78,4 @@ def plot_plan(plan: Plan, cloud: np.ndarray, model: CategoryModel, path: str | P
         f"chosen thick ({plan.rule}); best single dashed blue",
         fontsize=9,
     )
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["DemoResult", "run_demo"]
+__all__ = ["DemoResult", "run_grasp_demo"]
 
 
 class DemoResult(NamedTuple):
@@ -37,7 +37,7 @@ class DemoResult(NamedTuple):
     best_single_score: object
 
 
-def run_demo(
+def run_grasp_demo(
     out_dir: str | Path = "out/demo",
     seed: int = 0,
     task: str = "top",
@@ -53,8 +53,8 @@ def run_demo(
     from catgrasp_jax.experiments.scenes import make_test_scene
     from catgrasp_jax.experiments.scoring import score_grasps
     from catgrasp_jax.objects import make_object
-    from catgrasp_jax.plan_figure import plot_plan
     from catgrasp_jax.planner import plan
+    from catgrasp_jax.plots.plan_figure import plot_plan
     from catgrasp_jax.sim.render import render_trial
     from catgrasp_jax.sim.scene import build_scene
     from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig

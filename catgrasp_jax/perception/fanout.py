@@ -1,0 +1,131 @@
+"""Registration of many clouds: each cloud checked, then fanned out over processes or one device program.
+
+``register_many`` is the planner's registration stage (paper §3.1 for every cloud of a batch):
+the clouds are checked against the model's object sizes (``check_cloud``), then registered to every
+training model's cloud, by ``registration.register_all`` on a pool of spawned CPU processes (their
+JAX kept off the GPU), on threads for a few clouds, or by ``registration_jax.register_batch`` in one
+device program (upright mode). ``batch.py``'s Ray task uses ``check_cloud`` and ``register_all``
+the same way, one cloud per task.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from typing import TYPE_CHECKING
+
+import jax
+import numpy as np
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.perception.cloud_io import table_in_cloud, validate_cloud
+from catgrasp_jax.perception.registration import Fit, RegistrationParams, register_all
+from catgrasp_jax.processes import caller_script_hidden
+
+if TYPE_CHECKING:
+    from catgrasp_jax.training.store import CategoryModel
+
+__all__ = ["REGISTRATION_DEVICES", "check_cloud", "check_viewpoints", "object_size_range", "register_many"]
+
+#: ``PlannerConfig.registration_device`` values.
+REGISTRATION_DEVICES = ("auto", "jax", "numpy")
+
+_WORKER_MODELS: list[np.ndarray] = []
+
+
+def _init_worker(clouds: list[np.ndarray]) -> None:
+    global _WORKER_MODELS
+    jax.config.update("jax_platforms", "cpu")  # registration workers must not claim the GPU
+    _WORKER_MODELS = clouds
+
+
+def _register_one(args: tuple[np.ndarray, RegistrationParams, int, np.ndarray | None]) -> list[Fit]:
+    cloud, params, seed, viewpoint = args
+    return register_all(cloud, _WORKER_MODELS, params, seed, viewpoint=viewpoint)
+
+
+def object_size_range(model: CategoryModel) -> tuple[float, float]:
+    """The largest extents [m] a view of one of ``model``'s objects can plausibly span: a third of its
+    smallest object's largest extent (a partial view) to three times its largest object's."""
+    extents = [float(np.max(np.ptp(np.asarray(o.mesh.vertices), axis=0))) for o in model.objects]
+    return min(extents) / 3.0, 3.0 * max(extents)
+
+
+def check_cloud(cloud: np.ndarray, model: CategoryModel, source: str = "cloud") -> np.ndarray:
+    """``perception.cloud_io.validate_cloud`` against the size of ``model``'s objects (units), and a
+    refusal of a cloud that still holds the table (``cloud_io.table_in_cloud``): the planner's input
+    check. Returns the (N, 3) finite points [m]."""
+    points = validate_cloud(cloud, source, size_range=object_size_range(model))
+    table, share = table_in_cloud(points)
+    if table:
+        raise CatgraspInputError(
+            f"{source}: the cloud still holds the table ({share:.0%} of its points lie on the plane z = 0, "
+            "spread wider than the object); remove it first: perception.segment_object, or `catgrasp plan "
+            "--segment`"
+        )
+    return points
+
+
+def check_viewpoints(viewpoints: list | None, count: int) -> list[np.ndarray | None]:
+    """One checked camera position (3,) [m] or None per cloud."""
+    if viewpoints is None:
+        return [None] * count
+    if len(viewpoints) != count:
+        raise CatgraspInputError(f"{len(viewpoints)} viewpoints for {count} clouds")
+    out = []
+    for v in viewpoints:
+        if v is not None:
+            v = np.asarray(v, dtype=float)
+            if v.shape != (3,) or not np.all(np.isfinite(v)):
+                raise CatgraspInputError(f"a viewpoint must be 3 finite numbers (the camera's position, m), got {v}")
+        out.append(v)
+    return out
+
+
+def register_many(
+    clouds: list[np.ndarray],
+    model: CategoryModel,
+    params: RegistrationParams,
+    seed: int = 0,
+    workers: int = 0,
+    viewpoints: list[np.ndarray | None] | None = None,
+    device: str = "auto",
+) -> list[list[Fit]]:
+    """Register every cloud to every model cloud; several clouds go to a pool of spawned processes.
+
+    Every cloud is checked first (``check_cloud``: shape, units by the objects' size, non-finite rows,
+    the table still in it). ``viewpoints``: each cloud's camera position (3,) [m] or None, for the
+    fits' coverage (``perception.membership``). ``device``: ``PlannerConfig.registration_device``
+    (``REGISTRATION_DEVICES``)."""
+    if device not in REGISTRATION_DEVICES:
+        raise CatgraspInputError(f"registration device must be auto, jax or numpy, got {device!r}")
+    viewpoints = check_viewpoints(viewpoints, len(clouds))
+    clouds = [check_cloud(c, model, f"cloud {i}" if len(clouds) > 1 else "cloud") for i, c in enumerate(clouds)]
+    if device == "auto":
+        device = "jax" if jax.default_backend() != "cpu" and params.upright and len(clouds) > 1 else "numpy"
+    if device == "jax":
+        from catgrasp_jax.perception.registration_jax import register_batch
+
+        return register_batch(clouds, list(model.clouds), params, seed, viewpoints)
+    workers = workers or min(16, os.cpu_count() or 1)
+    models = list(model.clouds)
+    if workers <= 1 or len(clouds) < 2 * workers:  # few clouds: the models of each on threads instead
+        return [register_all(c, models, params, seed, workers, v) for c, v in zip(clouds, viewpoints, strict=True)]
+    # The workers inherit the environment at spawn: keep their JAX on the CPU (no GPU claimed).
+    saved = {k: os.environ.get(k) for k in ("JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")}
+    os.environ.update(JAX_PLATFORMS="cpu", XLA_PYTHON_CLIENT_PREALLOCATE="false")
+    try:
+        with ProcessPoolExecutor(
+            workers, mp_context=get_context("spawn"), initializer=_init_worker, initargs=(models,)
+        ) as pool:
+            with caller_script_hidden():  # the workers start at the first submit, inside map
+                jobs = [(c, params, seed, v) for c, v in zip(clouds, viewpoints, strict=True)]
+                results = pool.map(_register_one, jobs, chunksize=4)
+            return list(results)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

@@ -1,0 +1,270 @@
+"""Stage 4 of the planner: the candidates, their checks and their validation (beyond the paper).
+
+The multistart's distinct start results are the candidates (``merge_starts``). Each is checked
+(``check_candidates``): it is rejected when the open hand contains more than
+``max_penetrating_points`` observed points (``sim.clearance``; with ``approach_distance`` also
+anywhere along the straight approach), when its palm is below ``z_min`` or when it leaves the
+robot's ``workspace``. Then each is validated (``validate``): the grasp trial (``sim.run_trials``)
+on the ``validation_models`` best-fitting registered training models, model i placed at its
+registration T_i; a candidate's *expected stability* is the φ-weighted share of those models on
+which it succeeded (``expected_stability``). With C MuJoCo the candidates are validated lazily
+(``PlannerConfig.lazy_validation``).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from catgrasp_jax.geometry import euler_to_matrix
+from catgrasp_jax.optimize import MultistartResult
+from catgrasp_jax.perception.registration import Fit
+from catgrasp_jax.planner.config import PlannerConfig
+from catgrasp_jax.planner.mixture import Mixtures
+from catgrasp_jax.sim.api import resolve_backend
+from catgrasp_jax.sim.category import SimulatedCategory
+from catgrasp_jax.sim.clearance import points_in_hand
+from catgrasp_jax.sim.trial import SUCCESS
+from catgrasp_jax.workspace import Workspace
+
+__all__ = [
+    "APPROACH_STEP",
+    "Candidate",
+    "Checked",
+    "approach_path",
+    "check_candidates",
+    "expected_stability",
+    "merge_starts",
+    "validate",
+    "validation_models",
+]
+
+#: Spacing [m] of the open-hand checks along the approach path.
+APPROACH_STEP = 0.01
+
+
+class Checked(NamedTuple):
+    """A candidate after its checks, before its validation.
+
+    Attributes:
+      pose: (6,) palm pose [m, rad]. spread: finger spread [rad] (that of the start's demonstration).
+      starts: the model indices whose starts converged here. log_objective: exact log f.
+      penetrating_points: observed points inside the open hand. rejected: "" or the reasons.
+      validate_on: (V,) the models it is to be validated on (best-fitting first; empty when the
+        planner does not validate).
+    """
+
+    pose: np.ndarray
+    spread: float
+    starts: tuple[int, ...]
+    log_objective: float
+    penetrating_points: int
+    rejected: str
+    validate_on: np.ndarray
+
+
+class Candidate(NamedTuple):
+    """One distinct start result and its checks.
+
+    Attributes:
+      pose: (6,) palm pose [m, rad]. spread: finger spread [rad] (that of the start's demonstration).
+      starts: the model indices whose starts converged here. log_objective: exact log f.
+      stability: φ-weighted share of the validation models on which the trial succeeded (NaN if not
+        validated). outcomes, epsilons: (V,) per validation model (``validated_on`` lists them).
+      penetrating_points: observed points inside the open hand. rejected: "" or the reason.
+    """
+
+    pose: np.ndarray
+    spread: float
+    starts: tuple[int, ...]
+    log_objective: float
+    stability: float
+    outcomes: np.ndarray
+    epsilons: np.ndarray
+    validated_on: tuple[int, ...]
+    penetrating_points: int
+    rejected: str
+
+
+def merge_starts(
+    poses: np.ndarray, valid: np.ndarray, order: np.ndarray, tol_pos: float, tol_ang: float
+) -> list[list[int]]:
+    """Group start results (M, 6) closer than the tolerances [m, rad]; groups in ``order`` (best
+    objective first), each listing its starts, its first the best."""
+    groups: list[list[int]] = []
+    for s in order:
+        if not valid[s]:
+            continue
+        for g in groups:
+            d = poses[s] - poses[g[0]]
+            d[3:] = (d[3:] + np.pi) % (2.0 * np.pi) - np.pi  # wrapped angle differences (NumPy: no dispatch)
+            if np.all(np.abs(d[:3]) < tol_pos) and np.all(np.abs(d[3:]) < tol_ang):
+                g.append(int(s))
+                break
+        else:
+            groups.append([int(s)])
+    return groups
+
+
+def approach_path(pose: np.ndarray, distance: float, step: float = APPROACH_STEP) -> np.ndarray:
+    """(P, 6) palm poses from ``distance`` [m] back along the palm's -z up to ``pose`` (6,), every
+    ``step`` [m] or closer (the grasp pose itself is the last)."""
+    pose = np.asarray(pose, dtype=float)
+    count = max(1, int(np.ceil(distance / step)))
+    back = np.linspace(distance, 0.0, count + 1)
+    approach = euler_to_matrix(pose[3:], np)[:, 2]
+    path = np.repeat(pose[None], count + 1, axis=0)
+    path[:, :3] -= back[:, None] * approach
+    return path
+
+
+def validation_models(weights: np.ndarray, count: int) -> np.ndarray:
+    """The ``count`` models of largest φ weight (M,), best first (0: all of them)."""
+    order = np.argsort(-weights, kind="stable")
+    return order if count <= 0 else order[: min(count, len(order))]
+
+
+def _start_spread(task: np.ndarray, mask: np.ndarray, quality: np.ndarray, spreads: np.ndarray, label: int) -> float:
+    """The spread of a model's start: that of its start component, the model's highest-quality
+    component of the task (``task``, ``mask``, ``quality``, ``spreads``: the model's (K,) rows)."""
+    ks = np.flatnonzero((task == label) & mask)
+    return float(spreads[ks[np.argmax(quality[ks])]]) if len(ks) else 0.0
+
+
+def check_candidates(
+    result: MultistartResult,
+    mixtures: Mixtures,
+    label: int,
+    clouds: list[np.ndarray],
+    workspaces: list[Workspace | None],
+    sim: SimulatedCategory,
+    config: PlannerConfig,
+) -> list[list[Checked]]:
+    """The distinct start results of every scene (``merge_starts``) with their checks (module docstring)."""
+    task, mask, quality = (np.asarray(a) for a in (mixtures.scenes.task, mixtures.scenes.mask, mixtures.scenes.quality))
+    out = []
+    for s, cloud in enumerate(clouds):
+        order = np.argsort(-result.start_log_objective[s], kind="stable")
+        groups = merge_starts(
+            result.start_pose[s], result.start_valid[s], order, config.merge_position, config.merge_angle
+        )
+        rows = []
+        for g in groups:
+            m0 = g[0]
+            pose = result.start_pose[s, m0].astype(np.float64)
+            spread = _start_spread(task[s, m0], mask[s, m0], quality[s, m0], mixtures.spreads[s, m0], label)
+            shape = sim.hand_shape(spread)
+            pts = int(points_in_hand(pose, cloud, shape, config.penetration_margin)[0])
+            rejected = []
+            if pts > config.max_penetrating_points:
+                rejected.append(f"passes through {pts} observed points")
+            if config.approach_distance > 0 and pts <= config.max_penetrating_points:
+                path = approach_path(pose, config.approach_distance)
+                on_path = int(np.max(points_in_hand(path, cloud, shape, config.penetration_margin)))
+                if on_path > config.max_penetrating_points:
+                    rejected.append(f"the approach passes through {on_path} observed points")
+            if pose[2] < config.z_min - 1e-6:
+                rejected.append("palm below the table bound")
+            if workspaces[s] is not None and (outside := workspaces[s].violation(pose)):
+                rejected.append(outside)
+            models = mixtures.fit_weights[s]
+            on = validation_models(models, config.validation_models) if config.validate else np.array([], int)
+            rows.append(
+                Checked(pose, spread, tuple(g), float(result.start_log_objective[s, m0]), pts, "; ".join(rejected), on)
+            )
+        out.append(rows)
+    return out
+
+
+def expected_stability(outcomes: np.ndarray, weights: np.ndarray) -> float:
+    """The φ-weighted share (``weights`` (V,) of the validation models) of successful ``outcomes`` (V,)."""
+    return float(np.sum(weights * (np.asarray(outcomes) == SUCCESS)) / np.sum(weights))
+
+
+def validate(
+    checked: list[list[Checked]],
+    all_fits: list[list[Fit]],
+    fit_weights: np.ndarray,
+    sim: SimulatedCategory,
+    config: PlannerConfig,
+    mesh=None,
+) -> list[list[Candidate]]:
+    """Run every checked candidate's trials and return the candidates with their expected stability.
+
+    Eager (``PlannerConfig.lazy_validation`` off; the default with MJX): every trial of every scene in
+    one batched call. Lazy: in rounds, one candidate per scene per round, best objective first
+    (unrejected before rejected), a scene stopping at its first unrejected candidate that passes the
+    threshold; candidates never reached keep NaN stability and no outcomes.
+    """
+    jobs = [(s, c, int(i)) for s, rows in enumerate(checked) for c, row in enumerate(rows) for i in row.validate_on]
+    trials: dict[tuple[int, int], list[tuple[int, float]]] = {}
+
+    def run(batch: list[tuple[int, int, int]]) -> None:
+        """Trials of ``batch`` (scene, candidate, model) in one call; results into ``trials``."""
+        if not batch:
+            return
+        res = sim.run_trials(
+            np.stack([checked[s][c].pose for s, c, _ in batch]),
+            object_poses=np.stack([all_fits[s][i].pose for s, _, i in batch]),
+            spread=np.array([checked[s][c].spread for s, c, _ in batch]),
+            object_index=np.array([i for _, _, i in batch]),
+            config=config.trial_config,
+            backend=config.backend,
+            mesh=mesh,
+        )
+        for n, (s, c, _) in enumerate(batch):
+            trials.setdefault((s, c), []).append((int(res.outcome[n]), float(res.epsilon[n])))
+
+    def stability(s: int, c: int) -> float:
+        return expected_stability(
+            np.array([o for o, _ in trials[(s, c)]]), fit_weights[s][list(checked[s][c].validate_on)]
+        )
+
+    lazy = config.lazy_validation
+    if lazy is None:
+        lazy = resolve_backend(config.backend) == "mujoco"
+    if not lazy:
+        run(jobs)
+    else:
+        queue = {
+            s: [
+                c
+                for c in sorted(
+                    range(len(rows)), key=lambda c, rows=rows: (bool(rows[c].rejected), -rows[c].log_objective)
+                )
+                if len(rows[c].validate_on)
+            ]
+            for s, rows in enumerate(checked)
+        }
+        queue = {s: q for s, q in queue.items() if q}
+        while queue:
+            batch = {s: q.pop(0) for s, q in queue.items()}
+            run([job for job in jobs if batch.get(job[0]) == job[1]])
+            for s, c in batch.items():
+                passed = not checked[s][c].rejected and stability(s, c) >= config.stability_threshold
+                # the rejected ones matter only when every candidate is rejected (the last fallback)
+                only_rejected_left = not queue[s] or (checked[s][queue[s][0]].rejected and not checked[s][c].rejected)
+                if passed or only_rejected_left:
+                    del queue[s]
+    out = []
+    for s, rows in enumerate(checked):
+        scene = []
+        for c, row in enumerate(rows):
+            done = trials.get((s, c), [])
+            scene.append(
+                Candidate(
+                    row.pose,
+                    row.spread,
+                    row.starts,
+                    row.log_objective,
+                    stability(s, c) if done else float("nan"),
+                    np.array([o for o, _ in done], dtype=int),
+                    np.array([e for _, e in done], dtype=float),
+                    tuple(int(i) for i in row.validate_on) if done else (),
+                    row.penetrating_points,
+                    row.rejected,
+                )
+            )
+        out.append(scene)
+    return out

@@ -1,0 +1,147 @@
+"""The planner's settings (``PlannerConfig``) and the per-model values they resolve to."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objective import ObjectiveConfig
+from catgrasp_jax.optimize import SolverOptions
+from catgrasp_jax.perception.registration import RegistrationParams
+from catgrasp_jax.sim.trial import TrialConfig
+from catgrasp_jax.training.store import CategoryModel
+from catgrasp_jax.workspace import Workspace
+
+__all__ = [
+    "DEFAULT_MIN_MEMBERSHIP",
+    "PlannerConfig",
+    "check_task",
+    "membership_threshold",
+    "objective_config",
+    "success_scale",
+]
+
+#: The membership threshold of a model without a calibrated one.
+DEFAULT_MIN_MEMBERSHIP = 0.8
+
+#: The objective weights a trained model carries (``CategoryModel.objective``).
+TRAINED_WEIGHTS = ("lambda_psi", "lambda_eps", "fit_weight")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of ``plan`` (metres, radians).
+
+    Attributes:
+      density: ``"gaussian"`` (5a), ``"gaussian_r"`` (5b) or ``"laplace"`` (5c) (``objective.DENSITIES``).
+      solver: ``"lbfgs"``, ``"optax_lbfgs"``, ``"adam"`` or ``"nelder_mead"`` (``optimize.SOLVERS``).
+      objective: the objective's weights and scales; None: the model's trained λψ, λε and fit weight
+        with ``ObjectiveConfig``'s defaults for the rest. Its density must be ``density``.
+      options: solver options. z_min: lowest palm height [m].
+      registration: registration settings (default: upright 4-DOF ICP).
+      validate: run the validation trials (False: choose by the objective alone).
+      validation_models: how many of the best-fitting models validate each candidate (0: all).
+      stability_threshold: least expected stability of an acceptable candidate.
+      merge_position, merge_angle: start results closer than these [m, rad] are one candidate.
+      max_penetrating_points, penetration_margin: the observed-cloud collision check.
+      trial: the validation trial's schedule (default: the full ``TrialConfig()``; ``TrialConfig.quick()``
+        is 3x faster and more optimistic). backend: ``"auto"``, ``"mjx"`` or ``"mujoco"``.
+      workers: registration processes in ``plan_batch`` (0: one per CPU core, at most 16).
+      registration_device: ``"numpy"`` (KD-trees on the CPU, over ``workers`` processes), ``"jax"``
+        (``perception.registration_jax``: every cloud of the batch in one device program; upright
+        mode only) or ``"auto"``: JAX when the default device is an accelerator, the registration is
+        upright and there are several clouds, NumPy otherwise.
+      devices: local devices for the batched solve and MJX validation, the scene axis sharded over
+        them (``sharding``; 0: all; 1: no sharding).
+      seed: registration seed.
+      workspace: the robot's limits (``workspace.Workspace``, in the table frame): its box bounds the
+        solver's palm position and its approach cone penalises the search; a candidate outside is
+        rejected. None: only the table bound.
+      approach_distance: when > 0 [m], the open hand is also checked every ``candidates.APPROACH_STEP``
+        along the straight approach from this far back along the palm's -z to the grasp, and a
+        candidate whose path passes through more than ``max_penetrating_points`` observed points is
+        rejected.
+      lazy_validation: validate the candidates one at a time, best objective first (unrejected ones
+        before rejected ones), and stop at the first unrejected one that passes the threshold: the
+        same choice as validating all (it is the best objective among the stable ones), in fewer
+        trials; the candidates after it keep NaN stability. One trial call per round. None (the
+        default): lazy with C MuJoCo, where a trial costs the same in any call (a bottle, whose
+        symmetric starts end at 3-8 distinct yaws, validated 9-24 trials a scene instead of about 3),
+        all at once with MJX, where one batched call beats sequential rounds.
+      min_membership: the least membership score (``perception.membership``) of a cloud the plan is
+        not refused for; None: the model's calibrated threshold (``info["min_membership"]``, written
+        by ``benchmarks/bench_membership.py --write-models``), else ``DEFAULT_MIN_MEMBERSHIP``; 0: never
+        refuse for membership.
+    """
+
+    density: str = "laplace"
+    solver: str = "lbfgs"
+    objective: ObjectiveConfig | None = None
+    options: SolverOptions = SolverOptions()
+    z_min: float = 0.03
+    registration: RegistrationParams = RegistrationParams()
+    validate: bool = True
+    validation_models: int = 3
+    stability_threshold: float = 0.5
+    merge_position: float = 0.004
+    merge_angle: float = 0.05
+    max_penetrating_points: int = 3
+    penetration_margin: float = 0.003
+    trial: TrialConfig | None = None  # None: TrialConfig(), the evaluation's own schedule
+    backend: str = "auto"
+    workers: int = 0
+    registration_device: str = "auto"
+    devices: int = 0
+    seed: int = 0
+    workspace: Workspace | None = None
+    approach_distance: float = 0.0
+    lazy_validation: bool | None = None
+    min_membership: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.objective is not None:
+            if not isinstance(self.objective, ObjectiveConfig):
+                raise CatgraspInputError(f"objective must be an ObjectiveConfig, got {type(self.objective).__name__}")
+            if self.objective.density != self.density:
+                raise CatgraspInputError(
+                    f"PlannerConfig.density is {self.density!r} but its objective's density is "
+                    f"{self.objective.density!r}: give the same density to both"
+                )
+        if not (self.approach_distance >= 0 and self.approach_distance < float("inf")):
+            raise CatgraspInputError(f"approach_distance must be >= 0 m, got {self.approach_distance}")
+
+    @property
+    def trial_config(self) -> TrialConfig:
+        """The validation trial's schedule (``trial``, or the full ``TrialConfig()``)."""
+        return self.trial if self.trial is not None else TrialConfig()
+
+
+def check_task(model: CategoryModel, task: str) -> None:
+    """Raise ``CatgraspInputError`` unless ``task`` is one of ``model``'s tasks with a demonstration."""
+    if task not in model.tasks:
+        raise CatgraspInputError(f"task {task!r} is not one of the model's tasks {list(model.tasks)}")
+    if not model.demos_for(task):
+        raise CatgraspInputError(f"the {model.category} model has no demonstration of task {task!r}")
+
+
+def objective_config(model: CategoryModel, config: PlannerConfig) -> ObjectiveConfig:
+    """The Eq. 2 settings the planner maximises: ``config.objective``, else ``config.density`` with the
+    model's trained weights (``TRAINED_WEIGHTS``)."""
+    if config.objective is not None:
+        return config.objective
+    trained = {k: model.objective[k] for k in TRAINED_WEIGHTS if k in model.objective}
+    return ObjectiveConfig(density=config.density, **trained)
+
+
+def membership_threshold(model: CategoryModel, config: PlannerConfig) -> float:
+    """The membership threshold ``config`` holds ``model``'s clouds to (``PlannerConfig.min_membership``)."""
+    if config.min_membership is not None:
+        return float(config.min_membership)
+    return float(model.info.get("min_membership", DEFAULT_MIN_MEMBERSHIP))
+
+
+def success_scale(model: CategoryModel, task: str) -> float:
+    """The model's calibration factor for ``task``: the success rate on novel objects' true shapes
+    over the mean expected stability of their plans (``info["success_scale_<task>"]``, written by
+    ``benchmarks/bench_calibration.py --write-models``); 1.0 when the model is not calibrated."""
+    return float(model.info.get(f"success_scale_{task}", 1.0))

@@ -1,0 +1,196 @@
+"""``plan`` and ``plan_batch``: the planner's stages called in order (``catgrasp_jax.planner``'s docstring)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from contextlib import contextmanager
+
+import jax
+import numpy as np
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.optimize import Bounds, MultistartResult, solve
+from catgrasp_jax.perception.fanout import register_many
+from catgrasp_jax.perception.registration import Fit
+from catgrasp_jax.planner.baseline import best_singles
+from catgrasp_jax.planner.candidates import check_candidates, validate
+from catgrasp_jax.planner.choice import STATUSES, choose, membership, membership_refusal, verdict
+from catgrasp_jax.planner.config import (
+    PlannerConfig,
+    check_task,
+    membership_threshold,
+    objective_config,
+    success_scale,
+)
+from catgrasp_jax.planner.mixture import build_mixtures
+from catgrasp_jax.planner.record import Plan
+from catgrasp_jax.sharding import scene_mesh
+from catgrasp_jax.sim.category import simulated
+from catgrasp_jax.training.store import CategoryModel
+from catgrasp_jax.workspace import Workspace
+
+__all__ = ["plan", "plan_batch"]
+
+
+def plan(
+    cloud: np.ndarray,
+    model: CategoryModel,
+    task: str,
+    config: PlannerConfig | None = None,
+    fits: list[Fit] | None = None,
+    viewpoint: np.ndarray | None = None,
+    **changes,
+) -> Plan:
+    """Plan a ``task`` grasp for the object seen as ``cloud`` (N, 3) [m, world, table removed].
+
+    Keyword arguments override ``PlannerConfig`` fields, e.g. ``plan(cloud, model, "top",
+    density="gaussian", solver="nelder_mead")``. See ``catgrasp_jax.planner`` for the stages.
+    ``viewpoint`` (3,): the camera's position in the cloud's frame [m], when known: the membership
+    test then checks the model's surface that this camera sees (without it, the most charitable of
+    ``perception.membership.BLIND_VIEWS``). ``plan`` is ``plan_batch`` of one cloud.
+
+    Raises:
+      CatgraspInputError: a bad cloud (``check_cloud``: too few points, transposed, centimetres or
+        millimetres, the table still in it), an unknown task, density or
+        solver, or a model without a demonstration of the task.
+    """
+    viewpoints = None if viewpoint is None else [viewpoint]
+    fits_ = None if fits is None else [fits]
+    return plan_batch([cloud], model, task, config, fits=fits_, viewpoints=viewpoints, **changes)[0]
+
+
+def plan_batch(
+    clouds: list[np.ndarray],
+    model: CategoryModel,
+    task: str,
+    config: PlannerConfig | None = None,
+    fits: list[list[Fit]] | None = None,
+    workspaces: list[Workspace | None] | None = None,
+    viewpoints: list[np.ndarray | None] | None = None,
+    **changes,
+) -> list[Plan]:
+    """``plan`` for many clouds: registration over processes, one solve, one batch of trials.
+
+    ``fits`` (one list per cloud, e.g. from ``register_many``) skips the registration, to plan the same
+    views with several densities or solvers. ``workspaces`` (one per cloud, in each cloud's table
+    frame) replaces ``config.workspace`` scene by scene (views from robots or cameras placed
+    differently). ``viewpoints``: each cloud's camera position [m] or None (``plan``'s ``viewpoint``).
+    """
+    config = dataclasses.replace(config or PlannerConfig(), **changes)
+    check_task(model, task)
+    if len(clouds) == 0:
+        return []
+    workspaces = _workspaces(workspaces, config, len(clouds))
+    fits = _given_fits(fits, len(clouds))
+    sim = simulated(model)
+    mesh = _mesh(config, len(clouds))
+    timings: dict[str, float] = {}
+    timed = _timer(timings)
+
+    with timed("registration"):  # stage 1 (perception.fanout)
+        all_fits = fits or register_many(
+            list(clouds),
+            model,
+            config.registration,
+            config.seed,
+            config.workers,
+            viewpoints,
+            config.registration_device,
+        )
+    with timed("mixture"):  # stage 2 (Eq. 2)
+        mixtures = build_mixtures(model, all_fits, objective_config(model, config))
+    with timed("optimisation"):  # stage 3 (§3.3, optimize.solve)
+        result = solve(
+            mixtures.scenes,
+            mixtures.objective,
+            task,
+            solver=config.solver,
+            bounds=_bounds(workspaces, config.z_min),
+            options=config.options,
+            mesh=mesh,
+        )
+        result = MultistartResult(*[None if a is None else np.asarray(a) for a in result])
+    with timed("checks"):  # stage 4a: distinct candidates, clearance, workspace
+        checked = check_candidates(result, mixtures, model.tasks.index(task), clouds, workspaces, sim, config)
+    with timed("validation"):  # stage 4b: the trials, expected stability
+        candidates = validate(checked, all_fits, mixtures.fit_weights, sim, config, mesh)
+
+    baselines = best_singles(model, all_fits, task)
+    threshold = membership_threshold(model, config)
+    scale = success_scale(model, task)
+    share = {k: v / len(clouds) for k, v in timings.items()} if len(clouds) > 1 else timings
+    plans = []
+    for s, cands in enumerate(candidates):  # stage 5: the choice and the record
+        chosen, rule = choose(cands, config)
+        status, reason = verdict(cands[chosen], rule, config)
+        score = membership(all_fits[s])
+        success = float(np.minimum(1.0, scale * cands[chosen].stability))  # NaN stays NaN
+        if refusal := membership_refusal(score, threshold, model.category):
+            status, reason = STATUSES[1], refusal
+            success = float("nan")  # the models it was validated on are not this object's kind
+        plans.append(
+            Plan(
+                pose=cands[chosen].pose,
+                spread=cands[chosen].spread,
+                task=task,
+                density=config.density,
+                solver=config.solver,
+                rule=rule,
+                chosen=chosen,
+                candidates=cands,
+                fits=all_fits[s],
+                fit_weights=mixtures.fit_weights[s],
+                best_single=baselines[s],
+                result=MultistartResult(*[None if a is None else a[s] for a in result]),
+                timings=dict(share),
+                status=status,
+                reason=reason,
+                membership=score,
+                membership_threshold=threshold,
+                expected_success=success,
+            )
+        )
+    return plans
+
+
+def _timer(timings: dict[str, float]):
+    @contextmanager
+    def timed(stage: str):
+        t0 = time.perf_counter()
+        yield
+        timings[stage] = time.perf_counter() - t0
+
+    return timed
+
+
+def _workspaces(workspaces: list[Workspace | None] | None, config: PlannerConfig, count: int) -> list[Workspace | None]:
+    if workspaces is None:
+        return [config.workspace] * count
+    if len(workspaces) != count:
+        raise CatgraspInputError(f"{len(workspaces)} workspaces for {count} clouds")
+    return list(workspaces)
+
+
+def _given_fits(fits: list[list[Fit]] | None, count: int) -> list[list[Fit]] | None:
+    if fits is None:
+        return None
+    if len(fits) != count:
+        raise CatgraspInputError(f"{len(fits)} fit lists for {count} clouds")
+    return [list(f) for f in fits]
+
+
+def _mesh(config: PlannerConfig, count: int):
+    """The device mesh the scenes are split over (None: one device)."""
+    if config.devices == 1 or count < 2 or len(jax.local_devices()) < 2:
+        return None
+    return scene_mesh(config.devices or None)
+
+
+def _bounds(workspaces: list[Workspace | None], z_min: float) -> Bounds:
+    """The solver's bounds: the table bound, or per-scene (S, 6) bounds when any scene has a workspace."""
+    if all(w is None for w in workspaces):
+        return Bounds.table(z_min)
+    each = [Bounds.table(z_min) if w is None else w.bounds(z_min) for w in workspaces]
+    fields = ("lower", "upper", "cone_axis", "cone_cos")
+    return Bounds(*(np.stack([np.asarray(getattr(b, f)) for b in each]) for f in fields))
