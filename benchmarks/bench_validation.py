@@ -4,7 +4,7 @@
     python benchmarks/bench_validation.py --quick --json out.json   # <= 5 min on a 2-core CPU
 
 Scene: default mug 0 (``catgrasp_jax.objects.make_mug(0)``), probe poses from
-``catgrasp_jax.sim.probes.probe_poses`` (good and bad). Throughput counts whole trials of the chosen
+``catgrasp_jax.testing.probes.probe_poses`` (good and bad). Throughput counts whole trials of the chosen
 schedule (default: ``TrialConfig``'s, the six disturbances one after another) after compilation. Parity: the share of
 probe poses on which both back ends give the same outcome; the disagreements are listed.
 
@@ -34,9 +34,10 @@ from machine import device_name, device_slug  # noqa: E402
 from catgrasp_jax.objects import make_object  # noqa: E402
 from catgrasp_jax.sim.mjx_backend import run_trials_mjx  # noqa: E402
 from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
-from catgrasp_jax.sim.probes import probe_poses  # noqa: E402
 from catgrasp_jax.sim.scene import PhysicsConfig, build_scene  # noqa: E402
 from catgrasp_jax.sim.trial import DISTURBANCES, OUTCOME_NAMES, TrialConfig, make_schedule  # noqa: E402
+from catgrasp_jax.sim.warp_backend import run_trials_warp  # noqa: E402
+from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
 
 
 def tiled(poses, spreads, batch):
@@ -44,18 +45,20 @@ def tiled(poses, spreads, batch):
     return np.tile(poses, (reps, 1))[:batch], np.tile(spreads, reps)[:batch]
 
 
-def time_mjx(scene, poses, spreads, batch, config, repeats=1):
+def time_mjx(scene, poses, spreads, batch, config, repeats=1, backend="mjx"):
+    """Batched trials/s of MJX-JAX (``backend="mjx"``) or MJX-Warp (``"warp"``) after the first call."""
+    run = run_trials_warp if backend == "warp" else run_trials_mjx
     p, s = tiled(poses, spreads, batch)
     t0 = time.perf_counter()
-    res = run_trials_mjx(scene, p, spread=s, config=config)
+    res = run(scene, p, spread=s, config=config)
     compile_s = time.perf_counter() - t0
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
-        res = run_trials_mjx(scene, p, spread=s, config=config)
+        res = run(scene, p, spread=s, config=config)
         best = min(best, time.perf_counter() - t0)
     return {
-        "backend": "mjx",
+        "backend": backend,
         "batch": batch,
         "seconds": best,
         "trials_per_s": batch / best,
@@ -94,6 +97,9 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, help="solver iterations (default: PhysicsConfig's)")
     ap.add_argument("--ls-iterations", type=int, help="line-search iterations (default: PhysicsConfig's)")
     ap.add_argument("--max-contacts", type=int, help="MJX contact slots (max_contact_points; default: PhysicsConfig's)")
+    ap.add_argument(
+        "--warp", action="store_true", help="also MJX's Warp implementation (warp-lang): parity and the same batches"
+    )
     ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -143,13 +149,17 @@ def main(argv=None) -> int:
     )
     if n_parity:
         out["parity"] = parity(scene, poses[:n_parity], spreads[:n_parity], labels, config)
-    for batch in batches:
-        run = time_mjx(scene, poses, spreads, batch, config, args.repeats)
-        out["runs"].append(run)
-        print(
-            f"mjx    batch {batch:6d}: {run['trials_per_s']:10.1f} trials/s (first call {run['first_call_s']:.1f} s)",
-            flush=True,
-        )
+        if args.warp:
+            out["parity_warp"] = parity(scene, poses[:n_parity], spreads[:n_parity], labels, config, "warp")
+    for backend in ("mjx", "warp") if args.warp else ("mjx",):
+        for batch in batches:
+            run = time_mjx(scene, poses, spreads, batch, config, args.repeats, backend)
+            out["runs"].append(run)
+            print(
+                f"{backend:6s} batch {batch:6d}: {run['trials_per_s']:10.1f} trials/s "
+                f"(first call {run['first_call_s']:.1f} s)",
+                flush=True,
+            )
     for nthread in sorted({1, len(os.sched_getaffinity(0))}):
         run = time_mujoco(scene, poses, spreads, mujoco_batch, config, nthread)
         out["runs"].append(run)
@@ -158,17 +168,27 @@ def main(argv=None) -> int:
     best_mjx = max((r["trials_per_s"] for r in out["runs"] if r["backend"] == "mjx"), default=float("nan"))
     out["mjx_best_over_mujoco_serial"] = best_mjx / serial
     print(f"best MJX / C MuJoCo on one core: {out['mjx_best_over_mujoco_serial']:.1f}x", flush=True)
+    if args.warp:
+        best_warp = max(r["trials_per_s"] for r in out["runs"] if r["backend"] == "warp")
+        out["warp_best_over_mujoco_serial"] = best_warp / serial
+        out["warp_best_over_mjx_best"] = best_warp / best_mjx
+        print(
+            f"best Warp / C MuJoCo on one core: {out['warp_best_over_mujoco_serial']:.1f}x; / best MJX: "
+            f"{out['warp_best_over_mjx_best']:.2f}x",
+            flush=True,
+        )
     write(out, args, argv, obj.name)
     return 0
 
 
-def parity(scene, poses, spreads, labels, config) -> dict:
-    """The share of probe poses on which C MuJoCo and MJX give the same outcome (also compiles MJX)."""
+def parity(scene, poses, spreads, labels, config, backend="mjx") -> dict:
+    """The share of probe poses on which C MuJoCo and MJX (``backend``: ``"mjx"`` or ``"warp"``) give
+    the same outcome (also compiles the batched back end). The keys name the MJX side "mjx" either way."""
     t0 = time.perf_counter()
     ref = run_trials_mujoco(scene, poses, spread=spreads, config=config)
     t_ref = time.perf_counter() - t0
     t0 = time.perf_counter()
-    mjx_res = run_trials_mjx(scene, poses, spread=spreads, config=config)
+    mjx_res = (run_trials_warp if backend == "warp" else run_trials_mjx)(scene, poses, spread=spreads, config=config)
     t_mjx = time.perf_counter() - t0
     agree = ref.outcome == mjx_res.outcome
     disagreements = [
@@ -234,6 +254,10 @@ def write(out: dict, args, argv, scene_name: str) -> None:
             f"- pose {d['pose']} ({d['kind']}): C {d['mujoco']}, MJX {d['mjx']}; shift mm {d['shift_mm']}, "
             f"epsilon {d['epsilon']}"
         )
+    if "parity_warp" in out:
+        w = out["parity_warp"]
+        lines += ["", f"Warp parity: {w['agreement']:.3f} of {w['n']} (Warp: {w['outcomes_mjx']})."]
+        lines += [f"- pose {d['pose']} ({d['kind']}): C {d['mujoco']}, Warp {d['mjx']}" for d in w["disagreements"]]
     (args.out / f"validation_{tag}.md").write_text("\n".join(lines) + "\n")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -17,12 +17,17 @@ __all__ = ["available_backends", "resolve_backend", "run_trials"]
 
 
 def available_backends() -> tuple[str, ...]:
-    """Both back ends are always installed; this names them."""
-    return ("mjx", "mujoco")
+    """The back ends installed here: MJX-JAX and C MuJoCo always, MJX-Warp with ``warp-lang``."""
+    from catgrasp_jax.sim.warp_backend import available
+
+    return ("mjx", "mujoco", "warp") if available() else ("mjx", "mujoco")
 
 
 def resolve_backend(backend: str = "auto") -> str:
-    """``"auto"`` -> ``"mjx"`` where JAX sees a GPU, else ``"mujoco"`` (C MuJoCo is far faster on CPU)."""
+    """``"auto"`` -> ``"mjx"`` where JAX sees a GPU, else ``"mujoco"`` (C MuJoCo is far faster on CPU).
+
+    ``"auto"`` never picks ``"warp"``: it is chosen by name until a measurement on a GPU shows it the
+    faster (``benchmarks/bench_warp.py``)."""
     if backend not in BACKENDS:
         raise CatgraspInputError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
     if backend != "auto":
@@ -47,13 +52,17 @@ def run_trials(
     Both back ends take the same trial arguments (``run_trials_mjx`` and ``run_trials_mujoco``):
     several scenes (objects of one category) with ``object_index`` (N,) batch over objects (the C back
     end runs each object's trials in its own rollout). ``mesh`` (``sharding.scene_mesh``) splits the
-    MJX batch over several devices (ignored by the C back end).
+    MJX batch over several devices (ignored by the C and Warp back ends, which run on one).
     """
     which = resolve_backend(backend)
     if which == "mjx":
         from catgrasp_jax.sim.mjx_backend import run_trials_mjx
 
         return run_trials_mjx(scene, poses, object_poses, spread, config, object_index, quality, fingers, mesh=mesh)
+    if which == "warp":
+        from catgrasp_jax.sim.warp_backend import run_trials_warp
+
+        return run_trials_warp(scene, poses, object_poses, spread, config, object_index, quality, fingers)
     from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
 
     return run_trials_mujoco(scene, poses, object_poses, spread, config, object_index, quality, fingers)

@@ -1,0 +1,265 @@
+"""The grasp trial on MJX's Warp implementation (``mjx.put_model(impl="warp")``): a third back end.
+
+MuJoCo Warp runs MuJoCo's pipeline as Warp kernels (CUDA on a GPU; LLVM on the CPU), called from
+JAX through MJX's foreign-function interface. It needs ``warp-lang`` (``pip install
+'catgrasp-jax[warp]'``); ``available()`` says whether it is installed. The trial is the same as the
+other back ends' (``sim.trial``: schedule, controls, read-out, classification, the placement check
+that stops colliding trials first), in the shape Warp batches: one ``lax.scan`` over the schedule of
+one ``vmap``-ed ``mjx.step`` over the trials, one compiled program per trial configuration and
+batch size.
+
+Where it differs from the MJX-JAX back end, and why:
+
+* Warp allocates contacts for the whole batch (``naconmax`` = batch x ``max_contact_points``) and
+  lists them with their world's index, not per world: the closed grasp's contacts are gathered into
+  each trial's ``max_contact_points`` slots after the step (deepest first is not needed: a world
+  rarely has more; any beyond are dropped, as MJX-JAX drops them).
+* MJX cannot batch Warp models whose fields differ per world through ``vmap``, so the objects of a
+  category run one object at a time, each with its own model (``mjx.put_model`` of its scene; the
+  same topology, so one compiled program serves them all); objects of different topologies (an
+  imported mesh beside a procedural one) go in separate calls.
+* Only sequential disturbances (``TrialConfig.disturbances == "sequential"``): parallel worlds would
+  multiply the batch's contact allocation mid-trial.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import time
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back end prints when absent
+    from mujoco import mjx
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.hand.barrett import BARRETT
+from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
+from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.trial import (
+    TrialConfig,
+    TrialResult,
+    batch_inputs,
+    classify,
+    collision_result,
+    contact_readout,
+    initial_qpos,
+    lock_targets,
+    make_schedule,
+    merge_results,
+    padded_batch_size,
+    step_controls,
+)
+
+__all__ = ["MAX_BATCH", "NJMAX", "available", "run_trials_warp"]
+
+_log = logging.getLogger(__name__)
+
+#: Trials per compiled call for large batches (larger ones run in chunks of this size).
+MAX_BATCH = 4096
+#: Constraint rows allocated per world (contacts x 4 pyramidal rows, joint limits, the welds).
+NJMAX = 256
+
+
+def available() -> bool:
+    """Whether MJX's Warp implementation can run here (``warp-lang`` installed)."""
+    try:
+        import mujoco.mjx.warp as mjxw
+    except ImportError:
+        return False
+    return bool(getattr(mjxw, "WARP_INSTALLED", False))
+
+
+def _warp_model(scene: SceneModel):
+    """The scene's Warp model on the device, kept in ``scene.compiled``. Warp's notices are turned off
+    (its kernel-cache lines, and the solver's iteration cap, which the trial's 5 Newton iterations
+    reach by design: ``sim.scene.PhysicsConfig``); its overflow warnings (contacts or constraint rows
+    beyond the allocation) stay on."""
+
+    def build():
+        import warp as wp
+        from mujoco.mjx.third_party.mujoco_warp import OverflowType
+
+        wp.config.log_level = max(wp.config.log_level, logging.WARNING)  # no kernel-cache lines
+        mx = mjx.put_model(scene.model, impl="warp")
+        warn = int(OverflowType.ALL & ~(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS))
+        return mx.tree_replace({"opt._impl.warn_overflow": warn})
+
+    return scene.compiled.get_or_build("warp_model", build)
+
+
+def _gather_contacts(d, n: int, k: int):
+    """The batch's contact list (``naconmax``, each with its world) as (n, k) slots per trial: dist,
+    pos, normal (the frame's first row), geom1, geom2; empty slots have dist 1 and geoms -1."""
+    c = d._impl
+    total = c.contact__dist.shape[0]
+    valid = jnp.arange(total) < c.nacon[0]
+    world = jnp.where(valid, c.contact__worldid, n)
+    order = jnp.argsort(world, stable=True)
+    counts = jnp.bincount(world, length=n + 1)[:n]
+    starts = jnp.cumsum(counts) - counts
+    idx = order[jnp.clip(starts[:, None] + jnp.arange(k)[None, :], 0, total - 1)]
+    used = jnp.arange(k)[None, :] < counts[:, None]
+    dist = jnp.where(used, c.contact__dist[idx], 1.0)
+    g1 = jnp.where(used, c.contact__geom[idx, 0], -1)
+    g2 = jnp.where(used, c.contact__geom[idx, 1], -1)
+    return dist, c.contact__pos[idx], c.contact__frame[idx, 0, :], g1, g2
+
+
+def _functions(scene: SceneModel, config: TrialConfig, quality: QualityOptions, n: int):
+    """(screen, trial) jitted for batches of exactly ``n`` trials, kept in ``scene.compiled``."""
+    key = ("warp_functions", config, quality, n)
+    return scene.compiled.get_or_build(key, lambda: _build_functions(scene, config, quality, n))
+
+
+def _build_functions(scene: SceneModel, config: TrialConfig, quality: QualityOptions, n: int):
+    m = scene.model
+    sched = make_schedule(scene, config)
+    rows = tuple(jnp.asarray(a) for a in (sched.flex, sched.lift, sched.accel, sched.hold))
+    close, carried = sched.close_steps, sched.close_steps + sched.lift_steps
+    k = int(scene.physics.max_contact_points)
+    hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
+    readout = jax.vmap(lambda *a: contact_readout(hand_geoms, object_geoms, *a))
+
+    def place(mx, hand7, obj7, spread):
+        d = mjx.make_data(m, impl="warp", naconmax=n * k, njmax=NJMAX)
+        mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
+        mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
+        ctrl0 = jnp.zeros(m.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
+        qpos = initial_qpos(scene, hand7, obj7, spread)
+        d = d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
+        return mjx.forward(mx, d)
+
+    def placed(mx, hand7, obj7, spread):
+        d = jax.vmap(place, in_axes=(None, 0, 0, 0))(mx, hand7, obj7, spread)
+        return d, readout(*_gather_contacts(d, n, k))[3]
+
+    def rollout(mx, d, part, hand7, obj7, spread, fingers, mass, lock):
+        def one(d, row, hand7, obj7, spread, fingers, lock):
+            c = step_controls(scene, *row, hand7, obj7, spread, mass, fingers=fingers, lock=lock, xp=jnp)
+            d = d.replace(
+                ctrl=c.ctrl,
+                mocap_pos=c.mocap_pos,
+                mocap_quat=c.mocap_quat,
+                xfrc_applied=c.xfrc_applied,
+                eq_active=c.eq_active > 0.5,
+            )
+            return mjx.step(mx, d)
+
+        lock_axis = None if lock is None else 0
+        step = jax.vmap(one, in_axes=(0, None, 0, 0, 0, 0, lock_axis))
+
+        def body(d, row):
+            return step(d, row, hand7, obj7, spread, fingers, lock), None
+
+        return jax.lax.scan(body, d, jax.tree_util.tree_map(lambda x: x[part], rows))[0]
+
+    def screen(mx, hand7, obj7, spread):
+        return placed(mx, hand7, obj7, spread)[1]
+
+    def trial(mx, hand7, obj7, spread, fingers, mass, max_radius):
+        d, depth0 = placed(mx, hand7, obj7, spread)
+        qpos0 = d.qpos
+        args = (hand7, obj7, spread, fingers, mass)
+        d = rollout(mx, d, slice(0, close), *args, None)
+        d = jax.vmap(mjx.forward, in_axes=(None, 0))(mx, d)
+        dist, pos, normal, g1, g2 = _gather_contacts(d, n, k)
+        mask, inward, count, _ = readout(dist, pos, normal, g1, g2)
+        com = d.xipos[:, scene.object_body]
+        eps = jax.vmap(lambda *a: epsilon_quality(*a, max_radius, options=quality))(pos, inward, mask, com)
+        finite = jnp.all(jnp.isfinite(d.qpos), axis=1) & jnp.all(jnp.isfinite(d.qvel), axis=1)
+        lock = lock_targets(scene, d.qpos, xp=jnp)
+        d = rollout(mx, d, slice(close, carried), *args, lock)
+        qpos_carried = d.qpos
+        end = rollout(mx, d, slice(carried, None), *args, lock)
+        finite = finite & jnp.all(jnp.isfinite(end.qpos), axis=1) & jnp.all(jnp.isfinite(end.qvel), axis=1)
+        res = jax.vmap(lambda *a: classify(scene.palm_qpos, scene.object_qpos, config, *a))(
+            qpos0, qpos_carried, end.qpos, depth0, eps, count, finite
+        )
+        return res, (pos, inward, mask, com)
+
+    return jax.jit(screen), jax.jit(trial)
+
+
+def run_trials_warp(
+    scene: SceneModel | Sequence[SceneModel],
+    poses: np.ndarray,
+    object_poses: np.ndarray | None = None,
+    spread: np.ndarray | float | None = None,
+    config: TrialConfig = TrialConfig(),
+    object_index: np.ndarray | None = None,
+    quality: QualityOptions = QualityOptions(),
+    fingers: np.ndarray | None = None,
+    max_batch: int | None = MAX_BATCH,
+) -> TrialResult:
+    """Grasp trials of ``poses`` (N, 6) [m, rad] on MJX's Warp implementation; the arguments and the
+    results are ``run_trials_mjx``'s (no ``mesh``: one device).
+
+    Raises:
+      CatgraspInputError: ``warp-lang`` is not installed, or parallel disturbances were asked for.
+    """
+    if not available():
+        raise CatgraspInputError("the Warp back end needs warp-lang: pip install 'catgrasp-jax[warp]'")
+    if config.disturbances != "sequential":
+        raise CatgraspInputError("the Warp back end runs sequential disturbances only (TrialConfig.disturbances)")
+    scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
+    for sc in scenes[1:]:
+        if sc.obj.topology != scenes[0].obj.topology or sc.model.nq != scenes[0].model.nq:
+            raise CatgraspInputError(
+                f"objects {scenes[0].obj.name!r} and {sc.obj.name!r} have different collision topologies; "
+                "run them in separate calls"
+            )
+    hand7, obj7, spread, fingers = batch_inputs(scenes[0], poses, object_poses, spread, config, fingers)
+    n = hand7.shape[0]
+    index = np.zeros(n, dtype=np.int32) if object_index is None else np.asarray(object_index, dtype=np.int32)
+    if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
+        raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
+
+    # One program for the category (built from the first scene: the objects share their topology and
+    # the trial's indices), run with each object's own model.
+    def programs(size: int):
+        return _functions(scenes[0], config, quality, size)
+
+    parts = []
+    t0 = time.perf_counter()
+    for i in np.unique(index):
+        sc = scenes[int(i)]
+        mx = _warp_model(sc)
+        rows = np.flatnonzero(index == i)
+        depth0 = np.concatenate(
+            [
+                np.asarray(programs(size)[0](mx, *chunk))[:count]
+                for count, size, chunk in _chunks((hand7[rows], obj7[rows], spread[rows]), max_batch)
+            ]
+        )
+        dead, live = rows[depth0 > config.collision_depth], rows[depth0 <= config.collision_depth]
+        parts.append((dead, collision_result(depth0[depth0 > config.collision_depth])))
+        if not len(live):
+            continue
+        mass, rho = np.float32(sc.obj.mass), np.float32(sc.obj.max_radius)
+        results = []
+        for count, size, chunk in _chunks((hand7[live], obj7[live], spread[live], fingers[live]), max_batch):
+            out = programs(size)[1](mx, *chunk, mass, rho)
+            results.append(jax.tree_util.tree_map(lambda a, count=count: np.asarray(a)[:count], out))
+        res, (pos, inward, mask, com) = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
+        res = res._replace(epsilon=exact_small_epsilon(res.epsilon, pos, inward, mask, com, rho, quality))
+        parts.append((live, res))
+    _log.info("Warp: %d trials in %.2f s", n, time.perf_counter() - t0)
+    return merge_results(n, parts)
+
+
+def _chunks(arrays: tuple[np.ndarray, ...], max_batch: int | None):
+    """(trials, compiled size, float32 device arrays) per chunk: padded to ``padded_batch_size`` (the
+    chunk's first trial repeated), at most ``max_batch`` trials each."""
+    n = arrays[0].shape[0]
+    step = n if max_batch is None else int(max_batch)
+    for start in range(0, n, step):
+        count = min(step, n - start)
+        size = padded_batch_size(count) if max_batch is None else min(padded_batch_size(count), int(max_batch))
+        take = np.concatenate([np.arange(start, start + count), np.full(size - count, start)])
+        yield count, size, tuple(jnp.asarray(a[take], jnp.float32) for a in arrays)

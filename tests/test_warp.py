@@ -1,0 +1,57 @@
+"""The Warp back end (MJX's ``impl="warp"``; warp-lang runs it on the CPU too) against the C reference."""
+
+import numpy as np
+import pytest
+
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.objects import make_object
+from catgrasp_jax.sim import run_trials
+from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
+from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.trial import COLLISION, TrialConfig
+from catgrasp_jax.sim.warp_backend import available, run_trials_warp
+from catgrasp_jax.testing.probes import probe_poses
+
+pytestmark = pytest.mark.skipif(not available(), reason="warp-lang is not installed")
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    return [build_scene(make_object("mug", 0)), build_scene(make_object("mug", 2))]
+
+
+@pytest.mark.timeout(900)
+def test_warp_trials_agree_with_c_mujoco_on_two_objects(scenes):
+    """Eight probe poses on each of two mugs in one call (one program, each object's own model): the
+    same outcome as C MuJoCo for every trial, epsilon and shift close."""
+    poses, spreads = [], []
+    for sc in scenes:
+        p, s, _ = probe_poses(sc.obj, n=8)
+        poses.append(p)
+        spreads.append(s)
+    poses, spreads = np.concatenate(poses), np.concatenate(spreads)
+    index = np.repeat([0, 1], 8)
+    config = TrialConfig.quick()
+    c = run_trials_mujoco(scenes, poses, spread=spreads, config=config, object_index=index)
+    w = run_trials(scenes, poses, spread=spreads, config=config, object_index=index, backend="warp")
+    np.testing.assert_array_equal(w.outcome, c.outcome)
+    assert np.any(c.outcome == COLLISION) and np.any(c.outcome != COLLISION)
+    held = c.outcome != COLLISION
+    np.testing.assert_allclose(w.epsilon[held], c.epsilon[held], atol=0.02)
+    # Two implementations of the same equations: the slip of a held object differs by a few mm.
+    np.testing.assert_allclose(w.shift[held], c.shift[held], atol=0.006)
+    np.testing.assert_array_equal(w.contacts[~held], 0)
+
+
+def test_warp_refuses_what_it_does_not_run(scenes, monkeypatch):
+    pose = np.array([[-0.06, 0.0, 0.05, 0.0, np.pi / 2, 0.0]])
+    with pytest.raises(CatgraspInputError, match="sequential"):
+        run_trials_warp(scenes[0], pose, config=TrialConfig(disturbances="parallel"))
+    other = build_scene(make_object("bottle", 0))
+    with pytest.raises(CatgraspInputError, match="topolog"):
+        run_trials_warp([scenes[0], other], np.repeat(pose, 2, axis=0), object_index=np.array([0, 1]))
+    import catgrasp_jax.sim.warp_backend as wb
+
+    monkeypatch.setattr(wb, "available", lambda: False)
+    with pytest.raises(CatgraspInputError, match="warp-lang"):
+        run_trials_warp(scenes[0], pose)
