@@ -46,8 +46,9 @@ Departures from the paper, and why:
   mean, where a gradient solver in float32 cannot meet a tight gradient
   tolerance.  ``laplace_smoothing = δ > 0`` replaces ``|d_j|`` by the
   pseudo-Huber ``sqrt(d_j² + (δ b_j)²) - δ b_j`` (equal to ``|d_j|`` up to
-  ``δ b_j`` and smooth).  It is off (``0``) by default; the optimiser may
-  switch it on for its search and always reports the exact objective.
+  ``δ b_j`` and smooth).  It is off (``0``) by default: the objective the
+  library reports is the exact (5c); the gradient solvers search with their
+  own ``SolverOptions.laplace_smoothing`` and report this one.
 
 Inputs are a :class:`Scene` pytree, padded with a mask so that scenes with
 different numbers of models and grasps batch together, and an

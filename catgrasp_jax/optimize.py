@@ -243,10 +243,10 @@ class SolverOptions:
       maxiter: iteration cap per start (gradient solvers).
       tol: stop when the gradient norm in the scaled coordinates falls below it.
       maxls: line-search steps per L-BFGS iteration (jaxopt backtracking).
-      laplace_smoothing: ``δ`` (relative to ``b``) used *during the search*
-        when the density is Laplace and the config has none; the reported
-        objective is always the exact one.  ``0`` searches the exact kinked
-        objective.
+      laplace_smoothing: ``δ`` (relative to ``b``) of the Laplace objective
+        the gradient solvers *search*; the reported objective is the
+        config's own (exact by default, ``ObjectiveConfig.laplace_smoothing``).
+        ``0`` searches the exact kinked objective.
       laplace_polish: sweeps of exact coordinate ascent over the Laplace
         mixture's kinks after the gradient search (:func:`laplace_polish`);
         0 turns it off.  Gradient solvers only; Nelder-Mead runs as the paper ran it.
@@ -538,11 +538,12 @@ def _problem(scene: Scene, config: ObjectiveConfig, task: int | Array, size: int
 
 
 def _search_config(config: ObjectiveConfig, options: SolverOptions) -> ObjectiveConfig:
-    """The objective the gradient solvers search: Laplace smoothed if the config is exact."""
+    """The objective the gradient solvers search: for the Laplace density, smoothed by
+    ``options.laplace_smoothing`` (the one setting of the search's smoothing; ``config``'s own
+    ``laplace_smoothing`` defines the objective that is reported)."""
     if config.density != "laplace":
         return config
-    smoothing = jnp.asarray(config.laplace_smoothing)
-    return dataclasses.replace(config, laplace_smoothing=jnp.where(smoothing > 0, smoothing, options.laplace_smoothing))
+    return dataclasses.replace(config, laplace_smoothing=options.laplace_smoothing)
 
 
 def laplace_polish(pose: ArrayLike, mixture: Mixture, bounds: Bounds, sweeps: int = 2) -> Array:

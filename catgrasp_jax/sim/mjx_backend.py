@@ -82,7 +82,7 @@ OBJECT_FIELDS = (
 )
 
 
-def object_fields(scenes: Sequence[SceneModel]) -> dict[str, jnp.ndarray]:
+def object_fields(scenes: Sequence[SceneModel]) -> dict[str, jax.Array]:
     """Stack the model fields that differ between objects of one category: (num_objects, ...) each.
 
     Raises:

@@ -75,7 +75,7 @@ class QualityOptions(NamedTuple):
     exact_below: float = 0.1
 
 
-def tangent_frame(normal: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+def tangent_frame(normal: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Two unit tangents (..., 3) orthogonal to the unit ``normal`` (..., 3) and to each other."""
     helper = jnp.where(jnp.abs(normal[..., :1]) < 0.9, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 1.0, 0.0]))
     t1 = jnp.cross(normal, helper)
@@ -85,8 +85,8 @@ def tangent_frame(normal: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
 
 
 def wrenches(
-    pos: jnp.ndarray, normal: jnp.ndarray, com: jnp.ndarray, max_radius: float | jnp.ndarray, mu: float, edges: int = 8
-) -> jnp.ndarray:
+    pos: jax.Array, normal: jax.Array, com: jax.Array, max_radius: float | jax.Array, mu: float, edges: int = 8
+) -> jax.Array:
     """Friction-edge wrenches (K * edges, 6) of K contacts (pos, inward normal: (K, 3), metres)."""
     normal = normal / jnp.maximum(jnp.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
     t1, t2 = tangent_frame(normal)
@@ -107,7 +107,7 @@ def _start_directions(starts: int, seed: int) -> np.ndarray:
     return (u / np.linalg.norm(u, axis=1, keepdims=True)).astype(np.float32)
 
 
-def _epsilon_from_wrenches(w: jnp.ndarray, valid: jnp.ndarray, options: QualityOptions) -> jnp.ndarray:
+def _epsilon_from_wrenches(w: jax.Array, valid: jax.Array, options: QualityOptions) -> jax.Array:
     """min over unit u of max over valid w of u . w, searched as described in the module docstring."""
     scale = jnp.maximum(jnp.max(jnp.where(valid[:, None], jnp.abs(w), 0.0)), 1e-6)
     ws = w / scale
@@ -155,14 +155,14 @@ def _epsilon_from_wrenches(w: jnp.ndarray, valid: jnp.ndarray, options: QualityO
 
 
 def epsilon_quality(
-    pos: jnp.ndarray,
-    normal: jnp.ndarray,
-    mask: jnp.ndarray,
-    com: jnp.ndarray,
-    max_radius: float | jnp.ndarray,
+    pos: jax.Array,
+    normal: jax.Array,
+    mask: jax.Array,
+    com: jax.Array,
+    max_radius: float | jax.Array,
     mu: float = EPSILON_FRICTION,
     options: QualityOptions = QualityOptions(),
-) -> jnp.ndarray:
+) -> jax.Array:
     """Epsilon quality of one contact set; vmap it for batches.
 
     Args:

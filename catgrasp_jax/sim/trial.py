@@ -296,7 +296,7 @@ def step_controls(
     return StepControls(ctrl, mpos, mquat, xfrc.astype(dtype), eq.astype(dtype))
 
 
-def pose_to_qpos7(pose: jnp.ndarray) -> jnp.ndarray:
+def pose_to_qpos7(pose: jax.Array) -> jax.Array:
     """(..., 6) pose [x, y, z, ax, ay, az] -> (..., 7) free-joint qpos [x, y, z, qw, qx, qy, qz]."""
     rot = euler_to_matrix(pose[..., 3:])
     return jnp.concatenate([pose[..., :3], matrix_to_quaternion(rot, jnp, scalar_first=True)], axis=-1)
@@ -314,7 +314,7 @@ def pose_to_qpos7_numpy(pose: np.ndarray) -> np.ndarray:
     return np.concatenate([flat[:, :3], q], axis=-1).reshape(pose.shape[:-1] + (7,))
 
 
-def initial_qpos(scene: SceneModel, hand7: jnp.ndarray, object7: jnp.ndarray, spread: jnp.ndarray) -> jnp.ndarray:
+def initial_qpos(scene: SceneModel, hand7: jax.Array, object7: jax.Array, spread: jax.Array) -> jax.Array:
     """Full qpos (nq,) for one trial: palm free joint, open fingers at ``spread`` [rad], object."""
     qpos = jnp.asarray(scene.model.qpos0, dtype=hand7.dtype)
     qpos = qpos.at[scene.palm_qpos : scene.palm_qpos + 7].set(hand7)
@@ -341,14 +341,14 @@ class TrialResult(NamedTuple):
       nonfinite: a NaN or inf appeared in the state (the outcome is then FAILURE).
     """
 
-    outcome: jnp.ndarray
-    epsilon: jnp.ndarray
-    contacts: jnp.ndarray
-    shift: jnp.ndarray
-    rotation: jnp.ndarray
-    lifted: jnp.ndarray
-    penetration: jnp.ndarray
-    nonfinite: jnp.ndarray
+    outcome: jax.Array
+    epsilon: jax.Array
+    contacts: jax.Array
+    shift: jax.Array
+    rotation: jax.Array
+    lifted: jax.Array
+    penetration: jax.Array
+    nonfinite: jax.Array
 
 
 def collision_result(penetration: np.ndarray) -> TrialResult:
@@ -393,7 +393,7 @@ def merge_results(n: int, parts: list[tuple[np.ndarray, TrialResult]]) -> TrialR
     return TrialResult(**fields)
 
 
-def relative_pose(palm7: jnp.ndarray, object7: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+def relative_pose(palm7: jax.Array, object7: jax.Array) -> tuple[jax.Array, jax.Array]:
     """The object's position (3,) and orientation (4,) in the palm frame, from free-joint qpos."""
     qp = palm7[3:] / jnp.linalg.norm(palm7[3:])
     qo = object7[3:] / jnp.linalg.norm(object7[3:])
@@ -405,13 +405,13 @@ def classify(
     palm_qpos: int,
     object_qpos: int,
     config: TrialConfig,
-    qpos_start: jnp.ndarray,
-    qpos_carried: jnp.ndarray,
-    qpos_end: jnp.ndarray,
-    penetration: jnp.ndarray,
-    epsilon: jnp.ndarray,
-    contacts: jnp.ndarray,
-    finite: jnp.ndarray,
+    qpos_start: jax.Array,
+    qpos_carried: jax.Array,
+    qpos_end: jax.Array,
+    penetration: jax.Array,
+    epsilon: jax.Array,
+    contacts: jax.Array,
+    finite: jax.Array,
 ) -> TrialResult:
     """Outcome of one trial from three qpos snapshots (start, end of the lift's hold, end); rules above.
 
@@ -462,14 +462,14 @@ def worst_of_worlds(results: TrialResult, xp=jnp) -> TrialResult:
 
 
 def contact_readout(
-    hand_geoms: jnp.ndarray,
-    object_geoms: jnp.ndarray,
-    dist: jnp.ndarray,
-    pos: jnp.ndarray,
-    normal: jnp.ndarray,
-    geom1: jnp.ndarray,
-    geom2: jnp.ndarray,
-) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    hand_geoms: jax.Array,
+    object_geoms: jax.Array,
+    dist: jax.Array,
+    pos: jax.Array,
+    normal: jax.Array,
+    geom1: jax.Array,
+    geom2: jax.Array,
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """From a padded contact list (K slots) to the hand-object set and the penetration.
 
     Returns:
@@ -527,17 +527,17 @@ def batch_inputs(
 
 @functools.partial(jax.jit, static_argnames=("options",))
 def grasp_metrics(
-    hand_geoms: jnp.ndarray,
-    object_geoms: jnp.ndarray,
-    dist: jnp.ndarray,
-    pos: jnp.ndarray,
-    normal: jnp.ndarray,
-    geom1: jnp.ndarray,
-    geom2: jnp.ndarray,
-    com: jnp.ndarray,
-    max_radius: jnp.ndarray,
+    hand_geoms: jax.Array,
+    object_geoms: jax.Array,
+    dist: jax.Array,
+    pos: jax.Array,
+    normal: jax.Array,
+    geom1: jax.Array,
+    geom2: jax.Array,
+    com: jax.Array,
+    max_radius: jax.Array,
     options: QualityOptions = QualityOptions(),
-) -> tuple[jnp.ndarray, ...]:
+) -> tuple[jax.Array, ...]:
     """Batched (N, K) contact lists -> (epsilon (N,) of the JAX search, hand-object contacts (N,),
     penetration (N,) [m], hand-object mask (N, K), inward normals (N, K, 3)): ``contact_readout``
     and ``quality.epsilon_quality`` per list (the last two for ``quality.exact_small_epsilon``)."""
@@ -551,8 +551,8 @@ def grasp_metrics(
 
 @jax.jit
 def hand_penetration(
-    hand_geoms: jnp.ndarray, object_geoms: jnp.ndarray, dist: jnp.ndarray, geom1: jnp.ndarray, geom2: jnp.ndarray
-) -> jnp.ndarray:
+    hand_geoms: jax.Array, object_geoms: jax.Array, dist: jax.Array, geom1: jax.Array, geom2: jax.Array
+) -> jax.Array:
     """Batched (N, K) contact lists -> deepest hand-object or hand-table penetration (N,) [m] >= 0."""
     unused = jnp.zeros(dist.shape[1:] + (3,), dist.dtype)  # positions and normals do not enter the depth
 
@@ -563,6 +563,6 @@ def hand_penetration(
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def classify_batch(palm_qpos: int, object_qpos: int, config: TrialConfig, *args: jnp.ndarray) -> TrialResult:
+def classify_batch(palm_qpos: int, object_qpos: int, config: TrialConfig, *args: jax.Array) -> TrialResult:
     """``classify`` over a leading batch axis of every array argument."""
     return jax.vmap(lambda *a: classify(palm_qpos, object_qpos, config, *a))(*args)
