@@ -42,10 +42,10 @@ from machine import device_name, device_slug  # noqa: E402
 with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx  # noqa: E402
 
-from catgrasp_jax.hand.barrett import BARRETT  # noqa: E402
 from catgrasp_jax.objects import make_object  # noqa: E402
+from catgrasp_jax.sim.mjx_backend import open_hand_data, with_controls  # noqa: E402
 from catgrasp_jax.sim.scene import build_scene  # noqa: E402
-from catgrasp_jax.sim.trial import TrialConfig, batch_inputs, initial_qpos, make_schedule, step_controls  # noqa: E402
+from catgrasp_jax.sim.trial import TrialConfig, batch_inputs, make_schedule, step_controls  # noqa: E402
 from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
 
 
@@ -59,25 +59,11 @@ def rollout_function(scene, impl: str, steps: int, batch: int, njmax: int):
     extra = {"naconmax": batch * int(m.nconmax if m.nconmax > 0 else 48), "njmax": njmax} if impl == "warp" else {}
 
     def place(hand7, obj7, spread):
-        d = mjx.make_data(m, impl=impl, **extra)
-        mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
-        mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
-        ctrl0 = jnp.zeros(m.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
-        d = d.replace(
-            qpos=initial_qpos(scene, hand7, obj7, spread), mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0
-        )
-        return mjx.forward(mx, d)
+        return mjx.forward(mx, open_hand_data(scene, mjx.make_data(m, impl=impl, **extra), hand7, obj7, spread))
 
     def controlled_step(d, row, hand7, obj7, spread):
         c = step_controls(scene, *row, hand7, obj7, spread, mass, fingers=jnp.ones(3), xp=jnp)
-        d = d.replace(
-            ctrl=c.ctrl,
-            mocap_pos=c.mocap_pos,
-            mocap_quat=c.mocap_quat,
-            xfrc_applied=c.xfrc_applied,
-            eq_active=c.eq_active > 0.5,
-        )
-        return mjx.step(mx, d)
+        return mjx.step(mx, with_controls(d, c))
 
     def run(hand7, obj7, spread):
         d = jax.vmap(place)(hand7, obj7, spread)

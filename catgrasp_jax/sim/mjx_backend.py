@@ -34,6 +34,7 @@ from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
 from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import (
+    StepControls,
     TrialConfig,
     TrialResult,
     batch_inputs,
@@ -53,10 +54,12 @@ __all__ = [
     "MAX_BATCH",
     "OBJECT_FIELDS",
     "object_fields",
+    "open_hand_data",
     "padded_batch_size",
     "run_trials_mjx",
     "screen_function",
     "trial_function",
+    "with_controls",
 ]
 
 _log = logging.getLogger(__name__)
@@ -119,14 +122,7 @@ def _build_trial_function(scene: SceneModel, config: TrialConfig, quality: Quali
     def rollout(m, d, rows, hand7, obj7, spread, fingers, fields, lock):
         def step(d, row):
             c = step_controls(scene, *row, hand7, obj7, spread, fields["mass"], fingers=fingers, lock=lock, xp=jnp)
-            d = d.replace(
-                ctrl=c.ctrl,
-                mocap_pos=c.mocap_pos,
-                mocap_quat=c.mocap_quat,
-                xfrc_applied=c.xfrc_applied,
-                eq_active=c.eq_active > 0.5,
-            )
-            return mjx.step(m, d), None
+            return mjx.step(m, with_controls(d, c)), None
 
         return jax.lax.scan(step, d, rows)[0]
 
@@ -180,13 +176,30 @@ def _placed(scene: SceneModel, model, hand7, obj7, spread, fields):
     """Step 1 of the trial: the object's model fields swapped in, the hand placed open; after
     ``mjx.forward``. Returns (model, initial qpos, data)."""
     m = _object_model(model, fields)
-    qpos = initial_qpos(scene, hand7, obj7, spread)
-    d = mjx.make_data(m)
+    d = open_hand_data(scene, mjx.make_data(m), hand7, obj7, spread)
+    return m, d.qpos, mjx.forward(m, d)
+
+
+def open_hand_data(scene: SceneModel, d, hand7: jax.Array, obj7: jax.Array, spread: jax.Array):
+    """Step 1 of the trial on fresh MJX data ``d`` (either implementation): the palm (7,) and the
+    object (7,) placed, their mocap targets (the palm's and the object anchor's) set, the fingers open
+    at ``spread`` [rad] and their servos commanded there (distal at its coupling offset)."""
     mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
     mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
-    ctrl0 = jnp.zeros(m.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
-    d = d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
-    return m, qpos, mjx.forward(m, d)
+    ctrl0 = jnp.zeros(scene.model.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
+    qpos = initial_qpos(scene, hand7, obj7, spread)
+    return d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
+
+
+def with_controls(d, c: StepControls):
+    """MJX data ``d`` with one step's controls (``trial.step_controls``) applied."""
+    return d.replace(
+        ctrl=c.ctrl,
+        mocap_pos=c.mocap_pos,
+        mocap_quat=c.mocap_quat,
+        xfrc_applied=c.xfrc_applied,
+        eq_active=c.eq_active > 0.5,
+    )
 
 
 def _build_screen_function(scene: SceneModel):

@@ -38,7 +38,7 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back e
     from mujoco import mjx
 
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.hand.barrett import BARRETT
+from catgrasp_jax.sim.mjx_backend import open_hand_data, with_controls
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
 from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import (
@@ -48,7 +48,6 @@ from catgrasp_jax.sim.trial import (
     classify,
     collision_result,
     contact_readout,
-    initial_qpos,
     lock_targets,
     make_schedule,
     merge_results,
@@ -128,12 +127,7 @@ def _build_functions(scene: SceneModel, config: TrialConfig, quality: QualityOpt
 
     def place(mx, hand7, obj7, spread):
         d = mjx.make_data(m, impl="warp", naconmax=n * k, njmax=NJMAX)
-        mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
-        mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
-        ctrl0 = jnp.zeros(m.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
-        qpos = initial_qpos(scene, hand7, obj7, spread)
-        d = d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
-        return mjx.forward(mx, d)
+        return mjx.forward(mx, open_hand_data(scene, d, hand7, obj7, spread))
 
     def placed(mx, hand7, obj7, spread):
         d = jax.vmap(place, in_axes=(None, 0, 0, 0))(mx, hand7, obj7, spread)
@@ -142,14 +136,7 @@ def _build_functions(scene: SceneModel, config: TrialConfig, quality: QualityOpt
     def rollout(mx, d, part, hand7, obj7, spread, fingers, mass, lock):
         def one(d, row, hand7, obj7, spread, fingers, lock):
             c = step_controls(scene, *row, hand7, obj7, spread, mass, fingers=fingers, lock=lock, xp=jnp)
-            d = d.replace(
-                ctrl=c.ctrl,
-                mocap_pos=c.mocap_pos,
-                mocap_quat=c.mocap_quat,
-                xfrc_applied=c.xfrc_applied,
-                eq_active=c.eq_active > 0.5,
-            )
-            return mjx.step(mx, d)
+            return mjx.step(mx, with_controls(d, c))
 
         lock_axis = None if lock is None else 0
         step = jax.vmap(one, in_axes=(0, None, 0, 0, 0, 0, lock_axis))
