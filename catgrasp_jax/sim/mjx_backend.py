@@ -38,6 +38,7 @@ from catgrasp_jax.sim.trial import (
     TrialConfig,
     TrialResult,
     batch_inputs,
+    batch_scenes,
     classify,
     collision_result,
     contact_readout,
@@ -268,13 +269,11 @@ def run_trials_mjx(
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
-    scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
-    base = scenes[0]
-    hand7, obj7, spread, fingers = batch_inputs(base, poses, object_poses, spread, config, fingers)
+    first = scene if isinstance(scene, SceneModel) else scene[0]
+    hand7, obj7, spread, fingers = batch_inputs(first, poses, object_poses, spread, config, fingers)
     n = hand7.shape[0]
-    index = np.zeros(n, dtype=np.int32) if object_index is None else np.asarray(object_index, dtype=np.int32)
-    if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
-        raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
+    scenes, index = batch_scenes(scene, n, object_index)
+    base = scenes[0]
     fields = object_fields(scenes)
     if config.disturbances == "parallel" and jax.default_backend() == "cpu":
         # XLA on the CPU (jaxlib 0.10.2) never returned from a call of 16 trials x 6 worlds (threads

@@ -23,7 +23,6 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, exact_small_epsilon
 from catgrasp_jax.sim.scene import SceneModel
@@ -32,6 +31,7 @@ from catgrasp_jax.sim.trial import (
     TrialConfig,
     TrialResult,
     batch_inputs,
+    batch_scenes,
     classify_batch,
     collision_result,
     grasp_metrics,
@@ -299,12 +299,10 @@ def run_trials_mujoco(
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
-    scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
-    hand7, obj7, spread, fingers = batch_inputs(scenes[0], poses, object_poses, spread, config, fingers)
+    first = scene if isinstance(scene, SceneModel) else scene[0]
+    hand7, obj7, spread, fingers = batch_inputs(first, poses, object_poses, spread, config, fingers)
     n = hand7.shape[0]
-    index = np.zeros(n, dtype=np.int64) if object_index is None else np.asarray(object_index)
-    if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
-        raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
+    scenes, index = batch_scenes(scene, n, object_index)
     groups = [(k, np.flatnonzero(index == k)) for k in range(len(scenes))]
     groups = [(k, sel) for k, sel in groups if len(sel)]
     threads = nthread or len(os.sched_getaffinity(0))

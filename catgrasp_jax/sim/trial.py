@@ -52,6 +52,7 @@ Units: metres, radians, seconds, newtons.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -82,6 +83,8 @@ __all__ = [
     "TrialConfig",
     "TrialResult",
     "classify",
+    "batch_inputs",
+    "batch_scenes",
     "classify_batch",
     "collision_result",
     "contact_readout",
@@ -489,6 +492,26 @@ def contact_readout(
     inward = jnp.where(is_obj1[:, None], -normal, normal)
     depth = jnp.max(jnp.where(hand_any, -dist, 0.0), initial=0.0)
     return hand_obj, inward, jnp.sum(hand_obj), depth
+
+
+def batch_scenes(
+    scene: SceneModel | Sequence[SceneModel], n: int, object_index: np.ndarray | None
+) -> tuple[list[SceneModel], np.ndarray]:
+    """The scenes of a trial call as a list and each trial's object (N,) int32 (default: all the first).
+
+    Raises:
+      CatgraspInputError: ``object_index`` is not N integers in [0, number of scenes).
+    """
+    from catgrasp_jax.errors import CatgraspInputError
+
+    scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
+    if object_index is None:
+        return scenes, np.zeros(n, dtype=np.int32)
+    index = np.asarray(object_index)
+    whole = index.dtype.kind in "iu" or (index.dtype.kind == "f" and np.all(index == np.round(index)))
+    if index.shape != (n,) or not whole or np.any(index < 0) or np.any(index >= len(scenes)):
+        raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
+    return scenes, index.astype(np.int32)
 
 
 def batch_inputs(

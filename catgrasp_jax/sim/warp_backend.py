@@ -45,6 +45,7 @@ from catgrasp_jax.sim.trial import (
     TrialConfig,
     TrialResult,
     batch_inputs,
+    batch_scenes,
     classify,
     collision_result,
     contact_readout,
@@ -194,18 +195,16 @@ def run_trials_warp(
         raise CatgraspInputError("the Warp back end needs warp-lang: pip install 'catgrasp-jax[warp]'")
     if config.disturbances != "sequential":
         raise CatgraspInputError("the Warp back end runs sequential disturbances only (TrialConfig.disturbances)")
-    scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
+    first = scene if isinstance(scene, SceneModel) else scene[0]
+    hand7, obj7, spread, fingers = batch_inputs(first, poses, object_poses, spread, config, fingers)
+    n = hand7.shape[0]
+    scenes, index = batch_scenes(scene, n, object_index)
     for sc in scenes[1:]:
         if sc.obj.topology != scenes[0].obj.topology or sc.model.nq != scenes[0].model.nq:
             raise CatgraspInputError(
                 f"objects {scenes[0].obj.name!r} and {sc.obj.name!r} have different collision topologies; "
                 "run them in separate calls"
             )
-    hand7, obj7, spread, fingers = batch_inputs(scenes[0], poses, object_poses, spread, config, fingers)
-    n = hand7.shape[0]
-    index = np.zeros(n, dtype=np.int32) if object_index is None else np.asarray(object_index, dtype=np.int32)
-    if index.shape != (n,) or np.any(index < 0) or np.any(index >= len(scenes)):
-        raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
 
     # One program for the category (built from the first scene: the objects share their topology and
     # the trial's indices), run with each object's own model.
