@@ -17,8 +17,8 @@ from typing import NamedTuple
 
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from catgrasp_jax.geometry import euler_to_matrix
 from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
 
@@ -88,7 +88,7 @@ def points_in_hand(poses: np.ndarray, points: np.ndarray, shape: HandShape, marg
     points = np.asarray(points, dtype=np.float64)
     if poses.shape[-1] != 6 or points.ndim != 2 or points.shape[-1] != 3:
         raise ValueError(f"poses must be (N, 6) and points (P, 3); got {poses.shape} and {points.shape}")
-    rot = Rotation.from_euler("xyz", poses[:, 3:]).as_matrix()  # (N, 3, 3) palm -> world, R = Rz Ry Rx
+    rot = euler_to_matrix(poses[:, 3:], np)  # (N, 3, 3) palm -> world, R = Rz Ry Rx
     # Points in each palm frame: (N, P, 3).
     local = np.einsum("nji,npj->npi", rot, points[None, :, :] - poses[:, None, :3])
     inside = np.zeros(local.shape[:2], dtype=bool)

@@ -306,14 +306,11 @@ def pose_to_qpos7(pose: jax.Array) -> jax.Array:
 
 
 def pose_to_qpos7_numpy(pose: np.ndarray) -> np.ndarray:
-    """``pose_to_qpos7`` in float64 NumPy (SciPy's extrinsic "xyz" Euler angles, R = Rz Ry Rx; w >= 0):
+    """``pose_to_qpos7`` in float64 NumPy (``geometry``'s extrinsic "xyz" Euler angles, R = Rz Ry Rx; w >= 0):
     the host-side input preparation of every batch, with no JAX dispatch or compile per batch size."""
-    from scipy.spatial.transform import Rotation
-
     pose = np.asarray(pose, dtype=np.float64)
     flat = pose.reshape(-1, 6)
-    q = Rotation.from_euler("xyz", flat[:, 3:]).as_quat()[:, [3, 0, 1, 2]]
-    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    q = matrix_to_quaternion(euler_to_matrix(flat[:, 3:], np), np, scalar_first=True)
     return np.concatenate([flat[:, :3], q], axis=-1).reshape(pose.shape[:-1] + (7,))
 
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from catgrasp_jax.geometry import euler_to_matrix
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.sim.scene import SceneModel, build_scene
 
@@ -109,7 +109,7 @@ def negative_controls(category: str, scene: SceneModel | None = None, seed: int 
     for task, rule in CATEGORY_TASKS[category].items():
         rng = np.random.default_rng([seed, 4242, len(out)])
         poses, spreads = rule.sample(obj, 8, rng)
-        approach = Rotation.from_euler("xyz", poses[:, 3:]).as_matrix()[:, :, 2]  # the palm's +z, world (8, 3)
+        approach = euler_to_matrix(poses[:, 3:], np)[:, :, 2]  # the palm's +z, world (8, 3)
 
         def back(p, a, d):
             return np.concatenate([p[:, :3] - d * a, p[:, 3:]], axis=1)
