@@ -45,7 +45,7 @@ class PlannerConfig:
       merge_position, merge_angle: start results closer than these [m, rad] are one candidate.
       max_penetrating_points, penetration_margin: the observed-cloud collision check.
       trial: the validation trial's schedule (default: the full ``TrialConfig()``; ``TrialConfig.quick()``
-        is 3x faster and more optimistic). backend: ``"auto"``, ``"mjx"`` or ``"mujoco"``.
+        is 3x faster and more optimistic). backend: ``"auto"``, ``"mjx"``, ``"mujoco"`` or ``"warp"`` (``sim.api``).
       workers: registration processes in ``plan_batch`` (0: one per CPU core, at most 16).
       registration_device: ``"numpy"`` (KD-trees on the CPU, over ``workers`` processes), ``"jax"``
         (``perception.registration_jax``: every cloud of the batch in one device program; upright
