@@ -37,8 +37,6 @@ from catgrasp_jax.sim.trial import (
     StepControls,
     TrialConfig,
     TrialResult,
-    batch_inputs,
-    batch_scenes,
     classify,
     collision_result,
     contact_readout,
@@ -48,6 +46,7 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     padded_batch_size,
     step_controls,
+    trial_batch,
     worst_of_worlds,
 )
 
@@ -269,10 +268,10 @@ def run_trials_mjx(
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
-    first = scene if isinstance(scene, SceneModel) else scene[0]
-    hand7, obj7, spread, fingers = batch_inputs(first, poses, object_poses, spread, config, fingers)
+    scenes, index, hand7, obj7, spread, fingers = trial_batch(
+        scene, poses, object_poses, spread, config, fingers, object_index
+    )
     n = hand7.shape[0]
-    scenes, index = batch_scenes(scene, n, object_index)
     base = scenes[0]
     fields = object_fields(scenes)
     if config.disturbances == "parallel" and jax.default_backend() == "cpu":

@@ -31,7 +31,6 @@ from catgrasp_jax.sim.trial import (
     TrialConfig,
     TrialResult,
     batch_inputs,
-    batch_scenes,
     classify_batch,
     collision_result,
     grasp_metrics,
@@ -42,6 +41,7 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     padded_batch_size,
     step_controls,
+    trial_batch,
     worst_of_worlds,
 )
 
@@ -299,10 +299,10 @@ def run_trials_mujoco(
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
-    first = scene if isinstance(scene, SceneModel) else scene[0]
-    hand7, obj7, spread, fingers = batch_inputs(first, poses, object_poses, spread, config, fingers)
+    scenes, index, hand7, obj7, spread, fingers = trial_batch(
+        scene, poses, object_poses, spread, config, fingers, object_index
+    )
     n = hand7.shape[0]
-    scenes, index = batch_scenes(scene, n, object_index)
     groups = [(k, np.flatnonzero(index == k)) for k in range(len(scenes))]
     groups = [(k, sel) for k, sel in groups if len(sel)]
     threads = nthread or len(os.sched_getaffinity(0))

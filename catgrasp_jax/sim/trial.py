@@ -84,7 +84,6 @@ __all__ = [
     "TrialResult",
     "classify",
     "batch_inputs",
-    "batch_scenes",
     "classify_batch",
     "collision_result",
     "contact_readout",
@@ -99,6 +98,7 @@ __all__ = [
     "worst_of_worlds",
     "pose_to_qpos7",
     "pose_to_qpos7_numpy",
+    "trial_batch",
 ]
 
 SUCCESS, PARTIAL, FAILURE, COLLISION = 0, 1, 2, 3
@@ -491,24 +491,35 @@ def contact_readout(
     return hand_obj, inward, jnp.sum(hand_obj), depth
 
 
-def batch_scenes(
-    scene: SceneModel | Sequence[SceneModel], n: int, object_index: np.ndarray | None
-) -> tuple[list[SceneModel], np.ndarray]:
-    """The scenes of a trial call as a list and each trial's object (N,) int32 (default: all the first).
+def trial_batch(
+    scene: SceneModel | Sequence[SceneModel],
+    poses: np.ndarray,
+    object_poses: np.ndarray | None,
+    spread: np.ndarray | float | None,
+    config: TrialConfig,
+    fingers: np.ndarray | None,
+    object_index: np.ndarray | None,
+) -> tuple[list[SceneModel], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A trial call's inputs, checked, for every back end: the scenes as a list, each trial's object
+    (N,) int32 (default: all the first) and ``batch_inputs``' hand qpos7, object qpos7, spread and
+    finger shares.
 
     Raises:
-      CatgraspInputError: ``object_index`` is not N integers in [0, number of scenes).
+      CatgraspInputError: bad poses (``batch_inputs``), or ``object_index`` not N integers in
+        [0, number of scenes).
     """
     from catgrasp_jax.errors import CatgraspInputError
 
     scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
+    hand7, obj7, spread, fingers = batch_inputs(scenes[0], poses, object_poses, spread, config, fingers)
+    n = hand7.shape[0]
     if object_index is None:
-        return scenes, np.zeros(n, dtype=np.int32)
+        return scenes, np.zeros(n, dtype=np.int32), hand7, obj7, spread, fingers
     index = np.asarray(object_index)
     whole = index.dtype.kind in "iu" or (index.dtype.kind == "f" and np.all(index == np.round(index)))
     if index.shape != (n,) or not whole or np.any(index < 0) or np.any(index >= len(scenes)):
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
-    return scenes, index.astype(np.int32)
+    return scenes, index.astype(np.int32), hand7, obj7, spread, fingers
 
 
 def batch_inputs(

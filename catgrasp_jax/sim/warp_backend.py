@@ -44,8 +44,6 @@ from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import (
     TrialConfig,
     TrialResult,
-    batch_inputs,
-    batch_scenes,
     classify,
     collision_result,
     contact_readout,
@@ -54,6 +52,7 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     padded_batch_size,
     step_controls,
+    trial_batch,
 )
 
 __all__ = ["MAX_BATCH", "NJMAX", "available", "run_trials_warp"]
@@ -195,10 +194,10 @@ def run_trials_warp(
         raise CatgraspInputError("the Warp back end needs warp-lang: pip install 'catgrasp-jax[warp]'")
     if config.disturbances != "sequential":
         raise CatgraspInputError("the Warp back end runs sequential disturbances only (TrialConfig.disturbances)")
-    first = scene if isinstance(scene, SceneModel) else scene[0]
-    hand7, obj7, spread, fingers = batch_inputs(first, poses, object_poses, spread, config, fingers)
+    scenes, index, hand7, obj7, spread, fingers = trial_batch(
+        scene, poses, object_poses, spread, config, fingers, object_index
+    )
     n = hand7.shape[0]
-    scenes, index = batch_scenes(scene, n, object_index)
     for sc in scenes[1:]:
         if sc.obj.topology != scenes[0].obj.topology or sc.model.nq != scenes[0].model.nq:
             raise CatgraspInputError(
