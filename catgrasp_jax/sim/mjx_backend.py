@@ -29,7 +29,6 @@ import numpy as np
 with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back end prints when absent
     from mujoco import mjx
 
-from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
 from catgrasp_jax.sim.scene import SceneModel
@@ -37,6 +36,7 @@ from catgrasp_jax.sim.trial import (
     StepControls,
     TrialConfig,
     TrialResult,
+    check_one_topology,
     classify,
     collision_result,
     contact_readout,
@@ -92,13 +92,7 @@ def object_fields(scenes: Sequence[SceneModel]) -> dict[str, jax.Array]:
       CatgraspInputError: if the scenes do not share their topology (different primitive types or
         counts), which MJX cannot batch.
     """
-    base = scenes[0]
-    for sc in scenes[1:]:
-        if sc.obj.topology != base.obj.topology or sc.model.nq != base.model.nq:
-            raise CatgraspInputError(
-                f"objects {base.obj.name!r} and {sc.obj.name!r} have different collision topologies; "
-                "MJX batches only objects of one procedural category (run them in separate calls)"
-            )
+    check_one_topology(scenes)
     fields = {f: jnp.asarray(np.stack([getattr(sc.model, f) for sc in scenes])) for f in OBJECT_FIELDS}
     fields["mass"] = jnp.asarray([sc.obj.mass for sc in scenes], jnp.float32)
     fields["max_radius"] = jnp.asarray([sc.obj.max_radius for sc in scenes], jnp.float32)

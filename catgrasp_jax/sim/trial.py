@@ -84,6 +84,7 @@ __all__ = [
     "TrialResult",
     "classify",
     "batch_inputs",
+    "check_one_topology",
     "classify_batch",
     "collision_result",
     "contact_readout",
@@ -489,6 +490,20 @@ def contact_readout(
     inward = jnp.where(is_obj1[:, None], -normal, normal)
     depth = jnp.max(jnp.where(hand_any, -dist, 0.0), initial=0.0)
     return hand_obj, inward, jnp.sum(hand_obj), depth
+
+
+def check_one_topology(scenes: Sequence[SceneModel]) -> None:
+    """Raise ``CatgraspInputError`` unless every scene's object shares the first's collision topology
+    (primitive types and counts, ``GraspObject.topology``): what one compiled MJX program can batch."""
+    from catgrasp_jax.errors import CatgraspInputError
+
+    base = scenes[0]
+    for sc in scenes[1:]:
+        if sc.obj.topology != base.obj.topology or sc.model.nq != base.model.nq:
+            raise CatgraspInputError(
+                f"objects {base.obj.name!r} and {sc.obj.name!r} have different collision topologies; "
+                "MJX batches only objects of one procedural category (run them in separate calls)"
+            )
 
 
 def trial_batch(

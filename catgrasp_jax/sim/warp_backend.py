@@ -44,6 +44,7 @@ from catgrasp_jax.sim.scene import SceneModel
 from catgrasp_jax.sim.trial import (
     TrialConfig,
     TrialResult,
+    check_one_topology,
     classify,
     collision_result,
     contact_readout,
@@ -198,12 +199,7 @@ def run_trials_warp(
         scene, poses, object_poses, spread, config, fingers, object_index
     )
     n = hand7.shape[0]
-    for sc in scenes[1:]:
-        if sc.obj.topology != scenes[0].obj.topology or sc.model.nq != scenes[0].model.nq:
-            raise CatgraspInputError(
-                f"objects {scenes[0].obj.name!r} and {sc.obj.name!r} have different collision topologies; "
-                "run them in separate calls"
-            )
+    check_one_topology(scenes)
 
     # One program for the category (built from the first scene: the objects share their topology and
     # the trial's indices), run with each object's own model.
