@@ -100,11 +100,20 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--warp", action="store_true", help="also MJX's Warp implementation (warp-lang): parity and the same batches"
     )
+    ap.add_argument(
+        "--backends",
+        nargs="+",
+        choices=["mjx", "warp"],
+        default=None,
+        help="the batched implementations to time (default: mjx; --warp: mjx warp)",
+    )
+    ap.add_argument("--no-mujoco", action="store_true", help="skip the C MuJoCo timing (parity still runs C)")
     ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
 
     on_gpu = jax.devices()[0].platform == "gpu"
+    backends = args.backends or (["mjx", "warp"] if args.warp else ["mjx"])
     schedule = args.schedule or ("quick" if args.quick else "default")
     config = TrialConfig.quick() if schedule == "quick" else TrialConfig()
     if args.disturbances:
@@ -148,10 +157,11 @@ def main(argv=None) -> int:
         flush=True,
     )
     if n_parity:
-        out["parity"] = parity(scene, poses[:n_parity], spreads[:n_parity], labels, config)
-        if args.warp:
+        if "mjx" in backends:
+            out["parity"] = parity(scene, poses[:n_parity], spreads[:n_parity], labels, config)
+        if "warp" in backends:
             out["parity_warp"] = parity(scene, poses[:n_parity], spreads[:n_parity], labels, config, "warp")
-    for backend in ("mjx", "warp") if args.warp else ("mjx",):
+    for backend in backends:
         for batch in batches:
             run = time_mjx(scene, poses, spreads, batch, config, args.repeats, backend)
             out["runs"].append(run)
@@ -160,15 +170,17 @@ def main(argv=None) -> int:
                 f"(first call {run['first_call_s']:.1f} s)",
                 flush=True,
             )
-    for nthread in sorted({1, len(os.sched_getaffinity(0))}):
+    for nthread in [] if args.no_mujoco else sorted({1, len(os.sched_getaffinity(0))}):
         run = time_mujoco(scene, poses, spreads, mujoco_batch, config, nthread)
         out["runs"].append(run)
         print(f"mujoco batch {mujoco_batch:6d}, {nthread} thread(s): {run['trials_per_s']:10.1f} trials/s", flush=True)
-    serial = next(r["trials_per_s"] for r in out["runs"] if r["backend"] == "mujoco" and r["threads"] == 1)
+    serial = next(
+        (r["trials_per_s"] for r in out["runs"] if r["backend"] == "mujoco" and r["threads"] == 1), float("nan")
+    )
     best_mjx = max((r["trials_per_s"] for r in out["runs"] if r["backend"] == "mjx"), default=float("nan"))
     out["mjx_best_over_mujoco_serial"] = best_mjx / serial
     print(f"best MJX / C MuJoCo on one core: {out['mjx_best_over_mujoco_serial']:.1f}x", flush=True)
-    if args.warp:
+    if "warp" in backends:
         best_warp = max(r["trials_per_s"] for r in out["runs"] if r["backend"] == "warp")
         out["warp_best_over_mujoco_serial"] = best_warp / serial
         out["warp_best_over_mjx_best"] = best_warp / best_mjx
