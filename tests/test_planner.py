@@ -4,6 +4,7 @@ observed-cloud collision check, errors, and the line between the planner and the
 import json
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.experiments.scenes import make_test_scene
 from catgrasp_jax.geometry import compose_poses
 from catgrasp_jax.objects import make_object
+from catgrasp_jax.perception import fanout
 from catgrasp_jax.planner import (
     RULES,
     PlannerConfig,
@@ -28,6 +30,7 @@ from catgrasp_jax.planner import (
 from catgrasp_jax.processes import caller_script_hidden
 from catgrasp_jax.sim.clearance import hand_shape, points_in_hand
 from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.trial import TrialConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -91,6 +94,53 @@ def test_batched_planning_equals_one_scene_at_a_time(mug_model, novel_scene):
         single = plan(cloud, mug_model, "top", fits=fits[k], validate=False)
         np.testing.assert_allclose(batch[k].pose, single.pose, atol=2e-4)
         assert batch[k].rule == RULES[3]
+
+
+def test_chunked_planning_overlaps_registration_and_gives_the_same_plans(mug_model, novel_scene):
+    """``PlannerConfig.chunk``: the clouds in chunks, the next chunk registered on a background thread
+    while this one is solved and validated; the plans are those of one chunk."""
+    clouds = [novel_scene.cloud] + [make_test_scene(make_object("mug", 202 + k), seed=4 + k).cloud for k in range(2)]
+    settings = dict(backend="mujoco", trial=TrialConfig.quick(), workers=1, lazy_validation=False)
+    whole = plan_batch(clouds, mug_model, "top", **settings)
+    chunked = plan_batch(clouds, mug_model, "top", chunk=2, **settings)
+    for a, b in zip(whole, chunked, strict=True):
+        np.testing.assert_allclose(b.pose, a.pose, atol=1e-6)
+        assert (b.status, b.rule, b.chosen) == (a.status, a.rule, a.chosen)
+        np.testing.assert_allclose([c.stability for c in b.candidates], [c.stability for c in a.candidates])
+        np.testing.assert_allclose([f.transform for f in b.fits], [f.transform for f in a.fits], atol=1e-9)
+    assert set(chunked[0].timings) == set(whole[0].timings)
+    assert all(p.timings == chunked[0].timings for p in chunked)  # the batch's share, summed over chunks
+
+
+def test_register_chunks_registers_one_chunk_ahead_in_order(mug_model):
+    clouds = [mug_model.clouds[i][::4] for i in range(5)]
+    params = PlannerConfig().registration
+    threads = []
+    real = fanout.register_many
+
+    def spy(*args, **kwargs):
+        threads.append(threading.current_thread().name)
+        return real(*args, **kwargs)
+
+    chunks = [clouds[:2], clouds[2:4], clouds[4:]]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(fanout, "register_many", spy)
+        out = list(fanout.register_chunks(chunks, mug_model, params, 0, workers=1, device="numpy"))
+    assert [len(fits) for fits, _ in out] == [2, 2, 1] and all(sec > 0 for _, sec in out)
+    assert all(name.startswith("catgrasp-registration") for name in threads)  # never the caller's thread
+    expected = register_many(clouds, mug_model, params, 0, workers=1)
+    got = [fs for fits, _ in out for fs in fits]
+    np.testing.assert_allclose(
+        [[f.transform for f in fs] for fs in got], [[f.transform for f in fs] for fs in expected], atol=1e-9
+    )
+    gen = fanout.register_chunks(chunks, mug_model, params, 0, workers=1, device="numpy")
+    next(gen)
+    gen.close()  # stopping early waits for the chunk in flight and returns
+    with pytest.raises(CatgraspInputError, match="viewpoint lists"):
+        list(fanout.register_chunks(chunks, mug_model, params, viewpoints=[None]))
+    for bad in (0, -2, 1.5, True):
+        with pytest.raises(CatgraspInputError, match="chunk"):
+            PlannerConfig(chunk=bad)
 
 
 _UNGUARDED_SCRIPT = """

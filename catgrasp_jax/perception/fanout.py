@@ -11,7 +11,10 @@ the same way, one cloud per task.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
+import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from contextlib import ExitStack, contextmanager
 from multiprocessing import get_context
 from typing import TYPE_CHECKING
 
@@ -26,7 +29,17 @@ from catgrasp_jax.processes import caller_script_hidden
 if TYPE_CHECKING:
     from catgrasp_jax.training.store import CategoryModel
 
-__all__ = ["REGISTRATION_DEVICES", "check_cloud", "check_viewpoints", "object_size_range", "register_many"]
+__all__ = [
+    "REGISTRATION_DEVICES",
+    "check_cloud",
+    "check_viewpoints",
+    "object_size_range",
+    "register_chunks",
+    "register_many",
+    "registration_pool",
+    "resolve_device",
+    "uses_pool",
+]
 
 #: ``PlannerConfig.registration_device`` values.
 REGISTRATION_DEVICES = ("auto", "jax", "numpy")
@@ -83,6 +96,41 @@ def check_viewpoints(viewpoints: list | None, count: int) -> list[np.ndarray | N
     return out
 
 
+def _use_pool(workers: int, count: int) -> bool:
+    """Whether ``count`` clouds go to a process pool of ``workers`` (few clouds: threads instead)."""
+    return workers > 1 and count >= 2 * workers
+
+
+def _workers(workers: int) -> int:
+    return workers or min(16, os.cpu_count() or 1)
+
+
+@contextmanager
+def registration_pool(model: CategoryModel, workers: int = 0) -> Iterator[ProcessPoolExecutor]:
+    """A pool of ``workers`` spawned registration processes holding ``model``'s clouds, for several
+    ``register_many`` calls (``plan_batch``'s chunks) without a new pool for each.
+
+    While it is open the spawned workers' JAX is kept on the CPU (no GPU claimed) and the caller's
+    ``__main__`` script is hidden from them (``processes.caller_script_hidden``)."""
+    saved = {k: os.environ.get(k) for k in ("JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")}
+    os.environ.update(JAX_PLATFORMS="cpu", XLA_PYTHON_CLIENT_PREALLOCATE="false")
+    try:
+        with caller_script_hidden():  # workers start at a submit, inside the block
+            with ProcessPoolExecutor(
+                _workers(workers),
+                mp_context=get_context("spawn"),
+                initializer=_init_worker,
+                initargs=(list(model.clouds),),
+            ) as pool:
+                yield pool
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def register_many(
     clouds: list[np.ndarray],
     model: CategoryModel,
@@ -91,41 +139,86 @@ def register_many(
     workers: int = 0,
     viewpoints: list[np.ndarray | None] | None = None,
     device: str = "auto",
+    pool: ProcessPoolExecutor | None = None,
 ) -> list[list[Fit]]:
     """Register every cloud to every model cloud; several clouds go to a pool of spawned processes.
 
     Every cloud is checked first (``check_cloud``: shape, units by the objects' size, non-finite rows,
     the table still in it). ``viewpoints``: each cloud's camera position (3,) [m] or None, for the
     fits' coverage (``perception.membership``). ``device``: ``PlannerConfig.registration_device``
-    (``REGISTRATION_DEVICES``)."""
+    (``REGISTRATION_DEVICES``). ``pool``: an open ``registration_pool`` of this model to use instead
+    of starting one (NumPy registration of many clouds)."""
     if device not in REGISTRATION_DEVICES:
         raise CatgraspInputError(f"registration device must be auto, jax or numpy, got {device!r}")
     viewpoints = check_viewpoints(viewpoints, len(clouds))
     clouds = [check_cloud(c, model, f"cloud {i}" if len(clouds) > 1 else "cloud") for i, c in enumerate(clouds)]
-    if device == "auto":
-        device = "jax" if jax.default_backend() != "cpu" and params.upright and len(clouds) > 1 else "numpy"
+    device = resolve_device(device, params, len(clouds))
     if device == "jax":
         from catgrasp_jax.perception.registration_jax import register_batch
 
         return register_batch(clouds, list(model.clouds), params, seed, viewpoints)
-    workers = workers or min(16, os.cpu_count() or 1)
-    models = list(model.clouds)
-    if workers <= 1 or len(clouds) < 2 * workers:  # few clouds: the models of each on threads instead
+    workers = _workers(workers)
+    if not _use_pool(workers, len(clouds)):  # few clouds: the models of each on threads instead
+        models = list(model.clouds)
         return [register_all(c, models, params, seed, workers, v) for c, v in zip(clouds, viewpoints, strict=True)]
-    # The workers inherit the environment at spawn: keep their JAX on the CPU (no GPU claimed).
-    saved = {k: os.environ.get(k) for k in ("JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")}
-    os.environ.update(JAX_PLATFORMS="cpu", XLA_PYTHON_CLIENT_PREALLOCATE="false")
-    try:
-        with ProcessPoolExecutor(
-            workers, mp_context=get_context("spawn"), initializer=_init_worker, initargs=(models,)
-        ) as pool:
-            with caller_script_hidden():  # the workers start at the first submit, inside map
-                jobs = [(c, params, seed, v) for c, v in zip(clouds, viewpoints, strict=True)]
-                results = pool.map(_register_one, jobs, chunksize=4)
-            return list(results)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    jobs = [(c, params, seed, v) for c, v in zip(clouds, viewpoints, strict=True)]
+    if pool is not None:
+        return list(pool.map(_register_one, jobs, chunksize=4))
+    with registration_pool(model, workers) as own:
+        return list(own.map(_register_one, jobs, chunksize=4))
+
+
+def resolve_device(device: str, params: RegistrationParams, count: int) -> str:
+    """``"auto"`` -> ``"jax"`` when the default device is an accelerator, the registration upright and
+    there are several clouds, else ``"numpy"``; other values unchanged."""
+    if device == "auto":
+        return "jax" if jax.default_backend() != "cpu" and params.upright and count > 1 else "numpy"
+    return device
+
+
+def uses_pool(device: str, params: RegistrationParams, workers: int, count: int) -> bool:
+    """Whether ``register_many`` of ``count`` clouds with these settings registers on a process pool."""
+    return resolve_device(device, params, count) == "numpy" and _use_pool(_workers(workers), count)
+
+
+def register_chunks(
+    chunks: list[list[np.ndarray]],
+    model: CategoryModel,
+    params: RegistrationParams,
+    seed: int = 0,
+    workers: int = 0,
+    viewpoints: list[list[np.ndarray | None] | None] | None = None,
+    device: str = "auto",
+) -> Iterator[tuple[list[list[Fit]], float]]:
+    """``register_many`` of each chunk of clouds in turn, one chunk ahead: while the caller works on
+    the chunk just yielded, the next one registers on a background thread (``plan_batch``'s overlap of
+    the host's registration with the device's solve and trials).
+
+    Yields ``(fits, seconds)`` per chunk, in order: its fits (one list per cloud) and the seconds its
+    registration took. ``device`` is resolved once for all chunks (``resolve_device`` of the whole
+    count), and one ``registration_pool`` serves every chunk when they go to processes. Closing the
+    generator early waits for the registration in flight, then ends the pool.
+    """
+    if not chunks:
+        return
+    viewpoints = [None] * len(chunks) if viewpoints is None else viewpoints
+    if len(viewpoints) != len(chunks):
+        raise CatgraspInputError(f"{len(viewpoints)} viewpoint lists for {len(chunks)} chunks")
+    device = resolve_device(device, params, sum(len(c) for c in chunks))
+    with ExitStack() as stack:
+        pool = None
+        if uses_pool(device, params, workers, max(len(c) for c in chunks)):
+            pool = stack.enter_context(registration_pool(model, workers))
+        ahead = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="catgrasp-registration"))
+
+        def job(k: int) -> tuple[list[list[Fit]], float]:
+            t0 = time.perf_counter()
+            fits = register_many(chunks[k], model, params, seed, workers, viewpoints[k], device, pool)
+            return fits, time.perf_counter() - t0
+
+        pending = ahead.submit(job, 0)
+        for k in range(len(chunks)):
+            done = pending.result()
+            if k + 1 < len(chunks):
+                pending = ahead.submit(job, k + 1)
+            yield done

@@ -51,6 +51,9 @@ class PlannerConfig:
         (``perception.registration_jax``: every cloud of the batch in one device program; upright
         mode only) or ``"auto"``: JAX when the default device is an accelerator, the registration is
         upright and there are several clouds, NumPy otherwise.
+      chunk: ``plan_batch`` takes the clouds through the stages this many at a time, registering the
+        next chunk on a background thread while the device solves and validates this one (None: all
+        at once, no overlap). The plans do not depend on it.
       devices: local devices for the batched solve and MJX validation, the scene axis sharded over
         them (``sharding``; 0: all; 1: no sharding).
       seed: registration seed.
@@ -91,6 +94,7 @@ class PlannerConfig:
     backend: str = "auto"
     workers: int = 0
     registration_device: str = "auto"
+    chunk: int | None = None
     devices: int = 0
     seed: int = 0
     workspace: Workspace | None = None
@@ -107,6 +111,8 @@ class PlannerConfig:
                     f"PlannerConfig.density is {self.density!r} but its objective's density is "
                     f"{self.objective.density!r}: give the same density to both"
                 )
+        if self.chunk is not None and (isinstance(self.chunk, bool) or int(self.chunk) != self.chunk or self.chunk < 1):
+            raise CatgraspInputError(f"chunk must be a positive whole number of clouds or None, got {self.chunk!r}")
         if not (self.approach_distance >= 0 and self.approach_distance < float("inf")):
             raise CatgraspInputError(f"approach_distance must be >= 0 m, got {self.approach_distance}")
 

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 
 import jax
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.optimize import Bounds, MultistartResult, solve
-from catgrasp_jax.perception.fanout import register_many
+from catgrasp_jax.perception.fanout import check_viewpoints, register_chunks, resolve_device
 from catgrasp_jax.perception.registration import Fit
 from catgrasp_jax.planner.baseline import best_singles
 from catgrasp_jax.planner.candidates import check_candidates, validate
@@ -26,7 +26,7 @@ from catgrasp_jax.planner.config import (
 from catgrasp_jax.planner.mixture import build_mixtures
 from catgrasp_jax.planner.record import Plan
 from catgrasp_jax.sharding import scene_mesh
-from catgrasp_jax.sim.category import simulated
+from catgrasp_jax.sim.category import SimulatedCategory, simulated
 from catgrasp_jax.training.store import CategoryModel
 from catgrasp_jax.workspace import Workspace
 
@@ -76,28 +76,60 @@ def plan_batch(
     views with several densities or solvers. ``workspaces`` (one per cloud, in each cloud's table
     frame) replaces ``config.workspace`` scene by scene (views from robots or cameras placed
     differently). ``viewpoints``: each cloud's camera position [m] or None (``plan``'s ``viewpoint``).
+
+    With ``config.chunk`` the clouds go through the stages ``chunk`` at a time, and chunk k + 1 is
+    registered on a background thread while chunk k is solved and validated (the host's registration
+    overlaps the device's work); the plans are the same as in one chunk. Every plan's ``timings`` is
+    its share of the batch's seconds per stage (summed over the chunks: with the overlap their sum
+    exceeds the wall time).
     """
     config = dataclasses.replace(config or PlannerConfig(), **changes)
     check_task(model, task)
+    clouds = list(clouds)
     if len(clouds) == 0:
         return []
     workspaces = _workspaces(workspaces, config, len(clouds))
     fits = _given_fits(fits, len(clouds))
+    viewpoints = check_viewpoints(viewpoints, len(clouds))
+    spans = _spans(len(clouds), config.chunk)
     sim = simulated(model)
-    mesh = _mesh(config, len(clouds))
     timings: dict[str, float] = {}
-    timed = _timer(timings)
-
-    with timed("registration"):  # stage 1 (perception.fanout)
-        all_fits = fits or register_many(
-            list(clouds),
+    if fits is not None:
+        registered = ((fits[span], 0.0) for span in spans)
+    else:
+        registered = register_chunks(
+            [clouds[span] for span in spans],
             model,
             config.registration,
             config.seed,
             config.workers,
-            viewpoints,
-            config.registration_device,
+            [viewpoints[span] for span in spans],
+            resolve_device(config.registration_device, config.registration, len(clouds)),
         )
+    plans: list[Plan] = []
+    with closing(registered):  # stage 1 (perception.fanout), one chunk ahead
+        for span, (chunk_fits, seconds) in zip(spans, registered, strict=True):
+            timings["registration"] = timings.get("registration", 0.0) + seconds
+            plans += _plan_chunk(clouds[span], chunk_fits, workspaces[span], model, task, config, sim, timings)
+    share = {k: v / len(clouds) for k, v in timings.items()} if len(clouds) > 1 else timings
+    for p in plans:
+        p.timings = dict(share)
+    return plans
+
+
+def _plan_chunk(
+    clouds: list[np.ndarray],
+    all_fits: list[list[Fit]],
+    workspaces: list[Workspace | None],
+    model: CategoryModel,
+    task: str,
+    config: PlannerConfig,
+    sim: SimulatedCategory,
+    timings: dict[str, float],
+) -> list[Plan]:
+    """Stages 2-5 for the registered clouds of one chunk; each stage's seconds added to ``timings``."""
+    mesh = _mesh(config, len(clouds))
+    timed = _timer(timings)
     with timed("mixture"):  # stage 2 (Eq. 2)
         mixtures = build_mixtures(model, all_fits, objective_config(model, config))
     with timed("optimisation"):  # stage 3 (§3.3, optimize.solve)
@@ -119,7 +151,6 @@ def plan_batch(
     baselines = best_singles(model, all_fits, task)
     threshold = membership_threshold(model, config)
     scale = success_scale(model, task)
-    share = {k: v / len(clouds) for k, v in timings.items()} if len(clouds) > 1 else timings
     plans = []
     for s, cands in enumerate(candidates):  # stage 5: the choice and the record
         chosen, rule = choose(cands, config)
@@ -143,7 +174,7 @@ def plan_batch(
                 fit_weights=mixtures.fit_weights[s],
                 best_single=baselines[s],
                 result=MultistartResult(*[None if a is None else a[s] for a in result]),
-                timings=dict(share),
+                timings={},  # the batch's share, set by plan_batch
                 status=status,
                 reason=reason,
                 membership=score,
@@ -154,12 +185,18 @@ def plan_batch(
     return plans
 
 
+def _spans(count: int, chunk: int | None) -> list[slice]:
+    """The chunks of ``count`` clouds, ``chunk`` at a time (None: one chunk)."""
+    size = count if chunk is None else chunk
+    return [slice(i, min(i + size, count)) for i in range(0, count, size)]
+
+
 def _timer(timings: dict[str, float]):
     @contextmanager
     def timed(stage: str):
         t0 = time.perf_counter()
         yield
-        timings[stage] = time.perf_counter() - t0
+        timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
 
     return timed
 
