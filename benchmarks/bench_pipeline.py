@@ -90,6 +90,10 @@ def main(argv=None) -> int:
         "--no-warmup", action="store_true", help="one timed run, compiles included (the MJX chunk times are logged)"
     )
     ap.add_argument("--task", default="top")
+    ap.add_argument(
+        "--chunk", type=int, default=None, help="PlannerConfig.chunk: scenes per chunk, registration one chunk ahead"
+    )
+    ap.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco", "warp"], help="validation back end")
     ap.add_argument("--no-validate", action="store_true", help="time without the validation trials")
     ap.add_argument("--schedule", default="full", choices=["full", "quick"], help="validation trial schedule")
     ap.add_argument("--quick", action="store_true", help="short sizes (tests)")
@@ -115,7 +119,9 @@ def main(argv=None) -> int:
     from catgrasp_jax.sim.trial import TrialConfig
 
     trial = TrialConfig.quick() if args.schedule == "quick" else TrialConfig()
-    config = PlannerConfig(workers=args.workers, validate=not args.no_validate, trial=trial)
+    config = PlannerConfig(
+        workers=args.workers, validate=not args.no_validate, trial=trial, chunk=args.chunk, backend=args.backend
+    )
     clouds = load_scenes(args.scenes, path=args.views)
     # One scene, after a warm-up (skipped with --repeats 0).
     single, stages_single = [float("nan")], {}
@@ -146,7 +152,8 @@ def main(argv=None) -> int:
     trials = sum(len(c.outcomes) for p in plans for c in p.candidates)
     out = {
         "device": device_name(),
-        "backend": resolve_backend("auto"),
+        "backend": resolve_backend(args.backend),
+        "chunk": args.chunk,
         "task": args.task,
         "validate": not args.no_validate,
         "schedule": args.schedule,
@@ -166,7 +173,8 @@ def main(argv=None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         slug = device_slug(out["device"])
         mode = "novalidation" if args.no_validate else args.schedule
-        base = args.out / f"pipeline_{slug}_{mode}"
+        base = args.out / f"pipeline_{slug}_{mode}{'' if args.backend == 'auto' else '_' + args.backend}"
+        base = base.with_name(base.name + ("" if args.chunk is None else f"_chunk{args.chunk}"))
         base.with_suffix(".json").write_text(json.dumps(out, indent=1))
         lines = [
             f"# End-to-end planning on {out['device']} ({out['backend']} validation, {mode})",

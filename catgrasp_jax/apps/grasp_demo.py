@@ -23,6 +23,17 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+from tqdm.auto import tqdm
+
+from catgrasp_jax.data import default_model
+from catgrasp_jax.experiments.scenes import make_test_scene
+from catgrasp_jax.experiments.scoring import score_grasps
+from catgrasp_jax.objects import make_object
+from catgrasp_jax.planner import plan
+from catgrasp_jax.plots.plan_figure import plot_plan
+from catgrasp_jax.sim.render import render_trial
+from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig
 
 __all__ = ["DemoResult", "run_grasp_demo"]
 
@@ -47,18 +58,6 @@ def run_grasp_demo(
     progress: bool = True,
 ) -> DemoResult:
     """Run the demo (module docstring); ``quick`` uses the short trial schedule for the evaluation."""
-    from tqdm.auto import tqdm
-
-    from catgrasp_jax.data import default_model
-    from catgrasp_jax.experiments.scenes import make_test_scene
-    from catgrasp_jax.experiments.scoring import score_grasps
-    from catgrasp_jax.objects import make_object
-    from catgrasp_jax.planner import plan
-    from catgrasp_jax.plots.plan_figure import plot_plan
-    from catgrasp_jax.sim.render import render_trial
-    from catgrasp_jax.sim.scene import build_scene
-    from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     trial = TrialConfig.quick() if quick else TrialConfig()

@@ -17,7 +17,7 @@ import numpy as np
 from catgrasp_jax.experiments.scenes import TestScene
 from catgrasp_jax.experiments.scoring import Score, score_grasps
 from catgrasp_jax.names import DENSITIES
-from catgrasp_jax.planner import Plan, PlannerConfig, plan_batch, register_many
+from catgrasp_jax.planner import Plan, PlannerConfig, best_single, plan_batch, register_many
 from catgrasp_jax.sim.trial import TrialConfig
 from catgrasp_jax.training.store import CategoryModel
 
@@ -63,8 +63,6 @@ def run_methods(
     if "best_single" not in methods:
         base = None
     else:
-        from catgrasp_jax.planner import best_single
-
         base = [best_single(model, f, task) for f in fits]
     rows = []
     for k, scene in enumerate(scenes):

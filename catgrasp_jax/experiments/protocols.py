@@ -19,17 +19,19 @@ the full sizes.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from catgrasp_jax.data import default_model
 from catgrasp_jax.experiments.methods import DENSITY_METHODS, METHODS, MethodRun, run_methods
 from catgrasp_jax.experiments.scenes import TestScene, make_test_scene
-from catgrasp_jax.experiments.scoring import CAUSES, compare, failure_cause
-from catgrasp_jax.objects import make_object
+from catgrasp_jax.experiments.scoring import CAUSES, compare, failure_cause, score_grasps
+from catgrasp_jax.objects import default_set, make_object
 from catgrasp_jax.perception.evaluation import pose_error
-from catgrasp_jax.planner import PlannerConfig
+from catgrasp_jax.planner import PlannerConfig, plan_batch, register_many
 from catgrasp_jax.sim.trial import OUTCOME_NAMES, SUCCESS, TrialConfig
 
 __all__ = ["leave_one_out", "placements", "solver_comparison", "tool_transfer"]
@@ -109,8 +111,6 @@ def leave_one_out(
     config: PlannerConfig = PlannerConfig(),
 ) -> dict:
     """§4: leave-one-out over the default model of ``category`` (module docstring)."""
-    from tqdm.auto import tqdm
-
     model = default_model(category)
     n = len(model.objects)
     held = range(min(n, 3)) if quick else range(n)
@@ -147,8 +147,6 @@ def leave_one_out(
 
 def tool_transfer(quick: bool = False, seed: int = 0, config: PlannerConfig = PlannerConfig()) -> dict:
     """§5: the hammer model plans "use" grasps for the knives (Table 1)."""
-    from catgrasp_jax.objects import default_set
-
     model = default_model("hammer")
     knives = default_set("knife")
     scenes = [make_test_scene(k, seed=500 + 1000 * seed + j, name=k.name) for j, k in enumerate(knives)]
@@ -180,8 +178,6 @@ def placements(
     quick: bool = False, seed: int = 0, progress: bool = True, config: PlannerConfig = PlannerConfig()
 ) -> dict:
     """§6: novel mugs x placements, top task, sensor noise; outcomes and Table-2 causes per method."""
-    from tqdm.auto import tqdm
-
     model = default_model("mug")
     mugs = novel_mugs()
     if quick:
@@ -225,11 +221,6 @@ def placements(
 
 def solver_comparison(quick: bool = False, seed: int = 0, config: PlannerConfig = PlannerConfig()) -> dict:
     """L-BFGS vs Nelder-Mead (Laplace) on the leave-one-out mug scenes (module docstring)."""
-    import dataclasses
-
-    from catgrasp_jax.experiments.scoring import score_grasps
-    from catgrasp_jax.planner import plan_batch, register_many
-
     model = default_model("mug")
     n = len(model.objects)
     held = range(min(n, 2)) if quick else range(n)

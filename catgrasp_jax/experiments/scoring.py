@@ -25,6 +25,8 @@ from typing import NamedTuple
 import numpy as np
 
 from catgrasp_jax.experiments.scenes import TestScene
+from catgrasp_jax.sim import run_trials
+from catgrasp_jax.sim.scene import build_scene
 from catgrasp_jax.sim.trial import COLLISION, FAILURE, PARTIAL, SUCCESS, TrialConfig
 
 __all__ = ["CAUSES", "EPS_TIE", "Score", "compare", "failure_cause", "score_grasps"]
@@ -55,9 +57,6 @@ def score_grasps(
     backend: str = "auto",
 ) -> list[Score]:
     """Trial every grasp (N, 6) on its scene's true object at its true pose."""
-    from catgrasp_jax.sim import run_trials
-    from catgrasp_jax.sim.scene import build_scene
-
     if len(scenes) == 0:
         return []
     objects, index = [], []

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from catgrasp_jax.geometry import pose_to_matrix
+from catgrasp_jax.perception.camera import kinect_camera
 
 __all__ = ["pose_error", "random_table_view"]
 
@@ -24,8 +25,6 @@ def random_table_view(rng: np.random.Generator, height: float, handle_side: bool
     The camera is 0.6-1.0 m away, 30-45 deg above the table, and (``handle_side``) within 80 deg of
     the object's +x axis (where a mug's handle points): from the far side a mug's yaw is unobservable.
     """
-    from catgrasp_jax.perception.camera import kinect_camera
-
     pose = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), 0.0, 0.0, 0.0, rng.uniform(-np.pi, np.pi)])
     spread = 80.0 if handle_side else 180.0
     azimuth = np.rad2deg(pose[5]) + rng.uniform(-spread, spread)

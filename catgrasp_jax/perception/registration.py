@@ -26,6 +26,7 @@ deviation of those squared distances, ``inlier_fraction`` = share of points with
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -380,8 +381,6 @@ def register_all(
     if threads <= 1 or not params.upright or len(models) < 2:
         fits = [one(i) for i in range(len(models))]
     else:
-        from concurrent.futures import ThreadPoolExecutor
-
         with ThreadPoolExecutor(min(threads, len(models))) as pool:
             fits = list(pool.map(one, range(len(models))))
     return add_coverages(fits, observed, prepared, voxel, params, viewpoint)

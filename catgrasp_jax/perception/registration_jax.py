@@ -24,12 +24,14 @@ The 6-DOF mode (FPFH + RANSAC) stays with open3d in ``registration``.
 
 from __future__ import annotations
 
+import time
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
+from scipy.spatial import cKDTree
 
 from catgrasp_jax.geometry import matrix_to_pose
 from catgrasp_jax.perception.cloud_io import validate_cloud
@@ -249,10 +251,6 @@ def register_batch(
     for many clouds in one device program (module docstring), ``chunk`` clouds per call. Returns one
     list of ``Fit`` per cloud (``seconds``: the batch's wall time shared out); ``viewpoints`` (one
     camera position or None per cloud) for the coverage, as in ``register_all``."""
-    import time
-
-    from scipy.spatial import cKDTree
-
     if not params.upright:
         raise ValueError("register_batch implements the upright mode only; use registration.register_all")
     viewpoints = [None] * len(clouds) if viewpoints is None else list(viewpoints)

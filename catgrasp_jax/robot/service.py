@@ -22,6 +22,7 @@ import json
 import logging
 import threading
 import time
+from contextlib import asynccontextmanager
 from pathlib import Path
 
 import numpy as np
@@ -144,7 +145,6 @@ def _one_line(error: BaseException) -> str:
 
 def create_app(service: PlanService, max_body_bytes: int = MAX_BODY_BYTES, warm_up: bool = True):
     """The FastAPI application serving ``service`` (module docstring); ``warm_up`` at start-up."""
-    from contextlib import asynccontextmanager
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -196,7 +196,7 @@ def serve(
     warm_up: bool = True,
 ) -> None:
     """Load the models and serve until interrupted (``catgrasp serve``)."""
-    import uvicorn
+    import uvicorn  # the service's optional dependency
 
     service = PlanService.from_dirs(model_dirs, config)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")

@@ -15,6 +15,7 @@ import copy
 import functools
 import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import jax
@@ -22,6 +23,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import rollout
+from tqdm.auto import tqdm
 
 from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, exact_small_epsilon
@@ -315,7 +317,6 @@ def run_trials_mujoco(
     if len(groups) > 1 and threads > 1 and max(len(sel) for _, sel in groups) < threads:
         # Few trials per object (the planner's validation: a candidate on 3 models): the objects'
         # rollouts run side by side, each on its share of the threads (MuJoCo releases the GIL).
-        from concurrent.futures import ThreadPoolExecutor
 
         workers = min(len(groups), threads)
         with ThreadPoolExecutor(workers) as pool:
@@ -366,8 +367,6 @@ def _run_scene(
     datas = [mujoco.MjData(m) for _ in range(nthread)]
     chunks = range(0, len(live), chunk)
     if progress:
-        from tqdm.auto import tqdm
-
         chunks = tqdm(chunks, desc="trials (C MuJoCo)", unit="chunk")
     with rollout.Rollout(nthread=nthread) as runner:
         for lo in chunks:

@@ -14,8 +14,11 @@ import mujoco
 import numpy as np
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
+from catgrasp_jax.hand import barrett_spec, coupled_distal
 from catgrasp_jax.plots.files import save_figure
+from catgrasp_jax.sim.mujoco_backend import run_trial_steps
 from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig, make_schedule
 
 __all__ = ["draw_state", "render_hand", "render_trial"]
 
@@ -115,9 +118,6 @@ def render_trial(
     views: tuple[float, float] = (20.0, -60.0),
 ) -> Path:
     """Run one reference trial of ``pose`` and write a PNG of its start, grasp and end; returns the path."""
-    from catgrasp_jax.sim.mujoco_backend import run_trial_steps
-    from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig, make_schedule
-
     config = config or TrialConfig()
     sched = make_schedule(scene, config)
     every = 10
@@ -144,8 +144,6 @@ def render_trial(
 
 def render_hand(path: str | Path, spread: float = 0.0, flexions: tuple[float, ...] = (0.0, 1.2, 2.2)) -> Path:
     """Draw the Barrett hand alone at several flexions (deg: 0, ~70, ~125) to check its kinematics."""
-    from catgrasp_jax.hand import barrett_spec, coupled_distal
-
     spec, names = barrett_spec()
     m = spec.compile()
     d = mujoco.MjData(m)

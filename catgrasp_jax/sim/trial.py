@@ -60,6 +60,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import (
     euler_to_matrix,
     matrix_to_quaternion,
@@ -495,8 +496,6 @@ def contact_readout(
 def check_one_topology(scenes: Sequence[SceneModel]) -> None:
     """Raise ``CatgraspInputError`` unless every scene's object shares the first's collision topology
     (primitive types and counts, ``GraspObject.topology``): what one compiled MJX program can batch."""
-    from catgrasp_jax.errors import CatgraspInputError
-
     base = scenes[0]
     for sc in scenes[1:]:
         if sc.obj.topology != base.obj.topology or sc.model.nq != base.model.nq:
@@ -523,8 +522,6 @@ def trial_batch(
       CatgraspInputError: bad poses (``batch_inputs``), or ``object_index`` not N integers in
         [0, number of scenes).
     """
-    from catgrasp_jax.errors import CatgraspInputError
-
     scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
     hand7, obj7, spread, fingers = batch_inputs(scenes[0], poses, object_poses, spread, config, fingers)
     n = hand7.shape[0]
@@ -547,8 +544,6 @@ def batch_inputs(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Validate and broadcast trial inputs: hand qpos7 (N, 7), object qpos7 (N, 7), spread (N,) and
     finger shares (N, 3) in [0, 1] (default: every finger closes; ``step_controls``)."""
-    from catgrasp_jax.errors import CatgraspInputError
-
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim == 1:
         poses = poses[None]

@@ -15,8 +15,10 @@ from typing import NamedTuple
 import numpy as np
 
 from catgrasp_jax.geometry import euler_to_matrix
+from catgrasp_jax.objects import default_set
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.sim.scene import SceneModel, build_scene
+from catgrasp_jax.training.tasks import CATEGORY_TASKS
 
 __all__ = ["NegativeControl", "negative_controls", "probe_poses"]
 
@@ -98,9 +100,6 @@ def negative_controls(category: str, scene: SceneModel | None = None, seed: int 
     * ``one_finger``: the seed and 3 region poses moved back 5 cm along the approach, so that only
       fingertips reach the object, and only finger 3 closes.
     """
-    from catgrasp_jax.objects import default_set
-    from catgrasp_jax.training.tasks import CATEGORY_TASKS
-
     scene = scene or build_scene(default_set(category)[0])
     obj = scene.obj
     lo, hi = obj.mesh.bounds

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
 import numpy as np
 
+from catgrasp_jax.sim.render import draw_state
+from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
 from catgrasp_jax.training.store import CategoryModel
 
 __all__ = ["summary_table", "task_tightness", "tightness_table", "write_pictures"]
@@ -80,13 +85,6 @@ def tightness_table(model: CategoryModel) -> str:
 
 def write_pictures(model: CategoryModel, out: str | Path) -> list[Path]:
     """A PNG per training object with the hand (open) at each of its demonstrated grasps."""
-    import jax.numpy as jnp
-    import matplotlib.pyplot as plt
-
-    from catgrasp_jax.sim.render import draw_state
-    from catgrasp_jax.sim.scene import build_scene
-    from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
