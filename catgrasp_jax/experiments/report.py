@@ -30,6 +30,15 @@ def _fmt(x) -> str:
     return f"{x:.3f}" if isinstance(x, float) else str(x)
 
 
+def _method_table(title: str, key: str, rows: dict[str, dict[str, float]], fmt: str) -> list[str]:
+    """A markdown table under ``title``: one row per ``rows`` entry (named in column ``key``), one
+    column per method of ``METHODS``."""
+    lines = ["", title, "", f"| {key} | " + " | ".join(LABELS[m] for m in METHODS) + " |"]
+    lines.append("|---" * (len(METHODS) + 1) + "|")
+    lines += [f"| {name} | " + " | ".join(fmt.format(v[m]) for m in METHODS) + " |" for name, v in rows.items()]
+    return lines
+
+
 def markdown(result: dict, command: str) -> str:
     """The result as a markdown page (headline tables, then every row)."""
     name = result["experiment"]
@@ -57,25 +66,10 @@ def markdown(result: dict, command: str) -> str:
             m, by = k.split("/")
             lines.append(f"| {LABELS[m]} / {by} | {v['better']:.2f} | {v['equal']:.2f} | {v['worse']:.2f} |")
         if "per_task_success" in s:
-            lines += [
-                "",
-                "Success rate per task:",
-                "",
-                "| task | " + " | ".join(LABELS[m] for m in METHODS) + " |",
-                "|---" * (len(METHODS) + 1) + "|",
-            ]
-            for t, v in s["per_task_success"].items():
-                lines.append(f"| {t} | " + " | ".join(f"{v[m]:.2f}" for m in METHODS) + " |")
+            lines += _method_table("Success rate per task:", "task", s["per_task_success"], "{:.2f}")
         if "table1" in s:
-            lines += [
-                "",
-                "Table 1 (epsilon of the result on the true knife, -1 where not a success):",
-                "",
-                "| knife | " + " | ".join(LABELS[m] for m in METHODS) + " |",
-                "|---" * (len(METHODS) + 1) + "|",
-            ]
-            for knife, v in s["table1"].items():
-                lines.append(f"| {knife} | " + " | ".join(f"{v[m]:.4f}" for m in METHODS) + " |")
+            title = "Table 1 (epsilon of the result on the true knife, -1 where not a success):"
+            lines += _method_table(title, "knife", s["table1"], "{:.4f}")
     elif name == "placements":
         lines += [
             "| method | success | partial | failure | collision | failure rate | not-success rate | "
