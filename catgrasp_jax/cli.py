@@ -342,6 +342,29 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_common_options(
+    p: argparse.ArgumentParser,
+    out: tuple[str | None, str] | None = None,
+    seed: str | None = None,
+    quick: str | None = None,
+    progress: bool = True,
+) -> None:
+    """The options several commands share, each with the command's own meaning: ``out`` (default path,
+    or None for a required one; help), ``seed`` and ``quick`` (their help), ``--no-progress``."""
+    if out is not None:
+        default, help_ = out
+        if default is None:
+            p.add_argument("--out", required=True, help=help_)
+        else:
+            p.add_argument("--out", default=default, help=f"{help_} (default: {default})")
+    if seed is not None:
+        p.add_argument("--seed", type=int, default=0, help=f"{seed} (default: 0)")
+    if quick is not None:
+        p.add_argument("--quick", action="store_true", help=quick)
+    if progress:
+        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def _add_planner_arguments(p: argparse.ArgumentParser) -> None:
     """The options ``plan`` and ``batch`` share: model, task, density, solver, table removal, validation."""
     p.add_argument("--model", required=True, help="a category model directory (`catgrasp train`)")
@@ -372,15 +395,14 @@ def build_parser() -> argparse.ArgumentParser:
         "of the best-single baseline on the true mug. Prints the candidates and results; writes OUT/plan.png, "
         "OUT/grasp.png, OUT/best_single.png, OUT/plan.json.",
     )
-    demo.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
-    demo.add_argument("--seed", type=int, default=0, help="which novel mug and placement (default: 0)")
     demo.add_argument(
         "--task", default="top", choices=["top", "side", "handle"], help="task (default: top, the paper's robot task)"
     )
     demo.add_argument("--density", default="laplace", choices=DENSITIES)
     demo.add_argument("--solver", default="lbfgs", choices=SOLVERS)
-    demo.add_argument("--quick", action="store_true", help="short trial schedule for the evaluation")
-    demo.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_common_options(
+        demo, ("out/demo", "output folder"), "which novel mug and placement", "short trial schedule for the evaluation"
+    )
     demo.set_defaults(func=_cmd_demo)
 
     land = sub.add_parser(
@@ -390,12 +412,11 @@ def build_parser() -> argparse.ArgumentParser:
         "Gaussian-R and Laplace densities and the lbfgs, optax_lbfgs, adam and nelder_mead solvers, print "
         "the results and write OUT/landscape.png (objective slices with the optima and multistart paths).",
     )
-    land.add_argument("--out", default="out/landscape", help="output folder (default: out/landscape)")
-    land.add_argument("--seed", type=int, default=0, help="seed of the synthetic scene (default: 0)")
     land.add_argument("--task", default="top", choices=["top", "side", "handle"], help="task (default: top)")
     land.add_argument("--z-min", type=float, default=0.05, help="table bound on the palm height, m (default: 0.05)")
-    land.add_argument("--quick", action="store_true", help="coarser picture (faster)")
-    land.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_common_options(
+        land, ("out/landscape", "output folder"), "seed of the synthetic scene", "coarser picture (faster)"
+    )
     land.set_defaults(func=_cmd_landscape)
 
     plan = sub.add_parser(
@@ -457,14 +478,13 @@ def build_parser() -> argparse.ArgumentParser:
         "OUT/scenes (errors recorded with their reason) and OUT/summary.json; a rerun skips finished scenes.",
     )
     batch.add_argument("--scenes", required=True, help="a directory of clouds (.npy/.ply/.pcd/.xyz) or a glob")
-    batch.add_argument("--out", required=True, help="results directory")
+    _add_common_options(batch, (None, "results directory"))
     _add_planner_arguments(batch)
     batch.add_argument("--batch-size", type=int, default=256, help="scenes per planner call (default 256)")
     batch.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     batch.add_argument("--num-cpus", type=int, help="CPUs of the local Ray (default: all)")
     batch.add_argument("--retry-failed", action="store_true", help="plan scenes recorded as errors again")
     batch.add_argument("--quick-trials", action="store_true", help="validate with the short trial schedule")
-    batch.add_argument("--no-progress", action="store_true", help="no progress bar")
     batch.set_defaults(func=_cmd_batch)
 
     exp = sub.add_parser(
@@ -474,10 +494,12 @@ def build_parser() -> argparse.ArgumentParser:
         "mugs x placements with failure causes; solvers: L-BFGS vs Nelder-Mead in the pipeline; all: every one.",
     )
     exp.add_argument("name", choices=["loo_mug", "loo_bottle", "tools", "placements", "solvers", "all"])
-    exp.add_argument("--out", default="benchmarks/results/experiments", help="output folder")
-    exp.add_argument("--quick", action="store_true", help="small sizes and the short trial schedule")
-    exp.add_argument("--seed", type=int, default=0, help="scene seed (default: 0)")
-    exp.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_common_options(
+        exp,
+        ("benchmarks/results/experiments", "output folder"),
+        "scene seed",
+        "small sizes and the short trial schedule",
+    )
     exp.set_defaults(func=_cmd_experiment)
 
     render = sub.add_parser(
@@ -488,15 +510,13 @@ def build_parser() -> argparse.ArgumentParser:
         "Without --pose: a side grasp. --hand-only draws the hand alone.",
     )
     render.add_argument("--category", default="mug", help="procedural category (default: mug)")
-    render.add_argument("--seed", type=int, default=0, help="object seed (default: 0)")
     render.add_argument("--mesh", help="an OBJ/STL/PLY file to grasp instead (metres, or give --scale)")
     render.add_argument("--scale", type=float, help="mesh units to metres (0.001 for millimetres)")
     render.add_argument("--mass", type=float, help="the mesh object's mass, kg (default: from 700 kg/m^3)")
     render.add_argument("--pose", type=float, nargs=6, metavar=("X", "Y", "Z", "AX", "AY", "AZ"), help="palm pose")
     render.add_argument("--spread", type=float, default=0.0, help="finger spread, rad in [0, pi] (default: 0)")
-    render.add_argument("--quick", action="store_true", help="short trial schedule")
     render.add_argument("--hand-only", action="store_true", help="draw the hand alone (open and closed)")
-    render.add_argument("--out", default="out/render.png", help="PNG path (default: out/render.png)")
+    _add_common_options(render, ("out/render.png", "PNG path"), "object seed", "short trial schedule", progress=False)
     render.set_defaults(func=_cmd_render)
 
     train = sub.add_parser(
@@ -515,15 +535,15 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--rest-height", type=float, help="the objects lie on a rest this high above the table, m")
     train.add_argument("--density", type=float, default=700.0, help="the meshes' density, kg/m^3 (default: 700)")
     train.add_argument("--objects", type=int, help="use the first N objects of the default set")
-    train.add_argument("--seed", type=int, default=0, help="search seed (default: 0)")
     train.add_argument("--demos", help="JSON file of demonstrations to use instead of the search")
     train.add_argument("--samples", type=int, default=32, help="trials per task in the search (default: 32)")
     train.add_argument("--backend", default="auto", choices=BACKENDS, help="trial back end")
-    train.add_argument(
-        "--quick", action="store_true", help="the short trial schedule and quick mesh decomposition (for trying out)"
+    _add_common_options(
+        train,
+        (None, "output directory"),
+        "search seed",
+        "the short trial schedule and quick mesh decomposition (for trying out)",
     )
-    train.add_argument("--no-progress", action="store_true", help="no progress bar")
-    train.add_argument("--out", required=True, help="output directory")
     train.set_defaults(func=_cmd_train)
 
     inspect = sub.add_parser("inspect", help="summarise a category model and draw its demonstrated grasps")
