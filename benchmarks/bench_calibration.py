@@ -1,6 +1,6 @@
 """Calibration of the expected success: how often a plan that expects p succeeds on the true object.
 
-For every default model and task it plans one Kinect-like view (``experiments.scenes.make_test_scene``)
+For every default model and task it plans one Kinect-like view (``experiments.cases.make_case``)
 of ``--objects`` novel objects (generator seeds 500+ and 700+, in no training set; for the mug model
 also ``--imported`` novel mugs imported from defective meshes: open, unmerged, millimetres) with the
 default ``PlannerConfig`` (C MuJoCo), and runs the chosen grasp on the true object at its true pose
@@ -65,12 +65,12 @@ SPLITS = {"calibration": (500, 800), "test": (700, 900)}
 def _plan_and_score(name: str, task: str, objects: list, seed: int) -> list[dict]:
     """Plan one view of each object with the default model, score the grasp on the true object."""
     from catgrasp_jax.data import default_model
-    from catgrasp_jax.experiments.scenes import make_test_scene
+    from catgrasp_jax.experiments.cases import make_case
     from catgrasp_jax.experiments.scoring import score_grasps
     from catgrasp_jax.planner import plan_batch
     from catgrasp_jax.sim.trial import SUCCESS
 
-    scenes = [make_test_scene(o, seed=seed + k) for k, o in enumerate(objects)]
+    scenes = [make_case(o, seed=seed + k) for k, o in enumerate(objects)]
     plans = plan_batch(
         [s.cloud for s in scenes],
         default_model(name),

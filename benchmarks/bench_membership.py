@@ -1,6 +1,6 @@
 """Category membership: how well the two-sided fit separates a model's category from other objects.
 
-For every default model it registers one Kinect-like view (``experiments.scenes.make_test_scene``)
+For every default model it registers one Kinect-like view (``experiments.cases.make_case``)
 of ``--objects`` novel objects of its own category (generator seeds 500+ and 700+, in no training set)
 and of ``--distractors`` household boxes and cylinders (``objects.distractors``, seeds 0+ and 200+),
 and reports each view's membership score (``perception.membership``: the best model's min(share of
@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 def _scores(job: tuple[str, str, int, str]) -> tuple[float, float]:
     """(score with the camera known, blind score) of one view: (model, "own" or "distractor", seed, split)."""
     from catgrasp_jax.data import default_model
-    from catgrasp_jax.experiments.scenes import make_test_scene
+    from catgrasp_jax.experiments.cases import make_case
     from catgrasp_jax.objects import make_object
     from catgrasp_jax.objects.distractors import make_distractor
     from catgrasp_jax.perception.membership import membership_score
@@ -47,7 +47,7 @@ def _scores(job: tuple[str, str, int, str]) -> tuple[float, float]:
     name, kind, seed, _ = job
     model = default_model(name)
     obj = make_object(name, seed) if kind == "own" else make_distractor(seed)
-    scene = make_test_scene(obj, seed=1000 + seed)
+    scene = make_case(obj, seed=1000 + seed)
     params = RegistrationParams()
     fits = register_all(scene.cloud, list(model.clouds), params, viewpoint=scene.camera_position)
     voxel = model_voxel(list(model.clouds), params)

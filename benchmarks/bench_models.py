@@ -2,7 +2,7 @@
 
 For every default model (mug, bottle, hammer, knife) and each of its tasks it plans ``--scenes``
 novel objects (generator seeds 500+, in no training set) seen once by a Kinect-like camera
-(``experiments.scenes.make_test_scene``), after one warm-up plan of that task (which compiles), with
+(``experiments.cases.make_case``), after one warm-up plan of that task (which compiles), with
 the default ``PlannerConfig`` on C MuJoCo, and reports the median, p90 and max seconds of ``plan``
 and the median of its stages.
 
@@ -36,14 +36,14 @@ def main(argv: list[str] | None = None) -> int:
     from machine import device_name, device_slug
 
     from catgrasp_jax.data import default_model
-    from catgrasp_jax.experiments.scenes import make_test_scene
+    from catgrasp_jax.experiments.cases import make_case
     from catgrasp_jax.objects import make_object
     from catgrasp_jax.planner import plan
 
     rows = []
     for name in args.models.split(","):
         model = default_model(name)
-        scenes = [make_test_scene(make_object(name, 500 + k), seed=k) for k in range(args.scenes + 1)]
+        scenes = [make_case(make_object(name, 500 + k), seed=k) for k in range(args.scenes + 1)]
         for task in model.tasks:
             plan(scenes[0].cloud, model, task, backend="mujoco")  # warm-up: compiles
             seconds, stages, trials = [], [], []

@@ -5,7 +5,7 @@
     python benchmarks/bench_pipeline.py --scenes 8 --quick --json out.json
 
 ``--make-views N`` renders N noisy single views of novel mugs (generator seeds 300+, random
-placements; ``experiments.scenes.make_test_scene``: open3d ray casting and table segmentation) into
+placements; ``experiments.cases.make_case``: open3d ray casting and table segmentation) into
 ``benchmarks/data/pipeline_views.npz``. The timed runs need no open3d (the GPU machines lack it):
 each of the ``--scenes`` scenes is one of those views moved by a random rotation about the table
 normal and a shift on the table (a valid partial view of the moved mug: the camera moves with it).
@@ -46,12 +46,12 @@ def make_views(count: int, path: Path = VIEWS) -> Path:
     """Render ``count`` segmented views of novel mugs and save them (ragged: points + offsets)."""
     from tqdm.auto import tqdm
 
-    from catgrasp_jax.experiments.scenes import make_test_scene
+    from catgrasp_jax.experiments.cases import make_case
     from catgrasp_jax.objects import make_object
 
     clouds = []
     for k in tqdm(range(count), desc="views"):
-        clouds.append(make_test_scene(make_object("mug", 300 + k % 20), seed=7000 + k).cloud.astype(np.float32))
+        clouds.append(make_case(make_object("mug", 300 + k % 20), seed=7000 + k).cloud.astype(np.float32))
     path.parent.mkdir(parents=True, exist_ok=True)
     offsets = np.cumsum([0] + [len(c) for c in clouds])
     np.savez_compressed(path, points=np.concatenate(clouds), offsets=offsets)

@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from machine import device_name, device_slug  # noqa: E402
 
 from catgrasp_jax.sim import resolve_backend  # noqa: E402
-from catgrasp_jax.sim.scene import build_scene  # noqa: E402
+from catgrasp_jax.sim.setup import build_setup  # noqa: E402
 from catgrasp_jax.sim.trial import TrialConfig  # noqa: E402
 from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance  # noqa: E402
 from catgrasp_jax.training.inspect import tightness_table  # noqa: E402
@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     if not args.no_exploration:
         first = [d for d in model.demonstrations if d.object_index == 0]
         cfg = ExplorationConfig()
-        scene = build_scene(model.objects[0])
+        scene = build_setup(model.objects[0])
         t1 = time.perf_counter()
         explore_covariance(scene, first, cfg, config, args.backend)
         t_explore = time.perf_counter() - t1

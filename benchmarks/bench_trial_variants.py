@@ -43,7 +43,7 @@ from machine import device_name, device_slug  # noqa: E402
 from report import write_report  # noqa: E402
 
 from catgrasp_jax.objects import default_set  # noqa: E402
-from catgrasp_jax.sim.scene import PhysicsConfig, build_scene  # noqa: E402
+from catgrasp_jax.sim.setup import PhysicsConfig, build_setup  # noqa: E402
 from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig  # noqa: E402
 from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
 from catgrasp_jax.training.tasks import CATEGORY_TASKS  # noqa: E402
@@ -107,7 +107,7 @@ def run_all(
     """Outcomes and shifts of every set under one (trial, physics) setting, the seconds it took and
     the trials it ran.
 
-    One call per category (its objects' scenes built once; MJX batches them, C MuJoCo runs each
+    One call per category (its objects' setups built once; MJX batches them, C MuJoCo runs each
     object's rollout), after a warm-up that compiles: 8 trials per category on C MuJoCo (its JAX
     read-outs), the same call on MJX (its program is compiled for the call's shape). ``batch``: each
     category's trials repeated to this many per call (the timing of a full GPU batch; the verdicts are
@@ -124,7 +124,7 @@ def run_all(
         members = [(name, obj, p, s) for name, obj, p, s in sets if obj.category == category]
         objects = list(dict.fromkeys(obj.name for _, obj, _, _ in members))
         by_name = {obj.name: obj for _, obj, _, _ in members}
-        scenes = [build_scene(by_name[n], phys) for n in objects]
+        setups = [build_setup(by_name[n], phys) for n in objects]
         index = np.concatenate([np.full(len(p), objects.index(obj.name)) for _, obj, p, _ in members])
         poses = np.concatenate([p for _, _, p, _ in members])
         spreads = np.concatenate([s for _, _, _, s in members])
@@ -132,14 +132,14 @@ def run_all(
         if batch:
             take = np.resize(np.arange(len(poses)), max(batch, len(poses)))
             poses, spreads, index = poses[take], spreads[take], index[take]
-        calls.append((category, scenes, poses, spreads, index, names))
-    for _, scenes, poses, spreads, index, _ in calls:
+        calls.append((category, setups, poses, spreads, index, names))
+    for _, setups, poses, spreads, index, _ in calls:
         k = len(poses) if backend == "mjx" else 8
-        run(scenes, poses[:k], spread=spreads[:k], config=config, object_index=index[:k])
+        run(setups, poses[:k], spread=spreads[:k], config=config, object_index=index[:k])
     out: dict[str, dict] = {}
     t0 = time.perf_counter()
-    for category, scenes, poses, spreads, index, names in calls:
-        res = run(scenes, poses, spread=spreads, config=config, object_index=index)
+    for category, setups, poses, spreads, index, names in calls:
+        res = run(setups, poses, spread=spreads, config=config, object_index=index)
         for name in dict.fromkeys(names):
             sel = np.flatnonzero(names == name)
             out[name] = {"outcome": np.asarray(res.outcome)[sel], "shift": np.asarray(res.shift)[sel]}

@@ -3,7 +3,7 @@
     python benchmarks/bench_validation.py                  # full: default trial schedule
     python benchmarks/bench_validation.py --quick --json out.json   # <= 5 min on a 2-core CPU
 
-Scene: default mug 0 (``catgrasp_jax.objects.make_mug(0)``), probe poses from
+Setup: default mug 0 (``catgrasp_jax.objects.make_mug(0)``), probe poses from
 ``catgrasp_jax.testing.probes.probe_poses`` (good and bad). Throughput counts whole trials of the chosen
 schedule (default: ``TrialConfig``'s, the six disturbances one after another) after compilation. Parity: the share of
 probe poses on which both back ends give the same outcome; the disagreements are listed.
@@ -34,7 +34,7 @@ from machine import device_name, device_slug  # noqa: E402
 from catgrasp_jax.objects import make_object  # noqa: E402
 from catgrasp_jax.sim.mjx_backend import run_trials_mjx  # noqa: E402
 from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
-from catgrasp_jax.sim.scene import PhysicsConfig, build_scene  # noqa: E402
+from catgrasp_jax.sim.setup import PhysicsConfig, build_setup  # noqa: E402
 from catgrasp_jax.sim.trial import DISTURBANCES, OUTCOME_NAMES, TrialConfig, make_schedule  # noqa: E402
 from catgrasp_jax.sim.warp_backend import run_trials_warp  # noqa: E402
 from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
@@ -45,17 +45,17 @@ def tiled(poses, spreads, batch):
     return np.tile(poses, (reps, 1))[:batch], np.tile(spreads, reps)[:batch]
 
 
-def time_mjx(scene, poses, spreads, batch, config, repeats=1, backend="mjx"):
+def time_mjx(setup, poses, spreads, batch, config, repeats=1, backend="mjx"):
     """Batched trials/s of MJX-JAX (``backend="mjx"``) or MJX-Warp (``"warp"``) after the first call."""
     run = run_trials_warp if backend == "warp" else run_trials_mjx
     p, s = tiled(poses, spreads, batch)
     t0 = time.perf_counter()
-    res = run(scene, p, spread=s, config=config)
+    res = run(setup, p, spread=s, config=config)
     compile_s = time.perf_counter() - t0
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
-        res = run(scene, p, spread=s, config=config)
+        res = run(setup, p, spread=s, config=config)
         best = min(best, time.perf_counter() - t0)
     return {
         "backend": backend,
@@ -67,11 +67,11 @@ def time_mjx(scene, poses, spreads, batch, config, repeats=1, backend="mjx"):
     }
 
 
-def time_mujoco(scene, poses, spreads, batch, config, nthread):
+def time_mujoco(setup, poses, spreads, batch, config, nthread):
     p, s = tiled(poses, spreads, batch)
-    run_trials_mujoco(scene, p[:2], spread=s[:2], config=config, nthread=nthread)  # warm the JAX read-out
+    run_trials_mujoco(setup, p[:2], spread=s[:2], config=config, nthread=nthread)  # warm the JAX read-out
     t0 = time.perf_counter()
-    run_trials_mujoco(scene, p, spread=s, config=config, nthread=nthread)
+    run_trials_mujoco(setup, p, spread=s, config=config, nthread=nthread)
     dt = time.perf_counter() - t0
     return {"backend": "mujoco", "batch": batch, "threads": nthread, "seconds": dt, "trials_per_s": batch / dt}
 
@@ -136,15 +136,15 @@ def main(argv=None) -> int:
         "timestep": args.timestep,
     }
     physics = dataclasses.replace(physics, **{k: v for k, v in overrides.items() if v is not None})
-    scene = build_scene(obj, physics=physics)
+    setup = build_setup(obj, physics=physics)
     poses, spreads, labels = probe_poses(obj, max(n_parity, 32), seed=0)
-    sched = make_schedule(scene, config)
+    sched = make_schedule(setup, config)
     out = {
         "device": device_name(),
         "jax": jax.__version__,
         "schedule": schedule,
         "disturbances": config.disturbances,
-        "timestep": scene.model.opt.timestep,
+        "timestep": setup.model.opt.timestep,
         "physics": {k: v for k, v in overrides.items() if v is not None},
         "steps_per_trial": sched.steps,
         "worlds": sched.worlds,
@@ -158,12 +158,12 @@ def main(argv=None) -> int:
     )
     if n_parity:
         if "mjx" in backends:
-            out["parity"] = parity(scene, poses[:n_parity], spreads[:n_parity], labels, config)
+            out["parity"] = parity(setup, poses[:n_parity], spreads[:n_parity], labels, config)
         if "warp" in backends:
-            out["parity_warp"] = parity(scene, poses[:n_parity], spreads[:n_parity], labels, config, "warp")
+            out["parity_warp"] = parity(setup, poses[:n_parity], spreads[:n_parity], labels, config, "warp")
     for backend in backends:
         for batch in batches:
-            run = time_mjx(scene, poses, spreads, batch, config, args.repeats, backend)
+            run = time_mjx(setup, poses, spreads, batch, config, args.repeats, backend)
             out["runs"].append(run)
             print(
                 f"{backend:6s} batch {batch:6d}: {run['trials_per_s']:10.1f} trials/s "
@@ -171,7 +171,7 @@ def main(argv=None) -> int:
                 flush=True,
             )
     for nthread in [] if args.no_mujoco else sorted({1, len(os.sched_getaffinity(0))}):
-        run = time_mujoco(scene, poses, spreads, mujoco_batch, config, nthread)
+        run = time_mujoco(setup, poses, spreads, mujoco_batch, config, nthread)
         out["runs"].append(run)
         print(f"mujoco batch {mujoco_batch:6d}, {nthread} thread(s): {run['trials_per_s']:10.1f} trials/s", flush=True)
     serial = next(
@@ -193,14 +193,14 @@ def main(argv=None) -> int:
     return 0
 
 
-def parity(scene, poses, spreads, labels, config, backend="mjx") -> dict:
+def parity(setup, poses, spreads, labels, config, backend="mjx") -> dict:
     """The share of probe poses on which C MuJoCo and MJX (``backend``: ``"mjx"`` or ``"warp"``) give
     the same outcome (also compiles the batched back end). The keys name the MJX side "mjx" either way."""
     t0 = time.perf_counter()
-    ref = run_trials_mujoco(scene, poses, spread=spreads, config=config)
+    ref = run_trials_mujoco(setup, poses, spread=spreads, config=config)
     t_ref = time.perf_counter() - t0
     t0 = time.perf_counter()
-    mjx_res = (run_trials_warp if backend == "warp" else run_trials_mjx)(scene, poses, spread=spreads, config=config)
+    mjx_res = (run_trials_warp if backend == "warp" else run_trials_mjx)(setup, poses, spread=spreads, config=config)
     t_mjx = time.perf_counter() - t0
     agree = ref.outcome == mjx_res.outcome
     disagreements = [
@@ -244,7 +244,7 @@ def write(out: dict, args, argv, scene_name: str) -> None:
         f"# Grasp-trial throughput: {out['device']}",
         "",
         f"Schedule `{out['schedule']}`, {out['disturbances']} disturbances ({out['steps_per_trial']} steps of "
-        f"{1000 * out['timestep']:g} ms per world, {out['worlds']} world(s) in the disturbances), scene "
+        f"{1000 * out['timestep']:g} ms per world, {out['worlds']} world(s) in the disturbances), setup "
         f"{scene_name}, JAX {jax.__version__}. Command: "
         f"`python benchmarks/bench_validation.py {' '.join(argv or sys.argv[1:])}`.",
         "",

@@ -1,11 +1,11 @@
-"""MJX's two implementations on the grasp trial's scene: steps per second of the trial's own rollout.
+"""MJX's two implementations on the grasp trial's setup: steps per second of the trial's own rollout.
 
     python benchmarks/bench_warp.py                          # GPU: batch 4096, both implementations
     python benchmarks/bench_warp.py --batch 8 --steps 50     # a check that both run (CPU)
 
 MJX runs a model through JAX (``impl="jax"``, the trial back end today) or through MuJoCo Warp's CUDA
 kernels (``impl="warp"``, needs ``warp-lang``). This measures what the second would give the trial
-before it is built as a back end: the default mug scene, the probe poses (``testing.probes``) tiled to
+before it is built as a back end: the default mug setup, the probe poses (``testing.probes``) tiled to
 ``--batch`` worlds, the hand placed and then driven by the trial's controls (``trial.step_controls``:
 the close, the lift and the first disturbance of the default schedule, ``--steps`` of them) as one
 ``lax.scan`` of a ``vmap``-ed ``mjx.step``, compiled once, then timed. Both implementations get the
@@ -44,25 +44,25 @@ with contextlib.redirect_stdout(io.StringIO()):
 
 from catgrasp_jax.objects import make_object  # noqa: E402
 from catgrasp_jax.sim.mjx_backend import open_hand_data, with_controls  # noqa: E402
-from catgrasp_jax.sim.scene import build_scene  # noqa: E402
+from catgrasp_jax.sim.setup import build_setup  # noqa: E402
 from catgrasp_jax.sim.trial import TrialConfig, batch_inputs, make_schedule, step_controls  # noqa: E402
 from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
 
 
-def rollout_function(scene, impl: str, steps: int, batch: int, njmax: int):
+def rollout_function(setup, impl: str, steps: int, batch: int, njmax: int):
     """jit((hand7, obj7, spread) (B, ...) -> final qpos (B, nq)) for one implementation."""
-    m = scene.model
+    m = setup.model
     mx = mjx.put_model(m, impl=impl)
-    sched = make_schedule(scene, TrialConfig())
+    sched = make_schedule(setup, TrialConfig())
     rows = tuple(jnp.asarray(a[:steps]) for a in (sched.flex, sched.lift, sched.accel, sched.hold))
-    mass = jnp.float32(scene.obj.mass)
+    mass = jnp.float32(setup.obj.mass)
     extra = {"naconmax": batch * int(m.nconmax if m.nconmax > 0 else 48), "njmax": njmax} if impl == "warp" else {}
 
     def place(hand7, obj7, spread):
-        return mjx.forward(mx, open_hand_data(scene, mjx.make_data(m, impl=impl, **extra), hand7, obj7, spread))
+        return mjx.forward(mx, open_hand_data(setup, mjx.make_data(m, impl=impl, **extra), hand7, obj7, spread))
 
     def controlled_step(d, row, hand7, obj7, spread):
-        c = step_controls(scene, *row, hand7, obj7, spread, mass, fingers=jnp.ones(3), xp=jnp)
+        c = step_controls(setup, *row, hand7, obj7, spread, mass, fingers=jnp.ones(3), xp=jnp)
         return mjx.step(mx, with_controls(d, c))
 
     def run(hand7, obj7, spread):
@@ -89,15 +89,15 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
 
     obj = make_object("mug", 0)
-    scene = build_scene(obj)
-    sched = make_schedule(scene, TrialConfig())
+    setup = build_setup(obj)
+    sched = make_schedule(setup, TrialConfig())
     steps = args.steps or (
-        sched.close_steps + sched.lift_steps + int(round(TrialConfig().disturb_time / scene.model.opt.timestep))
+        sched.close_steps + sched.lift_steps + int(round(TrialConfig().disturb_time / setup.model.opt.timestep))
     )
     poses, spreads, _ = probe_poses(obj)
     reps = -(-args.batch // len(poses))
     poses, spreads = np.tile(poses, (reps, 1))[: args.batch], np.tile(spreads, reps)[: args.batch]
-    hand7, obj7, spread, _ = batch_inputs(scene, poses, None, spreads, TrialConfig())
+    hand7, obj7, spread, _ = batch_inputs(setup, poses, None, spreads, TrialConfig())
     inputs = tuple(jnp.asarray(a, jnp.float32) for a in (hand7, obj7, spread))
     out = {
         "device": device_name(),
@@ -110,7 +110,7 @@ def main(argv=None) -> dict:
     }
     finals = {}
     for impl in args.impls:
-        fn = rollout_function(scene, impl, steps, args.batch, args.njmax)
+        fn = rollout_function(setup, impl, steps, args.batch, args.njmax)
         t0 = time.perf_counter()
         q = np.asarray(jax.block_until_ready(fn(*inputs)))
         compile_s = time.perf_counter() - t0
@@ -132,7 +132,7 @@ def main(argv=None) -> dict:
         out["runs"].append(run)
         print(json.dumps(run), flush=True)
     if len(finals) == 2:
-        a, b = (finals[k][:, scene.object_qpos : scene.object_qpos + 3] for k in ("jax", "warp"))
+        a, b = (finals[k][:, setup.object_qpos : setup.object_qpos + 3] for k in ("jax", "warp"))
         lifted_a, lifted_b = a[:, 2] - obj7[:, 2] > 0.02, b[:, 2] - obj7[:, 2] > 0.02
         out["agreement"] = {
             "lifted_jax": float(lifted_a.mean()),
@@ -148,9 +148,9 @@ def main(argv=None) -> dict:
     slug = device_slug(out["device"])
     (dest / f"warp_{slug}.json").write_text(json.dumps(out, indent=2) + "\n")
     lines = [
-        f"# MJX JAX vs MJX Warp on the trial scene: {out['device']}",
+        f"# MJX JAX vs MJX Warp on the trial setup: {out['device']}",
         "",
-        f"Scene {obj.name}, batch {args.batch}, {steps} steps of the trial's controls per world "
+        f"Setup {obj.name}, batch {args.batch}, {steps} steps of the trial's controls per world "
         f"(a whole default trial is {sched.steps}). Command: `{out['command']}`.",
         "",
         "| impl | compile [s] | run [s] | steps/s | trials/s equivalent |",

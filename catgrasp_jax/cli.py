@@ -209,7 +209,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     from .objects import make_object
     from .sim.render import render_hand, render_trial
-    from .sim.scene import build_scene
+    from .sim.setup import build_setup
     from .sim.trial import TrialConfig
 
     if args.hand_only:
@@ -229,7 +229,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     else:
         pose = np.asarray(args.pose, dtype=float)
     config = TrialConfig.quick() if args.quick else TrialConfig()
-    scene = build_scene(obj)
+    scene = build_setup(obj)
     path = render_trial(scene, pose, args.out, spread=args.spread, config=config)
     print(f"{obj.name}: pose {np.round(pose, 4).tolist()} spread {args.spread:.3f} rad")
     print(f"wrote {path}")

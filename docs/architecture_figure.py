@@ -77,7 +77,7 @@ def main(out: Path = Path(__file__).with_name("architecture.png")) -> Path:
             style="italic",
             backgroundcolor="white",
         )
-    box(ax, xs[4], yo, w, h, "trial", "sim.trial, sim.scene\nsim.mjx_backend / mujoco_backend", "#f6e7d8")
+    box(ax, xs[4], yo, w, h, "trial", "sim.trial, sim.setup\nsim.mjx_backend / mujoco_backend", "#f6e7d8")
     arrow(ax, (xs[4] + w / 2, yo + h), (xs[3] + w * 0.8, y))
     ax.text(
         0.5 * (xs[4] + w / 2 + xs[3] + w * 0.8),

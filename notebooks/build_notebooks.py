@@ -160,14 +160,14 @@ END_TO_END = [
     ),
     new_markdown_cell(
         "## One view of a novel mug\n\n"
-        "`make_test_scene` places the mug on the table, renders one depth view (open3d ray casting with a\n"
+        "`make_case` places the mug on the table, renders one depth view (open3d ray casting with a\n"
         "Kinect noise model) and removes the table plane. Only `scene.cloud` goes to the planner."
     ),
     new_code_cell(
-        "from catgrasp_jax.experiments.scenes import make_test_scene\n"
+        "from catgrasp_jax.experiments.cases import make_case\n"
         "model = default_model('mug')\n"
         "mug = make_object('mug', 201)\n"
-        "scene = make_test_scene(mug, seed=3)\n"
+        "scene = make_case(mug, seed=3)\n"
         "fig = plt.figure(figsize=(10, 4))\n"
         "ax = fig.add_subplot(1, 2, 1, projection='3d')\n"
         "m = mug.mesh.copy()\n"
@@ -206,13 +206,13 @@ END_TO_END = [
     new_code_cell(
         "from catgrasp_jax.experiments.scoring import score_grasps\n"
         "from catgrasp_jax.sim.render import render_trial\n"
-        "from catgrasp_jax.sim.scene import build_scene\n"
+        "from catgrasp_jax.sim.setup import build_setup\n"
         "trial = QUICK if SMALL else TrialConfig()\n"
         "ours, single = score_grasps([scene, scene], np.stack([p.pose, p.best_single.pose]),\n"
         "                            np.array([p.spread, p.best_single.spread]), trial)\n"
         "print(f'planned:     {OUTCOME_NAMES[ours.outcome]:>8}  epsilon {ours.epsilon:.4f}')\n"
         "print(f'best single: {OUTCOME_NAMES[single.outcome]:>8}  epsilon {single.epsilon:.4f}')\n"
-        "png = render_trial(build_scene(mug), p.pose, os.path.join(tempfile.mkdtemp(), 'grasp.png'), p.spread,\n"
+        "png = render_trial(build_setup(mug), p.pose, os.path.join(tempfile.mkdtemp(), 'grasp.png'), p.spread,\n"
         "                   scene.pose, trial)\n"
         "display(Image(filename=str(png)))"
     ),
@@ -232,7 +232,7 @@ GRADIENT_VS_SIMPLEX = [
         "import numpy as np\n"
         "import matplotlib.pyplot as plt\n"
         "from catgrasp_jax.data import default_model\n"
-        "from catgrasp_jax.experiments.scenes import make_test_scene\n"
+        "from catgrasp_jax.experiments.cases import make_case\n"
         "from catgrasp_jax.objective import ObjectiveConfig\n"
         "from catgrasp_jax.optimize import Bounds, SolverOptions, solve\n"
         "from catgrasp_jax.planner import PlannerConfig, build_scene_for, register_many\n\n"
@@ -243,7 +243,7 @@ GRADIENT_VS_SIMPLEX = [
         "cases = []  # (name, task, Scene) with the six other mugs' registrations\n"
         "for i in held:\n"
         "    sub = full.subset([k for k in range(len(full.objects)) if k != i])\n"
-        "    view = make_test_scene(full.objects[i], seed=i)\n"
+        "    view = make_case(full.objects[i], seed=i)\n"
         "    fits = register_many([view.cloud], sub, PlannerConfig().registration, workers=1)[0]\n"
         "    for task in tasks:\n"
         "        if sub.demos_for(task):\n"

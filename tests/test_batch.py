@@ -15,10 +15,10 @@ from catgrasp_jax.errors import CatgraspInputError
 
 def _views(tmp_path, count: int):
     """``count`` partial views of two novel mugs at several yaws and shifts, saved as .npy files."""
-    from catgrasp_jax.experiments.scenes import make_test_scene
+    from catgrasp_jax.experiments.cases import make_case
     from catgrasp_jax.objects import make_object
 
-    base = [make_test_scene(make_object("mug", 300 + k), seed=40 + k).cloud for k in range(2)]
+    base = [make_case(make_object("mug", 300 + k), seed=40 + k).cloud for k in range(2)]
     rng = np.random.default_rng(3)
     scene_dir = tmp_path / "scenes"
     scene_dir.mkdir()

@@ -11,7 +11,7 @@ from catgrasp_jax.data import DEFAULT_MODELS, default_model, default_model_path
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.sim import run_trials
-from catgrasp_jax.sim.scene import PhysicsConfig, build_scene, describe_physics
+from catgrasp_jax.sim.setup import PhysicsConfig, build_setup, describe_physics
 from catgrasp_jax.sim.trial import SUCCESS
 from catgrasp_jax.training.store import SCHEMA_VERSION
 from catgrasp_jax.training.tasks import CATEGORY_TASKS
@@ -50,7 +50,7 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(category):
     demos = model.demonstrations
     stored = np.array([d.quality for d in demos])
     for physics, rtol in ((trained, 0.02), (PhysicsConfig(), 0.06)):
-        scenes = [build_scene(o, physics) for o in model.objects]
+        scenes = [build_setup(o, physics) for o in model.objects]
         res = run_trials(
             scenes,
             np.stack([d.theta for d in demos]),

@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from catgrasp_jax.data import default_model
-from catgrasp_jax.experiments.scenes import make_test_scene
+from catgrasp_jax.experiments.cases import make_case
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.objects.distractors import make_distractor
 from catgrasp_jax.perception.membership import BLIND_VIEWS, coverage, membership_score, visible_mask
@@ -65,8 +65,8 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug():
     model = default_model("mug")
     threshold = membership_threshold(model, PlannerConfig())
     assert threshold == model.info["min_membership"] and 0.5 <= threshold < 1.0
-    mug = make_test_scene(make_object("mug", 900), seed=5)
-    box = make_test_scene(make_distractor(4), seed=5)  # a box of household size
+    mug = make_case(make_object("mug", 900), seed=5)
+    box = make_case(make_distractor(4), seed=5)  # a box of household size
     p_mug = plan(mug.cloud, model, "top", backend="mujoco", viewpoint=mug.camera_position)
     p_box = plan(box.cloud, model, "top", validate=False, viewpoint=box.camera_position)
     assert p_mug.status == "ok" and p_mug.membership >= threshold

@@ -40,7 +40,7 @@ def test_refusals_say_what_is_wrong(tmp_path):
 
 def test_imported_mug_decomposes_and_grasps(tmp_path):
     from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
-    from catgrasp_jax.sim.scene import build_scene
+    from catgrasp_jax.sim.setup import build_setup
 
     mug = make_mug(2)
     mesh = mug.mesh.copy()
@@ -52,10 +52,10 @@ def test_imported_mug_decomposes_and_grasps(tmp_path):
     assert all(p.type == "mesh" and 4 <= len(p.vertices) <= 64 for p in obj.primitives)
     assert obj.mass == pytest.approx(mug.mass, rel=0.25)
     np.testing.assert_allclose(obj.mesh.bounds[0][2], 0.0, atol=1e-9)
-    scene = build_scene(obj)
+    setup = build_setup(obj)
     h, r = mug.params["height"], mug.params["radius"]
     poses = np.array([[-(r + 0.025), 0, 0.55 * h, 0, np.pi / 2, 0], [0, 0, 0.5 * h, 0, np.pi / 2, 0]])
-    res = run_trials_mujoco(scene, poses, spread=0.0)
+    res = run_trials_mujoco(setup, poses, spread=0.0)
     assert res.outcome.tolist() == [0, 3]  # side grasp holds; a palm inside the mug is a collision
 
 

@@ -13,7 +13,7 @@ import pytest
 from catgrasp_jax.cli import main
 from catgrasp_jax.data import default_model
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.experiments.scenes import make_test_scene
+from catgrasp_jax.experiments.cases import make_case
 from catgrasp_jax.geometry import compose_poses
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.perception import fanout
@@ -29,7 +29,7 @@ from catgrasp_jax.planner import (
 )
 from catgrasp_jax.processes import caller_script_hidden
 from catgrasp_jax.sim.clearance import hand_shape, points_in_hand
-from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import TrialConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,7 +42,7 @@ def mug_model():
 
 @pytest.fixture(scope="module")
 def novel_scene():
-    return make_test_scene(make_object("mug", 201), seed=3)
+    return make_case(make_object("mug", 201), seed=3)
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,7 @@ def test_best_single_is_the_best_fitting_models_grasp_through_its_registration(s
 
 
 def test_batched_planning_equals_one_scene_at_a_time(mug_model, novel_scene):
-    other = make_test_scene(make_object("mug", 202), seed=4)
+    other = make_case(make_object("mug", 202), seed=4)
     clouds = [novel_scene.cloud, other.cloud]
     fits = register_many(clouds, mug_model, PlannerConfig().registration, workers=1)
     batch = plan_batch(clouds, mug_model, "top", fits=fits, validate=False)
@@ -99,7 +99,7 @@ def test_batched_planning_equals_one_scene_at_a_time(mug_model, novel_scene):
 def test_chunked_planning_overlaps_registration_and_gives_the_same_plans(mug_model, novel_scene):
     """``PlannerConfig.chunk``: the clouds in chunks, the next chunk registered on a background thread
     while this one is solved and validated; the plans are those of one chunk."""
-    clouds = [novel_scene.cloud] + [make_test_scene(make_object("mug", 202 + k), seed=4 + k).cloud for k in range(2)]
+    clouds = [novel_scene.cloud] + [make_case(make_object("mug", 202 + k), seed=4 + k).cloud for k in range(2)]
     settings = dict(backend="mujoco", trial=TrialConfig.quick(), workers=1, lazy_validation=False)
     whole = plan_batch(clouds, mug_model, "top", **settings)
     chunked = plan_batch(clouds, mug_model, "top", chunk=2, **settings)
@@ -199,7 +199,7 @@ def test_mixture_components_are_registrations_composed_with_demonstrations(side_
 
 
 def test_open_hand_point_check_is_rigid_and_finds_points_in_the_palm():
-    scene = build_scene(make_object("mug", 0))
+    scene = build_setup(make_object("mug", 0))
     shape = hand_shape(scene, 0.0)
     pose = np.array([0.1, -0.05, 0.2, 0.3, -0.2, 1.0])
     from catgrasp_jax.geometry import pose_to_matrix
@@ -270,7 +270,7 @@ def test_the_planner_never_sees_the_true_object(tmp_path, novel_scene):
     code = f"""
 import sys
 for name in ("catgrasp_jax.perception.views", "catgrasp_jax.perception.evaluation", "catgrasp_jax.experiments",
-             "catgrasp_jax.experiments.scenes", "catgrasp_jax.experiments.scoring"):
+             "catgrasp_jax.experiments.cases", "catgrasp_jax.experiments.scoring"):
     sys.modules[name] = None  # importing any of them now raises ImportError
 import catgrasp_jax.objects as objects
 import catgrasp_jax.objects.categories as categories

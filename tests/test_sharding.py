@@ -52,9 +52,9 @@ if os.environ.get("WITH_MJX"):
     from catgrasp_jax.objects import make_object
     from catgrasp_jax.sim.mjx_backend import run_trials_mjx
     from catgrasp_jax.testing.probes import probe_poses
-    from catgrasp_jax.sim.scene import build_scene
+    from catgrasp_jax.sim.setup import build_setup
     from catgrasp_jax.sim.trial import TrialConfig
-    scene = build_scene(make_object("mug", 2))
+    scene = build_setup(make_object("mug", 2))
     poses, spreads, _ = probe_poses(scene.obj, n=6)
     a = run_trials_mjx(scene, poses, spread=spreads, config=TrialConfig.quick())
     b = run_trials_mjx(scene, poses, spread=spreads, config=TrialConfig.quick(), mesh=scene_mesh(4))

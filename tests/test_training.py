@@ -6,7 +6,7 @@ import pytest
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
-from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstration
 from catgrasp_jax.training.tasks import CATEGORY_TASKS, task_rule
@@ -34,7 +34,7 @@ def test_task_rules_cover_the_papers_tasks():
 
 @pytest.fixture(scope="module")
 def mug_scene():
-    return build_scene(make_object("mug", 0))
+    return build_setup(make_object("mug", 0))
 
 
 def test_found_demonstration_is_stable_in_the_reference(mug_scene):
@@ -128,7 +128,7 @@ def test_train_and_inspect_commands(tmp_path, capsys):
     assert model.category == "mug" and len(model.objects) == 1
     for d in model.demonstrations:  # every stored demonstration is stable again in the C reference
         res = run_trials_mujoco(
-            build_scene(model.objects[d.object_index]), d.theta[None], spread=d.spread, config=QUICK
+            build_setup(model.objects[d.object_index]), d.theta[None], spread=d.spread, config=QUICK
         )
         assert res.outcome[0] == SUCCESS
     assert main(["inspect", str(out)]) == 0
@@ -159,7 +159,7 @@ def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
     import json
 
     from catgrasp_jax.cli import main
-    from catgrasp_jax.experiments.scenes import make_test_scene
+    from catgrasp_jax.experiments.cases import make_case
     from catgrasp_jax.objects.distractors import make_distractor
     from catgrasp_jax.planner import plan
     from catgrasp_jax.training import load_model
@@ -187,9 +187,9 @@ def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
     assert model.category == "cup" and model.tasks == ("side",) and len(model.demonstrations) == 1
     lo, hi = model.objects[0].mesh.bounds  # z up, on the table, metres
     assert lo[2] == pytest.approx(0.0, abs=1e-9) and 0.08 < hi[2] < 0.12
-    mug = make_test_scene(make_object("mug", 6), seed=2)
+    mug = make_case(make_object("mug", 6), seed=2)
     assert plan(mug.cloud, model, "side", viewpoint=mug.camera_position, backend="mujoco").status == "ok"
-    box = make_test_scene(make_distractor(2), seed=2)
+    box = make_case(make_distractor(2), seed=2)
     refused = plan(box.cloud, model, "side", viewpoint=box.camera_position, validate=False)
     assert refused.status == "refused" and refused.reason.startswith("no model fits")
     # a category without built-in rules needs its tasks; bad task files say what is wrong
@@ -202,18 +202,18 @@ def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
 
 def test_an_objects_rest_is_its_scene_everywhere():
     """An imported hammer lies on the tools' rest like the shipped hammer model's objects; a stated
-    ``rest_height`` replaces the category's rule (``sim.scene.table_height``)."""
-    from catgrasp_jax.sim.scene import TOOL_REST_HEIGHT, table_height
+    ``rest_height`` replaces the category's rule (``sim.setup.table_height``)."""
+    from catgrasp_jax.sim.setup import TOOL_REST_HEIGHT, table_height
 
     assert table_height("hammer") == -TOOL_REST_HEIGHT and table_height("mug") == 0.0
     assert table_height("cup", 0.05) == -0.05 and table_height("hammer", 0.0) == 0.0
     for obj, want in ((make_object("hammer", 0), -TOOL_REST_HEIGHT), (make_object("mug", 0), 0.0)):
-        scene = build_scene(obj)
+        scene = build_setup(obj)
         top = scene.model.geom_pos[scene.table_geom][2]  # a plane
         assert top == pytest.approx(want, abs=1e-9)
     import dataclasses
 
     raised = dataclasses.replace(make_object("mug", 0), params={**make_object("mug", 0).params, "rest_height": 0.05})
-    scene = build_scene(raised)
+    scene = build_setup(raised)
     top = scene.model.geom_pos[scene.table_geom][2]
     assert top == pytest.approx(-0.05, abs=1e-9)

@@ -9,20 +9,20 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.sim import resolve_backend, run_trials
 from catgrasp_jax.sim.mujoco_backend import run_trial_steps, run_trials_mujoco
-from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import COLLISION, FAILURE, SUCCESS, TrialConfig
 from catgrasp_jax.testing.probes import probe_poses
 
 
 @pytest.fixture(scope="module")
 def mug_scene():
-    return build_scene(make_object("mug", 0))
+    return build_setup(make_object("mug", 0))
 
 
 @pytest.fixture(scope="module")
 def mug_pair(mug_scene):
     """Two mugs of the category (one MJX batch swaps their fields)."""
-    return [mug_scene, build_scene(make_object("mug", 2))]
+    return [mug_scene, build_setup(make_object("mug", 2))]
 
 
 def side_pose(obj, gap=0.025, height=0.55):
@@ -53,9 +53,9 @@ def test_centred_top_grasp_succeeds_on_a_straight_mug():
     """Default mug 2 (slightly narrowing to the top): the palm above its axis, high enough that the
     125 mm fingers sweep clear of the table, holds through lift and disturbances at two heights; turned
     by 90 deg about the axis the same grasp is still held (it moves 2.1-2.2 cm: partial at the 2 cm line)."""
-    scene = build_scene(make_object("mug", 2))
+    setup = build_setup(make_object("mug", 2))
     poses = np.array([[0.0, 0.0, z, np.pi, 0.0, yaw] for yaw in (np.pi / 2, 0.0) for z in (0.122, 0.126)])
-    res = run_trials_mujoco(scene, poses, spread=0.0)
+    res = run_trials_mujoco(setup, poses, spread=0.0)
     assert res.outcome[:2].tolist() == [SUCCESS, SUCCESS], res
     assert np.all(res.lifted) and np.all(res.contacts >= 3) and np.all(res.shift < 0.03)
 
@@ -192,15 +192,15 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     from catgrasp_jax.sim import mjx_backend
     from catgrasp_jax.sim.quality import epsilon_qhull
 
-    scenes = mug_pair
+    setups = mug_pair
     poses, spreads, _ = probe_poses(mug_scene.obj, 32, seed=0)
     index = np.arange(32) % 2
     config = TrialConfig.quick()
-    ref = run_trials(scenes, poses, spread=spreads, config=config, backend="mujoco", object_index=index)
+    ref = run_trials(setups, poses, spread=spreads, config=config, backend="mujoco", object_index=index)
     seen = []
     exact = mjx_backend.exact_small_epsilon
     monkeypatch.setattr(mjx_backend, "exact_small_epsilon", lambda *a: seen.append(a) or exact(*a))
-    mjx = run_trials(scenes, poses, spread=spreads, config=config, backend="mjx", object_index=index)
+    mjx = run_trials(setups, poses, spread=spreads, config=config, backend="mjx", object_index=index)
     monkeypatch.undo()
     # The contacts that come back with the MJX trials are each trial's counted hand-object set, and
     # the host turns the search's small epsilons into qhull's on them.
@@ -233,7 +233,7 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     # the edge of a class can flip (seen: 1 of 32); the outcomes agree as closely as MJX and C do.
     from catgrasp_jax.sim.mjx_backend import run_trials_mjx
 
-    chunked = run_trials_mjx(scenes, poses, spread=spreads, config=config, object_index=index, max_batch=16)
+    chunked = run_trials_mjx(setups, poses, spread=spreads, config=config, object_index=index, max_batch=16)
     assert chunked.outcome.shape == (32,)
     assert np.mean(chunked.outcome == mjx.outcome) >= 0.9, (chunked.outcome, mjx.outcome)
     same = chunked.outcome == mjx.outcome
@@ -244,16 +244,16 @@ def test_object_batch_needs_one_topology(mug_scene):
     from catgrasp_jax.sim.mjx_backend import object_fields
 
     with pytest.raises(CatgraspInputError, match="topolog"):
-        object_fields([mug_scene, build_scene(make_object("bottle", 0))])
-    fields = object_fields([mug_scene, build_scene(make_object("mug", 2))])
+        object_fields([mug_scene, build_setup(make_object("bottle", 0))])
+    fields = object_fields([mug_scene, build_setup(make_object("mug", 2))])
     assert fields["geom_size"].shape[0] == 2 and float(fields["mass"][0]) != float(fields["mass"][1])
 
 
-def touching_hand_object(scene, traj):
+def touching_hand_object(setup, traj):
     """Points and inward normals of a trajectory's closed-grasp hand-object contacts, read here
     independently of the back ends' own read-out."""
     c = traj.grasp_contacts
-    hand, body = set(scene.hand_geoms.tolist()), set(scene.object_geoms.tolist())
+    hand, body = set(setup.hand_geoms.tolist()), set(setup.object_geoms.tolist())
     sel = [
         k
         for k in range(len(c.dist))
@@ -291,13 +291,13 @@ def test_small_epsilon_of_a_tool_grasp_is_qhulls_exact_value():
 
     model = default_model("hammer")
     demo = min(model.demonstrations, key=lambda d: d.quality)
-    scene = build_scene(model.objects[demo.object_index])
-    res, traj = run_trial_steps(scene, np.asarray(demo.theta), spread=demo.spread)
+    setup = build_setup(model.objects[demo.object_index])
+    res, traj = run_trial_steps(setup, np.asarray(demo.theta), spread=demo.spread)
     search, _ = run_trial_steps(
-        scene, np.asarray(demo.theta), spread=demo.spread, quality=QualityOptions(exact_below=0.0)
+        setup, np.asarray(demo.theta), spread=demo.spread, quality=QualityOptions(exact_below=0.0)
     )
-    pos, inward = touching_hand_object(scene, traj)
-    ref = epsilon_qhull(pos, inward, traj.grasp_com, scene.max_radius)
+    pos, inward = touching_hand_object(setup, traj)
+    ref = epsilon_qhull(pos, inward, traj.grasp_com, setup.max_radius)
     assert 0 < ref < QualityOptions().exact_below
     assert float(res.epsilon) == pytest.approx(ref, rel=1e-5)
     assert float(search.epsilon) >= ref * (1 - 1e-4)
@@ -311,7 +311,7 @@ def test_epsilon_on_hand_object_slots_equals_the_full_contact_list(mug_scene):
 
     from catgrasp_jax.sim.mujoco_backend import _quality_batch
     from catgrasp_jax.sim.quality import QualityOptions
-    from catgrasp_jax.sim.trial import grasp_metrics
+    from catgrasp_jax.sim.trial import ContactSet, grasp_metrics
 
     obj = mug_scene.obj
     poses = [side_pose(obj), side_pose(obj, gap=0.015, height=0.65), side_pose(obj, gap=0.035, height=0.5)]
@@ -330,11 +330,13 @@ def test_epsilon_on_hand_object_slots_equals_the_full_contact_list(mug_scene):
     full_eps, full_count, *_ = grasp_metrics(
         jnp.asarray(mug_scene.hand_geoms),
         jnp.asarray(mug_scene.object_geoms),
-        stack("dist").astype(jnp.float32),
-        stack("pos").astype(jnp.float32),
-        stack("normal").astype(jnp.float32),
-        stack("geom1"),
-        stack("geom2"),
+        ContactSet(
+            stack("dist").astype(jnp.float32),
+            stack("pos").astype(jnp.float32),
+            stack("normal").astype(jnp.float32),
+            stack("geom1"),
+            stack("geom2"),
+        ),
         jnp.asarray(coms, jnp.float32),
         jnp.float32(mug_scene.max_radius),
     )
@@ -395,12 +397,12 @@ def test_step_controls_are_one_definition_for_numpy_and_jax(mug_scene):
 def test_locked_worm_drives_hold_the_fingers_where_they_stalled():
     """After closing, the finger joints stay within a few degrees through lift and disturbances (the
     worm drives hold); servos aimed at 144 deg let a thumb swing 40-80 deg as the mug slid."""
-    scene = build_scene(make_object("mug", 0))
-    res, traj = run_trial_steps(scene, [0.0, 0.0, 0.117, np.pi, 0.0, 0.0], spread=0.0, record_every=20)
+    setup = build_setup(make_object("mug", 0))
+    res, traj = run_trial_steps(setup, [0.0, 0.0, 0.117, np.pi, 0.0, 0.0], spread=0.0, record_every=20)
     from catgrasp_jax.sim.trial import make_schedule
 
-    sched = make_schedule(scene)
-    after = traj.qpos[sched.close_steps // 20 + 1 :, scene.finger_qpos[2:]]
+    sched = make_schedule(setup)
+    after = traj.qpos[sched.close_steps // 20 + 1 :, setup.finger_qpos[2:]]
     assert int(res.outcome) == SUCCESS
     assert np.max(np.ptp(after, axis=0)) < np.deg2rad(6.0), np.rad2deg(np.ptp(after, axis=0))
 
@@ -414,7 +416,7 @@ def test_negative_controls_never_succeed_in_c_mujoco(category):
     cases = negative_controls(category)
     assert {c.name.rsplit("/", 1)[1] for c in cases} == {"open", "5cm", "air", "one_finger"}
     for case in cases:
-        res = run_trials_mujoco(case.scene, case.poses, spread=case.spreads, fingers=case.fingers)
+        res = run_trials_mujoco(case.setup, case.poses, spread=case.spreads, fingers=case.fingers)
         assert not np.any(res.outcome == SUCCESS), (case.name, res.outcome)
         assert not np.any(res.lifted), (case.name, res.outcome)
 
@@ -422,10 +424,10 @@ def test_negative_controls_never_succeed_in_c_mujoco(category):
 @pytest.mark.timeout(900)
 def test_negative_controls_never_succeed_in_mjx(mug_pair):
     """The same controls in MJX (short schedule; the mug's top task and the side task's open hand and
-    one finger), in the program the parity test compiles (the same scenes, 32 trials or fewer live)."""
+    one finger), in the program the parity test compiles (the same setups, 32 trials or fewer live)."""
     from catgrasp_jax.testing.probes import negative_controls
 
-    cases = [c for c in negative_controls("mug", scene=mug_pair[0]) if "/handle/" not in c.name]
+    cases = [c for c in negative_controls("mug", setup=mug_pair[0]) if "/handle/" not in c.name]
     cases = [c for c in cases if "/top/" in c.name or c.name.endswith(("/open", "/one_finger"))]
     poses = np.concatenate([c.poses for c in cases])
     assert len(poses) <= 32

@@ -7,7 +7,7 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.sim import run_trials
 from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
-from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import COLLISION, TrialConfig
 from catgrasp_jax.sim.warp_backend import available, run_trials_warp
 from catgrasp_jax.testing.probes import probe_poses
@@ -16,24 +16,24 @@ pytestmark = pytest.mark.skipif(not available(), reason="warp-lang is not instal
 
 
 @pytest.fixture(scope="module")
-def scenes():
-    return [build_scene(make_object("mug", 0)), build_scene(make_object("mug", 2))]
+def setups():
+    return [build_setup(make_object("mug", 0)), build_setup(make_object("mug", 2))]
 
 
 @pytest.mark.timeout(900)
-def test_warp_trials_agree_with_c_mujoco_on_two_objects(scenes):
+def test_warp_trials_agree_with_c_mujoco_on_two_objects(setups):
     """Eight probe poses on each of two mugs in one call (one program, each object's own model): the
     same outcome as C MuJoCo for every trial, epsilon and shift close."""
     poses, spreads = [], []
-    for sc in scenes:
+    for sc in setups:
         p, s, _ = probe_poses(sc.obj, n=8)
         poses.append(p)
         spreads.append(s)
     poses, spreads = np.concatenate(poses), np.concatenate(spreads)
     index = np.repeat([0, 1], 8)
     config = TrialConfig.quick()
-    c = run_trials_mujoco(scenes, poses, spread=spreads, config=config, object_index=index)
-    w = run_trials(scenes, poses, spread=spreads, config=config, object_index=index, backend="warp")
+    c = run_trials_mujoco(setups, poses, spread=spreads, config=config, object_index=index)
+    w = run_trials(setups, poses, spread=spreads, config=config, object_index=index, backend="warp")
     np.testing.assert_array_equal(w.outcome, c.outcome)
     assert np.any(c.outcome == COLLISION) and np.any(c.outcome != COLLISION)
     held = c.outcome != COLLISION
@@ -43,15 +43,15 @@ def test_warp_trials_agree_with_c_mujoco_on_two_objects(scenes):
     np.testing.assert_array_equal(w.contacts[~held], 0)
 
 
-def test_warp_refuses_what_it_does_not_run(scenes, monkeypatch):
+def test_warp_refuses_what_it_does_not_run(setups, monkeypatch):
     pose = np.array([[-0.06, 0.0, 0.05, 0.0, np.pi / 2, 0.0]])
     with pytest.raises(CatgraspInputError, match="sequential"):
-        run_trials_warp(scenes[0], pose, config=TrialConfig(disturbances="parallel"))
-    other = build_scene(make_object("bottle", 0))
+        run_trials_warp(setups[0], pose, config=TrialConfig(disturbances="parallel"))
+    other = build_setup(make_object("bottle", 0))
     with pytest.raises(CatgraspInputError, match="topolog"):
-        run_trials_warp([scenes[0], other], np.repeat(pose, 2, axis=0), object_index=np.array([0, 1]))
+        run_trials_warp([setups[0], other], np.repeat(pose, 2, axis=0), object_index=np.array([0, 1]))
     import catgrasp_jax.sim.warp_backend as wb
 
     monkeypatch.setattr(wb, "available", lambda: False)
     with pytest.raises(CatgraspInputError, match="warp-lang"):
-        run_trials_warp(scenes[0], pose)
+        run_trials_warp(setups[0], pose)

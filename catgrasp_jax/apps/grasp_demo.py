@@ -26,13 +26,13 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from catgrasp_jax.data import default_model
-from catgrasp_jax.experiments.scenes import make_test_scene
+from catgrasp_jax.experiments.cases import make_case
 from catgrasp_jax.experiments.scoring import score_grasps
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.planner import plan
 from catgrasp_jax.plots.plan_figure import plot_plan
 from catgrasp_jax.sim.render import render_trial
-from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig
 
 __all__ = ["DemoResult", "run_grasp_demo"]
@@ -65,7 +65,7 @@ def run_grasp_demo(
     t0 = time.perf_counter()
     model = default_model("mug")
     mug = make_object("mug", 200 + int(seed))
-    scene = make_test_scene(mug, seed=int(seed), name=mug.name)
+    scene = make_case(mug, seed=int(seed), name=mug.name)
     bar.update(1)
     bar.set_postfix_str("planning (the first run compiles)")
     p = plan(scene.cloud, model, task, density=density, solver=solver, viewpoint=scene.camera_position)
@@ -77,7 +77,7 @@ def run_grasp_demo(
     bar.update(1)
     files = [plot_plan(p, scene.cloud, model, out / "plan.png")]
     bar.update(1)
-    true_scene = build_scene(mug)
+    true_scene = build_setup(mug)
     files.append(render_trial(true_scene, p.pose, out / "grasp.png", p.spread, scene.pose, trial))
     files.append(
         render_trial(true_scene, p.best_single.pose, out / "best_single.png", p.best_single.spread, scene.pose, trial)

@@ -12,7 +12,7 @@ the full sizes.
 * ``placements`` (§6): six novel mugs (seeds 100-105 of the generator, the last without a handle),
   at 5 placements each (3 for the handle-less one): positions on a ±8 cm square and yaws spread over
   the circle, with sensor noise; top task; success / partial / failure and Table-2 causes per method.
-* ``solver_comparison``: the leave-one-out mug scenes planned with Laplace by L-BFGS and by
+* ``solver_comparison``: the leave-one-out mug cases planned with Laplace by L-BFGS and by
   Nelder-Mead (the paper's fminsearch): objective reached, evaluations, wall time, and the trial
   outcome of the grasp each picks.
 """
@@ -26,8 +26,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from catgrasp_jax.data import default_model
+from catgrasp_jax.experiments.cases import ExperimentCase, make_case
 from catgrasp_jax.experiments.methods import DENSITY_METHODS, METHODS, MethodRun, run_methods
-from catgrasp_jax.experiments.scenes import TestScene, make_test_scene
 from catgrasp_jax.experiments.scoring import CAUSES, compare, failure_cause, score_grasps
 from catgrasp_jax.objects import default_set, make_object
 from catgrasp_jax.perception.evaluation import pose_error
@@ -47,8 +47,8 @@ def _registration_errors(run: MethodRun) -> tuple[float, float]:
     if fits is None:
         return float("nan"), float("nan")
     best = int(np.argmin([f.epsilon for f in fits]))
-    dpos = float(np.linalg.norm(fits[best].pose[:2] - run.scene.pose[:2]))
-    _, ang = pose_error(fits[best].transform, run.scene.pose)
+    dpos = float(np.linalg.norm(fits[best].pose[:2] - run.case.pose[:2]))
+    _, ang = pose_error(fits[best].transform, run.case.pose)
     return dpos, ang
 
 
@@ -58,8 +58,8 @@ def _row(run: MethodRun, task: str, config: PlannerConfig, extra: dict | None = 
         dpos, dang = _registration_errors(run)
     stability = run.plan.candidate.stability if run.plan is not None else float("nan")
     row = {
-        "case": run.scene.name,
-        "object": run.scene.obj.name,
+        "case": run.case.name,
+        "object": run.case.obj.name,
         "task": task,
         "method": run.method,
         "outcome": OUTCOME_NAMES[run.score.outcome],
@@ -89,7 +89,7 @@ def _summary(runs_by_task: dict[str, list[MethodRun]]) -> dict:
     groups: dict[tuple[str, str], dict[str, MethodRun]] = {}
     for task, runs in runs_by_task.items():
         for r in runs:
-            groups.setdefault((task, r.scene.name), {})[r.method] = r
+            groups.setdefault((task, r.case.name), {})[r.method] = r
     out["cases"] = len(groups)
     for m in DENSITY_METHODS:
         for by in ("outcome", "epsilon"):
@@ -121,11 +121,11 @@ def leave_one_out(
     t0 = time.perf_counter()
     for i in tqdm(held, desc=f"leave-one-out {category}", disable=not progress):
         sub = model.subset([k for k in range(n) if k != i])
-        scene = make_test_scene(model.objects[i], seed=1000 * seed + i, name=f"{model.objects[i].name}")
+        case = make_case(model.objects[i], seed=1000 * seed + i, name=f"{model.objects[i].name}")
         for task in tasks:
             if not sub.demos_for(task):
                 continue
-            runs = run_methods([scene], sub, task, config, METHODS, trial)
+            runs = run_methods([case], sub, task, config, METHODS, trial)
             runs_by_task[task] += runs
             rows += [_row(r, task, config) for r in runs]
     summary = _summary(runs_by_task)
@@ -149,11 +149,11 @@ def tool_transfer(quick: bool = False, seed: int = 0, config: PlannerConfig = Pl
     """§5: the hammer model plans "use" grasps for the knives (Table 1)."""
     model = default_model("hammer")
     knives = default_set("knife")
-    scenes = [make_test_scene(k, seed=500 + 1000 * seed + j, name=k.name) for j, k in enumerate(knives)]
+    cases = [make_case(k, seed=500 + 1000 * seed + j, name=k.name) for j, k in enumerate(knives)]
     t0 = time.perf_counter()
-    runs = run_methods(scenes, model, "use", config, METHODS, _trial(quick))
+    runs = run_methods(cases, model, "use", config, METHODS, _trial(quick))
     rows = [_row(r, "use", config) for r in runs]
-    table = {s.name: {r.method: r.score.table_epsilon for r in runs if r.scene is s} for s in scenes}
+    table = {s.name: {r.method: r.score.table_epsilon for r in runs if r.case is s} for s in cases}
     summary = _summary({"use": runs})
     summary["table1"] = table
     summary["seconds"] = time.perf_counter() - t0
@@ -182,7 +182,7 @@ def placements(
     mugs = novel_mugs()
     if quick:
         mugs = mugs[:1] + mugs[-1:]
-    scenes: list[TestScene] = []
+    cases: list[ExperimentCase] = []
     for j, mug in enumerate(mugs):
         count = (
             (1 if quick else 3)
@@ -190,16 +190,16 @@ def placements(
             else (2 if quick else 5)
         )
         for k, pose in enumerate(placement_poses(count, 100 * seed + j)):
-            scenes.append(make_test_scene(mug, seed=10_000 + 100 * j + k, pose=pose, name=f"{mug.name}#{k}"))
+            cases.append(make_case(mug, seed=10_000 + 100 * j + k, pose=pose, name=f"{mug.name}#{k}"))
     t0 = time.perf_counter()
     runs: list[MethodRun] = []
-    for s in tqdm(scenes, desc="placements", disable=not progress):
+    for s in tqdm(cases, desc="placements", disable=not progress):
         runs += run_methods([s], model, "top", config, METHODS, _trial(quick))
     rows = []
-    # Registration errors per scene (the density runs hold the fits; best single shares them).
-    reg = {r.scene.name: _registration_errors(r) for r in runs if r.plan is not None}
+    # Registration errors per case (the density runs hold the fits; best single shares them).
+    reg = {r.case.name: _registration_errors(r) for r in runs if r.plan is not None}
     for r in runs:
-        dpos, dang = reg.get(r.scene.name, (0.0, 0.0))
+        dpos, dang = reg.get(r.case.name, (0.0, 0.0))
         # Best single's grasp is its model's own demonstration, stable there by training: stability 1.
         stab = r.plan.candidate.stability if r.plan is not None else 1.0
         cause = failure_cause(
@@ -215,12 +215,12 @@ def placements(
         # only (here failure or collision); ``not_success_rate`` also counts the partial ones.
         counts[m]["failure_rate"] = float(np.mean([row["outcome"] in ("failure", "collision") for row in mine]))
         counts[m]["not_success_rate"] = float(np.mean([row["outcome"] != "success" for row in mine]))
-    summary = {"counts": counts, "scenes": len(scenes), "seconds": time.perf_counter() - t0}
+    summary = {"counts": counts, "scenes": len(cases), "seconds": time.perf_counter() - t0}
     return {"experiment": "placements", "rows": rows, "summary": summary, "quick": quick}
 
 
 def solver_comparison(quick: bool = False, seed: int = 0, config: PlannerConfig = PlannerConfig()) -> dict:
-    """L-BFGS vs Nelder-Mead (Laplace) on the leave-one-out mug scenes (module docstring)."""
+    """L-BFGS vs Nelder-Mead (Laplace) on the leave-one-out mug cases (module docstring)."""
     model = default_model("mug")
     n = len(model.objects)
     held = range(min(n, 2)) if quick else range(n)
@@ -229,21 +229,21 @@ def solver_comparison(quick: bool = False, seed: int = 0, config: PlannerConfig 
     t0 = time.perf_counter()
     for i in held:
         sub = model.subset([k for k in range(n) if k != i])
-        scene = make_test_scene(model.objects[i], seed=1000 * seed + i, name=model.objects[i].name)
-        fits = register_many([scene.cloud], sub, config.registration, config.seed, 1)
+        case = make_case(model.objects[i], seed=1000 * seed + i, name=model.objects[i].name)
+        fits = register_many([case.cloud], sub, config.registration, config.seed, 1)
         for task in tasks:
             if not sub.demos_for(task):
                 continue
             for solver in ("lbfgs", "nelder_mead"):
                 cfg = dataclasses.replace(config, solver=solver, density="laplace")
-                plan_batch([scene.cloud], sub, task, cfg, fits=fits)  # warm-up (compile) outside the timing
+                plan_batch([case.cloud], sub, task, cfg, fits=fits)  # warm-up (compile) outside the timing
                 t1 = time.perf_counter()
-                p = plan_batch([scene.cloud], sub, task, cfg, fits=fits)[0]
+                p = plan_batch([case.cloud], sub, task, cfg, fits=fits)[0]
                 wall = time.perf_counter() - t1
-                score = score_grasps([scene], p.pose[None], np.array([p.spread]), _trial(quick))[0]
+                score = score_grasps([case], p.pose[None], np.array([p.spread]), _trial(quick))[0]
                 rows.append(
                     {
-                        "case": scene.name,
+                        "case": case.name,
                         "task": task,
                         "solver": solver,
                         "log_objective": float(p.result.log_objective),

@@ -1,8 +1,8 @@
 """Scoring a final grasp on the true object (evaluation only) and comparing methods.
 
 ``score_grasps`` runs the full trial schedule (``TrialConfig()``: close, lift, hold, six 1 s shakes)
-for each grasp on its scene's true object at its true pose, all in one ``run_trials`` call (the
-scenes' objects batched through ``object_index``). The comparison ranks outcomes success > partial >
+for each grasp on its case's true object at its true pose, all in one ``run_trials`` call (the
+cases' objects batched through ``object_index``). The comparison ranks outcomes success > partial >
 failure = collision; by epsilon, the result's epsilon with -1 for a grasp that is not a success (the
 paper's Table 1 convention), equal within ``EPS_TIE``.
 
@@ -24,9 +24,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from catgrasp_jax.experiments.scenes import TestScene
+from catgrasp_jax.experiments.cases import ExperimentCase
 from catgrasp_jax.sim import run_trials
-from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import COLLISION, FAILURE, PARTIAL, SUCCESS, TrialConfig
 
 __all__ = ["CAUSES", "EPS_TIE", "Score", "compare", "failure_cause", "score_grasps"]
@@ -50,17 +50,17 @@ class Score(NamedTuple):
 
 
 def score_grasps(
-    scenes: list[TestScene],
+    cases: list[ExperimentCase],
     poses: np.ndarray,
     spreads: np.ndarray,
     trial: TrialConfig = TrialConfig(),
     backend: str = "auto",
 ) -> list[Score]:
-    """Trial every grasp (N, 6) on its scene's true object at its true pose."""
-    if len(scenes) == 0:
+    """Trial every grasp (N, 6) on its case's true object at its true pose."""
+    if len(cases) == 0:
         return []
     objects, index = [], []
-    for s in scenes:
+    for s in cases:
         for k, o in enumerate(objects):
             if o is s.obj:
                 index.append(k)
@@ -68,11 +68,11 @@ def score_grasps(
         else:
             objects.append(s.obj)
             index.append(len(objects) - 1)
-    built = [build_scene(o) for o in objects]
+    built = [build_setup(o) for o in objects]
     res = run_trials(
         built,
         np.asarray(poses, float),
-        object_poses=np.stack([s.pose for s in scenes]),
+        object_poses=np.stack([s.pose for s in cases]),
         spread=np.asarray(spreads, float),
         config=trial,
         backend=backend,

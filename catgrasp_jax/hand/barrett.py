@@ -262,7 +262,7 @@ def add_barrett(spec: mujoco.MjSpec, prefix: str = "hand/", dims: BarrettDims = 
 
     The hand starts at the world origin; set the mocap target pose (and the palm's free joint to the
     same pose) to place it. Collision geoms get ``contype = conaffinity = 0``: the scene declares
-    explicit contact pairs (``catgrasp_jax.sim.scene``), so nothing collides unless a pair says so.
+    explicit contact pairs (``catgrasp_jax.sim.setup``), so nothing collides unless a pair says so.
 
     Returns:
       The names of the joints, actuators, geoms and bodies it created.

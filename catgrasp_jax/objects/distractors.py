@@ -11,7 +11,7 @@ with sizes spanning household objects (metres):
 Some cylinders fall inside the mug generator's ranges (a plain tumbler): by shape, one view of such a
 cylinder from a mug's handle side differs from a mug only by the handle. Their mass properties come
 from a density of 500 kg/m^3; they carry no collision primitives (the planner refuses them before
-any physics; ``sim.scene.build_scene`` is not meant for them).
+any physics; ``sim.setup.build_setup`` is not meant for them).
 """
 
 from __future__ import annotations

@@ -246,7 +246,7 @@ def import_mesh(
       scale: factor to metres (0.001 for millimetres); required when the mesh is plainly in mm.
       density: kg/m^3 for the mass properties; mass: the object's mass [kg] instead (the density is
         scaled to it). category: the object's category label, also choosing the plausible-mass range
-        (``MASS_RANGES``) and, for the tools, their rest (``sim.scene.table_height``). up: the
+        (``MASS_RANGES``) and, for the tools, their rest (``sim.setup.table_height``). up: the
         mesh's up axis (``normalise_mesh``). rest_height: how far above the table the object lies on a
         rest [m] (stored as ``params["rest_height"]``, used by every scene of it); None: the category's
         rule. threshold, max_pieces, max_vertices, seed, fast: CoACD's concavity

@@ -1,4 +1,4 @@
-"""Grasp simulation: scene assembly, the grasp trial (MJX batched and C MuJoCo reference), epsilon quality.
+"""Grasp simulation: setup assembly, the grasp trial (MJX batched and C MuJoCo reference), epsilon quality.
 
 Import the back ends from their modules (``catgrasp_jax.sim.mujoco_backend``,
 ``catgrasp_jax.sim.mjx_backend``) or use ``run_trials(..., backend="auto")``.

@@ -1,4 +1,4 @@
-"""One entry point for grasp trials: ``run_trials(scene, poses, backend="auto")``."""
+"""One entry point for grasp trials: ``run_trials(setup, poses, backend="auto")``."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.names import BACKENDS
 from catgrasp_jax.sim.quality import QualityOptions
-from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import TrialConfig, TrialResult
 
 __all__ = ["available_backends", "resolve_backend", "run_trials"]
@@ -36,7 +36,7 @@ def resolve_backend(backend: str = "auto") -> str:
 
 
 def run_trials(
-    scene: SceneModel | Sequence[SceneModel],
+    setup: TrialSetup | Sequence[TrialSetup],
     poses: np.ndarray,
     object_poses: np.ndarray | None = None,
     spread: np.ndarray | float | None = None,
@@ -47,10 +47,10 @@ def run_trials(
     quality: QualityOptions = QualityOptions(),
     fingers: np.ndarray | None = None,
 ) -> TrialResult:
-    """Run grasp trials of palm ``poses`` (N, 6) [m, rad] on ``scene`` with the chosen back end.
+    """Run grasp trials of palm ``poses`` (N, 6) [m, rad] on ``setup`` with the chosen back end.
 
     Both back ends take the same trial arguments (``run_trials_mjx`` and ``run_trials_mujoco``):
-    several scenes (objects of one category) with ``object_index`` (N,) batch over objects (the C back
+    several setups (objects of one category) with ``object_index`` (N,) batch over objects (the C back
     end runs each object's trials in its own rollout). ``mesh`` (``sharding.scene_mesh``) splits the
     MJX batch over several devices (ignored by the C and Warp back ends, which run on one).
     """
@@ -58,11 +58,11 @@ def run_trials(
     if which == "mjx":
         from catgrasp_jax.sim.mjx_backend import run_trials_mjx
 
-        return run_trials_mjx(scene, poses, object_poses, spread, config, object_index, quality, fingers, mesh=mesh)
+        return run_trials_mjx(setup, poses, object_poses, spread, config, object_index, quality, fingers, mesh=mesh)
     if which == "warp":
         from catgrasp_jax.sim.warp_backend import run_trials_warp
 
-        return run_trials_warp(scene, poses, object_poses, spread, config, object_index, quality, fingers)
+        return run_trials_warp(setup, poses, object_poses, spread, config, object_index, quality, fingers)
     from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
 
-    return run_trials_mujoco(scene, poses, object_poses, spread, config, object_index, quality, fingers)
+    return run_trials_mujoco(setup, poses, object_poses, spread, config, object_index, quality, fingers)

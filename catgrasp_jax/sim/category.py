@@ -1,8 +1,8 @@
-"""A category model's training objects as grasp-trial scenes, built once per model and passed down.
+"""A category model's training objects as grasp-trial setups, built once per model and passed down.
 
 The planner validates candidates on the registered training objects: ``simulated(model)`` builds
-their trial scenes the first time and keeps them in ``model.compiled``; every scene in turn keeps
-what the back ends compile for it (``SceneModel.compiled``: jitted MJX trials, open-hand shapes).
+their trial setups the first time and keeps them in ``model.compiled``; every setup in turn keeps
+what the back ends compile for it (``TrialSetup.compiled``: jitted MJX trials, open-hand shapes).
 A ``CategoryModel.subset`` or ``replace`` is a new model with its own.
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 from catgrasp_jax.sim.api import run_trials
 from catgrasp_jax.sim.clearance import HandShape, hand_shape
 from catgrasp_jax.sim.quality import QualityOptions
-from catgrasp_jax.sim.scene import SceneModel, build_scene
+from catgrasp_jax.sim.setup import TrialSetup, build_setup
 from catgrasp_jax.sim.trial import TrialConfig, TrialResult
 from catgrasp_jax.training.store import CategoryModel
 
@@ -24,13 +24,13 @@ __all__ = ["SimulatedCategory", "simulated"]
 
 @dataclass(frozen=True, eq=False)
 class SimulatedCategory:
-    """The trial scenes of one category model's training objects (``scenes[i]`` is object i)."""
+    """The trial setups of one category model's training objects (``setups[i]`` is object i)."""
 
-    scenes: tuple[SceneModel, ...]
+    setups: tuple[TrialSetup, ...]
 
     def hand_shape(self, spread: float) -> HandShape:
-        """The open hand at ``spread`` [rad] (``sim.clearance.hand_shape``; the hand is the same in every scene)."""
-        return hand_shape(self.scenes[0], spread)
+        """The open hand at ``spread`` [rad] (``sim.clearance.hand_shape``; the hand is the same in every setup)."""
+        return hand_shape(self.setups[0], spread)
 
     def run_trials(
         self,
@@ -44,9 +44,9 @@ class SimulatedCategory:
         quality: QualityOptions = QualityOptions(),
     ) -> TrialResult:
         """Trials of palm ``poses`` (N, 6) on the objects ``object_index`` (N,) placed at ``object_poses``
-        (N, 6): ``sim.run_trials`` over this category's scenes."""
+        (N, 6): ``sim.run_trials`` over this category's setups."""
         return run_trials(
-            list(self.scenes),
+            list(self.setups),
             poses,
             object_poses=object_poses,
             spread=spread,
@@ -61,5 +61,5 @@ class SimulatedCategory:
 def simulated(model: CategoryModel) -> SimulatedCategory:
     """``model``'s ``SimulatedCategory``, built on first use and kept in ``model.compiled``."""
     return model.compiled.get_or_build(
-        "simulated", lambda: SimulatedCategory(tuple(build_scene(o) for o in model.objects))
+        "simulated", lambda: SimulatedCategory(tuple(build_setup(o) for o in model.objects))
     )

@@ -5,7 +5,7 @@ fine on every model may still pass through the part of the real object the camer
 tests the open pre-shape against the observed cloud itself.
 
 The open hand's geometry relative to its palm depends only on the spread, so it is computed once per
-spread (``hand_shape``: C MuJoCo forward kinematics of the scene's hand with the palm at the origin)
+spread (``hand_shape``: C MuJoCo forward kinematics of the setup's hand with the palm at the origin)
 and every pose then needs only a change of frame of the points (``points_in_hand``, NumPy-vectorised
 over poses x points). Capsules are tested as segment distances, boxes in their own frame; a point
 counts as inside when it lies deeper than ``margin`` [m] (sensor noise is a few millimetres).
@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from catgrasp_jax.geometry import euler_to_matrix
-from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
 
 __all__ = ["HandShape", "hand_shape", "points_in_hand"]
@@ -41,15 +41,15 @@ class HandShape(NamedTuple):
     box_half: np.ndarray
 
 
-def _shape(scene: SceneModel, spread: float) -> HandShape:
-    model = scene.model
+def _shape(setup: TrialSetup, spread: float) -> HandShape:
+    model = setup.model
     data = mujoco.MjData(model)
     palm7 = np.asarray(pose_to_qpos7(np.zeros(6)))
     far7 = np.array([10.0, 10.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # the object out of the way (unused)
-    data.qpos[:] = np.asarray(initial_qpos(scene, palm7, far7, np.float64(spread)))
+    data.qpos[:] = np.asarray(initial_qpos(setup, palm7, far7, np.float64(spread)))
     mujoco.mj_kinematics(model, data)
     caps_a, caps_b, caps_r, box_c, box_r, box_h = [], [], [], [], [], []
-    for g in scene.hand_geoms:
+    for g in setup.hand_geoms:
         pos, rot, size = data.geom_xpos[g].copy(), data.geom_xmat[g].reshape(3, 3).copy(), model.geom_size[g]
         if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
             half = rot[:, 2] * size[1]
@@ -72,10 +72,10 @@ def _shape(scene: SceneModel, spread: float) -> HandShape:
     )
 
 
-def hand_shape(scene: SceneModel, spread: float = 0.0) -> HandShape:
+def hand_shape(setup: TrialSetup, spread: float = 0.0) -> HandShape:
     """The open pre-shape (flexion 0, distal at its coupling offset) at ``spread`` [rad], palm frame."""
     spread = float(spread)
-    return scene.compiled.get_or_build(("hand_shape", spread), lambda: _shape(scene, spread))
+    return setup.compiled.get_or_build(("hand_shape", spread), lambda: _shape(setup, spread))
 
 
 def points_in_hand(poses: np.ndarray, points: np.ndarray, shape: HandShape, margin: float = 0.003) -> np.ndarray:

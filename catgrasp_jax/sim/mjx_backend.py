@@ -31,8 +31,9 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back e
 
 from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
-from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
+    ContactSet,
     StepControls,
     TrialConfig,
     TrialResult,
@@ -85,54 +86,55 @@ OBJECT_FIELDS = (
 )
 
 
-def object_fields(scenes: Sequence[SceneModel]) -> dict[str, jax.Array]:
+def object_fields(setups: Sequence[TrialSetup]) -> dict[str, jax.Array]:
     """Stack the model fields that differ between objects of one category: (num_objects, ...) each.
 
     Raises:
-      CatgraspInputError: if the scenes do not share their topology (different primitive types or
+      CatgraspInputError: if the setups do not share their topology (different primitive types or
         counts), which MJX cannot batch.
     """
-    check_one_topology(scenes)
-    fields = {f: jnp.asarray(np.stack([getattr(sc.model, f) for sc in scenes])) for f in OBJECT_FIELDS}
-    fields["mass"] = jnp.asarray([sc.obj.mass for sc in scenes], jnp.float32)
-    fields["max_radius"] = jnp.asarray([sc.obj.max_radius for sc in scenes], jnp.float32)
+    check_one_topology(setups)
+    fields = {f: jnp.asarray(np.stack([getattr(sc.model, f) for sc in setups])) for f in OBJECT_FIELDS}
+    fields["mass"] = jnp.asarray([sc.obj.mass for sc in setups], jnp.float32)
+    fields["max_radius"] = jnp.asarray([sc.obj.max_radius for sc in setups], jnp.float32)
     return fields
 
 
-def _contacts(d):
+def _contacts(d) -> ContactSet:
     c = d._impl.contact
-    return c.dist, c.pos, c.frame[..., 0, :], c.geom1, c.geom2
+    return ContactSet(c.dist, c.pos, c.frame[..., 0, :], c.geom1, c.geom2)
 
 
-def _build_trial_function(scene: SceneModel, config: TrialConfig, quality: QualityOptions):
-    model = mjx.put_model(scene.model)
-    sched = make_schedule(scene, config)
+def _build_trial_function(setup: TrialSetup, config: TrialConfig, quality: QualityOptions):
+    model = mjx.put_model(setup.model)
+    sched = make_schedule(setup, config)
     inputs = tuple(jnp.asarray(a) for a in (sched.flex, sched.lift, sched.accel, sched.hold))
     worlds = tuple(jnp.asarray(a) for a in sched.disturbance_rows())  # (W, D, ...) each
     close = sched.close_steps
     carried = sched.close_steps + sched.lift_steps
-    hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
+    hand_geoms, object_geoms = jnp.asarray(setup.hand_geoms), jnp.asarray(setup.object_geoms)
 
     def rollout(m, d, rows, hand7, obj7, spread, fingers, fields, lock):
         def step(d, row):
-            c = step_controls(scene, *row, hand7, obj7, spread, fields["mass"], fingers=fingers, lock=lock, xp=jnp)
+            c = step_controls(setup, *row, hand7, obj7, spread, fields["mass"], fingers=fingers, lock=lock, xp=jnp)
             return mjx.step(m, with_controls(d, c)), None
 
         return jax.lax.scan(step, d, rows)[0]
 
     def grasp(hand7, obj7, spread, fingers, fields):
         """Place, close, read the contacts, lock the drives, lift and hold: the shared part of a trial."""
-        m, qpos, d = _placed(scene, model, hand7, obj7, spread, fields)
-        _, _, _, depth0 = contact_readout(hand_geoms, object_geoms, *_contacts(d))
+        m, qpos, d = _placed(setup, model, hand7, obj7, spread, fields)
+        _, _, _, depth0 = contact_readout(hand_geoms, object_geoms, _contacts(d))
         args = (hand7, obj7, spread, fingers, fields)
         d = rollout(m, d, jax.tree_util.tree_map(lambda x: x[:close], inputs), *args, None)
         d = mjx.forward(m, d)
-        dist, pos, normal, g1, g2 = _contacts(d)
-        mask, inward, count, _ = contact_readout(hand_geoms, object_geoms, dist, pos, normal, g1, g2)
-        com = d.xipos[scene.object_body]
+        contacts = _contacts(d)
+        pos = contacts.pos
+        mask, inward, count, _ = contact_readout(hand_geoms, object_geoms, contacts)
+        com = d.xipos[setup.object_body]
         eps = epsilon_quality(pos, inward, mask, com, fields["max_radius"], options=quality)
         finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
-        lock = lock_targets(scene, d.qpos, xp=jnp)
+        lock = lock_targets(setup, d.qpos, xp=jnp)
         d = rollout(m, d, jax.tree_util.tree_map(lambda x: x[close:carried], inputs), *args, lock)
         # The closed grasp's contacts go back too, for the host's exact small epsilons.
         return d, (qpos, d.qpos, depth0, eps, count, finite, lock), (pos, inward, mask, com)
@@ -144,7 +146,7 @@ def _build_trial_function(scene: SceneModel, config: TrialConfig, quality: Quali
         end = rollout(m, d, rows, hand7, obj7, spread, fingers, fields, lock)
         finite = finite & jnp.all(jnp.isfinite(end.qpos)) & jnp.all(jnp.isfinite(end.qvel))
         return classify(
-            scene.palm_qpos, scene.object_qpos, config, qpos, qpos_carried, end.qpos, depth0, eps, count, finite
+            setup.palm_qpos, setup.object_qpos, config, qpos, qpos_carried, end.qpos, depth0, eps, count, finite
         )
 
     def batched(hand7, obj7, spread, fingers, object_index, fields):
@@ -166,22 +168,22 @@ def _object_model(model, fields):
     return model.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
 
 
-def _placed(scene: SceneModel, model, hand7, obj7, spread, fields):
+def _placed(setup: TrialSetup, model, hand7, obj7, spread, fields):
     """Step 1 of the trial: the object's model fields swapped in, the hand placed open; after
     ``mjx.forward``. Returns (model, initial qpos, data)."""
     m = _object_model(model, fields)
-    d = open_hand_data(scene, mjx.make_data(m), hand7, obj7, spread)
+    d = open_hand_data(setup, mjx.make_data(m), hand7, obj7, spread)
     return m, d.qpos, mjx.forward(m, d)
 
 
-def open_hand_data(scene: SceneModel, d, hand7: jax.Array, obj7: jax.Array, spread: jax.Array):
+def open_hand_data(setup: TrialSetup, d, hand7: jax.Array, obj7: jax.Array, spread: jax.Array):
     """Step 1 of the trial on fresh MJX data ``d`` (either implementation): the palm (7,) and the
     object (7,) placed, their mocap targets (the palm's and the object anchor's) set, the fingers open
     at ``spread`` [rad] and their servos commanded there (distal at its coupling offset)."""
-    mocap_pos = d.mocap_pos.at[scene.mocap].set(hand7[:3]).at[scene.anchor_mocap].set(obj7[:3])
-    mocap_quat = d.mocap_quat.at[scene.mocap].set(hand7[3:]).at[scene.anchor_mocap].set(obj7[3:])
-    ctrl0 = jnp.zeros(scene.model.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
-    qpos = initial_qpos(scene, hand7, obj7, spread)
+    mocap_pos = d.mocap_pos.at[setup.mocap].set(hand7[:3]).at[setup.anchor_mocap].set(obj7[:3])
+    mocap_quat = d.mocap_quat.at[setup.mocap].set(hand7[3:]).at[setup.anchor_mocap].set(obj7[3:])
+    ctrl0 = jnp.zeros(setup.model.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
+    qpos = initial_qpos(setup, hand7, obj7, spread)
     return d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
 
 
@@ -196,14 +198,14 @@ def with_controls(d, c: StepControls):
     )
 
 
-def _build_screen_function(scene: SceneModel):
+def _build_screen_function(setup: TrialSetup):
     """The jitted batched placement check: (N,) initial penetration [m], one ``mjx.forward`` each."""
-    model = mjx.put_model(scene.model)
-    hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
+    model = mjx.put_model(setup.model)
+    hand_geoms, object_geoms = jnp.asarray(setup.hand_geoms), jnp.asarray(setup.object_geoms)
 
     def depth(hand7, obj7, spread, fields):
-        _, _, d = _placed(scene, model, hand7, obj7, spread, fields)
-        return contact_readout(hand_geoms, object_geoms, *_contacts(d))[3]
+        _, _, d = _placed(setup, model, hand7, obj7, spread, fields)
+        return contact_readout(hand_geoms, object_geoms, _contacts(d))[3]
 
     def batched(hand7, obj7, spread, object_index, fields):
         per_trial = jax.tree_util.tree_map(lambda x: x[object_index], fields)
@@ -212,28 +214,28 @@ def _build_screen_function(scene: SceneModel):
     return jax.jit(batched)
 
 
-def trial_function(scene: SceneModel, config: TrialConfig = TrialConfig(), quality: QualityOptions = QualityOptions()):
+def trial_function(setup: TrialSetup, config: TrialConfig = TrialConfig(), quality: QualityOptions = QualityOptions()):
     """The jitted batched trial ``f(hand7 (N,7), obj7 (N,7), spread (N,), fingers (N,3), object_index (N,),
     fields)``.
 
     Returns (``TrialResult``, (pos (N, K, 3), inward normals (N, K, 3), mask (N, K), com (N, 3))): the
     results with the JAX search's epsilon, and the closed grasp's contacts (hand-object slots in
-    ``mask``) for ``quality.exact_small_epsilon``. Compiled once per (scene, config, quality);
-    ``fields`` comes from ``object_fields``. The program is kept in ``scene.compiled``.
+    ``mask``) for ``quality.exact_small_epsilon``. Compiled once per (setup, config, quality);
+    ``fields`` comes from ``object_fields``. The program is kept in ``setup.compiled``.
     """
-    return scene.compiled.get_or_build(
-        ("mjx_trial", config, quality), lambda: _build_trial_function(scene, config, quality)
+    return setup.compiled.get_or_build(
+        ("mjx_trial", config, quality), lambda: _build_trial_function(setup, config, quality)
     )
 
 
-def screen_function(scene: SceneModel):
+def screen_function(setup: TrialSetup):
     """The jitted batched placement check ``f(hand7, obj7, spread, object_index, fields)`` -> (N,)
-    initial penetration [m]; kept in ``scene.compiled``."""
-    return scene.compiled.get_or_build("mjx_screen", lambda: _build_screen_function(scene))
+    initial penetration [m]; kept in ``setup.compiled``."""
+    return setup.compiled.get_or_build("mjx_screen", lambda: _build_screen_function(setup))
 
 
 def run_trials_mjx(
-    scene: SceneModel | Sequence[SceneModel],
+    setup: TrialSetup | Sequence[TrialSetup],
     poses: np.ndarray,
     object_poses: np.ndarray | None = None,
     spread: np.ndarray | float | None = None,
@@ -251,7 +253,7 @@ def run_trials_mjx(
     into calls of their own (padded as below).
 
     Args:
-      scene: one scene, or several scenes of one category (same topology); then ``object_index``
+      setup: one setup, or several setups of one category (same topology); then ``object_index``
         (N,) says which object each trial grasps (default: all the first).
       poses, object_poses, spread, config, quality, fingers: as ``run_trials_mujoco``.
       mesh: a ``sharding.scene_mesh``: the trials are split over its devices (padded to a multiple
@@ -262,12 +264,12 @@ def run_trials_mjx(
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
-    scenes, index, hand7, obj7, spread, fingers = trial_batch(
-        scene, poses, object_poses, spread, config, fingers, object_index
+    setups, index, hand7, obj7, spread, fingers = trial_batch(
+        setup, poses, object_poses, spread, config, fingers, object_index
     )
     n = hand7.shape[0]
-    base = scenes[0]
-    fields = object_fields(scenes)
+    base = setups[0]
+    fields = object_fields(setups)
     if config.disturbances == "parallel" and jax.default_backend() == "cpu":
         # XLA on the CPU (jaxlib 0.10.2) never returned from a call of 16 trials x 6 worlds (threads
         # idle, no error), while 8 x 6 and 64 x 1 ran: such calls run in chunks of 8 there.

@@ -27,8 +27,9 @@ from tqdm.auto import tqdm
 
 from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, exact_small_epsilon
-from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
+    ContactSet,
     Schedule,
     TrialConfig,
     TrialResult,
@@ -59,27 +60,6 @@ _CONTROL_SPEC = int(
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 
 
-class ContactSet(NamedTuple):
-    """A padded contact list (K slots) in the MJX layout: dist (K,), pos (K, 3), normal (K, 3), geoms."""
-
-    dist: np.ndarray
-    pos: np.ndarray
-    normal: np.ndarray
-    geom1: np.ndarray
-    geom2: np.ndarray
-
-    @classmethod
-    def empty(cls, slots: int) -> ContactSet:
-        """``slots`` unused slots: dist +1 (separated), normal +z, geoms -1."""
-        return cls(
-            np.ones(slots),
-            np.zeros((slots, 3)),
-            np.tile([0.0, 0.0, 1.0], (slots, 1)),
-            np.full(slots, -1, dtype=np.int32),
-            np.full(slots, -1, dtype=np.int32),
-        )
-
-
 def read_contacts(data: mujoco.MjData, slots: int) -> ContactSet:
     """The deepest ``slots`` contacts of ``data`` (after ``mj_forward``), padded with dist = +1."""
     n = data.ncon
@@ -97,7 +77,7 @@ def read_contacts(data: mujoco.MjData, slots: int) -> ContactSet:
 
 
 def _controls(
-    scene: SceneModel,
+    setup: TrialSetup,
     sched: Schedule,
     hand7: np.ndarray,
     obj7: np.ndarray,
@@ -117,12 +97,12 @@ def _controls(
     if world is not None:
         rows[2] = rows[2] + world[:, None, :]
     c = step_controls(
-        scene,
+        setup,
         *rows,
         hand7[:, None],
         obj7[:, None],
         spread[:, None],
-        scene.obj.mass,
+        setup.obj.mass,
         fingers=None if fingers is None else fingers[:, None],
         lock=None if lock is None else lock[:, None],
     )
@@ -132,23 +112,23 @@ def _controls(
 
 
 def _set_initial(
-    scene: SceneModel, data: mujoco.MjData, qpos: np.ndarray, hand7: np.ndarray, obj7: np.ndarray, spread: float
+    setup: TrialSetup, data: mujoco.MjData, qpos: np.ndarray, hand7: np.ndarray, obj7: np.ndarray, spread: float
 ) -> None:
-    mujoco.mj_resetData(scene.model, data)
+    mujoco.mj_resetData(setup.model, data)
     data.qpos[:] = qpos
-    data.mocap_pos[scene.mocap] = hand7[:3]
-    data.mocap_quat[scene.mocap] = hand7[3:]
-    data.mocap_pos[scene.anchor_mocap] = obj7[:3]
-    data.mocap_quat[scene.anchor_mocap] = obj7[3:]
+    data.mocap_pos[setup.mocap] = hand7[:3]
+    data.mocap_quat[setup.mocap] = hand7[3:]
+    data.mocap_pos[setup.anchor_mocap] = obj7[:3]
+    data.mocap_quat[setup.anchor_mocap] = obj7[3:]
     data.eq_active[:] = 1
     data.ctrl[:] = 0.0
     data.ctrl[0] = spread
     data.ctrl[4:7] = BARRETT.distal_offset
-    mujoco.mj_forward(scene.model, data)
+    mujoco.mj_forward(setup.model, data)
 
 
-def _slots(scene: SceneModel) -> int:
-    return int(scene.physics.max_contact_points)
+def _slots(setup: TrialSetup) -> int:
+    return int(setup.physics.max_contact_points)
 
 
 def _hand_object_only(contacts: list[ContactSet], keeps: list[np.ndarray], slots: int) -> list[ContactSet]:
@@ -169,9 +149,9 @@ def _hand_object_only(contacts: list[ContactSet], keeps: list[np.ndarray], slots
     return out
 
 
-def _hand_object_slots(scene: SceneModel, contacts: list[ContactSet]) -> list[np.ndarray]:
+def _hand_object_slots(setup: TrialSetup, contacts: list[ContactSet]) -> list[np.ndarray]:
     """Indices of each set's touching hand-object contacts (``trial.contact_readout``'s mask)."""
-    hand, obj = scene.hand_geoms, scene.object_geoms
+    hand, obj = setup.hand_geoms, setup.object_geoms
     out = []
     for c in contacts:
         g1h, g2h = np.isin(c.geom1, hand), np.isin(c.geom2, hand)
@@ -187,24 +167,24 @@ _QUALITY_SLOTS = 16
 _QUALITY_SINGLE_MAX = 4
 
 
-def _quality_batch(scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
+def _quality_batch(setup: TrialSetup, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
     """Hand-object epsilon and contact count of each contact set, (n,) each.
 
     The sets are cut to their hand-object contacts (``_hand_object_only``) in 16 slots where they all
-    fit, else in the scene's full ``max_contact_points``; up to 4 sets run one by one, more are padded
+    fit, else in the setup's full ``max_contact_points``; up to 4 sets run one by one, more are padded
     to the next power of two (>= 8) by repeating the first. Values below ``options.exact_below`` are
     then qhull's (``quality.exact_small_epsilon``).
     """
-    eps, count, mask, inward, pos = _search_quality(scene, contacts, com, options)
-    return exact_small_epsilon(eps, pos, inward, mask, np.asarray(com), scene.max_radius, options), count
+    eps, count, mask, inward, pos = _search_quality(setup, contacts, com, options)
+    return exact_small_epsilon(eps, pos, inward, mask, np.asarray(com), setup.max_radius, options), count
 
 
-def _search_quality(scene: SceneModel, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
+def _search_quality(setup: TrialSetup, contacts: list[ContactSet], com: np.ndarray, options: QualityOptions):
     """The JAX search's epsilon (n,) and hand-object contact count (n,) of each set, and the read-out
     of the sets cut to those contacts: mask (n, slots), inward normals and points (n, slots, 3)."""
     n = len(contacts)
-    keeps = _hand_object_slots(scene, contacts)
-    slots = _QUALITY_SLOTS if max(len(k) for k in keeps) <= _QUALITY_SLOTS else _slots(scene)
+    keeps = _hand_object_slots(setup, contacts)
+    slots = _QUALITY_SLOTS if max(len(k) for k in keeps) <= _QUALITY_SLOTS else _slots(setup)
     contacts = _hand_object_only(contacts, keeps, slots)
     com = np.asarray(com)
 
@@ -215,15 +195,17 @@ def _search_quality(scene: SceneModel, contacts: list[ContactSet], com: np.ndarr
 
         with jax.default_device(jax.devices("cpu")[0]):
             eps, count, _, mask, inward = grasp_metrics(
-                jnp.asarray(scene.hand_geoms),
-                jnp.asarray(scene.object_geoms),
-                stack("dist", jnp.float32),
-                stack("pos", jnp.float32),
-                stack("normal", jnp.float32),
-                stack("geom1"),
-                stack("geom2"),
+                jnp.asarray(setup.hand_geoms),
+                jnp.asarray(setup.object_geoms),
+                ContactSet(
+                    stack("dist", jnp.float32),
+                    stack("pos", jnp.float32),
+                    stack("normal", jnp.float32),
+                    stack("geom1"),
+                    stack("geom2"),
+                ),
                 jnp.asarray(centres, jnp.float32),
-                jnp.float32(scene.max_radius),
+                jnp.float32(setup.max_radius),
                 options=options,
             )
         return np.asarray(eps), np.asarray(count), np.asarray(mask), np.asarray(inward)
@@ -237,12 +219,12 @@ def _search_quality(scene: SceneModel, contacts: list[ContactSet], com: np.ndarr
     return (*(a[:n] for a in run([contacts[i] for i in pad], com[pad])), pos)
 
 
-def _penetration(scene: SceneModel, contacts: list[ContactSet]) -> np.ndarray:
+def _penetration(setup: TrialSetup, contacts: list[ContactSet]) -> np.ndarray:
     """Deepest initial hand penetration [m] of each contact set."""
     with jax.default_device(jax.devices("cpu")[0]):
         depth = hand_penetration(
-            jnp.asarray(scene.hand_geoms),
-            jnp.asarray(scene.object_geoms),
+            jnp.asarray(setup.hand_geoms),
+            jnp.asarray(setup.object_geoms),
             jnp.asarray(np.stack([c.dist for c in contacts]), jnp.float32),
             jnp.asarray(np.stack([c.geom1 for c in contacts])),
             jnp.asarray(np.stack([c.geom2 for c in contacts])),
@@ -250,18 +232,18 @@ def _penetration(scene: SceneModel, contacts: list[ContactSet]) -> np.ndarray:
     return np.asarray(depth)
 
 
-def _classify(scene, config, *arrays) -> TrialResult:
+def _classify(setup, config, *arrays) -> TrialResult:
     with jax.default_device(jax.devices("cpu")[0]):
         args = [jnp.asarray(a, jnp.float32) if np.asarray(a).dtype.kind == "f" else jnp.asarray(a) for a in arrays]
-        res = classify_batch(scene.palm_qpos, scene.object_qpos, config, *args)
+        res = classify_batch(setup.palm_qpos, setup.object_qpos, config, *args)
     return jax.tree_util.tree_map(np.asarray, res)
 
 
-def _initial_qpos_batch(scene: SceneModel, h7: np.ndarray, o7: np.ndarray, sp: np.ndarray, size: int) -> np.ndarray:
+def _initial_qpos_batch(setup: TrialSetup, h7: np.ndarray, o7: np.ndarray, sp: np.ndarray, size: int) -> np.ndarray:
     """(n, nq) ``trial.initial_qpos`` rows by one jitted vmap over ``size`` (padded) rows: it compiles
-    once per scene model instead of once per primitive and batch size in eager mode."""
-    fn = scene.compiled.get_or_build(
-        "initial_qpos", lambda: jax.jit(jax.vmap(lambda a, b, c: initial_qpos(scene, a, b, c)))
+    once per setup model instead of once per primitive and batch size in eager mode."""
+    fn = setup.compiled.get_or_build(
+        "initial_qpos", lambda: jax.jit(jax.vmap(lambda a, b, c: initial_qpos(setup, a, b, c)))
     )
     n = len(h7)
     pad = list(range(n)) + [0] * (size - n)
@@ -271,7 +253,7 @@ def _initial_qpos_batch(scene: SceneModel, h7: np.ndarray, o7: np.ndarray, sp: n
 
 
 def run_trials_mujoco(
-    scene: SceneModel | Sequence[SceneModel],
+    setup: TrialSetup | Sequence[TrialSetup],
     poses: np.ndarray,
     object_poses: np.ndarray | None = None,
     spread: np.ndarray | float | None = None,
@@ -288,7 +270,7 @@ def run_trials_mujoco(
     The arguments up to ``fingers`` are ``run_trials_mjx``'s, in its order.
 
     Args:
-      scene: one compiled scene (``build_scene``), or several (objects of one category, or of any: C
+      setup: one compiled setup (``build_setup``), or several (objects of one category, or of any: C
         MuJoCo runs each object's trials in a rollout of its own model); then ``object_index`` (N,)
         says which object each trial grasps (default: all the first).
       poses: palm poses in the world frame. object_poses: optional (N, 6) or (6,) object placements
@@ -301,18 +283,18 @@ def run_trials_mujoco(
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
-    scenes, index, hand7, obj7, spread, fingers = trial_batch(
-        scene, poses, object_poses, spread, config, fingers, object_index
+    setups, index, hand7, obj7, spread, fingers = trial_batch(
+        setup, poses, object_poses, spread, config, fingers, object_index
     )
     n = hand7.shape[0]
-    groups = [(k, np.flatnonzero(index == k)) for k in range(len(scenes))]
+    groups = [(k, np.flatnonzero(index == k)) for k in range(len(setups))]
     groups = [(k, sel) for k, sel in groups if len(sel)]
     threads = nthread or len(os.sched_getaffinity(0))
 
     def run(group: tuple[int, np.ndarray], threads: int) -> tuple[np.ndarray, TrialResult]:
         k, sel = group
         inputs = (hand7[sel], obj7[sel], spread[sel], fingers[sel])
-        return sel, _run_scene(scenes[k], *inputs, config, quality, threads, chunk, progress)
+        return sel, _run_setup(setups[k], *inputs, config, quality, threads, chunk, progress)
 
     if len(groups) > 1 and threads > 1 and max(len(sel) for _, sel in groups) < threads:
         # Few trials per object (the planner's validation: a candidate on 3 models): the objects'
@@ -326,8 +308,8 @@ def run_trials_mujoco(
     return merge_results(n, parts)
 
 
-def _run_scene(
-    scene: SceneModel,
+def _run_setup(
+    setup: TrialSetup,
     hand7: np.ndarray,
     obj7: np.ndarray,
     spread: np.ndarray,
@@ -338,9 +320,9 @@ def _run_scene(
     chunk: int,
     progress: bool,
 ) -> TrialResult:
-    """The trials of one scene from validated inputs (``trial.batch_inputs``)."""
-    sched = make_schedule(scene, config)
-    m = scene.model
+    """The trials of one setup from validated inputs (``trial.batch_inputs``)."""
+    sched = make_schedule(setup, config)
+    m = setup.model
     nthread = nthread or len(os.sched_getaffinity(0))
     probe = mujoco.MjData(m)
     nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
@@ -351,16 +333,16 @@ def _run_scene(
     depth0 = np.empty(total)
     for lo in range(0, total, chunk):
         hi = min(lo + chunk, total)
-        q0[lo:hi] = _initial_qpos_batch(scene, hand7[lo:hi], obj7[lo:hi], spread[lo:hi], chunk)
+        q0[lo:hi] = _initial_qpos_batch(setup, hand7[lo:hi], obj7[lo:hi], spread[lo:hi], chunk)
         start_contacts = []
         for i in range(lo, hi):
-            _set_initial(scene, probe, q0[i], hand7[i], obj7[i], spread[i])
-            start_contacts.append(read_contacts(probe, _slots(scene)))
+            _set_initial(setup, probe, q0[i], hand7[i], obj7[i], spread[i])
+            start_contacts.append(read_contacts(probe, _slots(setup)))
             mujoco.mj_getState(m, probe, state0[i], _STATE_SPEC)
         # Padded to a bucket size (8, 16, 32 ... chunk; repeating the first) so that the jitted
         # read-out compiles once per bucket, not once per batch size.
         size = min(chunk, padded_batch_size(hi - lo))
-        depth0[lo:hi] = _penetration(scene, start_contacts + [start_contacts[0]] * (size - (hi - lo)))[: hi - lo]
+        depth0[lo:hi] = _penetration(setup, start_contacts + [start_contacts[0]] * (size - (hi - lo)))[: hi - lo]
     live = np.flatnonzero(depth0 <= config.collision_depth)
     dead = np.flatnonzero(depth0 > config.collision_depth)
     parts = [(dead, collision_result(depth0[dead]))]
@@ -373,7 +355,7 @@ def _run_scene(
             sel = live[lo : lo + chunk]
             h7, o7, sp, fg = hand7[sel], obj7[sel], spread[sel], fingers[sel]
             n = len(sel)
-            ctrl_a = _controls(scene, sched, h7, o7, sp, 0, sched.close_steps, fingers=fg)
+            ctrl_a = _controls(setup, sched, h7, o7, sp, 0, sched.close_steps, fingers=fg)
             states_a, _ = runner.rollout(m, datas, state0[sel], ctrl_a, control_spec=_CONTROL_SPEC)
             state_grasp = states_a[:, -1]
             grasp_contacts, warm, com = [], np.empty((n, m.nv)), np.empty((n, 3))
@@ -381,12 +363,12 @@ def _run_scene(
                 mujoco.mj_setState(m, probe, state_grasp[i], _STATE_SPEC)
                 mujoco.mj_setState(m, probe, ctrl_a[i, -1], _CONTROL_SPEC)
                 mujoco.mj_forward(m, probe)
-                grasp_contacts.append(read_contacts(probe, _slots(scene)))
+                grasp_contacts.append(read_contacts(probe, _slots(setup)))
                 warm[i] = probe.qacc
-                com[i] = probe.xipos[scene.object_body]
+                com[i] = probe.xipos[setup.object_body]
             carried = sched.close_steps + sched.lift_steps
-            lock = lock_targets(scene, state_grasp[:, 1 : 1 + m.nq])
-            ctrl_b = _controls(scene, sched, h7, o7, sp, sched.close_steps, carried, lock)
+            lock = lock_targets(setup, state_grasp[:, 1 : 1 + m.nq])
+            ctrl_b = _controls(setup, sched, h7, o7, sp, sched.close_steps, carried, lock)
             states_b, _ = runner.rollout(
                 m, datas, state_grasp, ctrl_b, control_spec=_CONTROL_SPEC, initial_warmstart=warm
             )
@@ -394,7 +376,7 @@ def _run_scene(
             w = sched.worlds
             rep = functools.partial(np.repeat, repeats=w, axis=0)
             world = np.tile(sched.world_accel, (n, 1))
-            ctrl_c = _controls(scene, sched, rep(h7), rep(o7), rep(sp), carried, sched.steps, rep(lock), world=world)
+            ctrl_c = _controls(setup, sched, rep(h7), rep(o7), rep(sp), carried, sched.steps, rep(lock), world=world)
             states_c, _ = runner.rollout(m, datas, rep(states_b[:, -1]), ctrl_c, control_spec=_CONTROL_SPEC)
             qpos_carried = states_b[:, -1, 1 : 1 + m.nq]
             qpos_end = states_c[:, -1, 1 : 1 + m.nq]
@@ -405,9 +387,9 @@ def _run_scene(
             rows = n * w
             size = min(chunk * w, padded_batch_size(rows))
             pad = list(range(rows)) + [0] * (size - rows)
-            eps, count = _quality_batch(scene, grasp_contacts, com, quality)
+            eps, count = _quality_batch(setup, grasp_contacts, com, quality)
             per_world = _classify(
-                scene,
+                setup,
                 config,
                 rep(q0[sel])[pad],
                 rep(qpos_carried)[pad],
@@ -440,7 +422,7 @@ class Trajectory(NamedTuple):
 
 
 def run_trial_steps(
-    scene: SceneModel,
+    setup: TrialSetup,
     pose: np.ndarray,
     object_pose: np.ndarray | None = None,
     spread: float | None = None,
@@ -454,15 +436,15 @@ def run_trial_steps(
     A colliding placement is simulated to the end all the same (its trajectory shows what happens),
     but its result is ``trial.collision_result``'s, as in the batched back ends.
     """
-    hand7, obj7, sp, fg = batch_inputs(scene, pose, object_pose, spread, config, fingers)
+    hand7, obj7, sp, fg = batch_inputs(setup, pose, object_pose, spread, config, fingers)
     h7, o7, sp, fg = hand7[0], obj7[0], float(sp[0]), fg[0]
-    sched = make_schedule(scene, config)
-    m = scene.model
+    sched = make_schedule(setup, config)
+    m = setup.model
     data = mujoco.MjData(m)
     with jax.default_device(jax.devices("cpu")[0]):
-        q0 = np.asarray(initial_qpos(scene, jnp.asarray(h7), jnp.asarray(o7), jnp.asarray(sp)), dtype=np.float64)
-    _set_initial(scene, data, q0, h7, o7, sp)
-    start = read_contacts(data, _slots(scene))
+        q0 = np.asarray(initial_qpos(setup, jnp.asarray(h7), jnp.asarray(o7), jnp.asarray(sp)), dtype=np.float64)
+    _set_initial(setup, data, q0, h7, o7, sp)
+    start = read_contacts(data, _slots(setup))
     frames = []
     state = {"grasp": None, "com": None, "lock": None}
 
@@ -471,11 +453,11 @@ def run_trial_steps(
         for t in steps:
             if t == sched.close_steps:
                 mujoco.mj_forward(m, d)
-                state["grasp"] = read_contacts(d, _slots(scene))
-                state["com"] = d.xipos[scene.object_body].copy()
-                state["lock"] = lock_targets(scene, d.qpos.copy())
+                state["grasp"] = read_contacts(d, _slots(setup))
+                state["com"] = d.xipos[setup.object_body].copy()
+                state["lock"] = lock_targets(setup, d.qpos.copy())
             rows = (sched.flex[t], sched.lift[t], sched.accel[t] + extra, sched.hold[t])
-            c = step_controls(scene, *rows, h7, o7, sp, scene.obj.mass, fingers=fg, lock=state["lock"])
+            c = step_controls(setup, *rows, h7, o7, sp, setup.obj.mass, fingers=fg, lock=state["lock"])
             d.ctrl[:] = c.ctrl
             d.xfrc_applied[:] = c.xfrc_applied
             d.mocap_pos[:] = c.mocap_pos
@@ -497,10 +479,10 @@ def run_trial_steps(
         world_finite.append(finite and advance(world, range(carried, sched.steps), extra))
         ends.append(world.qpos.copy())
     w = sched.worlds
-    depth0 = _penetration(scene, [start])
-    eps, count = _quality_batch(scene, [state["grasp"]], state["com"][None], quality)
+    depth0 = _penetration(setup, [start])
+    eps, count = _quality_batch(setup, [state["grasp"]], state["com"][None], quality)
     per_world = _classify(
-        scene,
+        setup,
         config,
         np.repeat(q0[None], w, 0),
         np.repeat(qpos_carried[None], w, 0),

@@ -1,6 +1,6 @@
-"""Headless pictures of a grasp scene (matplotlib, no display or GL needed).
+"""Headless pictures of a grasp setup (matplotlib, no display or GL needed).
 
-``render_scene`` draws the object's mesh, the hand's collision capsules and palm box, the table and
+``draw_state`` draws the object's mesh, the hand's collision capsules and palm box, the table and
 the contacts (points with their inward normals) for a MuJoCo state; ``render_trial`` runs one trial
 with the C reference and draws its start, grasp and end.
 """
@@ -17,7 +17,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from catgrasp_jax.hand import barrett_spec, coupled_distal
 from catgrasp_jax.plots.files import save_figure
 from catgrasp_jax.sim.mujoco_backend import run_trial_steps
-from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig, make_schedule
 
 __all__ = ["draw_state", "render_hand", "render_trial"]
@@ -48,34 +48,34 @@ def _box_faces(center, rot, half):
 
 def draw_state(
     ax,
-    scene: SceneModel,
+    setup: TrialSetup,
     qpos: np.ndarray,
     title: str = "",
     contacts: bool = True,
     mocap_pose: np.ndarray | None = None,
 ) -> None:
-    """Draw the scene at ``qpos`` into a 3-D matplotlib axis (metres)."""
-    m = scene.model
+    """Draw the setup at ``qpos`` into a 3-D matplotlib axis (metres)."""
+    m = setup.model
     d = mujoco.MjData(m)
     d.qpos[:] = qpos
     if mocap_pose is not None:
-        d.mocap_pos[scene.mocap] = mocap_pose[:3]
-        d.mocap_quat[scene.mocap] = mocap_pose[3:]
+        d.mocap_pos[setup.mocap] = mocap_pose[:3]
+        d.mocap_quat[setup.mocap] = mocap_pose[3:]
     mujoco.mj_forward(m, d)
     # Object mesh, moved to the object's pose.
-    mesh = scene.obj.mesh
+    mesh = setup.obj.mesh
     if len(mesh.faces) > 3000:
         mesh = (
             mesh.simplify_quadric_decimation(face_count=3000) if hasattr(mesh, "simplify_quadric_decimation") else mesh
         )
-    rot = d.xmat[scene.object_body].reshape(3, 3)
-    pos = d.xpos[scene.object_body]
+    rot = d.xmat[setup.object_body].reshape(3, 3)
+    pos = d.xpos[setup.object_body]
     verts = mesh.vertices @ rot.T + pos
     ax.add_collection3d(
         Poly3DCollection(verts[mesh.faces], facecolor=(0.9, 0.6, 0.35, 0.55), edgecolor="none", linewidth=0)
     )
     quads = []
-    for gid in scene.hand_geoms:
+    for gid in setup.hand_geoms:
         gtype, size = m.geom_type[gid], m.geom_size[gid]
         c, r = d.geom_xpos[gid], d.geom_xmat[gid].reshape(3, 3)
         if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
@@ -85,7 +85,7 @@ def draw_state(
             quads += _box_faces(c, r, size)
     ax.add_collection3d(Poly3DCollection(quads, facecolor=(0.35, 0.4, 0.5, 0.8), edgecolor=(0.2, 0.2, 0.25, 0.4)))
     if contacts:
-        hand, obj = set(scene.hand_geoms.tolist()), set(scene.object_geoms.tolist())
+        hand, obj = set(setup.hand_geoms.tolist()), set(setup.object_geoms.tolist())
         for k in range(d.ncon):
             con = d.contact[k]
             pair = {int(con.geom1), int(con.geom2)}
@@ -93,7 +93,7 @@ def draw_state(
                 n = con.frame[:3] * (1.0 if int(con.geom1) in hand else -1.0)
                 ax.scatter(*con.pos, color="crimson", s=14, depthshade=False)
                 ax.quiver(*con.pos, *(0.02 * n), color="crimson", linewidth=1)
-    center = d.xpos[scene.object_body] + np.array([0, 0, 0.06])
+    center = d.xpos[setup.object_body] + np.array([0, 0, 0.06])
     span = 0.14
     g = np.linspace(-span, span, 2)
     gx, gy = np.meshgrid(g + center[0], g + center[1])
@@ -109,7 +109,7 @@ def draw_state(
 
 
 def render_trial(
-    scene: SceneModel,
+    setup: TrialSetup,
     pose: np.ndarray,
     path: str | Path,
     spread: float | None = None,
@@ -119,9 +119,9 @@ def render_trial(
 ) -> Path:
     """Run one reference trial of ``pose`` and write a PNG of its start, grasp and end; returns the path."""
     config = config or TrialConfig()
-    sched = make_schedule(scene, config)
+    sched = make_schedule(setup, config)
     every = 10
-    res, traj = run_trial_steps(scene, pose, object_pose, spread, config, record_every=every)
+    res, traj = run_trial_steps(setup, pose, object_pose, spread, config, record_every=every)
     worst = int(np.argmax(traj.world_outcomes))
     directions = ("+x", "-x", "+y", "-y", "+z", "-z")
     end = "end" if sched.worlds == 1 else f"end of the worst disturbance ({directions[worst]})"
@@ -133,10 +133,10 @@ def render_trial(
     fig = plt.figure(figsize=(12, 4.4))
     for k, (label, qpos) in enumerate(frames.items()):
         ax = fig.add_subplot(1, 3, k + 1, projection="3d")
-        draw_state(ax, scene, qpos, title=label)
+        draw_state(ax, setup, qpos, title=label)
         ax.view_init(*views)
     fig.suptitle(
-        f"{scene.obj.name}: {OUTCOME_NAMES[int(res.outcome)]}, epsilon {float(res.epsilon):.3f}, "
+        f"{setup.obj.name}: {OUTCOME_NAMES[int(res.outcome)]}, epsilon {float(res.epsilon):.3f}, "
         f"{int(res.contacts)} contacts, shift {1000 * float(res.shift):.1f} mm"
     )
     return save_figure(fig, path)

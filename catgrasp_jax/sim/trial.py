@@ -54,7 +54,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -70,9 +70,10 @@ from catgrasp_jax.geometry import (
 )
 from catgrasp_jax.hand.barrett import BARRETT, coupled_distal, servo_table
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
-from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.setup import TrialSetup
 
 __all__ = [
+    "ContactSet",
     "COLLISION",
     "DISTURBANCES",
     "FAILURE",
@@ -180,9 +181,9 @@ class Schedule(NamedTuple):
         return flex, lift, accel.astype(np.float32), hold
 
 
-def make_schedule(scene: SceneModel, config: TrialConfig = TrialConfig()) -> Schedule:
-    """The trial's per-step inputs for ``scene`` (its timestep); the disturbance per unit mass."""
-    dt = scene.model.opt.timestep
+def make_schedule(setup: TrialSetup, config: TrialConfig = TrialConfig()) -> Schedule:
+    """The trial's per-step inputs for ``setup`` (its timestep); the disturbance per unit mass."""
+    dt = setup.model.opt.timestep
 
     def n(t: float) -> int:
         return int(round(t / dt))
@@ -236,19 +237,19 @@ class StepControls(NamedTuple):
     eq_active: np.ndarray
 
 
-def lock_targets(scene: SceneModel, qpos, xp=np):
+def lock_targets(setup: TrialSetup, qpos, xp=np):
     """The finger servos' targets once the hand has closed (the worm drives hold), (..., 6) [rad]:
     each proximal and distal joint where it is in ``qpos`` (..., nq) plus its servo's torque limit over
     its gain, so that the servo keeps squeezing at its limit where the joint stalled and resists any
     further closing with its full stiffness (``hand.barrett``); clipped to the targets' range.
     ``xp``: ``numpy`` or ``jax.numpy``."""
     table = servo_table(BARRETT)[1:]
-    q = qpos[..., scene.finger_qpos[2:8]]
+    q = qpos[..., setup.finger_qpos[2:8]]
     return xp.clip(q + table[:, 1] / table[:, 0], table[:, 2], table[:, 3]).astype(qpos.dtype)
 
 
 def step_controls(
-    scene: SceneModel,
+    setup: TrialSetup,
     flex,
     lift,
     accel,
@@ -272,7 +273,7 @@ def step_controls(
         finger targets (..., 6) of ``lock_targets``.
     Leading axes broadcast (the C path passes (N, 1, ...) inputs against (T, ...) rows).
     """
-    m = scene.model
+    m = setup.model
     flex, lift, accel, hold = (xp.asarray(a) for a in (flex, lift, accel, hold))
     hand7, obj7, spread = xp.asarray(hand7), xp.asarray(obj7), xp.asarray(spread)
     batch = xp.broadcast_shapes(lift.shape, hand7.shape[:-1], spread.shape)
@@ -286,7 +287,7 @@ def step_controls(
     ctrl = xp.concatenate([xp.broadcast_to(spread, batch)[..., None].astype(dtype), targets], axis=-1)
     up = xp.stack([xp.zeros_like(lift), xp.zeros_like(lift), lift], axis=-1)
     palm, anchor = (
-        (xp.arange(m.nmocap) == k).astype(dtype)[:, None] for k in (scene.mocap, scene.anchor_mocap)
+        (xp.arange(m.nmocap) == k).astype(dtype)[:, None] for k in (setup.mocap, setup.anchor_mocap)
     )  # (nmocap, 1) one-hot rows: the palm's target and the object's anchor
     mpos = palm * (hand7[..., :3] + up)[..., None, :] + anchor * obj7[..., None, :3]
     identity = xp.asarray([1.0, 0.0, 0.0, 0.0], dtype)
@@ -294,9 +295,9 @@ def step_controls(
     mpos = xp.broadcast_to(mpos, batch + (m.nmocap, 3)).astype(dtype)
     mquat = xp.broadcast_to(mquat, batch + (m.nmocap, 4)).astype(dtype)
     wrench = xp.concatenate([accel * xp.asarray(mass, dtype)[..., None], xp.zeros_like(accel)], axis=-1)
-    onehot = (xp.arange(m.nbody) == scene.object_body).astype(dtype)
+    onehot = (xp.arange(m.nbody) == setup.object_body).astype(dtype)
     xfrc = xp.broadcast_to(onehot[:, None] * wrench[..., None, :], batch + (m.nbody, 6))
-    is_hold = (xp.arange(m.neq) == scene.hold_eq).astype(dtype)
+    is_hold = (xp.arange(m.neq) == setup.hold_eq).astype(dtype)
     eq = xp.broadcast_to(1.0 - is_hold * (1.0 - hold[..., None]), batch + (m.neq,))
     return StepControls(ctrl, mpos, mquat, xfrc.astype(dtype), eq.astype(dtype))
 
@@ -316,12 +317,12 @@ def pose_to_qpos7_numpy(pose: np.ndarray) -> np.ndarray:
     return np.concatenate([flat[:, :3], q], axis=-1).reshape(pose.shape[:-1] + (7,))
 
 
-def initial_qpos(scene: SceneModel, hand7: jax.Array, object7: jax.Array, spread: jax.Array) -> jax.Array:
+def initial_qpos(setup: TrialSetup, hand7: jax.Array, object7: jax.Array, spread: jax.Array) -> jax.Array:
     """Full qpos (nq,) for one trial: palm free joint, open fingers at ``spread`` [rad], object."""
-    qpos = jnp.asarray(scene.model.qpos0, dtype=hand7.dtype)
-    qpos = qpos.at[scene.palm_qpos : scene.palm_qpos + 7].set(hand7)
-    qpos = qpos.at[scene.object_qpos : scene.object_qpos + 7].set(object7)
-    f = scene.finger_qpos
+    qpos = jnp.asarray(setup.model.qpos0, dtype=hand7.dtype)
+    qpos = qpos.at[setup.palm_qpos : setup.palm_qpos + 7].set(hand7)
+    qpos = qpos.at[setup.object_qpos : setup.object_qpos + 7].set(object7)
+    f = setup.finger_qpos
     qpos = qpos.at[f[0]].set(spread).at[f[1]].set(spread)
     qpos = qpos.at[f[2:5]].set(0.0).at[f[5:8]].set(BARRETT.distal_offset)
     return qpos
@@ -417,7 +418,7 @@ def classify(
 ) -> TrialResult:
     """Outcome of one trial from three qpos snapshots (start, end of the lift's hold, end); rules above.
 
-    ``palm_qpos`` and ``object_qpos`` are the free joints' qpos addresses (``SceneModel``).
+    ``palm_qpos`` and ``object_qpos`` are the free joints' qpos addresses (``TrialSetup``).
     """
     p, o = palm_qpos, object_qpos
     pos0, rot0 = relative_pose(qpos_carried[p : p + 7], qpos_carried[o : o + 7])
@@ -463,14 +464,31 @@ def worst_of_worlds(results: TrialResult, xp=jnp) -> TrialResult:
     )
 
 
+class ContactSet(NamedTuple):
+    """A padded contact list (K slots) in the MJX layout: dist (K,) [m], pos (K, 3) [m, world], normal
+    (K, 3) (geom1 -> geom2), geom1, geom2 (K,) ids (-1: an empty slot). NumPy or JAX arrays, with
+    leading batch axes where batched (a pytree: it passes through ``vmap``)."""
+
+    dist: Any
+    pos: Any
+    normal: Any
+    geom1: Any
+    geom2: Any
+
+    @classmethod
+    def empty(cls, slots: int) -> ContactSet:
+        """``slots`` unused slots: dist +1 (separated), normal +z, geoms -1."""
+        return cls(
+            np.ones(slots),
+            np.zeros((slots, 3)),
+            np.tile([0.0, 0.0, 1.0], (slots, 1)),
+            np.full(slots, -1, dtype=np.int32),
+            np.full(slots, -1, dtype=np.int32),
+        )
+
+
 def contact_readout(
-    hand_geoms: jax.Array,
-    object_geoms: jax.Array,
-    dist: jax.Array,
-    pos: jax.Array,
-    normal: jax.Array,
-    geom1: jax.Array,
-    geom2: jax.Array,
+    hand_geoms: jax.Array, object_geoms: jax.Array, contacts: ContactSet
 ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """From a padded contact list (K slots) to the hand-object set and the penetration.
 
@@ -479,6 +497,7 @@ def contact_readout(
     MuJoCo's contact normal points from geom1 to geom2; it is flipped where geom1 is the object's,
     so that it always points from the hand into the object.
     """
+    dist, normal, geom1, geom2 = contacts.dist, contacts.normal, contacts.geom1, contacts.geom2
     hand = jnp.asarray(hand_geoms)
     obj = jnp.asarray(object_geoms)
     is_hand1 = jnp.isin(geom1, hand)
@@ -493,11 +512,11 @@ def contact_readout(
     return hand_obj, inward, jnp.sum(hand_obj), depth
 
 
-def check_one_topology(scenes: Sequence[SceneModel]) -> None:
-    """Raise ``CatgraspInputError`` unless every scene's object shares the first's collision topology
+def check_one_topology(setups: Sequence[TrialSetup]) -> None:
+    """Raise ``CatgraspInputError`` unless every setup's object shares the first's collision topology
     (primitive types and counts, ``GraspObject.topology``): what one compiled MJX program can batch."""
-    base = scenes[0]
-    for sc in scenes[1:]:
+    base = setups[0]
+    for sc in setups[1:]:
         if sc.obj.topology != base.obj.topology or sc.model.nq != base.model.nq:
             raise CatgraspInputError(
                 f"objects {base.obj.name!r} and {sc.obj.name!r} have different collision topologies; "
@@ -506,36 +525,36 @@ def check_one_topology(scenes: Sequence[SceneModel]) -> None:
 
 
 def trial_batch(
-    scene: SceneModel | Sequence[SceneModel],
+    setup: TrialSetup | Sequence[TrialSetup],
     poses: np.ndarray,
     object_poses: np.ndarray | None,
     spread: np.ndarray | float | None,
     config: TrialConfig,
     fingers: np.ndarray | None,
     object_index: np.ndarray | None,
-) -> tuple[list[SceneModel], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A trial call's inputs, checked, for every back end: the scenes as a list, each trial's object
+) -> tuple[list[TrialSetup], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A trial call's inputs, checked, for every back end: the setups as a list, each trial's object
     (N,) int32 (default: all the first) and ``batch_inputs``' hand qpos7, object qpos7, spread and
     finger shares.
 
     Raises:
       CatgraspInputError: bad poses (``batch_inputs``), or ``object_index`` not N integers in
-        [0, number of scenes).
+        [0, number of setups).
     """
-    scenes = [scene] if isinstance(scene, SceneModel) else list(scene)
-    hand7, obj7, spread, fingers = batch_inputs(scenes[0], poses, object_poses, spread, config, fingers)
+    setups = [setup] if isinstance(setup, TrialSetup) else list(setup)
+    hand7, obj7, spread, fingers = batch_inputs(setups[0], poses, object_poses, spread, config, fingers)
     n = hand7.shape[0]
     if object_index is None:
-        return scenes, np.zeros(n, dtype=np.int32), hand7, obj7, spread, fingers
+        return setups, np.zeros(n, dtype=np.int32), hand7, obj7, spread, fingers
     index = np.asarray(object_index)
     whole = index.dtype.kind in "iu" or (index.dtype.kind == "f" and np.all(index == np.round(index)))
-    if index.shape != (n,) or not whole or np.any(index < 0) or np.any(index >= len(scenes)):
-        raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(scenes)})")
-    return scenes, index.astype(np.int32), hand7, obj7, spread, fingers
+    if index.shape != (n,) or not whole or np.any(index < 0) or np.any(index >= len(setups)):
+        raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(setups)})")
+    return setups, index.astype(np.int32), hand7, obj7, spread, fingers
 
 
 def batch_inputs(
-    scene: SceneModel,
+    setup: TrialSetup,
     poses: np.ndarray,
     object_poses: np.ndarray | None,
     spread: np.ndarray | float | None,
@@ -570,24 +589,27 @@ def batch_inputs(
 def grasp_metrics(
     hand_geoms: jax.Array,
     object_geoms: jax.Array,
-    dist: jax.Array,
-    pos: jax.Array,
-    normal: jax.Array,
-    geom1: jax.Array,
-    geom2: jax.Array,
+    contacts: ContactSet,
     com: jax.Array,
     max_radius: jax.Array,
     options: QualityOptions = QualityOptions(),
 ) -> tuple[jax.Array, ...]:
-    """Batched (N, K) contact lists -> (epsilon (N,) of the JAX search, hand-object contacts (N,),
-    penetration (N,) [m], hand-object mask (N, K), inward normals (N, K, 3)): ``contact_readout``
+    """Batched (N, K) contact lists ``contacts`` and centres of mass ``com`` (N, 3) -> (epsilon (N,) of
+    the JAX search, hand-object contacts (N,), penetration (N,) [m], hand-object mask (N, K), inward
+    normals (N, K, 3)): ``contact_readout``
     and ``quality.epsilon_quality`` per list (the last two for ``quality.exact_small_epsilon``)."""
 
-    def one(d, p, n, g1, g2, c):
-        mask, inward, count, depth = contact_readout(hand_geoms, object_geoms, d, p, n, g1, g2)
-        return epsilon_quality(p, inward, mask, c, max_radius, options=options), count, depth, mask, inward
+    def one(contact_set, c):
+        mask, inward, count, depth = contact_readout(hand_geoms, object_geoms, contact_set)
+        return (
+            epsilon_quality(contact_set.pos, inward, mask, c, max_radius, options=options),
+            count,
+            depth,
+            mask,
+            inward,
+        )
 
-    return jax.vmap(one)(dist, pos, normal, geom1, geom2, com)
+    return jax.vmap(one)(contacts, com)
 
 
 @jax.jit
@@ -598,7 +620,7 @@ def hand_penetration(
     unused = jnp.zeros(dist.shape[1:] + (3,), dist.dtype)  # positions and normals do not enter the depth
 
     def one(d, g1, g2):
-        return contact_readout(hand_geoms, object_geoms, d, unused, unused, g1, g2)[3]
+        return contact_readout(hand_geoms, object_geoms, ContactSet(d, unused, unused, g1, g2))[3]
 
     return jax.vmap(one)(dist, geom1, geom2)
 

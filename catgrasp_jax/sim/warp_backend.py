@@ -15,7 +15,7 @@ Where it differs from the MJX-JAX back end, and why:
   each trial's ``max_contact_points`` slots after the step (deepest first is not needed: a world
   rarely has more; any beyond are dropped, as MJX-JAX drops them).
 * MJX cannot batch Warp models whose fields differ per world through ``vmap``, so the objects of a
-  category run one object at a time, each with its own model (``mjx.put_model`` of its scene; the
+  category run one object at a time, each with its own model (``mjx.put_model`` of its setup; the
   same topology, so one compiled program serves them all); objects of different topologies (an
   imported mesh beside a procedural one) go in separate calls.
 * Only sequential disturbances (``TrialConfig.disturbances == "sequential"``): parallel worlds would
@@ -40,8 +40,9 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back e
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.sim.mjx_backend import open_hand_data, with_controls
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
-from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
+    ContactSet,
     TrialConfig,
     TrialResult,
     check_one_topology,
@@ -75,10 +76,10 @@ def available() -> bool:
     return bool(getattr(mjxw, "WARP_INSTALLED", False))
 
 
-def _warp_model(scene: SceneModel):
-    """The scene's Warp model on the device, kept in ``scene.compiled``. Warp's notices are turned off
+def _warp_model(setup: TrialSetup):
+    """The setup's Warp model on the device, kept in ``setup.compiled``. Warp's notices are turned off
     (its kernel-cache lines, and the solver's iteration cap, which the trial's 5 Newton iterations
-    reach by design: ``sim.scene.PhysicsConfig``); its overflow warnings (contacts or constraint rows
+    reach by design: ``sim.setup.PhysicsConfig``); its overflow warnings (contacts or constraint rows
     beyond the allocation) stay on."""
 
     def build():
@@ -86,14 +87,14 @@ def _warp_model(scene: SceneModel):
         from mujoco.mjx.third_party.mujoco_warp import OverflowType
 
         wp.config.log_level = max(wp.config.log_level, logging.WARNING)  # no kernel-cache lines
-        mx = mjx.put_model(scene.model, impl="warp")
+        mx = mjx.put_model(setup.model, impl="warp")
         warn = int(OverflowType.ALL & ~(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS))
         return mx.tree_replace({"opt._impl.warn_overflow": warn})
 
-    return scene.compiled.get_or_build("warp_model", build)
+    return setup.compiled.get_or_build("warp_model", build)
 
 
-def _gather_contacts(d, n: int, k: int):
+def _gather_contacts(d, n: int, k: int) -> ContactSet:
     """The batch's contact list (``naconmax``, each with its world) as (n, k) slots per trial: dist,
     pos, normal (the frame's first row), geom1, geom2; empty slots have dist 1 and geoms -1."""
     c = d._impl
@@ -108,35 +109,35 @@ def _gather_contacts(d, n: int, k: int):
     dist = jnp.where(used, c.contact__dist[idx], 1.0)
     g1 = jnp.where(used, c.contact__geom[idx, 0], -1)
     g2 = jnp.where(used, c.contact__geom[idx, 1], -1)
-    return dist, c.contact__pos[idx], c.contact__frame[idx, 0, :], g1, g2
+    return ContactSet(dist, c.contact__pos[idx], c.contact__frame[idx, 0, :], g1, g2)
 
 
-def _functions(scene: SceneModel, config: TrialConfig, quality: QualityOptions, n: int):
-    """(screen, trial) jitted for batches of exactly ``n`` trials, kept in ``scene.compiled``."""
+def _functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int):
+    """(screen, trial) jitted for batches of exactly ``n`` trials, kept in ``setup.compiled``."""
     key = ("warp_functions", config, quality, n)
-    return scene.compiled.get_or_build(key, lambda: _build_functions(scene, config, quality, n))
+    return setup.compiled.get_or_build(key, lambda: _build_functions(setup, config, quality, n))
 
 
-def _build_functions(scene: SceneModel, config: TrialConfig, quality: QualityOptions, n: int):
-    m = scene.model
-    sched = make_schedule(scene, config)
+def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int):
+    m = setup.model
+    sched = make_schedule(setup, config)
     rows = tuple(jnp.asarray(a) for a in (sched.flex, sched.lift, sched.accel, sched.hold))
     close, carried = sched.close_steps, sched.close_steps + sched.lift_steps
-    k = int(scene.physics.max_contact_points)
-    hand_geoms, object_geoms = jnp.asarray(scene.hand_geoms), jnp.asarray(scene.object_geoms)
-    readout = jax.vmap(lambda *a: contact_readout(hand_geoms, object_geoms, *a))
+    k = int(setup.physics.max_contact_points)
+    hand_geoms, object_geoms = jnp.asarray(setup.hand_geoms), jnp.asarray(setup.object_geoms)
+    readout = jax.vmap(lambda contacts: contact_readout(hand_geoms, object_geoms, contacts))
 
     def place(mx, hand7, obj7, spread):
         d = mjx.make_data(m, impl="warp", naconmax=n * k, njmax=NJMAX)
-        return mjx.forward(mx, open_hand_data(scene, d, hand7, obj7, spread))
+        return mjx.forward(mx, open_hand_data(setup, d, hand7, obj7, spread))
 
     def placed(mx, hand7, obj7, spread):
         d = jax.vmap(place, in_axes=(None, 0, 0, 0))(mx, hand7, obj7, spread)
-        return d, readout(*_gather_contacts(d, n, k))[3]
+        return d, readout(_gather_contacts(d, n, k))[3]
 
     def rollout(mx, d, part, hand7, obj7, spread, fingers, mass, lock):
         def one(d, row, hand7, obj7, spread, fingers, lock):
-            c = step_controls(scene, *row, hand7, obj7, spread, mass, fingers=fingers, lock=lock, xp=jnp)
+            c = step_controls(setup, *row, hand7, obj7, spread, mass, fingers=fingers, lock=lock, xp=jnp)
             return mjx.step(mx, with_controls(d, c))
 
         lock_axis = None if lock is None else 0
@@ -156,17 +157,18 @@ def _build_functions(scene: SceneModel, config: TrialConfig, quality: QualityOpt
         args = (hand7, obj7, spread, fingers, mass)
         d = rollout(mx, d, slice(0, close), *args, None)
         d = jax.vmap(mjx.forward, in_axes=(None, 0))(mx, d)
-        dist, pos, normal, g1, g2 = _gather_contacts(d, n, k)
-        mask, inward, count, _ = readout(dist, pos, normal, g1, g2)
-        com = d.xipos[:, scene.object_body]
+        contacts = _gather_contacts(d, n, k)
+        pos = contacts.pos
+        mask, inward, count, _ = readout(contacts)
+        com = d.xipos[:, setup.object_body]
         eps = jax.vmap(lambda *a: epsilon_quality(*a, max_radius, options=quality))(pos, inward, mask, com)
         finite = jnp.all(jnp.isfinite(d.qpos), axis=1) & jnp.all(jnp.isfinite(d.qvel), axis=1)
-        lock = lock_targets(scene, d.qpos, xp=jnp)
+        lock = lock_targets(setup, d.qpos, xp=jnp)
         d = rollout(mx, d, slice(close, carried), *args, lock)
         qpos_carried = d.qpos
         end = rollout(mx, d, slice(carried, None), *args, lock)
         finite = finite & jnp.all(jnp.isfinite(end.qpos), axis=1) & jnp.all(jnp.isfinite(end.qvel), axis=1)
-        res = jax.vmap(lambda *a: classify(scene.palm_qpos, scene.object_qpos, config, *a))(
+        res = jax.vmap(lambda *a: classify(setup.palm_qpos, setup.object_qpos, config, *a))(
             qpos0, qpos_carried, end.qpos, depth0, eps, count, finite
         )
         return res, (pos, inward, mask, com)
@@ -175,7 +177,7 @@ def _build_functions(scene: SceneModel, config: TrialConfig, quality: QualityOpt
 
 
 def run_trials_warp(
-    scene: SceneModel | Sequence[SceneModel],
+    setup: TrialSetup | Sequence[TrialSetup],
     poses: np.ndarray,
     object_poses: np.ndarray | None = None,
     spread: np.ndarray | float | None = None,
@@ -195,21 +197,21 @@ def run_trials_warp(
         raise CatgraspInputError("the Warp back end needs warp-lang: pip install 'catgrasp-jax[warp]'")
     if config.disturbances != "sequential":
         raise CatgraspInputError("the Warp back end runs sequential disturbances only (TrialConfig.disturbances)")
-    scenes, index, hand7, obj7, spread, fingers = trial_batch(
-        scene, poses, object_poses, spread, config, fingers, object_index
+    setups, index, hand7, obj7, spread, fingers = trial_batch(
+        setup, poses, object_poses, spread, config, fingers, object_index
     )
     n = hand7.shape[0]
-    check_one_topology(scenes)
+    check_one_topology(setups)
 
-    # One program for the category (built from the first scene: the objects share their topology and
+    # One program for the category (built from the first setup: the objects share their topology and
     # the trial's indices), run with each object's own model.
     def programs(size: int):
-        return _functions(scenes[0], config, quality, size)
+        return _functions(setups[0], config, quality, size)
 
     parts = []
     t0 = time.perf_counter()
     for i in np.unique(index):
-        sc = scenes[int(i)]
+        sc = setups[int(i)]
         mx = _warp_model(sc)
         rows = np.flatnonzero(index == i)
         depth0 = np.concatenate(

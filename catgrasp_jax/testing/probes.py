@@ -17,7 +17,7 @@ import numpy as np
 from catgrasp_jax.geometry import euler_to_matrix
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.objects.base import GraspObject
-from catgrasp_jax.sim.scene import SceneModel, build_scene
+from catgrasp_jax.sim.setup import TrialSetup, build_setup
 from catgrasp_jax.training.tasks import CATEGORY_TASKS
 
 __all__ = ["NegativeControl", "negative_controls", "probe_poses"]
@@ -78,19 +78,19 @@ def probe_poses(obj: GraspObject, n: int = 32, seed: int = 0) -> tuple[np.ndarra
 
 
 class NegativeControl(NamedTuple):
-    """Trials that must all fail: ``name`` ("<category>/<task>/<case>"), the scene, palm poses (n, 6)
+    """Trials that must all fail: ``name`` ("<category>/<task>/<case>"), the setup, palm poses (n, 6)
     [m, rad], spreads (n,) [rad] and finger shares (n, 3) (which fingers close: the trials' ``fingers``)."""
 
     name: str
-    scene: SceneModel
+    setup: TrialSetup
     poses: np.ndarray
     spreads: np.ndarray
     fingers: np.ndarray
 
 
-def negative_controls(category: str, scene: SceneModel | None = None, seed: int = 0) -> list[NegativeControl]:
-    """The negative controls of every task of ``category`` on its default object 0 (or on ``scene``'s
-    object: a scene already built, so that MJX reuses its compiled trial); a physics that makes them
+def negative_controls(category: str, setup: TrialSetup | None = None, seed: int = 0) -> list[NegativeControl]:
+    """The negative controls of every task of ``category`` on its default object 0 (or on ``setup``'s
+    object: a setup already built, so that MJX reuses its compiled trial); a physics that makes them
     succeed makes things stick:
 
     * ``open``: the hand at the task's seed and at 7 poses drawn in its region, the fingers never close;
@@ -100,8 +100,8 @@ def negative_controls(category: str, scene: SceneModel | None = None, seed: int 
     * ``one_finger``: the seed and 3 region poses moved back 5 cm along the approach, so that only
       fingertips reach the object, and only finger 3 closes.
     """
-    scene = scene or build_scene(default_set(category)[0])
-    obj = scene.obj
+    setup = setup or build_setup(default_set(category)[0])
+    obj = setup.obj
     lo, hi = obj.mesh.bounds
     extent = float(np.max(np.abs(np.concatenate([lo[:2], hi[:2]]))))
     out = []
@@ -129,9 +129,9 @@ def negative_controls(category: str, scene: SceneModel | None = None, seed: int 
             return np.tile(closing, (n, 1))
 
         out += [
-            NegativeControl(f"{base}/open", scene, poses, spreads, shares(8, (0.0, 0.0, 0.0))),
-            NegativeControl(f"{base}/5cm", scene, five[:4], spreads[:4], shares(4)),
-            NegativeControl(f"{base}/air", scene, air, spreads[:2], shares(2)),
-            NegativeControl(f"{base}/one_finger", scene, one, spreads[:4], shares(4, (0.0, 0.0, 1.0))),
+            NegativeControl(f"{base}/open", setup, poses, spreads, shares(8, (0.0, 0.0, 0.0))),
+            NegativeControl(f"{base}/5cm", setup, five[:4], spreads[:4], shares(4)),
+            NegativeControl(f"{base}/air", setup, air, spreads[:2], shares(2)),
+            NegativeControl(f"{base}/one_finger", setup, one, spreads[:4], shares(4, (0.0, 0.0, 1.0))),
         ]
     return out

@@ -25,7 +25,7 @@ import numpy as np
 
 from catgrasp_jax.geometry import wrap_angle
 from catgrasp_jax.sim import run_trials
-from catgrasp_jax.sim.scene import SceneModel
+from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.store import Demonstration
 from catgrasp_jax.training.tasks import TaskRule
@@ -34,7 +34,7 @@ __all__ = ["ExplorationConfig", "explore_covariance", "find_demonstration", "fin
 
 
 def find_demonstration(
-    scene: SceneModel,
+    setup: TrialSetup,
     rule: TaskRule,
     object_index: int = 0,
     samples: int = 48,
@@ -44,12 +44,12 @@ def find_demonstration(
     backend: str = "auto",
     retry: int = 2,
 ) -> Demonstration | None:
-    """The best stable grasp of ``rule``'s task on ``scene``'s object (object frame), or None.
+    """The best stable grasp of ``rule``'s task on ``setup``'s object (object frame), or None.
 
     One job of ``find_demonstrations`` (which see); ``object_index`` is stored in the demonstration
     and seeds the search.
     """
-    (demo,) = find_demonstrations([scene], [(0, rule)], samples, refine, seed, config, backend, retry, [object_index])
+    (demo,) = find_demonstrations([setup], [(0, rule)], samples, refine, seed, config, backend, retry, [object_index])
     return demo
 
 
@@ -58,7 +58,7 @@ def _stable(res) -> np.ndarray:
 
 
 def find_demonstrations(
-    scenes: Sequence[SceneModel],
+    setups: Sequence[TrialSetup],
     jobs: Sequence[tuple[int, TaskRule]],
     samples: int = 48,
     refine: int = 16,
@@ -68,7 +68,7 @@ def find_demonstrations(
     retry: int = 2,
     object_indices: Sequence[int] | None = None,
 ) -> list[Demonstration | None]:
-    """The best stable grasp for each job ``(k, rule)``: ``rule``'s task on ``scenes[k]``'s object.
+    """The best stable grasp for each job ``(k, rule)``: ``rule``'s task on ``setups[k]``'s object.
 
     For every job, ``samples`` poses are drawn uniformly in the task's region; where none is stable
     (outcome SUCCESS with epsilon > 0) a second round draws ``retry x samples`` poses in a region
@@ -78,14 +78,14 @@ def find_demonstrations(
     generator seeded by (``seed``, object index), so a job's result does not depend on the others.
     Returns one ``Demonstration`` (object frame) or None per job.
     """
-    scenes = list(scenes)
+    setups = list(setups)
     index = [k for k, _ in jobs] if object_indices is None else list(object_indices)
     rngs = [np.random.default_rng([31, int(seed), int(i)]) for i in index]
 
     def trials(poses: list[np.ndarray], spreads: list[np.ndarray], which: list[int]):
         obj = np.concatenate([np.full(len(p), jobs[j][0]) for p, j in zip(poses, which, strict=True)])
         res = run_trials(
-            scenes,
+            setups,
             np.concatenate(poses),
             spread=np.concatenate(spreads),
             config=config,
@@ -95,14 +95,14 @@ def find_demonstrations(
         bounds = np.cumsum([0] + [len(p) for p in poses])
         return [_rows(res, bounds[n], bounds[n + 1]) for n in range(len(poses))]
 
-    drawn = [rule.sample(scenes[k].obj, samples, rngs[j]) for j, (k, rule) in enumerate(jobs)]
+    drawn = [rule.sample(setups[k].obj, samples, rngs[j]) for j, (k, rule) in enumerate(jobs)]
     results = trials([d[0] for d in drawn], [d[1] for d in drawn], list(range(len(jobs))))
     again = [j for j, r in enumerate(results) if not np.any(_stable(r))] if retry > 0 else []
     if again:
         for j in again:
             k, rule = jobs[j]
             wide = replace(rule, half_width=tuple(1.5 * np.asarray(rule.half_width)))
-            drawn[j] = wide.sample(scenes[k].obj, retry * samples, rngs[j])
+            drawn[j] = wide.sample(setups[k].obj, retry * samples, rngs[j])
         for j, r in zip(again, trials([drawn[j][0] for j in again], [drawn[j][1] for j in again], again), strict=True):
             results[j] = r
     best: list[tuple[np.ndarray, float, float] | None] = []
@@ -157,7 +157,7 @@ def _steps(cfg: ExplorationConfig) -> np.ndarray:
 
 
 def explore_covariance(
-    scene: SceneModel | Sequence[SceneModel],
+    setup: TrialSetup | Sequence[TrialSetup],
     demos: list[Demonstration],
     cfg: ExplorationConfig = ExplorationConfig(),
     config: TrialConfig = TrialConfig(),
@@ -165,16 +165,16 @@ def explore_covariance(
 ) -> list[Demonstration]:
     """Eq. 6 for every demonstration: returns them with ``sigma`` and ``resolution``.
 
-    ``scene`` is the demonstrations' object, or a list of scenes indexed by each demonstration's
+    ``setup`` is the demonstrations' object, or a list of setups indexed by each demonstration's
     ``object_index`` (a whole category at once). Batched: first one call with (demos x 6 DOF x 2
     directions x S steps) trials, then ``bisections`` calls with (demos x 6 x 2) trials each.
     """
     if not demos:
         return []
-    if isinstance(scene, SceneModel):
-        scenes, owner = [scene], np.zeros(len(demos), dtype=int)
+    if isinstance(setup, TrialSetup):
+        setups, owner = [setup], np.zeros(len(demos), dtype=int)
     else:
-        scenes, owner = list(scene), np.array([d.object_index for d in demos])
+        setups, owner = list(setup), np.array([d.object_index for d in demos])
     steps = _steps(cfg)
     n, s = len(demos), steps.shape[1]
     theta = np.stack([d.theta for d in demos])
@@ -187,7 +187,7 @@ def explore_covariance(
     poses = theta[:, None, None, None, :] + offsets
     sp = np.broadcast_to(spread[:, None, None, None], (n, 6, 2, s))
     res = run_trials(
-        scenes,
+        setups,
         poses.reshape(-1, 6),
         spread=sp.reshape(-1),
         config=config,
@@ -208,7 +208,7 @@ def explore_covariance(
             probe[:, j, :, j] += sign[None, :] * mid[:, j, :]
         sp2 = np.broadcast_to(spread[:, None, None], (n, 6, 2))
         r = run_trials(
-            scenes,
+            setups,
             probe.reshape(-1, 6),
             spread=sp2.reshape(-1),
             config=config,

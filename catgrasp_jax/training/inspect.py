@@ -9,7 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from catgrasp_jax.sim.render import draw_state
-from catgrasp_jax.sim.scene import build_scene
+from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
 from catgrasp_jax.training.store import CategoryModel
 
@@ -92,16 +92,16 @@ def write_pictures(model: CategoryModel, out: str | Path) -> list[Path]:
         demos = [d for d in model.demonstrations if d.object_index == k]
         if not demos:
             continue
-        scene = build_scene(obj)
+        setup = build_setup(obj)
         fig = plt.figure(figsize=(4.2 * len(demos), 4.4))
         for j, d in enumerate(demos):
             hand7 = pose_to_qpos7(jnp.asarray(d.theta, jnp.float32))
             obj7 = jnp.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
-            qpos = np.asarray(initial_qpos(scene, hand7, obj7, jnp.float32(d.spread)), dtype=float)
+            qpos = np.asarray(initial_qpos(setup, hand7, obj7, jnp.float32(d.spread)), dtype=float)
             ax = fig.add_subplot(1, len(demos), j + 1, projection="3d")
             draw_state(
                 ax,
-                scene,
+                setup,
                 qpos,
                 title=f"{d.task}: q {d.quality:.3f}",
                 contacts=False,

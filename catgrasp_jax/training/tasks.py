@@ -11,7 +11,7 @@ R = Rz Ry Rx); the palm approaches along its +z.
 * mug / handle: from the handle side (approach -x, R = Rz(pi) Ry(pi/2)) at the handle's mid height.
 * bottle / side: like the mug's side grasp, at 40 % of the body height.
 * hammer / use, knife / use: from above onto the grip (the handle's end away from the head), the
-  fingers closing across it and round under it (the tools lie on a rest, ``sim.scene.table_height``);
+  fingers closing across it and round under it (the tools lie on a rest, ``sim.setup.table_height``);
   the palm 4 cm above the grip's top, the region 2-6 cm above it and from the grip's centre 7 cm
   toward the head.
 

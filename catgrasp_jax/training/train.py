@@ -22,7 +22,7 @@ from catgrasp_jax.objective import ObjectiveConfig
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.sim import run_trials
-from catgrasp_jax.sim.scene import build_scene, describe_physics
+from catgrasp_jax.sim.setup import build_setup, describe_physics
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstrations
 from catgrasp_jax.training.store import CategoryModel, Demonstration
@@ -110,7 +110,7 @@ def train_category(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=4, desc=f"training {category}", unit="phase")
-    scenes = [build_scene(obj) for obj in objects]
+    setups = [build_setup(obj) for obj in objects]
     pairs = [(k, task) for k in range(len(objects)) for task in tasks]
     found: dict[tuple[int, str], Demonstration] = {}
     # 1. User demonstrations: replayed all at once, kept only if stable.
@@ -119,7 +119,7 @@ def train_category(
         if bar:
             bar.set_postfix_str("replaying the file's demonstrations")
         res = run_trials(
-            scenes,
+            setups,
             np.stack([d.theta for d in user]),
             spread=np.array([d.spread for d in user]),
             config=config,
@@ -146,7 +146,7 @@ def train_category(
     # 2. The automatic search for every other (object, task), one batched call per round.
     jobs = [(k, tasks[task]) for k, task in pairs if (k, task) not in covered]
     for (k, rule), d in zip(
-        jobs, find_demonstrations(scenes, jobs, samples, refine, seed, config, backend), strict=True
+        jobs, find_demonstrations(setups, jobs, samples, refine, seed, config, backend), strict=True
     ):
         if d is None:
             report.append(
@@ -159,7 +159,7 @@ def train_category(
         bar.set_postfix_str("exploring the covariances (Eq. 6)")
     # 3. Eq. 6 for every demonstration of every object in one batched exploration.
     ordered = [found[p] for p in pairs if p in found]
-    demos = explore_covariance(scenes, ordered, exploration, config, backend)
+    demos = explore_covariance(setups, ordered, exploration, config, backend)
     if bar:
         bar.update(2)
         bar.close()

@@ -1,9 +1,9 @@
 """Test scenes for the experiments: a true object placed on the table, one depth view, the segmented cloud.
 
-``make_test_scene`` places the object (random position within ±0.1 m and yaw, or a given placement),
+``make_case`` places the object (random position within ±0.1 m and yaw, or a given placement),
 renders one Kinect-like view (``perception.views``; sensor noise on unless ``noise=False``), removes
 the table (``perception.segment_object``) and keeps the ground truth apart: the planner gets only
-``TestScene.cloud``; ``obj`` and ``pose`` are for scoring (evaluation only, DESIGN.md).
+``ExperimentCase.cloud``; ``obj`` and ``pose`` are for scoring (evaluation only, DESIGN.md).
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import numpy as np
 
 from catgrasp_jax.objects.base import GraspObject
 
-__all__ = ["TestScene", "make_test_scene"]
+__all__ = ["ExperimentCase", "make_case"]
 
 
-class TestScene(NamedTuple):
+class ExperimentCase(NamedTuple):
     """One test case's inputs (``cloud``) and its ground truth (``obj``, ``pose``; evaluation only).
 
     Attributes:
@@ -32,13 +32,13 @@ class TestScene(NamedTuple):
     camera_position: np.ndarray
 
 
-def make_test_scene(
+def make_case(
     obj: GraspObject,
     seed: int,
     pose: np.ndarray | None = None,
     noise: bool = True,
     name: str = "",
-) -> TestScene:
+) -> ExperimentCase:
     """View ``obj`` once at ``pose`` (default: random, from ``seed``) from a random Kinect-like camera
     0.6-1.0 m away that sees the handle side (``perception.evaluation.random_table_view``)."""
     from catgrasp_jax.perception import SensorModel, partial_view, segment_object
@@ -62,4 +62,4 @@ def make_test_scene(
     sensor = SensorModel() if noise else SensorModel.ideal()
     view = partial_view(obj, pose, camera, sensor, seed=int(seed))
     cloud = segment_object(view.points, near=pose[:3], seed=int(seed))
-    return TestScene(name or f"{obj.name}@{seed}", obj, pose, cloud, np.asarray(camera.pose[:3, 3]))
+    return ExperimentCase(name or f"{obj.name}@{seed}", obj, pose, cloud, np.asarray(camera.pose[:3, 3]))

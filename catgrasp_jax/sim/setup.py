@@ -1,4 +1,4 @@
-"""Grasp scene assembly: table plane, one object resting on it, the Barrett hand, explicit contact pairs.
+"""Grasp setup assembly: table plane, one object resting on it, the Barrett hand, explicit contact pairs.
 
 Physics settings and why (tuned on the default mugs' top and side grasps; DESIGN.md's feasibility
 prototype found the same):
@@ -45,17 +45,17 @@ from catgrasp_jax.objects.base import GraspObject
 __all__ = [
     "TOOL_REST_HEIGHT",
     "PhysicsConfig",
-    "SceneModel",
-    "build_scene",
+    "TrialSetup",
+    "build_setup",
     "describe_physics",
-    "scene_spec",
+    "setup_spec",
     "table_height",
 ]
 
 
 @dataclass(frozen=True)
 class PhysicsConfig:
-    """Solver and contact settings of the grasp scene (see the module docstring for the reasons)."""
+    """Solver and contact settings of the grasp setup (see the module docstring for the reasons)."""
 
     timestep: float = 0.002
     iterations: int = 5
@@ -81,12 +81,12 @@ def describe_physics(physics: PhysicsConfig = PhysicsConfig()) -> str:
 
 
 @dataclass(frozen=True)
-class SceneModel:
-    """A compiled grasp scene and the indices the trial needs.
+class TrialSetup:
+    """A compiled grasp setup and the indices the trial needs.
 
     Attributes:
       model: the C MuJoCo model (``mjx.put_model`` makes the MJX one).
-      obj: the object in the scene.
+      obj: the object in the setup.
       hand: names of the hand's elements.
       palm_qpos, object_qpos: first qpos address of the palm's and the object's free joints.
       object_body, palm_body, mocap: ids. anchor_mocap: mocap id of the object's anchor; hold_eq: the
@@ -94,7 +94,7 @@ class SceneModel:
       hand_geoms, object_geoms: geom ids. table_geom: id.
       finger_qpos: qpos addresses of (spread1, spread2, prox1, prox2, prox3, dist1, dist2, dist3).
       max_radius: the object's largest centre-of-mass-to-surface distance [m] (epsilon's torque scale).
-      compiled: what the back ends compiled for this scene (jitted trials, open-hand shapes), built on
+      compiled: what the back ends compiled for this setup (jitted trials, open-hand shapes), built on
         first use and kept with it (``catgrasp_jax.compiled``).
     """
 
@@ -123,7 +123,7 @@ _ON_A_REST = ("hammer", "knife")
 
 
 def table_height(category: str, rest_height: float | None = None) -> float:
-    """The table plane's height [m] in the scene of an object of ``category``: 0 (the object stands on
+    """The table plane's height [m] in the setup of an object of ``category``: 0 (the object stands on
     it), or ``-TOOL_REST_HEIGHT`` for the tools, which lie on a rest (module docstring);
     ``rest_height`` [m] (an object's ``params["rest_height"]``: an imported object or a user's
     category states its own) replaces the category's rule."""
@@ -168,10 +168,10 @@ def _add_object(spec: mujoco.MjSpec, obj: GraspObject) -> list[str]:
     return names
 
 
-def scene_spec(
+def setup_spec(
     obj: GraspObject, physics: PhysicsConfig = PhysicsConfig(), dims: BarrettDims = BARRETT
 ) -> tuple[mujoco.MjSpec, HandNames, list[str]]:
-    """The scene as an editable ``MjSpec`` (hand, object, table, pairs, options)."""
+    """The setup as an editable ``MjSpec`` (hand, object, table, pairs, options)."""
     spec = mujoco.MjSpec()
     spec.modelname = f"grasp_{obj.name}"
     spec.compiler.degree = False
@@ -217,16 +217,16 @@ def scene_spec(
     return spec, hand, object_geoms
 
 
-def build_scene(obj: GraspObject, physics: PhysicsConfig = PhysicsConfig(), dims: BarrettDims = BARRETT) -> SceneModel:
-    """Compile the grasp scene for ``obj`` (resting at the world origin, upright)."""
-    spec, hand, object_geoms = scene_spec(obj, physics, dims)
+def build_setup(obj: GraspObject, physics: PhysicsConfig = PhysicsConfig(), dims: BarrettDims = BARRETT) -> TrialSetup:
+    """Compile the grasp setup for ``obj`` (resting at the world origin, upright)."""
+    spec, hand, object_geoms = setup_spec(obj, physics, dims)
     model = spec.compile()
 
     def jadr(name: str) -> int:
         return int(model.jnt_qposadr[model.joint(name).id])
 
     fingers = [*hand.spread_joints, *hand.proximal_joints, *hand.distal_joints]
-    return SceneModel(
+    return TrialSetup(
         model=model,
         obj=obj,
         hand=hand,
