@@ -236,8 +236,8 @@ class SolverOptions:
     """Settings shared by the solvers (hashable: a static argument of the jitted solve).
 
     The L-BFGS defaults (15 iterations, 5 line-search trials) are the measured
-    trade-off of ``benchmarks/README.md``: 1 000 scenes in ~1 s on a 2-core
-    CPU; 30 and 10 find the Gaussian-R optimum on 1 % more scenes at 3.5x the time.
+    trade-off between time and solution quality (``benchmarks/bench_optimizers.py``; the figures
+    are in ``benchmarks/README.md``).
 
     Attributes:
       maxiter: iteration cap per start (gradient solvers).

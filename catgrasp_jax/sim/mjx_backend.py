@@ -65,8 +65,8 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-#: Trials per compiled MJX call for large batches: 4 096 is the largest batch measured on one H100
-#: and the fastest there (benchmarks/results/validation_nvidia_h100_80gb_hbm3.md).
+#: Trials per compiled MJX call for large batches: the largest and fastest batch of
+#: ``benchmarks/bench_validation.py`` on a GPU (``benchmarks/README.md``).
 MAX_BATCH = 4096
 
 
