@@ -8,7 +8,7 @@ from catgrasp_jax.objects import make_object
 from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
 from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
-from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstration
+from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstrations
 from catgrasp_jax.training.tasks import CATEGORY_TASKS, task_rule
 
 QUICK = TrialConfig.quick()
@@ -38,7 +38,9 @@ def mug_scene():
 
 
 def test_found_demonstration_is_stable_in_the_reference(mug_scene):
-    demo = find_demonstration(mug_scene, task_rule("mug", "side"), samples=12, refine=4, config=QUICK, backend="mujoco")
+    (demo,) = find_demonstrations(
+        [mug_scene], [(0, task_rule("mug", "side"))], samples=12, refine=4, config=QUICK, backend="mujoco"
+    )
     assert demo is not None and demo.quality > 0 and demo.outcome == SUCCESS
     again = run_trials_mujoco(mug_scene, demo.theta[None], spread=demo.spread, config=QUICK)
     assert again.outcome[0] == SUCCESS

@@ -5,10 +5,11 @@ covariance by stepping every DOF away from it in simulation until the grasp turn
 
     Delta_j = (Delta_j^+ + Delta_j^-) / 2 = c sigma_j,   c = 3,   Sigma_ik = diag(sigma_j^2)      (6)
 
-``find_demonstration`` replaces the user: it samples candidate poses in the task's search region
-(``tasks.TaskRule``), runs them as one batch of grasp trials (``sim.run_trials``, ``backend="auto"``),
-keeps the successful trial with the best epsilon, then samples again closer around it (refinement)
-and keeps the better. A task that no sample makes stable returns ``None`` (the caller reports it).
+``find_demonstrations`` replaces the user: for each (object, task) job it samples candidate poses in
+the task's search region (``tasks.TaskRule``), runs every job's samples as one batch of grasp trials
+(``sim.run_trials``, ``backend="auto"``), keeps the successful trial with the best epsilon, then
+samples again closer around it (refinement) and keeps the better. A job that no sample makes stable
+returns ``None`` (the caller reports it).
 
 ``explore_covariance`` runs every DOF, both directions and all step sizes of one or many grasps in one
 batched call of the trial, takes in each direction the largest step before the first failing one,
@@ -30,27 +31,7 @@ from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.store import Demonstration
 from catgrasp_jax.training.tasks import TaskRule
 
-__all__ = ["ExplorationConfig", "explore_covariance", "find_demonstration", "find_demonstrations"]
-
-
-def find_demonstration(
-    setup: TrialSetup,
-    rule: TaskRule,
-    object_index: int = 0,
-    samples: int = 48,
-    refine: int = 16,
-    seed: int = 0,
-    config: TrialConfig = TrialConfig(),
-    backend: str = "auto",
-    retry: int = 2,
-) -> Demonstration | None:
-    """The best stable grasp of ``rule``'s task on ``setup``'s object (object frame), or None.
-
-    One job of ``find_demonstrations`` (which see); ``object_index`` is stored in the demonstration
-    and seeds the search.
-    """
-    (demo,) = find_demonstrations([setup], [(0, rule)], samples, refine, seed, config, backend, retry, [object_index])
-    return demo
+__all__ = ["ExplorationConfig", "explore_covariance", "find_demonstrations"]
 
 
 def _stable(res) -> np.ndarray:
