@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from machine import device_name, device_slug  # noqa: E402
 
 from catgrasp_jax.objects import DEFAULT_SET_SIZES, default_set  # noqa: E402
-from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
+from catgrasp_jax.sim import run_trials  # noqa: E402
 from catgrasp_jax.sim.setup import build_setup  # noqa: E402
 from catgrasp_jax.sim.trial import COLLISION, FAILURE, PARTIAL, SUCCESS, TrialConfig  # noqa: E402
 from catgrasp_jax.testing.probes import negative_controls  # noqa: E402
@@ -70,7 +70,7 @@ def region_trials(category: str, rule: TaskRule, per_object: int, seed: int, con
     for k, obj in enumerate(default_set(category)):
         rng = np.random.default_rng([seed, k, task_index])
         poses, spreads = rule.sample(obj, per_object, rng)
-        res = run_trials_mujoco(build_setup(obj), poses, spread=spreads, config=config)
+        res = run_trials(build_setup(obj), poses, spread=spreads, config=config, backend="mujoco")
         outcomes.append(res.outcome)
         eps.append(res.epsilon)
     return np.concatenate(outcomes), np.concatenate(eps)
@@ -123,7 +123,9 @@ def main(argv=None) -> int:
     cases = []
     for category in args.categories:
         for case in negative_controls(category):
-            res = run_trials_mujoco(case.setup, case.poses, spread=case.spreads, config=config, fingers=case.fingers)
+            res = run_trials(
+                case.setup, case.poses, spread=case.spreads, config=config, fingers=case.fingers, backend="mujoco"
+            )
             counts = [int(np.sum(res.outcome == c)) for c in (SUCCESS, PARTIAL, FAILURE, COLLISION)]
             cases.append({"name": case.name, "n": len(case.poses), "success": counts[0], "counts": counts})
             print(f"negative control {case.name}: {counts}", flush=True)

@@ -7,7 +7,7 @@ Two measurements, with the shipped default mug model and the top task:
 
 * **devices**: the optimiser + validation stage of ``planner.plan_batch`` (the registrations are done
   once beforehand and passed as ``fits=``), with the scene axis sharded over the first ``d`` local
-  devices (``PlannerConfig(devices=d)``: ``optimize.solve(mesh=)`` and ``run_trials_mjx(mesh=)``),
+  devices (``PlannerConfig(devices=d)``: ``optimize.solve(mesh=)`` and ``run_trials(backend="mjx", mesh=)``),
   validation in MJX. Per ``d``: one warm-up call (compiles), then the median of ``--repeats`` timed
   calls; scenes/s, speed-up over one device, efficiency = speed-up / d (the issue's target: >= 0.8).
   Also the solve alone (``validate=False``) on ``--solve-scenes`` scenes.

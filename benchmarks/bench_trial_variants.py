@@ -43,6 +43,7 @@ from machine import device_name, device_slug  # noqa: E402
 from report import write_report  # noqa: E402
 
 from catgrasp_jax.objects import default_set  # noqa: E402
+from catgrasp_jax.sim import run_trials  # noqa: E402
 from catgrasp_jax.sim.setup import PhysicsConfig, build_setup  # noqa: E402
 from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig  # noqa: E402
 from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
@@ -113,10 +114,10 @@ def run_all(
     category's trials repeated to this many per call (the timing of a full GPU batch; the verdicts are
     the first copy's).
     """
-    if backend == "mjx":
-        from catgrasp_jax.sim.mjx_backend import run_trials_mjx as run
-    else:
-        from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco as run
+
+    def run(*args, **kwargs):
+        return run_trials(*args, backend=backend, **kwargs)
+
     config = TrialConfig(**trial)
     phys = PhysicsConfig(**{**REFERENCE_PHYSICS, **physics})
     calls = []

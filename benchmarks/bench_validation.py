@@ -32,11 +32,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from machine import device_name, device_slug  # noqa: E402
 
 from catgrasp_jax.objects import make_object  # noqa: E402
-from catgrasp_jax.sim.mjx_backend import run_trials_mjx  # noqa: E402
-from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco  # noqa: E402
+from catgrasp_jax.sim import run_trials  # noqa: E402
 from catgrasp_jax.sim.setup import PhysicsConfig, build_setup  # noqa: E402
 from catgrasp_jax.sim.trial import DISTURBANCES, OUTCOME_NAMES, TrialConfig, make_schedule  # noqa: E402
-from catgrasp_jax.sim.warp_backend import run_trials_warp  # noqa: E402
 from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
 
 
@@ -47,7 +45,10 @@ def tiled(poses, spreads, batch):
 
 def time_mjx(setup, poses, spreads, batch, config, repeats=1, backend="mjx"):
     """Batched trials/s of MJX-JAX (``backend="mjx"``) or MJX-Warp (``"warp"``) after the first call."""
-    run = run_trials_warp if backend == "warp" else run_trials_mjx
+
+    def run(*args, **kwargs):
+        return run_trials(*args, backend=backend, **kwargs)
+
     p, s = tiled(poses, spreads, batch)
     t0 = time.perf_counter()
     res = run(setup, p, spread=s, config=config)
@@ -69,9 +70,9 @@ def time_mjx(setup, poses, spreads, batch, config, repeats=1, backend="mjx"):
 
 def time_mujoco(setup, poses, spreads, batch, config, nthread):
     p, s = tiled(poses, spreads, batch)
-    run_trials_mujoco(setup, p[:2], spread=s[:2], config=config, nthread=nthread)  # warm the JAX read-out
+    run_trials(setup, p[:2], spread=s[:2], config=config, nthread=nthread, backend="mujoco")  # warm the JAX read-out
     t0 = time.perf_counter()
-    run_trials_mujoco(setup, p, spread=s, config=config, nthread=nthread)
+    run_trials(setup, p, spread=s, config=config, nthread=nthread, backend="mujoco")
     dt = time.perf_counter() - t0
     return {"backend": "mujoco", "batch": batch, "threads": nthread, "seconds": dt, "trials_per_s": batch / dt}
 
@@ -197,10 +198,10 @@ def parity(setup, poses, spreads, labels, config, backend="mjx") -> dict:
     """The share of probe poses on which C MuJoCo and MJX (``backend``: ``"mjx"`` or ``"warp"``) give
     the same outcome (also compiles the batched back end). The keys name the MJX side "mjx" either way."""
     t0 = time.perf_counter()
-    ref = run_trials_mujoco(setup, poses, spread=spreads, config=config)
+    ref = run_trials(setup, poses, spread=spreads, config=config, backend="mujoco")
     t_ref = time.perf_counter() - t0
     t0 = time.perf_counter()
-    mjx_res = (run_trials_warp if backend == "warp" else run_trials_mjx)(setup, poses, spread=spreads, config=config)
+    mjx_res = run_trials(setup, poses, spread=spreads, config=config, backend=backend)
     t_mjx = time.perf_counter() - t0
     agree = ref.outcome == mjx_res.outcome
     disagreements = [

@@ -39,7 +39,7 @@ def test_refusals_say_what_is_wrong(tmp_path):
 
 
 def test_imported_mug_decomposes_and_grasps(tmp_path):
-    from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
+    from catgrasp_jax.sim import run_trials
     from catgrasp_jax.sim.setup import build_setup
 
     mug = make_mug(2)
@@ -55,7 +55,7 @@ def test_imported_mug_decomposes_and_grasps(tmp_path):
     setup = build_setup(obj)
     h, r = mug.params["height"], mug.params["radius"]
     poses = np.array([[-(r + 0.025), 0, 0.55 * h, 0, np.pi / 2, 0], [0, 0, 0.5 * h, 0, np.pi / 2, 0]])
-    res = run_trials_mujoco(setup, poses, spread=0.0)
+    res = run_trials(setup, poses, spread=0.0, backend="mujoco")
     assert res.outcome.tolist() == [0, 3]  # side grasp holds; a palm inside the mug is a collision
 
 

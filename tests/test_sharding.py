@@ -50,14 +50,14 @@ assert np.all(np.asarray(four.pose)[:, 2] >= lower[:, 2] - 1e-4)
 print("solve ok")
 if os.environ.get("WITH_MJX"):
     from catgrasp_jax.objects import make_object
-    from catgrasp_jax.sim.mjx_backend import run_trials_mjx
+    from catgrasp_jax.sim import run_trials
     from catgrasp_jax.testing.probes import probe_poses
     from catgrasp_jax.sim.setup import build_setup
     from catgrasp_jax.sim.trial import TrialConfig
     scene = build_setup(make_object("mug", 2))
     poses, spreads, _ = probe_poses(scene.obj, n=6)
-    a = run_trials_mjx(scene, poses, spread=spreads, config=TrialConfig.quick())
-    b = run_trials_mjx(scene, poses, spread=spreads, config=TrialConfig.quick(), mesh=scene_mesh(4))
+    a = run_trials(scene, poses, spread=spreads, config=TrialConfig.quick(), backend="mjx")
+    b = run_trials(scene, poses, spread=spreads, config=TrialConfig.quick(), mesh=scene_mesh(4), backend="mjx")
     np.testing.assert_array_equal(a.outcome, b.outcome)
     # The annealed float32 epsilon search (sim.quality) moves by ~0.3 % with the partitioning.
     np.testing.assert_allclose(a.epsilon, b.epsilon, rtol=1e-2, atol=1e-3)

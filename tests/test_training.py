@@ -5,7 +5,7 @@ import pytest
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import make_object
-from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
+from catgrasp_jax.sim import run_trials
 from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstrations
@@ -42,7 +42,7 @@ def test_found_demonstration_is_stable_in_the_reference(mug_scene):
         [mug_scene], [(0, task_rule("mug", "side"))], samples=12, refine=4, config=QUICK, backend="mujoco"
     )
     assert demo is not None and demo.quality > 0 and demo.outcome == SUCCESS
-    again = run_trials_mujoco(mug_scene, demo.theta[None], spread=demo.spread, config=QUICK)
+    again = run_trials(mug_scene, demo.theta[None], spread=demo.spread, config=QUICK, backend="mujoco")
     assert again.outcome[0] == SUCCESS
 
 
@@ -129,8 +129,8 @@ def test_train_and_inspect_commands(tmp_path, capsys):
     model = load_model(out)
     assert model.category == "mug" and len(model.objects) == 1
     for d in model.demonstrations:  # every stored demonstration is stable again in the C reference
-        res = run_trials_mujoco(
-            build_setup(model.objects[d.object_index]), d.theta[None], spread=d.spread, config=QUICK
+        res = run_trials(
+            build_setup(model.objects[d.object_index]), d.theta[None], spread=d.spread, config=QUICK, backend="mujoco"
         )
         assert res.outcome[0] == SUCCESS
     assert main(["inspect", str(out)]) == 0

@@ -8,7 +8,7 @@ import pytest
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.sim import resolve_backend, run_trials
-from catgrasp_jax.sim.mujoco_backend import run_trial_steps, run_trials_mujoco
+from catgrasp_jax.sim.mujoco_backend import run_trial_steps
 from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import COLLISION, FAILURE, SUCCESS, TrialConfig
 from catgrasp_jax.testing.probes import probe_poses
@@ -41,7 +41,7 @@ def test_side_grasp_succeeds_and_bad_poses_fail(mug_scene):
             [0.35, 0.2, 0.15, np.pi, 0.0, 0.0],  # nowhere near it
         ]
     )
-    res = run_trials_mujoco(mug_scene, poses, spread=0.0)
+    res = run_trials(mug_scene, poses, spread=0.0, backend="mujoco")
     assert res.outcome.tolist() == [SUCCESS, SUCCESS, COLLISION, COLLISION, FAILURE]
     assert np.any(res.epsilon[:2] > 0) and np.all(res.contacts[:2] >= 4)  # epsilon alone is a weak judge
     assert res.contacts[4] == 0 and res.epsilon[4] == -1.0
@@ -55,14 +55,14 @@ def test_centred_top_grasp_succeeds_on_a_straight_mug():
     by 90 deg about the axis the same grasp is still held (it moves 2.1-2.2 cm: partial at the 2 cm line)."""
     setup = build_setup(make_object("mug", 2))
     poses = np.array([[0.0, 0.0, z, np.pi, 0.0, yaw] for yaw in (np.pi / 2, 0.0) for z in (0.122, 0.126)])
-    res = run_trials_mujoco(setup, poses, spread=0.0)
+    res = run_trials(setup, poses, spread=0.0, backend="mujoco")
     assert res.outcome[:2].tolist() == [SUCCESS, SUCCESS], res
     assert np.all(res.lifted) and np.all(res.contacts >= 3) and np.all(res.shift < 0.03)
 
 
 def test_step_loop_matches_rollout(mug_scene):
     pose = np.array(side_pose(mug_scene.obj))
-    batch = run_trials_mujoco(mug_scene, pose[None], spread=0.0, config=TrialConfig.quick())
+    batch = run_trials(mug_scene, pose[None], spread=0.0, config=TrialConfig.quick(), backend="mujoco")
     single, traj = run_trial_steps(mug_scene, pose, spread=0.0, config=TrialConfig.quick(), record_every=50)
     assert int(single.outcome) == int(batch.outcome[0])
     assert float(single.epsilon) == pytest.approx(float(batch.epsilon[0]), abs=0.02)
@@ -122,7 +122,7 @@ def test_parallel_disturbances_agree_between_the_step_loop_the_rollout_and_mjx(m
     poses, spreads, _ = probe_poses(mug_scene.obj, 16, seed=0)
     keep = [1, 3, 5, 8, 12, 13, 14, 15]  # successes, partial, failure and a collision
     poses, spreads = poses[keep], spreads[keep]
-    batch = run_trials_mujoco(mug_scene, poses, spread=spreads, config=config)
+    batch = run_trials(mug_scene, poses, spread=spreads, config=config, backend="mujoco")
     single, traj = run_trial_steps(mug_scene, poses[1], spread=spreads[1], config=config, record_every=25)
     assert int(single.outcome) == int(batch.outcome[1]) == int(np.max(traj.world_outcomes))
     assert float(single.shift) == pytest.approx(float(batch.shift[1]), abs=2e-3)
@@ -139,8 +139,8 @@ def test_a_colliding_placement_stops_at_step_one(mug_scene):
     good = np.array(side_pose(obj))
     inside = np.array([0.0, 0.0, 0.5 * obj.params["height"], 0.0, np.pi / 2, 0.0])
     config = TrialConfig.quick()
-    alone = run_trials_mujoco(mug_scene, good[None], spread=0.0, config=config)
-    mixed = run_trials_mujoco(mug_scene, np.stack([inside, good, inside]), spread=0.0, config=config)
+    alone = run_trials(mug_scene, good[None], spread=0.0, config=config, backend="mujoco")
+    mixed = run_trials(mug_scene, np.stack([inside, good, inside]), spread=0.0, config=config, backend="mujoco")
     assert mixed.outcome.tolist() == [COLLISION, int(alone.outcome[0]), COLLISION]
     assert np.all(mixed.epsilon[[0, 2]] == -1.0) and np.all(mixed.contacts[[0, 2]] == 0)
     assert np.all(mixed.penetration[[0, 2]] > config.collision_depth) and not np.any(mixed.lifted[[0, 2]])
@@ -157,19 +157,19 @@ def test_object_placement_moves_the_grasp_with_it(mug_scene):
     place = np.array([0.12, -0.05, 0.0, 0.0, 0.0, 0.7])
     local = np.array(side_pose(mug_scene.obj))
     world = np.asarray(compose_poses(place, local))
-    res = run_trials_mujoco(
-        mug_scene, np.stack([local, world]), object_poses=np.stack([np.zeros(6), place]), spread=0.0
+    res = run_trials(
+        mug_scene, np.stack([local, world]), object_poses=np.stack([np.zeros(6), place]), spread=0.0, backend="mujoco"
     )
     assert res.outcome.tolist() == [SUCCESS, SUCCESS]
 
 
 def test_bad_inputs_raise(mug_scene):
     with pytest.raises(CatgraspInputError, match="shape"):
-        run_trials_mujoco(mug_scene, np.zeros((3, 5)))
+        run_trials(mug_scene, np.zeros((3, 5)), backend="mujoco")
     with pytest.raises(CatgraspInputError, match="NaN"):
-        run_trials_mujoco(mug_scene, np.full((1, 6), np.nan))
+        run_trials(mug_scene, np.full((1, 6), np.nan), backend="mujoco")
     with pytest.raises(CatgraspInputError, match="spread"):
-        run_trials_mujoco(mug_scene, np.zeros((1, 6)), spread=4.0)
+        run_trials(mug_scene, np.zeros((1, 6)), spread=4.0, backend="mujoco")
     with pytest.raises(CatgraspInputError, match="backend"):
         resolve_backend("cuda")
     assert resolve_backend("auto") == "mujoco"  # the tests run on a CPU
@@ -231,9 +231,8 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     # A large batch runs in fixed chunks (one compiled program for every size): the same trials. XLA
     # vectorises a batch of 16 differently from one of 32, so float rounding differs and a trial on
     # the edge of a class can flip (seen: 1 of 32); the outcomes agree as closely as MJX and C do.
-    from catgrasp_jax.sim.mjx_backend import run_trials_mjx
 
-    chunked = run_trials_mjx(setups, poses, spread=spreads, config=config, object_index=index, max_batch=16)
+    chunked = run_trials(setups, poses, spread=spreads, config=config, object_index=index, max_batch=16, backend="mjx")
     assert chunked.outcome.shape == (32,)
     assert np.mean(chunked.outcome == mjx.outcome) >= 0.9, (chunked.outcome, mjx.outcome)
     same = chunked.outcome == mjx.outcome
@@ -416,7 +415,7 @@ def test_negative_controls_never_succeed_in_c_mujoco(category):
     cases = negative_controls(category)
     assert {c.name.rsplit("/", 1)[1] for c in cases} == {"open", "5cm", "air", "one_finger"}
     for case in cases:
-        res = run_trials_mujoco(case.setup, case.poses, spread=case.spreads, fingers=case.fingers)
+        res = run_trials(case.setup, case.poses, spread=case.spreads, fingers=case.fingers, backend="mujoco")
         assert not np.any(res.outcome == SUCCESS), (case.name, res.outcome)
         assert not np.any(res.lifted), (case.name, res.outcome)
 

@@ -6,10 +6,9 @@ import pytest
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.sim import run_trials
-from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
 from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import COLLISION, TrialConfig
-from catgrasp_jax.sim.warp_backend import available, run_trials_warp
+from catgrasp_jax.sim.warp_backend import available
 from catgrasp_jax.testing.probes import probe_poses
 
 pytestmark = pytest.mark.skipif(not available(), reason="warp-lang is not installed")
@@ -32,7 +31,7 @@ def test_warp_trials_agree_with_c_mujoco_on_two_objects(setups):
     poses, spreads = np.concatenate(poses), np.concatenate(spreads)
     index = np.repeat([0, 1], 8)
     config = TrialConfig.quick()
-    c = run_trials_mujoco(setups, poses, spread=spreads, config=config, object_index=index)
+    c = run_trials(setups, poses, spread=spreads, config=config, object_index=index, backend="mujoco")
     w = run_trials(setups, poses, spread=spreads, config=config, object_index=index, backend="warp")
     np.testing.assert_array_equal(w.outcome, c.outcome)
     assert np.any(c.outcome == COLLISION) and np.any(c.outcome != COLLISION)
@@ -46,12 +45,12 @@ def test_warp_trials_agree_with_c_mujoco_on_two_objects(setups):
 def test_warp_refuses_what_it_does_not_run(setups, monkeypatch):
     pose = np.array([[-0.06, 0.0, 0.05, 0.0, np.pi / 2, 0.0]])
     with pytest.raises(CatgraspInputError, match="sequential"):
-        run_trials_warp(setups[0], pose, config=TrialConfig(disturbances="parallel"))
+        run_trials(setups[0], pose, config=TrialConfig(disturbances="parallel"), backend="warp")
     other = build_setup(make_object("bottle", 0))
     with pytest.raises(CatgraspInputError, match="topolog"):
-        run_trials_warp([setups[0], other], np.repeat(pose, 2, axis=0), object_index=np.array([0, 1]))
+        run_trials([setups[0], other], np.repeat(pose, 2, axis=0), object_index=np.array([0, 1]), backend="warp")
     import catgrasp_jax.sim.warp_backend as wb
 
     monkeypatch.setattr(wb, "available", lambda: False)
     with pytest.raises(CatgraspInputError, match="warp-lang"):
-        run_trials_warp(setups[0], pose)
+        run_trials(setups[0], pose, backend="warp")

@@ -11,7 +11,7 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.names import BACKENDS
 from catgrasp_jax.sim.quality import QualityOptions
 from catgrasp_jax.sim.setup import TrialSetup
-from catgrasp_jax.sim.trial import TrialConfig, TrialResult
+from catgrasp_jax.sim.trial import TrialConfig, TrialResult, trial_batch
 
 __all__ = ["available_backends", "resolve_backend", "run_trials"]
 
@@ -46,23 +46,43 @@ def run_trials(
     mesh=None,
     quality: QualityOptions = QualityOptions(),
     fingers: np.ndarray | None = None,
+    **options,
 ) -> TrialResult:
     """Run grasp trials of palm ``poses`` (N, 6) [m, rad] on ``setup`` with the chosen back end.
 
-    Both back ends take the same trial arguments (``run_trials_mjx`` and ``run_trials_mujoco``):
-    several setups (objects of one category) with ``object_index`` (N,) batch over objects (the C back
-    end runs each object's trials in its own rollout). ``mesh`` (``sharding.scene_mesh``) splits the
-    MJX batch over several devices (ignored by the C and Warp back ends, which run on one).
+    Args:
+      setup: one compiled setup (``build_setup``), or several (objects of one category for MJX and
+        Warp, of any for C MuJoCo, which runs each object's trials in a rollout of its own model);
+        then ``object_index`` (N,) says which object each trial grasps (default: all the first).
+      poses: palm poses in the world frame. object_poses: optional (N, 6) or (6,) object placements
+        (default: upright at the origin). spread: finger spread [rad], scalar or (N,) (default 0, the
+        fingers side by side). config: the trial's schedule. backend: ``resolve_backend``'s choices.
+      mesh: a ``sharding.scene_mesh``: MJX's batch split over its devices (ignored by the C and Warp
+        back ends, which run on one).
+      quality: the epsilon settings. fingers: (N, 3) or (3,) share of the closing command per finger
+        (default all 1; 0 keeps a finger open: the negative controls).
+      options: the back end's own: ``max_batch`` (MJX, Warp: the largest batch compiled),
+        ``nthread``, ``chunk``, ``progress`` (C MuJoCo: rollout threads, trials per rollout call, a
+        progress bar).
+
+    Returns:
+      ``TrialResult`` with leading axis N (NumPy arrays).
+
+    Raises:
+      CatgraspInputError: bad inputs (``trial.trial_batch``), an unknown back end, or one that cannot
+        run this call (Warp without warp-lang or with parallel disturbances; MJX or Warp on objects
+        of different topologies).
     """
     which = resolve_backend(backend)
+    batch = trial_batch(setup, poses, object_poses, spread, config, fingers, object_index)
     if which == "mjx":
-        from catgrasp_jax.sim.mjx_backend import run_trials_mjx
+        from catgrasp_jax.sim.mjx_backend import run_batch_mjx
 
-        return run_trials_mjx(setup, poses, object_poses, spread, config, object_index, quality, fingers, mesh=mesh)
+        return run_batch_mjx(batch, config, quality, mesh=mesh, **options)
     if which == "warp":
-        from catgrasp_jax.sim.warp_backend import run_trials_warp
+        from catgrasp_jax.sim.warp_backend import run_batch_warp
 
-        return run_trials_warp(setup, poses, object_poses, spread, config, object_index, quality, fingers)
-    from catgrasp_jax.sim.mujoco_backend import run_trials_mujoco
+        return run_batch_warp(batch, config, quality, **options)
+    from catgrasp_jax.sim.mujoco_backend import run_batch_mujoco
 
-    return run_trials_mujoco(setup, poses, object_poses, spread, config, object_index, quality, fingers)
+    return run_batch_mujoco(batch, config, quality, **options)

@@ -35,6 +35,7 @@ from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
     ContactSet,
     StepControls,
+    TrialBatch,
     TrialConfig,
     TrialResult,
     check_one_topology,
@@ -47,7 +48,6 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     padded_batch_size,
     step_controls,
-    trial_batch,
     worst_of_worlds,
 )
 
@@ -57,7 +57,7 @@ __all__ = [
     "object_fields",
     "open_hand_data",
     "padded_batch_size",
-    "run_trials_mjx",
+    "run_batch_mjx",
     "screen_function",
     "trial_function",
     "with_controls",
@@ -234,28 +234,20 @@ def screen_function(setup: TrialSetup):
     return setup.compiled.get_or_build("mjx_screen", lambda: _build_screen_function(setup))
 
 
-def run_trials_mjx(
-    setup: TrialSetup | Sequence[TrialSetup],
-    poses: np.ndarray,
-    object_poses: np.ndarray | None = None,
-    spread: np.ndarray | float | None = None,
-    config: TrialConfig = TrialConfig(),
-    object_index: np.ndarray | None = None,
-    quality: QualityOptions = QualityOptions(),
-    fingers: np.ndarray | None = None,
-    mesh=None,
-    max_batch: int | None = MAX_BATCH,
+def run_batch_mjx(
+    batch: TrialBatch, config: TrialConfig, quality: QualityOptions, mesh=None, max_batch: int | None = MAX_BATCH
 ) -> TrialResult:
-    """Grasp trials of ``poses`` (N, 6) [m, rad] in MJX, ``jit(vmap)`` calls of at most ``max_batch``.
+    """The trials of a checked ``batch`` in MJX (``sim.run_trials(..., backend="mjx")``), ``jit(vmap)``
+    calls of at most ``max_batch``.
 
     A first batched call places every hand (one ``mjx.forward`` per trial); trials whose placement
     collides stop there (``trial.collision_result``) and only the others run the full trial, gathered
     into calls of their own (padded as below).
 
     Args:
-      setup: one setup, or several setups of one category (same topology); then ``object_index``
-        (N,) says which object each trial grasps (default: all the first).
-      poses, object_poses, spread, config, quality, fingers: as ``run_trials_mujoco``.
+      batch: ``trial.trial_batch``'s checked inputs; its setups must share one topology (objects of
+        one procedural category).
+      config, quality: the schedule and the epsilon settings (``sim.run_trials``).
       mesh: a ``sharding.scene_mesh``: the trials are split over its devices (padded to a multiple
         of their count), the objects' fields replicated; the same program, partitioned.
       max_batch: the largest batch compiled; more trials run in chunks of exactly this size, one
@@ -264,9 +256,7 @@ def run_trials_mjx(
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
-    setups, index, hand7, obj7, spread, fingers = trial_batch(
-        setup, poses, object_poses, spread, config, fingers, object_index
-    )
+    setups, index, hand7, obj7, spread, fingers = batch
     n = hand7.shape[0]
     base = setups[0]
     fields = object_fields(setups)

@@ -1,6 +1,6 @@
 """The grasp trial in C MuJoCo: the reference implementation, and the fast path on CPU-only machines.
 
-``run_trials_mujoco`` runs a batch with the multithreaded ``mujoco.rollout``: the initial state of
+``run_batch_mujoco`` runs a batch with the multithreaded ``mujoco.rollout``: the initial state of
 every trial first (those that collide stop there), then one chunk of the others at a time, three
 rollouts per chunk (closing; lift and hold; the disturbances, one row per trial and world) with the
 contact read-out after the first;
@@ -14,7 +14,6 @@ from __future__ import annotations
 import copy
 import functools
 import os
-from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
@@ -31,6 +30,7 @@ from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
     ContactSet,
     Schedule,
+    TrialBatch,
     TrialConfig,
     TrialResult,
     batch_inputs,
@@ -44,11 +44,10 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     padded_batch_size,
     step_controls,
-    trial_batch,
     worst_of_worlds,
 )
 
-__all__ = ["ContactSet", "read_contacts", "run_trial_steps", "run_trials_mujoco"]
+__all__ = ["ContactSet", "read_contacts", "run_batch_mujoco", "run_trial_steps"]
 
 _CONTROL_SPEC = int(
     mujoco.mjtState.mjSTATE_CTRL.value
@@ -252,40 +251,28 @@ def _initial_qpos_batch(setup: TrialSetup, h7: np.ndarray, o7: np.ndarray, sp: n
     return np.asarray(q0, dtype=np.float64)[:n]
 
 
-def run_trials_mujoco(
-    setup: TrialSetup | Sequence[TrialSetup],
-    poses: np.ndarray,
-    object_poses: np.ndarray | None = None,
-    spread: np.ndarray | float | None = None,
-    config: TrialConfig = TrialConfig(),
-    object_index: np.ndarray | None = None,
-    quality: QualityOptions = QualityOptions(),
-    fingers: np.ndarray | None = None,
+def run_batch_mujoco(
+    batch: TrialBatch,
+    config: TrialConfig,
+    quality: QualityOptions,
     nthread: int | None = None,
     chunk: int = 64,
     progress: bool = False,
 ) -> TrialResult:
-    """Grasp trials of ``poses`` (N, 6) [m, rad] in C MuJoCo, batched with ``mujoco.rollout``.
-
-    The arguments up to ``fingers`` are ``run_trials_mjx``'s, in its order.
+    """The trials of a checked ``batch`` in C MuJoCo (``sim.run_trials(..., backend="mujoco")``),
+    batched with ``mujoco.rollout``; each object's trials in a rollout of its own model (objects of
+    any category mix).
 
     Args:
-      setup: one compiled setup (``build_setup``), or several (objects of one category, or of any: C
-        MuJoCo runs each object's trials in a rollout of its own model); then ``object_index`` (N,)
-        says which object each trial grasps (default: all the first).
-      poses: palm poses in the world frame. object_poses: optional (N, 6) or (6,) object placements
-        (default: upright at the origin). spread: finger spread [rad], scalar or (N,) (default 0,
-        the fingers side by side). quality: the epsilon settings. fingers: (N, 3) or (3,) share of the closing
-        command per finger (default all 1; 0 keeps a finger open: the negative controls).
+      batch: ``trial.trial_batch``'s checked inputs. config, quality: the schedule and the epsilon
+        settings (``sim.run_trials``).
       nthread: rollout threads (default: the CPUs this process may use).
       chunk: trials per rollout call (bounds the control arrays' memory). progress: a progress bar.
 
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
     """
-    setups, index, hand7, obj7, spread, fingers = trial_batch(
-        setup, poses, object_poses, spread, config, fingers, object_index
-    )
+    setups, index, hand7, obj7, spread, fingers = batch
     n = hand7.shape[0]
     groups = [(k, np.flatnonzero(index == k)) for k in range(len(setups))]
     groups = [(k, sel) for k, sel in groups if len(sel)]

@@ -74,6 +74,7 @@ from catgrasp_jax.sim.setup import TrialSetup
 
 __all__ = [
     "ContactSet",
+    "TrialBatch",
     "COLLISION",
     "DISTURBANCES",
     "FAILURE",
@@ -377,7 +378,7 @@ def padded_batch_size(n: int) -> int:
     """The compiled batch size for ``n`` trials (or contact sets): the next power of two, at least 8.
 
     Both back ends pad their jitted calls (MJX trials; the C path's read-outs) to it, so that calls of
-    nearby sizes share one program; ``run_trials_mjx`` never compiles more than ``max_batch`` trials
+    nearby sizes share one program; ``mjx_backend.run_batch_mjx`` never compiles more than ``max_batch`` trials
     (larger calls run in chunks of exactly that size), so a process compiles at most a dozen shapes.
     """
     return 8 if n <= 8 else 1 << (n - 1).bit_length()
@@ -524,6 +525,23 @@ def check_one_topology(setups: Sequence[TrialSetup]) -> None:
             )
 
 
+class TrialBatch(NamedTuple):
+    """A trial call's inputs, checked, the same for every back end (``trial_batch``).
+
+    Attributes:
+      setups: the trial setups, one per object. index: (N,) int32, each trial's setup.
+      hand7, obj7: (N, 7) the hand's and the object's free-joint qpos [m, quaternion wxyz].
+      spread: (N,) finger spread [rad]. fingers: (N, 3) each finger's share of the closing command.
+    """
+
+    setups: list[TrialSetup]
+    index: np.ndarray
+    hand7: np.ndarray
+    obj7: np.ndarray
+    spread: np.ndarray
+    fingers: np.ndarray
+
+
 def trial_batch(
     setup: TrialSetup | Sequence[TrialSetup],
     poses: np.ndarray,
@@ -532,10 +550,10 @@ def trial_batch(
     config: TrialConfig,
     fingers: np.ndarray | None,
     object_index: np.ndarray | None,
-) -> tuple[list[TrialSetup], np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A trial call's inputs, checked, for every back end: the setups as a list, each trial's object
-    (N,) int32 (default: all the first) and ``batch_inputs``' hand qpos7, object qpos7, spread and
-    finger shares.
+) -> TrialBatch:
+    """A trial call's inputs, checked, for every back end (``TrialBatch``): the setups as a list, each
+    trial's object (N,) int32 (default: all the first) and ``batch_inputs``' hand qpos7, object qpos7,
+    spread and finger shares.
 
     Raises:
       CatgraspInputError: bad poses (``batch_inputs``), or ``object_index`` not N integers in
@@ -545,12 +563,12 @@ def trial_batch(
     hand7, obj7, spread, fingers = batch_inputs(setups[0], poses, object_poses, spread, config, fingers)
     n = hand7.shape[0]
     if object_index is None:
-        return setups, np.zeros(n, dtype=np.int32), hand7, obj7, spread, fingers
+        return TrialBatch(setups, np.zeros(n, dtype=np.int32), hand7, obj7, spread, fingers)
     index = np.asarray(object_index)
     whole = index.dtype.kind in "iu" or (index.dtype.kind == "f" and np.all(index == np.round(index)))
     if index.shape != (n,) or not whole or np.any(index < 0) or np.any(index >= len(setups)):
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(setups)})")
-    return setups, index.astype(np.int32), hand7, obj7, spread, fingers
+    return TrialBatch(setups, index.astype(np.int32), hand7, obj7, spread, fingers)
 
 
 def batch_inputs(

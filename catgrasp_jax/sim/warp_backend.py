@@ -28,7 +28,6 @@ import contextlib
 import io
 import logging
 import time
-from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -43,6 +42,7 @@ from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_smal
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
     ContactSet,
+    TrialBatch,
     TrialConfig,
     TrialResult,
     check_one_topology,
@@ -54,10 +54,9 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     padded_batch_size,
     step_controls,
-    trial_batch,
 )
 
-__all__ = ["MAX_BATCH", "NJMAX", "available", "run_trials_warp"]
+__all__ = ["MAX_BATCH", "NJMAX", "available", "run_batch_warp"]
 
 _log = logging.getLogger(__name__)
 
@@ -176,19 +175,12 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
     return jax.jit(screen), jax.jit(trial)
 
 
-def run_trials_warp(
-    setup: TrialSetup | Sequence[TrialSetup],
-    poses: np.ndarray,
-    object_poses: np.ndarray | None = None,
-    spread: np.ndarray | float | None = None,
-    config: TrialConfig = TrialConfig(),
-    object_index: np.ndarray | None = None,
-    quality: QualityOptions = QualityOptions(),
-    fingers: np.ndarray | None = None,
-    max_batch: int | None = MAX_BATCH,
+def run_batch_warp(
+    batch: TrialBatch, config: TrialConfig, quality: QualityOptions, max_batch: int | None = MAX_BATCH
 ) -> TrialResult:
-    """Grasp trials of ``poses`` (N, 6) [m, rad] on MJX's Warp implementation; the arguments and the
-    results are ``run_trials_mjx``'s (no ``mesh``: one device).
+    """The trials of a checked ``batch`` on MJX's Warp implementation (``sim.run_trials(...,
+    backend="warp")``); the arguments and the results are ``mjx_backend.run_batch_mjx``'s (no
+    ``mesh``: one device).
 
     Raises:
       CatgraspInputError: ``warp-lang`` is not installed, or parallel disturbances were asked for.
@@ -197,9 +189,7 @@ def run_trials_warp(
         raise CatgraspInputError("the Warp back end needs warp-lang: pip install 'catgrasp-jax[warp]'")
     if config.disturbances != "sequential":
         raise CatgraspInputError("the Warp back end runs sequential disturbances only (TrialConfig.disturbances)")
-    setups, index, hand7, obj7, spread, fingers = trial_batch(
-        setup, poses, object_poses, spread, config, fingers, object_index
-    )
+    setups, index, hand7, obj7, spread, fingers = batch
     n = hand7.shape[0]
     check_one_topology(setups)
 
