@@ -172,6 +172,10 @@ def test_bad_inputs_raise(mug_scene):
         run_trials(mug_scene, np.zeros((1, 6)), spread=4.0, backend="mujoco")
     with pytest.raises(CatgraspInputError, match="backend"):
         resolve_backend("cuda")
+    with pytest.raises(CatgraspInputError, match="takes no option max_batch; its options: nthread"):
+        run_trials(mug_scene, np.zeros((1, 6)), backend="mujoco", max_batch=8)
+    with pytest.raises(CatgraspInputError, match="mjx back end takes no option nthread"):
+        run_trials(mug_scene, np.zeros((1, 6)), backend="mjx", nthread=2)
     assert resolve_backend("auto") == "mujoco"  # the tests run on a CPU
 
 

@@ -1,7 +1,7 @@
 """Grasp simulation: setup assembly, the grasp trial (MJX batched and C MuJoCo reference), epsilon quality.
 
-Import the back ends from their modules (``catgrasp_jax.sim.mujoco_backend``,
-``catgrasp_jax.sim.mjx_backend``) or use ``run_trials(..., backend="auto")``.
+``run_trials(..., backend="auto")`` is the entry point: it checks the inputs once and runs them on
+C MuJoCo (``sim.mujoco_backend``), MJX-JAX (``sim.mjx_backend``) or MJX-Warp (``sim.warp_backend``).
 """
 
 from catgrasp_jax.sim.api import available_backends, resolve_backend, run_trials

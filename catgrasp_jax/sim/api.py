@@ -13,7 +13,10 @@ from catgrasp_jax.sim.quality import QualityOptions
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import TrialConfig, TrialResult, trial_batch
 
-__all__ = ["available_backends", "resolve_backend", "run_trials"]
+__all__ = ["BACKEND_OPTIONS", "available_backends", "resolve_backend", "run_trials"]
+
+#: The options each back end takes besides the trial's inputs (``run_trials(..., **options)``).
+BACKEND_OPTIONS = {"mjx": ("max_batch",), "warp": ("max_batch",), "mujoco": ("nthread", "chunk", "progress")}
 
 
 def available_backends() -> tuple[str, ...]:
@@ -69,11 +72,14 @@ def run_trials(
       ``TrialResult`` with leading axis N (NumPy arrays).
 
     Raises:
-      CatgraspInputError: bad inputs (``trial.trial_batch``), an unknown back end, or one that cannot
+      CatgraspInputError: bad inputs (``trial.trial_batch``), an unknown back end or option, or a back end that cannot
         run this call (Warp without warp-lang or with parallel disturbances; MJX or Warp on objects
         of different topologies).
     """
     which = resolve_backend(backend)
+    if unknown := sorted(set(options) - set(BACKEND_OPTIONS[which])):
+        known = ", ".join(BACKEND_OPTIONS[which])
+        raise CatgraspInputError(f"the {which} back end takes no option {', '.join(unknown)}; its options: {known}")
     batch = trial_batch(setup, poses, object_poses, spread, config, fingers, object_index)
     if which == "mjx":
         from catgrasp_jax.sim.mjx_backend import run_batch_mjx
