@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -115,9 +116,7 @@ def run_all(
     the first copy's).
     """
 
-    def run(*args, **kwargs):
-        return run_trials(*args, backend=backend, **kwargs)
-
+    run = functools.partial(run_trials, backend=backend)
     config = TrialConfig(**trial)
     phys = PhysicsConfig(**{**REFERENCE_PHYSICS, **physics})
     calls = []

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import os
 import sys
@@ -46,9 +47,7 @@ def tiled(poses, spreads, batch):
 def time_mjx(setup, poses, spreads, batch, config, repeats=1, backend="mjx"):
     """Batched trials/s of MJX-JAX (``backend="mjx"``) or MJX-Warp (``"warp"``) after the first call."""
 
-    def run(*args, **kwargs):
-        return run_trials(*args, backend=backend, **kwargs)
-
+    run = functools.partial(run_trials, backend=backend)
     p, s = tiled(poses, spreads, batch)
     t0 = time.perf_counter()
     res = run(setup, p, spread=s, config=config)

@@ -38,7 +38,6 @@ __all__ = [
     "register_many",
     "registration_pool",
     "resolve_device",
-    "uses_pool",
 ]
 
 #: ``PlannerConfig.registration_device`` values.
@@ -176,11 +175,6 @@ def resolve_device(device: str, params: RegistrationParams, count: int) -> str:
     return device
 
 
-def uses_pool(device: str, params: RegistrationParams, workers: int, count: int) -> bool:
-    """Whether ``register_many`` of ``count`` clouds with these settings registers on a process pool."""
-    return resolve_device(device, params, count) == "numpy" and _use_pool(_workers(workers), count)
-
-
 def register_chunks(
     chunks: list[list[np.ndarray]],
     model: CategoryModel,
@@ -207,7 +201,7 @@ def register_chunks(
     device = resolve_device(device, params, sum(len(c) for c in chunks))
     with ExitStack() as stack:
         pool = None
-        if uses_pool(device, params, workers, max(len(c) for c in chunks)):
+        if device == "numpy" and _use_pool(_workers(workers), max(len(c) for c in chunks)):
             pool = stack.enter_context(registration_pool(model, workers))
         ahead = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="catgrasp-registration"))
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.optimize import Bounds, MultistartResult, solve
-from catgrasp_jax.perception.fanout import check_viewpoints, register_chunks, resolve_device
+from catgrasp_jax.perception.fanout import check_viewpoints, register_chunks
 from catgrasp_jax.perception.registration import Fit
 from catgrasp_jax.planner.baseline import best_singles
 from catgrasp_jax.planner.candidates import check_candidates, validate
@@ -104,7 +104,7 @@ def plan_batch(
             config.seed,
             config.workers,
             [viewpoints[span] for span in spans],
-            resolve_device(config.registration_device, config.registration, len(clouds)),
+            config.registration_device,
         )
     plans: list[Plan] = []
     with closing(registered):  # stage 1 (perception.fanout), one chunk ahead
