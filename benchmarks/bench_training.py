@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 import time
@@ -39,12 +40,17 @@ def main(argv=None) -> int:
     ap.add_argument("--objects", type=int, default=None, help="first N objects of the default set (default: all)")
     ap.add_argument("--samples", type=int, default=32)
     ap.add_argument("--quick", action="store_true", help="short trial schedule")
-    ap.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco"])
+    ap.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco", "warp"])
     ap.add_argument("--tag", default="", help="suffix of the result files (e.g. first, cached)")
     ap.add_argument("--no-exploration", action="store_true", help="skip timing the extra exploration")
+    ap.add_argument("--verbose", action="store_true", help="log every trial call of the batched back ends (time, size)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
+    if args.verbose:
+        logging.basicConfig(format="%(relativeCreated)9.0f ms %(name)s: %(message)s")
+        for name in ("catgrasp_jax.sim.mjx_backend", "catgrasp_jax.sim.warp_backend"):
+            logging.getLogger(name).setLevel(logging.INFO)
     config = TrialConfig.quick() if args.quick else TrialConfig()
     report: list[str] = []
     t0 = time.perf_counter()
@@ -79,7 +85,7 @@ def main(argv=None) -> int:
         t1 = time.perf_counter()
         explore_covariance(scene, first, cfg, config, args.backend)
         t_explore = time.perf_counter() - t1
-        out["exploration_trials"] = len(first) * (6 * 2 * len(cfg.position_steps) + cfg.bisections * 12)
+        out["exploration_trials"] = len(first) * (6 * 2 * len(cfg.position_steps) + 12 * (2**cfg.bisections - 1))
         out["exploration_trials_per_s"] = out["exploration_trials"] / t_explore if t_explore > 0 else None
         _write(out, model, args)
     print(json.dumps({k: v for k, v in out.items() if k != "left_out"}, indent=1))
@@ -95,7 +101,9 @@ def _write(out: dict, model, args) -> None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / f"training_{tag}.json").write_text(json.dumps(out, indent=2))
         cache = os.environ.get("JAX_COMPILATION_CACHE_DIR", "off")
-        flag = f" --tag {args.tag}" if args.tag else ""
+        flag = (f" --backend {args.backend}" if args.backend != "auto" else "") + (
+            f" --tag {args.tag}" if args.tag else ""
+        )
         rate = out["exploration_trials_per_s"]
         explore = (
             f"- covariance exploration: {rate:.1f} trials/s ({out['exploration_trials']} trials for object 0)"

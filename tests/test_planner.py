@@ -96,13 +96,21 @@ def test_batched_planning_equals_one_scene_at_a_time(mug_model, novel_scene):
         assert batch[k].rule == RULES[3]
 
 
-def test_chunked_planning_overlaps_registration_and_gives_the_same_plans(mug_model, novel_scene):
+def test_chunked_planning_overlaps_registration_and_gives_the_same_plans(mug_model, novel_scene, monkeypatch):
     """``PlannerConfig.chunk``: the clouds in chunks, the next chunk registered on a background thread
-    while this one is solved and validated; the plans are those of one chunk."""
+    while this one is solved and validated; the plans are those of one chunk. The last, shorter chunk
+    is solved padded to the chunk's size (one compiled shape)."""
+    from catgrasp_jax.planner import pipeline
+
     clouds = [novel_scene.cloud] + [make_case(make_object("mug", 202 + k), seed=4 + k).cloud for k in range(2)]
     settings = dict(backend="mujoco", trial=TrialConfig.quick(), workers=1, lazy_validation=False)
     whole = plan_batch(clouds, mug_model, "top", **settings)
+    solved, solve = [], pipeline.solve
+    monkeypatch.setattr(
+        pipeline, "solve", lambda scenes, *a, **k: solved.append(len(scenes.means)) or solve(scenes, *a, **k)
+    )
     chunked = plan_batch(clouds, mug_model, "top", chunk=2, **settings)
+    assert solved == [2, 2]
     for a, b in zip(whole, chunked, strict=True):
         np.testing.assert_allclose(b.pose, a.pose, atol=1e-6)
         assert (b.status, b.rule, b.chosen) == (a.status, a.rule, a.chosen)

@@ -60,6 +60,57 @@ def test_covariance_exploration_brackets_the_stable_region(mug_scene):
     assert out.sigma[2] * cfg.c < 0.05
 
 
+@pytest.mark.parametrize("bisections", [0, 1, 2, 3])
+def test_exploration_recovers_a_known_stability_box(monkeypatch, bisections):
+    """Against a trial that is stable exactly inside a box around the grasp (half-widths r_j, one
+    radius per DOF and direction), Eq. 6's Delta brackets r: lo <= r < hi, hi - lo = the resolution,
+    1/2^b of the grid gap; two trial calls whatever b (the grid, then every bracket cut at once)."""
+    from catgrasp_jax.sim.trial import FAILURE, TrialResult
+    from catgrasp_jax.training import demonstrations
+    from catgrasp_jax.training.store import Demonstration
+
+    theta = np.array([0.01, -0.02, 0.08, 0.1, 1.2, -0.3])
+    plus = np.array([0.011, 0.027, 0.0, 0.21, 0.5, 0.07])  # r_j for +steps (z: fails at once)
+    minus = np.array([0.02, 0.003, 0.06, 0.13, 0.3, 0.9])  # r_j for -steps (last: beyond the grid)
+    calls = []
+
+    def box_trials(setups, poses, spread, object_index, config, backend):
+        calls.append(len(poses))
+        d = poses - theta
+        ok = np.all((d <= plus + 1e-12) & (-d <= minus + 1e-12), axis=1)
+        n = len(poses)
+        out = np.where(ok, SUCCESS, FAILURE)
+        zeros = np.zeros(n)
+        return TrialResult(out, np.where(ok, 0.1, -1.0), zeros, zeros, zeros, ok, zeros, zeros.astype(bool))
+
+    monkeypatch.setattr(demonstrations, "category_trials", box_trials)
+    cfg = ExplorationConfig(bisections=bisections)
+    (out,) = explore_covariance([None], [Demonstration(0, "top", theta, 0.0, 0.1, SUCCESS)], cfg)
+    assert len(calls) == (2 if bisections else 1)
+    steps = demonstrations._steps(cfg)
+    grid = np.concatenate([np.zeros((6, 1)), steps, 2 * steps[:, -1:]], axis=1)
+    for j in range(6):
+        for r in (plus[j], minus[j]):
+            k = np.searchsorted(grid[j], r, side="right") - 1  # the grid bracket [grid[k], grid[k+1])
+            gap = grid[j, k + 1] - grid[j, k]
+            assert out.resolution[j] >= gap / 2**bisections - 1e-12
+    # Delta_j = mean of the two directions' lo (each within a resolution below r), sigma = Delta / c.
+    delta = out.sigma * cfg.c
+    floor = 0.5 * steps[:, 0]
+    expect_hi = np.maximum(0.5 * (plus + minus), floor)
+    assert np.all(delta <= expect_hi + 1e-12)
+    assert np.all(delta >= np.maximum(0.5 * (plus + minus) - out.resolution, floor) - 1e-12)
+    if bisections == 3:  # finer cuts: within an eighth of the coarsest grid gap
+        assert np.all(np.abs(delta - expect_hi) <= np.max(np.diff(grid, axis=1), axis=1) / 8 + 1e-12)
+
+
+def test_exploration_config_refuses_bad_values():
+    with pytest.raises(ValueError, match="bisections"):
+        ExplorationConfig(bisections=-1)
+    with pytest.raises(ValueError, match="c must"):
+        ExplorationConfig(c=0.0)
+
+
 def test_demonstrations_from_a_file_are_validated(tmp_path, mug_scene):
     import json
 

@@ -241,6 +241,10 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     assert np.mean(chunked.outcome == mjx.outcome) >= 0.9, (chunked.outcome, mjx.outcome)
     same = chunked.outcome == mjx.outcome
     np.testing.assert_allclose(np.median(chunked.epsilon[same]), np.median(mjx.epsilon[same]), rtol=0.05, atol=1e-4)
+    # fixed_batch=16 runs the same two chunks of 16 through the same program: the same results, bitwise.
+    fixed = run_trials(setups, poses, spread=spreads, config=config, object_index=index, fixed_batch=16, backend="mjx")
+    for name in ("outcome", "epsilon", "shift", "contacts"):
+        np.testing.assert_array_equal(getattr(fixed, name), getattr(chunked, name))
 
 
 def test_object_batch_needs_one_topology(mug_scene):
@@ -445,3 +449,24 @@ def test_negative_controls_never_succeed_in_mjx(mug_pair):
     )
     assert not np.any(res.outcome == SUCCESS), res.outcome
     assert not np.any(res.lifted)
+
+
+def test_batch_chunks_cover_every_trial_once_in_few_shapes():
+    from catgrasp_jax.sim.trial import batch_chunks
+
+    for n in (0, 1, 7, 8, 9, 255, 256, 257, 4095, 4096, 4097, 10_000):
+        for max_batch, fixed in ((4096, None), (256, None), (None, None), (4096, 512), (None, 8)):
+            chunks = batch_chunks(n, max_batch, fixed)
+            covered = np.concatenate([np.arange(s, s + c) for s, c, _ in chunks] or [np.zeros(0, int)])
+            np.testing.assert_array_equal(covered, np.arange(n))
+            assert all(0 < c <= size for _, c, size in chunks)
+            sizes = {size for _, _, size in chunks}
+            if fixed is not None:
+                assert sizes <= {fixed}  # one compiled shape, whatever n
+            else:
+                assert all(size == 8 or (size & (size - 1)) == 0 for size in sizes)  # power-of-two buckets
+                if max_batch is not None:
+                    assert max(sizes, default=0) <= max_batch
+                    assert len(sizes) <= 2  # chunks of max_batch, the last padded, or one bucket
+    with pytest.raises(ValueError, match="fixed_batch"):
+        batch_chunks(10, 4096, 0)

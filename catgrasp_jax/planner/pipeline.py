@@ -25,7 +25,7 @@ from catgrasp_jax.planner.config import (
 )
 from catgrasp_jax.planner.mixture import build_mixtures
 from catgrasp_jax.planner.record import Plan
-from catgrasp_jax.sharding import scene_mesh
+from catgrasp_jax.sharding import pad_leading, scene_mesh
 from catgrasp_jax.sim.category import SimulatedCategory, simulated
 from catgrasp_jax.training.store import CategoryModel
 from catgrasp_jax.workspace import Workspace
@@ -133,16 +133,17 @@ def _plan_chunk(
     with timed("mixture"):  # stage 2 (Eq. 2)
         mixtures = build_mixtures(model, all_fits, objective_config(model, config))
     with timed("optimisation"):  # stage 3 (§3.3, optimize.solve)
+        scenes, bounds, count = mixtures.scenes, _bounds(workspaces, config.z_min), len(clouds)
+        if config.chunk is not None and count < config.chunk:
+            # A last chunk shorter than the others is padded to their size (its last scene repeated):
+            # the solve keeps the one compiled program of the other chunks.
+            scenes = pad_leading(scenes, config.chunk)[0]
+            if np.ndim(bounds.lower) > 1:
+                bounds = pad_leading(bounds, config.chunk)[0]
         result = solve(
-            mixtures.scenes,
-            mixtures.objective,
-            task,
-            solver=config.solver,
-            bounds=_bounds(workspaces, config.z_min),
-            options=config.options,
-            mesh=mesh,
+            scenes, mixtures.objective, task, solver=config.solver, bounds=bounds, options=config.options, mesh=mesh
         )
-        result = MultistartResult(*[None if a is None else np.asarray(a) for a in result])
+        result = MultistartResult(*[None if a is None else np.asarray(a)[:count] for a in result])
     with timed("checks"):  # stage 4a: distinct candidates, clearance, workspace
         checked = check_candidates(result, mixtures, model.tasks.index(task), clouds, workspaces, sim, config)
     with timed("validation"):  # stage 4b: the trials, expected stability

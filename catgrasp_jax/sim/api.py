@@ -16,7 +16,11 @@ from catgrasp_jax.sim.trial import TrialConfig, TrialResult, trial_batch
 __all__ = ["BACKEND_OPTIONS", "available_backends", "resolve_backend", "run_trials"]
 
 #: The options each back end takes besides the trial's inputs (``run_trials(..., **options)``).
-BACKEND_OPTIONS = {"mjx": ("max_batch",), "warp": ("max_batch",), "mujoco": ("nthread", "chunk", "progress")}
+BACKEND_OPTIONS = {
+    "mjx": ("max_batch", "fixed_batch"),
+    "warp": ("max_batch", "fixed_batch"),
+    "mujoco": ("nthread", "chunk", "progress"),
+}
 
 
 def available_backends() -> tuple[str, ...]:
@@ -64,7 +68,8 @@ def run_trials(
         back ends, which run on one).
       quality: the epsilon settings. fingers: (N, 3) or (3,) share of the closing command per finger
         (default all 1; 0 keeps a finger open: the negative controls).
-      options: the back end's own: ``max_batch`` (MJX, Warp: the largest batch compiled),
+      options: the back end's own: ``max_batch``, ``fixed_batch`` (MJX, Warp: the largest batch
+        compiled; every call in chunks of exactly this size, ``trial.batch_chunks``),
         ``nthread``, ``chunk``, ``progress`` (C MuJoCo: rollout threads, trials per rollout call, a
         progress bar).
 

@@ -38,6 +38,7 @@ from catgrasp_jax.sim.trial import (
     TrialBatch,
     TrialConfig,
     TrialResult,
+    batch_chunks,
     check_one_topology,
     classify,
     collision_result,
@@ -46,7 +47,6 @@ from catgrasp_jax.sim.trial import (
     lock_targets,
     make_schedule,
     merge_results,
-    padded_batch_size,
     step_controls,
     worst_of_worlds,
 )
@@ -56,7 +56,6 @@ __all__ = [
     "OBJECT_FIELDS",
     "object_fields",
     "open_hand_data",
-    "padded_batch_size",
     "run_batch_mjx",
     "screen_function",
     "trial_function",
@@ -235,7 +234,12 @@ def screen_function(setup: TrialSetup):
 
 
 def run_batch_mjx(
-    batch: TrialBatch, config: TrialConfig, quality: QualityOptions, mesh=None, max_batch: int | None = MAX_BATCH
+    batch: TrialBatch,
+    config: TrialConfig,
+    quality: QualityOptions,
+    mesh=None,
+    max_batch: int | None = MAX_BATCH,
+    fixed_batch: int | None = None,
 ) -> TrialResult:
     """The trials of a checked ``batch`` in MJX (``sim.run_trials(..., backend="mjx")``), ``jit(vmap)``
     calls of at most ``max_batch``.
@@ -252,6 +256,8 @@ def run_batch_mjx(
         of their count), the objects' fields replicated; the same program, partitioned.
       max_batch: the largest batch compiled; more trials run in chunks of exactly this size, one
         program for every large call (None: one call of any size).
+      fixed_batch: every call in chunks of exactly this many trials (``trial.batch_chunks``): one
+        compiled program for a run of calls of different sizes (training).
 
     Returns:
       ``TrialResult`` with leading axis N (NumPy arrays).
@@ -274,7 +280,10 @@ def run_batch_mjx(
     t0 = time.perf_counter()
     screen = screen_function(base)
     depth0 = np.concatenate(
-        [np.asarray(out)[:m] for m, out in _dispatch(screen, (hand7, obj7, spread, index), fields, max_batch, mesh)]
+        [
+            np.asarray(out)[:m]
+            for m, out in _dispatch(screen, (hand7, obj7, spread, index), fields, max_batch, mesh, fixed_batch)
+        ]
     )
     live = np.flatnonzero(depth0 <= config.collision_depth)
     dead = np.flatnonzero(depth0 > config.collision_depth)
@@ -283,7 +292,7 @@ def run_batch_mjx(
     if len(live):
         fn = trial_function(base, config, quality)
         arrays = (hand7[live], obj7[live], spread[live], fingers[live], index[live])
-        pending = _dispatch(fn, arrays, fields, max_batch, mesh)
+        pending = _dispatch(fn, arrays, fields, max_batch, mesh, fixed_batch)
         results = [jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], res) for m, res in pending]
         _log.info("MJX %d trials in %d chunk(s): %.2f s", len(live), len(results), time.perf_counter() - t0)
         res, (pos, inward, mask, com) = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
@@ -293,22 +302,17 @@ def run_batch_mjx(
     return merge_results(n, parts)
 
 
-def _dispatch(fn, arrays: tuple, fields, max_batch, mesh) -> list[tuple[int, object]]:
+def _dispatch(fn, arrays: tuple, fields, max_batch, mesh, fixed_batch=None) -> list[tuple[int, object]]:
     """Call the batched ``fn(*arrays, fields)`` on every chunk of the per-trial ``arrays`` (leading axis
-    N: float ones go as float32, integer ones as they are) and return [(trials in the chunk, result)]."""
-    n = arrays[0].shape[0]
-    # Batches larger than ``max_batch`` run in chunks of exactly ``max_batch`` trials (the last one
-    # padded), so that every large call shares one compiled program and memory stays bounded.
-    chunk = n if max_batch is None or n <= max_batch else int(max_batch)
+    N: float ones go as float32, integer ones as they are) and return [(trials in the chunk, result)].
+
+    The chunks are ``trial.batch_chunks``'s: padded (the chunk's first trial repeated) to a bucket size,
+    so that calls of nearby sizes share one compiled program (a compile costs a minute on a GPU, more
+    than thousands of trials), and no larger than ``max_batch`` (or all exactly ``fixed_batch``)."""
     pending = []
     t0 = time.perf_counter()
-    for start in range(0, n, chunk):
-        m = min(chunk, n - start)
-        # Pad to a bucket size (repeating the chunk's first trial) so that calls of nearby sizes
-        # share one compiled program: a compile costs a minute on a GPU, more than thousands of trials.
-        size = chunk if chunk < n else padded_batch_size(m)
-        if max_batch is not None:
-            size = min(size, int(max_batch))
+    n = arrays[0].shape[0]
+    for start, m, size in batch_chunks(n, max_batch, fixed_batch):
         if mesh is not None:
             size = -(-size // mesh.size) * mesh.size
         take = np.concatenate([np.arange(start, start + m), np.full(size - m, start, dtype=np.int64)])

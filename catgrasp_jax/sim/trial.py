@@ -91,6 +91,7 @@ __all__ = [
     "classify_batch",
     "collision_result",
     "contact_readout",
+    "batch_chunks",
     "merge_results",
     "padded_batch_size",
     "grasp_metrics",
@@ -382,6 +383,30 @@ def padded_batch_size(n: int) -> int:
     (larger calls run in chunks of exactly that size), so a process compiles at most a dozen shapes.
     """
     return 8 if n <= 8 else 1 << (n - 1).bit_length()
+
+
+def batch_chunks(n: int, max_batch: int | None, fixed_batch: int | None = None) -> list[tuple[int, int, int]]:
+    """How a batched back end splits ``n`` trials into compiled calls: [(start, trials, compiled size)].
+
+    By default a call of at most ``max_batch`` trials runs in one program of ``padded_batch_size``
+    trials, and a larger one in chunks of exactly ``max_batch`` (the last padded). ``fixed_batch``
+    makes every chunk exactly that size, whatever ``n``: one compiled program for calls of every size
+    (training's search, refinement and Eq. 6 calls), at the price of padding the small ones.
+    """
+    if fixed_batch is not None:
+        if int(fixed_batch) < 1:
+            raise ValueError(f"fixed_batch must be positive; got {fixed_batch}")
+        step = int(fixed_batch)
+        return [(start, min(step, n - start), step) for start in range(0, n, step)]
+    step = n if max_batch is None or n <= max_batch else int(max_batch)
+    out = []
+    for start in range(0, n, max(step, 1)):
+        count = min(step, n - start)
+        size = step if step < n else padded_batch_size(count)
+        if max_batch is not None:
+            size = min(size, int(max_batch))
+        out.append((start, count, size))
+    return out
 
 
 def merge_results(n: int, parts: list[tuple[np.ndarray, TrialResult]]) -> TrialResult:

@@ -45,6 +45,7 @@ from catgrasp_jax.sim.trial import (
     TrialBatch,
     TrialConfig,
     TrialResult,
+    batch_chunks,
     check_one_topology,
     classify,
     collision_result,
@@ -52,7 +53,6 @@ from catgrasp_jax.sim.trial import (
     lock_targets,
     make_schedule,
     merge_results,
-    padded_batch_size,
     step_controls,
 )
 
@@ -176,7 +176,11 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
 
 
 def run_batch_warp(
-    batch: TrialBatch, config: TrialConfig, quality: QualityOptions, max_batch: int | None = MAX_BATCH
+    batch: TrialBatch,
+    config: TrialConfig,
+    quality: QualityOptions,
+    max_batch: int | None = MAX_BATCH,
+    fixed_batch: int | None = None,
 ) -> TrialResult:
     """The trials of a checked ``batch`` on MJX's Warp implementation (``sim.run_trials(...,
     backend="warp")``); the arguments and the results are ``mjx_backend.run_batch_mjx``'s (no
@@ -207,7 +211,7 @@ def run_batch_warp(
         depth0 = np.concatenate(
             [
                 np.asarray(programs(size)[0](mx, *chunk))[:count]
-                for count, size, chunk in _chunks((hand7[rows], obj7[rows], spread[rows]), max_batch)
+                for count, size, chunk in _chunks((hand7[rows], obj7[rows], spread[rows]), max_batch, fixed_batch)
             ]
         )
         dead, live = rows[depth0 > config.collision_depth], rows[depth0 <= config.collision_depth]
@@ -216,7 +220,9 @@ def run_batch_warp(
             continue
         mass, rho = np.float32(sc.obj.mass), np.float32(sc.obj.max_radius)
         results = []
-        for count, size, chunk in _chunks((hand7[live], obj7[live], spread[live], fingers[live]), max_batch):
+        for count, size, chunk in _chunks(
+            (hand7[live], obj7[live], spread[live], fingers[live]), max_batch, fixed_batch
+        ):
             out = programs(size)[1](mx, *chunk, mass, rho)
             results.append(jax.tree_util.tree_map(lambda a, count=count: np.asarray(a)[:count], out))
         res, (pos, inward, mask, com) = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
@@ -226,13 +232,9 @@ def run_batch_warp(
     return merge_results(n, parts)
 
 
-def _chunks(arrays: tuple[np.ndarray, ...], max_batch: int | None):
-    """(trials, compiled size, float32 device arrays) per chunk: padded to ``padded_batch_size`` (the
-    chunk's first trial repeated), at most ``max_batch`` trials each."""
-    n = arrays[0].shape[0]
-    step = n if max_batch is None else int(max_batch)
-    for start in range(0, n, step):
-        count = min(step, n - start)
-        size = padded_batch_size(count) if max_batch is None else min(padded_batch_size(count), int(max_batch))
+def _chunks(arrays: tuple[np.ndarray, ...], max_batch: int | None, fixed_batch: int | None = None):
+    """(trials, compiled size, float32 device arrays) per chunk of ``trial.batch_chunks`` (padded with
+    the chunk's first trial repeated)."""
+    for start, count, size in batch_chunks(arrays[0].shape[0], max_batch, fixed_batch):
         take = np.concatenate([np.arange(start, start + count), np.full(size - count, start)])
         yield count, size, tuple(jnp.asarray(a[take], jnp.float32) for a in arrays)

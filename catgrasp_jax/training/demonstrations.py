@@ -13,8 +13,11 @@ returns ``None`` (the caller reports it).
 
 ``explore_covariance`` runs every DOF, both directions and all step sizes of one or many grasps in one
 batched call of the trial, takes in each direction the largest step before the first failing one,
-then bisects between that step and the next in further batched calls; the bracket width left is the
-resolution reported. A step counts as stable when its trial outcome is SUCCESS.
+then narrows that bracket (that step to the next) in one more batched call: ``bisections = b`` cuts it
+at 2^b - 1 evenly spaced points at once, the resolution of b bisections in one call where b
+sequential halvings would take b (on a batch machine a call costs its length, not its width); the
+bracket width left is the resolution reported. A step counts as stable when its trial outcome is
+SUCCESS. The whole exploration is two trial calls, whatever the number of grasps.
 """
 
 from __future__ import annotations
@@ -22,16 +25,41 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
+import jax
 import numpy as np
 
 from catgrasp_jax.geometry import wrap_angle
-from catgrasp_jax.sim import run_trials
+from catgrasp_jax.sim import resolve_backend, run_trials
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.store import Demonstration
 from catgrasp_jax.training.tasks import TaskRule
 
-__all__ = ["ExplorationConfig", "explore_covariance", "find_demonstrations"]
+__all__ = ["TRAINING_BATCH", "ExplorationConfig", "category_trials", "explore_covariance", "find_demonstrations"]
+
+
+#: Trials per compiled call of every training round on an accelerator (``trial.batch_chunks``'s
+#: ``fixed_batch``): the search, the refinement and the two Eq. 6 calls of a category differ in size,
+#: and one shape for all of them is traced and compiled once per process (and loaded once from
+#: JAX's persistent compilation cache), where a bucket per size cost 20-30 s each even when cached.
+TRAINING_BATCH = 512
+
+
+def category_trials(
+    setups: Sequence[TrialSetup],
+    poses: np.ndarray,
+    spread: np.ndarray,
+    object_index: np.ndarray,
+    config: TrialConfig,
+    backend: str,
+):
+    """One training round's trials (N poses, (N,) spreads and object indices) on the resolved back end;
+    batched back ends on an accelerator run them in chunks of exactly ``TRAINING_BATCH``."""
+    which = resolve_backend(backend)
+    options = {}
+    if which in ("mjx", "warp") and jax.default_backend() != "cpu":
+        options["fixed_batch"] = TRAINING_BATCH
+    return run_trials(setups, poses, spread=spread, config=config, backend=which, object_index=object_index, **options)
 
 
 def _stable(res) -> np.ndarray:
@@ -65,14 +93,7 @@ def find_demonstrations(
 
     def trials(poses: list[np.ndarray], spreads: list[np.ndarray], which: list[int]):
         obj = np.concatenate([np.full(len(p), jobs[j][0]) for p, j in zip(poses, which, strict=True)])
-        res = run_trials(
-            setups,
-            np.concatenate(poses),
-            spread=np.concatenate(spreads),
-            config=config,
-            backend=backend,
-            object_index=obj,
-        )
+        res = category_trials(setups, np.concatenate(poses), np.concatenate(spreads), obj, config, backend)
         bounds = np.cumsum([0] + [len(p) for p in poses])
         return [_rows(res, bounds[n], bounds[n + 1]) for n in range(len(poses))]
 
@@ -121,12 +142,44 @@ def _rows(res, lo: int, hi: int):
 
 @dataclass(frozen=True)
 class ExplorationConfig:
-    """Step grids per DOF group (m for x, y, z; rad for the angles), bisection rounds and c of Eq. 6."""
+    """Step grids per DOF group (m for x, y, z; rad for the angles), bisection depth and c of Eq. 6.
+
+    ``bisections = b``: the bracket after the grid is narrowed to 1/2^b of its width (2^b - 1 points in
+    one call)."""
 
     position_steps: tuple[float, ...] = (0.004, 0.008, 0.012, 0.018, 0.026, 0.036, 0.05)
     angle_steps: tuple[float, ...] = (0.05, 0.1, 0.16, 0.24, 0.34, 0.48, 0.65)
     bisections: int = 2
     c: float = 3.0
+
+    def __post_init__(self):
+        if not 0 <= int(self.bisections) <= 6:
+            raise ValueError(f"bisections must be 0 .. 6 (2^b - 1 points per bracket); got {self.bisections}")
+        if self.c <= 0:
+            raise ValueError(f"c must be positive; got {self.c}")
+
+
+def _cut_brackets(setups, owner, theta, spread, lo, hi, k: int, config: TrialConfig, backend: str):
+    """Narrow every bracket [lo, hi] (n, 6, 2) to one of its k + 1 equal parts in one trial call.
+
+    The k interior points of every DOF and direction run together; the new bracket ends at the first
+    failing point (the same rule as the grid: the largest step before the first failure), so k = 2^b - 1
+    points give the resolution of b bisections in one call of (n x 6 x 2 x k) trials instead of b calls.
+    """
+    n = theta.shape[0]
+    frac = np.arange(1, k + 1) / (k + 1)
+    points = lo[..., None] + (hi - lo)[..., None] * frac  # (n, 6, 2, k)
+    sign = np.array([1.0, -1.0])[None, :, None]
+    probe = np.broadcast_to(theta[:, None, None, None, :], (n, 6, 2, k, 6)).copy()
+    for j in range(6):
+        probe[:, j, :, :, j] += sign * points[:, j]
+    res = category_trials(
+        setups, probe.reshape(-1, 6), np.repeat(spread, 6 * 2 * k), np.repeat(owner, 6 * 2 * k), config, backend
+    )
+    ok = (np.asarray(res.outcome) == SUCCESS).reshape(n, 6, 2, k)
+    first_fail = np.where(~ok, np.arange(k), k).min(axis=-1)[..., None]  # (n, 6, 2, 1): k if none fails
+    edges = np.concatenate([lo[..., None], points, hi[..., None]], axis=-1)  # (n, 6, 2, k + 2)
+    return np.take_along_axis(edges, first_fail, -1)[..., 0], np.take_along_axis(edges, first_fail + 1, -1)[..., 0]
 
 
 def _steps(cfg: ExplorationConfig) -> np.ndarray:
@@ -148,7 +201,7 @@ def explore_covariance(
 
     ``setup`` is the demonstrations' object, or a list of setups indexed by each demonstration's
     ``object_index`` (a whole category at once). Batched: first one call with (demos x 6 DOF x 2
-    directions x S steps) trials, then ``bisections`` calls with (demos x 6 x 2) trials each.
+    directions x S steps) trials, then one call with (demos x 6 x 2 x (2^bisections - 1)) trials.
     """
     if not demos:
         return []
@@ -167,37 +220,16 @@ def explore_covariance(
         offsets[:, j, :, :, j] = sign[None, :, None] * steps[j][None, None, :]
     poses = theta[:, None, None, None, :] + offsets
     sp = np.broadcast_to(spread[:, None, None, None], (n, 6, 2, s))
-    res = run_trials(
-        setups,
-        poses.reshape(-1, 6),
-        spread=sp.reshape(-1),
-        config=config,
-        backend=backend,
-        object_index=np.repeat(owner, 6 * 2 * s),
-    )
+    res = category_trials(setups, poses.reshape(-1, 6), sp.reshape(-1), np.repeat(owner, 6 * 2 * s), config, backend)
     stable = (res.outcome == SUCCESS).reshape(n, 6, 2, s)
     # Largest step before the first failure: lo (stable, 0 if the first step fails), hi (first failure).
     first_fail = np.where(~stable, np.arange(s), s).min(axis=-1)  # (n, 6, 2)
     grid = np.concatenate([np.zeros((6, 1)), steps, 2.0 * steps[:, -1:]], axis=1)  # index 0 = no step
     dof = np.arange(6)[None, :, None]
     lo, hi = grid[dof, first_fail], grid[dof, first_fail + 1]  # (n, 6, 2)
-    # Stable across the whole grid: bisect between the last step and twice it.
-    for _ in range(cfg.bisections):
-        mid = 0.5 * (lo + hi)
-        probe = theta[:, None, None, :] + np.zeros((n, 6, 2, 6))
-        for j in range(6):
-            probe[:, j, :, j] += sign[None, :] * mid[:, j, :]
-        sp2 = np.broadcast_to(spread[:, None, None], (n, 6, 2))
-        r = run_trials(
-            setups,
-            probe.reshape(-1, 6),
-            spread=sp2.reshape(-1),
-            config=config,
-            backend=backend,
-            object_index=np.repeat(owner, 6 * 2),
-        )
-        ok = (r.outcome == SUCCESS).reshape(n, 6, 2)
-        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    # Stable across the whole grid: the bracket is the last step to twice it.
+    if cfg.bisections > 0:
+        lo, hi = _cut_brackets(setups, owner, theta, spread, lo, hi, 2**cfg.bisections - 1, config, backend)
     delta = 0.5 * (lo[..., 0] + lo[..., 1])  # (n, 6): Delta_j = (Delta+ + Delta-) / 2
     # A DOF that fails at its first step either way still gets the smallest grid step / 2 as its scale.
     delta = np.maximum(delta, 0.5 * steps[:, 0][None, :])

@@ -21,10 +21,14 @@ from catgrasp_jax.json_file import read_json
 from catgrasp_jax.objective import ObjectiveConfig
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.objects.base import GraspObject
-from catgrasp_jax.sim import run_trials
 from catgrasp_jax.sim.setup import build_setup, describe_physics
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
-from catgrasp_jax.training.demonstrations import ExplorationConfig, explore_covariance, find_demonstrations
+from catgrasp_jax.training.demonstrations import (
+    ExplorationConfig,
+    category_trials,
+    explore_covariance,
+    find_demonstrations,
+)
 from catgrasp_jax.training.store import CategoryModel, Demonstration
 from catgrasp_jax.training.tasks import CATEGORY_TASKS, TaskRule
 
@@ -118,13 +122,13 @@ def train_category(
     if user:
         if bar:
             bar.set_postfix_str("replaying the file's demonstrations")
-        res = run_trials(
+        res = category_trials(
             setups,
             np.stack([d.theta for d in user]),
-            spread=np.array([d.spread for d in user]),
-            config=config,
-            backend=backend,
-            object_index=np.array([d.object_index for d in user]),
+            np.array([d.spread for d in user]),
+            np.array([d.object_index for d in user]),
+            config,
+            backend,
         )
         for d, out, eps in zip(user, res.outcome, res.epsilon, strict=True):
             name = objects[d.object_index].name
