@@ -124,7 +124,7 @@ def _write(out: dict, model, args) -> None:
                 "Left out:",
                 "",
             ]
-            + [f"- {line}" for line in out["left_out"]]
+            + ([f"- {line}" for line in out["left_out"]] or ["- none"])
             + [
                 "",
                 "Eq. 6 tightness per task (the paper observes handle grasps tighter than top grasps):",

@@ -46,7 +46,7 @@ class Demonstration:
       theta: (6,) palm pose in the object frame. spread: finger spread [rad].
       quality: q_ik, the grasp's epsilon (> 0 for a stable grasp). outcome: its trial outcome code.
       sigma: (6,) per-DOF standard deviations of Eq. 6 (Sigma_ik = diag(sigma^2)); NaN until explored.
-      resolution: (6,) the bisection resolution reached per DOF (same units as theta).
+      resolution: (6,) the width of the bracket left per DOF (Eq. 6's edge search) (same units as theta).
       source: "search" (found automatically) or "file" (a user's demonstration).
     """
 
