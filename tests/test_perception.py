@@ -146,6 +146,36 @@ def test_jax_registration_matches_the_numpy_path(mug_models):
         register_many(clouds, default_model("mug"), RegistrationParams(), device="gpu")
 
 
+def test_jax_registration_host_work_on_the_pool_gives_the_same_fits():
+    """The JAX path's host work per cloud (check, down-sampling, coverages) on a pool of two processes:
+    the fits equal the serial host work's exactly; a bad cloud's error comes back through the pool
+    with its index."""
+    import dataclasses
+
+    from catgrasp_jax.data import default_model
+    from catgrasp_jax.perception import fanout
+
+    model = default_model("mug")
+    model = dataclasses.replace(model, clouds=model.clouds[:2])  # two models: a small device program
+    rng = np.random.default_rng(3)
+    clouds = []
+    for seed in (4, 5, 6, 7):
+        target = make_object("mug", seed)
+        pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
+        clouds.append(segment_object(partial_view(target, pose, cam, seed=seed).points))
+    params = RegistrationParams()
+    serial = fanout.register_many(clouds, model, params, workers=1, device="jax")
+    pooled = fanout.register_many(clouds, model, params, workers=2, device="jax")  # 4 clouds: a pool of 2
+    for a, b in zip(serial, pooled, strict=True):
+        for fa, fb in zip(a, b, strict=True):
+            np.testing.assert_array_equal(fa.transform, fb.transform)
+            assert (fa.epsilon, fa.explained) == (fb.epsilon, fb.explained)
+            np.testing.assert_equal(fa.coverage, fb.coverage)
+    millimetres = [c * (1000.0 if i == 2 else 1.0) for i, c in enumerate(clouds)]
+    with pytest.raises(CatgraspInputError, match="cloud 2"):
+        fanout.register_many(millimetres, model, params, workers=2, device="jax")
+
+
 def test_full_6dof_registration_is_deterministic(mug_models):
     view = partial_view(make_object("mug", 0), np.zeros(6), seed=0)
     seg = segment_object(view.points)

@@ -4,7 +4,8 @@
 the clouds are checked against the model's object sizes (``check_cloud``), then registered to every
 training model's cloud, by ``registration.register_all`` on a pool of spawned CPU processes (their
 JAX kept off the GPU), on threads for a few clouds, or by ``registration_jax.register_batch`` in one
-device program (upright mode). ``batch.py``'s Ray task uses ``check_cloud`` and ``register_all``
+device program (upright mode), whose host work per cloud (the check, the down-sampling, the
+coverages) goes to the same pool of processes. ``batch.py``'s Ray task uses ``check_cloud`` and ``register_all``
 the same way, one cloud per task.
 """
 
@@ -15,6 +16,7 @@ import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import ExitStack, contextmanager
+from functools import partial
 from multiprocessing import get_context
 from typing import TYPE_CHECKING
 
@@ -68,7 +70,13 @@ def check_cloud(cloud: np.ndarray, model: CategoryModel, source: str = "cloud") 
     """``perception.cloud_io.validate_cloud`` against the size of ``model``'s objects (units), and a
     refusal of a cloud that still holds the table (``cloud_io.table_in_cloud``): the planner's input
     check. Returns the (N, 3) finite points [m]."""
-    points = validate_cloud(cloud, source, size_range=object_size_range(model))
+    return check_points(cloud, source, object_size_range(model))
+
+
+def check_points(cloud: np.ndarray, source: str, size_range: tuple[float, float]) -> np.ndarray:
+    """``check_cloud`` with the objects' size range given (picklable with ``functools.partial``: the
+    check that ``registration_jax.register_batch`` runs in the pool's workers)."""
+    points = validate_cloud(cloud, source, size_range=size_range)
     table, share = table_in_cloud(points)
     if table:
         raise CatgraspInputError(
@@ -146,17 +154,24 @@ def register_many(
     the table still in it). ``viewpoints``: each cloud's camera position (3,) [m] or None, for the
     fits' coverage (``perception.membership``). ``device``: ``PlannerConfig.registration_device``
     (``REGISTRATION_DEVICES``). ``pool``: an open ``registration_pool`` of this model to use instead
-    of starting one (NumPy registration of many clouds)."""
+    of starting one (the NumPy registration of many clouds, or the JAX path's host work)."""
     if device not in REGISTRATION_DEVICES:
         raise CatgraspInputError(f"registration device must be auto, jax or numpy, got {device!r}")
     viewpoints = check_viewpoints(viewpoints, len(clouds))
-    clouds = [check_cloud(c, model, f"cloud {i}" if len(clouds) > 1 else "cloud") for i, c in enumerate(clouds)]
     device = resolve_device(device, params, len(clouds))
+    workers = _workers(workers)
     if device == "jax":
+        # The host's work per cloud (the check, the down-sampling, the coverages) on the pool's
+        # processes where there is one; the ICP of every cloud and model in one device program.
         from catgrasp_jax.perception.registration_jax import register_batch
 
-        return register_batch(clouds, list(model.clouds), params, seed, viewpoints)
-    workers = _workers(workers)
+        with ExitStack() as stack:
+            if pool is None and _use_pool(workers, len(clouds)):
+                pool = stack.enter_context(registration_pool(model, workers))
+            mapper = map if pool is None else partial(pool.map, chunksize=_chunksize(len(clouds), workers))
+            check = partial(check_points, size_range=object_size_range(model))
+            return register_batch(clouds, list(model.clouds), params, seed, viewpoints, mapper=mapper, check=check)
+    clouds = [check_cloud(c, model, f"cloud {i}" if len(clouds) > 1 else "cloud") for i, c in enumerate(clouds)]
     if not _use_pool(workers, len(clouds)):  # few clouds: the models of each on threads instead
         models = list(model.clouds)
         return [register_all(c, models, params, seed, workers, v) for c, v in zip(clouds, viewpoints, strict=True)]
@@ -165,6 +180,11 @@ def register_many(
         return list(pool.map(_register_one, jobs, chunksize=4))
     with registration_pool(model, workers) as own:
         return list(own.map(_register_one, jobs, chunksize=4))
+
+
+def _chunksize(count: int, workers: int) -> int:
+    """Clouds per pool task: about four tasks per worker (few round trips, balanced load)."""
+    return max(1, count // (4 * workers))
 
 
 def resolve_device(device: str, params: RegistrationParams, count: int) -> str:
@@ -201,7 +221,7 @@ def register_chunks(
     device = resolve_device(device, params, sum(len(c) for c in chunks))
     with ExitStack() as stack:
         pool = None
-        if device == "numpy" and _use_pool(_workers(workers), max(len(c) for c in chunks)):
+        if _use_pool(_workers(workers), max(len(c) for c in chunks)):  # NumPy ICP, or JAX's host work
             pool = stack.enter_context(registration_pool(model, workers))
         ahead = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="catgrasp-registration"))
 

@@ -6,7 +6,8 @@ the ICP iterations), for the table-top default (``RegistrationParams(upright=Tru
 algorithm as ``registration._upright_icp`` and ``register_prepared``:
 
 1. both clouds down-sampled at the category's voxel on the host (``voxel_down_sample``), the ICP
-   subset of ``icp_points`` observed points drawn with the same seeded generator;
+   subset of ``icp_points`` observed points drawn with the same seeded generator (``observe``; in a
+   pool's worker processes when ``register_batch`` is given its ``mapper``);
 2. coarse: every one of ``yaw_hypotheses`` initial yaws (the model's footprint centred on the cloud's)
    for 6 iterations on the subset; the 3 with the lowest truncated error go on for
    ``icp_iterations``; correspondences bounded at 3 d_max for the first third of each run, then d_max;
@@ -16,7 +17,8 @@ Nearest neighbours are found by brute force (every subset point against every mo
 suits a GPU; the NumPy path uses KD-trees and stops an ICP run once it has converged, where this one
 runs the fixed count (a converged run stays where it is). The fits agree to float32 rounding
 (``tests/test_perception.py``). ``Fit.coverage`` (the membership's second side, a z-buffer over the
-few models that can decide the score) is computed on the host (``registration.add_coverages``).
+few models that can decide the score) is computed on the host (``cloud_coverages``, through the same
+``mapper``).
 Scenes go to the device ``chunk`` at a time, the last chunk padded, so one program serves any count.
 
 The 6-DOF mode (FPFH + RANSAC) stays with open3d in ``registration``.
@@ -25,6 +27,8 @@ The 6-DOF mode (FPFH + RANSAC) stays with open3d in ``registration``.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -44,7 +48,17 @@ from catgrasp_jax.perception.registration import (
     voxel_down_sample,
 )
 
-__all__ = ["BatchFits", "DeviceBatch", "pad_clouds", "prepare_batch", "register_batch", "register_padded"]
+__all__ = [
+    "POINT_BUCKET",
+    "BatchFits",
+    "DeviceBatch",
+    "cloud_coverages",
+    "observe",
+    "pad_clouds",
+    "prepare_batch",
+    "register_batch",
+    "register_padded",
+]
 
 #: Where padded points sit [m]: far from everything, so that they are never a nearest neighbour.
 FAR = 1.0e3
@@ -211,25 +225,61 @@ class DeviceBatch(NamedTuple):
     chunks: list[tuple[Array, Array, Array, Array]]
 
 
+#: The observed clouds' padded length is a multiple of this (points): chunks and batches of clouds of
+#: nearby sizes share one compiled program.
+POINT_BUCKET = 256
+
+
+def observe(
+    cloud: np.ndarray,
+    source: str,
+    voxel: float,
+    params: RegistrationParams,
+    seed: int,
+    check: Callable[[np.ndarray, str], np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One cloud's host preparation: checked (``check(cloud, source)``, default ``validate_cloud``),
+    down-sampled at the category's ``voxel`` and its ICP subset drawn (``register_prepared``'s seeded
+    draw). Returns (points (N, 3), subset (min(N, icp_points), 3)). Runs in a worker process when
+    ``register_batch`` is given a pool's ``mapper``."""
+    points = check(cloud, source) if check is not None else validate_cloud(cloud, source)
+    pts = voxel_down_sample(points, voxel)
+    rng = np.random.default_rng([13, int(seed)])  # the subset register_prepared draws
+    return pts, pts[rng.choice(len(pts), size=min(len(pts), params.icp_points), replace=False)]
+
+
+def cloud_coverages(
+    row: list[Fit],
+    observed: np.ndarray,
+    viewpoint: np.ndarray | None,
+    model_points: list[np.ndarray],
+    voxel: float,
+    params: RegistrationParams,
+) -> list[Fit]:
+    """One cloud's fits with ``registration.add_coverages``'s coverages (the host's KD-tree and z-buffer);
+    a worker process's job when ``register_batch`` is given a pool's ``mapper``."""
+    models = [Prepared(None, None, m, cKDTree(m)) for m in model_points]
+    return add_coverages(row, Prepared(None, None, observed, cKDTree(observed)), models, voxel, params, viewpoint)
+
+
 def prepare_batch(
     clouds: list[np.ndarray],
     models: list[np.ndarray],
     params: RegistrationParams = RegistrationParams(),
     seed: int = 0,
     chunk: int = 128,
+    mapper: Callable = map,
+    check: Callable[[np.ndarray, str], np.ndarray] | None = None,
 ) -> DeviceBatch:
-    """The host's part of ``register_batch``: check and down-sample every cloud and model at the
-    category's voxel, draw each cloud's ICP subset (``register_prepared``'s seeded draw), pad them into
-    ``chunk``-cloud device arrays of one shape."""
+    """The host's part of ``register_batch``: ``observe`` every cloud (through ``mapper``, e.g. a
+    process pool's ``map``) and down-sample the models at the category's voxel, then pad them into
+    ``chunk``-cloud device arrays of one shape (the clouds' length padded to a ``POINT_BUCKET``)."""
     voxel = model_voxel(models, params)
     model_pts = [voxel_down_sample(validate_cloud(m, f"model cloud {i}"), voxel) for i, m in enumerate(models)]
-    observed, subsets = [], []
-    for i, c in enumerate(clouds):
-        pts = voxel_down_sample(validate_cloud(c, f"cloud {i}"), voxel)
-        rng = np.random.default_rng([13, int(seed)])  # the subset register_prepared draws
-        subsets.append(pts[rng.choice(len(pts), size=min(len(pts), params.icp_points), replace=False)])
-        observed.append(pts)
-    size = max(len(o) for o in observed)
+    sources = [f"cloud {i}" for i in range(len(clouds))] if len(clouds) > 1 else ["cloud"]
+    jobs = partial(observe, voxel=voxel, params=params, seed=seed, check=check)
+    observed, subsets = (list(x) for x in zip(*mapper(jobs, clouds, sources), strict=True))
+    size = -(-max(len(o) for o in observed) // POINT_BUCKET) * POINT_BUCKET
     chunk = max(1, min(chunk, len(clouds)))
     chunks = []
     for a in range(0, len(clouds), chunk):
@@ -246,38 +296,44 @@ def register_batch(
     seed: int = 0,
     viewpoints: list[np.ndarray | None] | None = None,
     chunk: int = 128,
+    mapper: Callable = map,
+    check: Callable[[np.ndarray, str], np.ndarray] | None = None,
 ) -> list[list[Fit]]:
     """Register every cloud (N_s, 3) [m] to every model cloud (M_i, 3) [m]: ``registration.register_all``
     for many clouds in one device program (module docstring), ``chunk`` clouds per call. Returns one
     list of ``Fit`` per cloud (``seconds``: the batch's wall time shared out); ``viewpoints`` (one
-    camera position or None per cloud) for the coverage, as in ``register_all``."""
+    camera position or None per cloud) for the coverage, as in ``register_all``.
+
+    The host's work per cloud (``observe`` before the device, ``cloud_coverages`` after) goes through
+    ``mapper`` (default the built-in ``map``; ``perception.fanout`` passes its process pool's, so that
+    16 host cores share it); ``check(cloud, source)`` replaces ``validate_cloud`` (a picklable callable
+    for a pool: ``fanout.check_points`` with the model's size range)."""
     if not params.upright:
         raise ValueError("register_batch implements the upright mode only; use registration.register_all")
     viewpoints = [None] * len(clouds) if viewpoints is None else list(viewpoints)
     t0 = time.perf_counter()
-    batch = prepare_batch(clouds, models, params, seed, chunk)
+    batch = prepare_batch(clouds, models, params, seed, chunk, mapper, check)
     voxel, observed, model_pts = batch.voxel, batch.observed, batch.model_points
     parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]
     host = BatchFits(*(np.concatenate([np.asarray(p[j], dtype=np.float64) for p in parts]) for j in range(6)))
-    seconds = (time.perf_counter() - t0) / max(1, len(clouds) * len(models))
-    prepared_models = [Prepared(None, None, m, cKDTree(m)) for m in model_pts]
-    out = []
+    rows = []
     for s in range(len(clouds)):
-        row = []
-        for m in range(len(models)):
-            tr = host.transform[s, m]
-            row.append(
+        rows.append(
+            [
                 Fit(
-                    tr,
-                    np.asarray(matrix_to_pose(tr, np), dtype=float),
+                    host.transform[s, m],
+                    np.asarray(matrix_to_pose(host.transform[s, m], np), dtype=float),
                     float(host.epsilon[s, m]),
                     float(host.epsilon_mean[s, m]),
                     float(host.sigma[s, m]),
                     float(host.inlier_fraction[s, m]),
-                    seconds,
+                    0.0,
                     float(host.explained[s, m]),
                 )
-            )
-        prepared = Prepared(None, None, observed[s], cKDTree(observed[s]))
-        out.append(add_coverages(row, prepared, prepared_models, voxel, params, viewpoints[s]))
-    return out
+                for m in range(len(models))
+            ]
+        )
+    jobs = partial(cloud_coverages, model_points=model_pts, voxel=voxel, params=params)
+    rows = list(mapper(jobs, rows, observed, viewpoints))
+    seconds = (time.perf_counter() - t0) / max(1, len(clouds) * len(models))
+    return [[f._replace(seconds=seconds) for f in row] for row in rows]
