@@ -220,6 +220,39 @@ def test_open_hand_point_check_is_rigid_and_finds_points_in_the_palm():
     assert points_in_hand(pose + np.array([1.0, 0, 0, 0, 0, 0]), world, shape)[0] == 0
 
 
+def test_batched_open_hand_check_counts_as_the_numpy_one():
+    """``batch_points_in_hand`` (one JAX program for many checks, float32) counts what ``points_in_hand``
+    counts, check by check: clouds of different sizes, three spreads, poses around the points."""
+    from catgrasp_jax.sim.clearance import batch_points_in_hand
+
+    setup = build_setup(make_object("mug", 0))
+    rng = np.random.default_rng(0)
+    clouds = [rng.normal(size=(int(rng.integers(300, 2500)), 3)) * 0.05 for _ in range(5)]
+    n = 60
+    poses = np.concatenate([rng.normal(size=(n, 3)) * 0.05, rng.uniform(-np.pi, np.pi, (n, 3))], axis=1)
+    which = rng.integers(0, len(clouds), n)
+    shapes = [hand_shape(setup, float(x)) for x in rng.choice([0.0, 0.3, 1.0], n)]
+    want = [points_in_hand(poses[i], clouds[which[i]], shapes[i])[0] for i in range(n)]
+    got = batch_points_in_hand(poses, which, clouds, shapes)
+    np.testing.assert_array_equal(got, want)
+    assert np.count_nonzero(want) > n // 3  # the poses do meet the points
+    assert batch_points_in_hand(np.zeros((0, 6)), [], clouds, []).shape == (0,)
+    with pytest.raises(ValueError, match="one each"):
+        batch_points_in_hand(poses, which[:-1], clouds, shapes)
+
+
+def test_candidate_checks_are_the_same_batched_or_not(mug_model, novel_scene, monkeypatch):
+    """The planner's checks with the batched JAX count (an accelerator's path) equal the NumPy ones."""
+    from catgrasp_jax.planner import candidates
+
+    settings = dict(validate=False, backend="mujoco", approach_distance=0.05, max_penetrating_points=10)
+    ref = plan(novel_scene.cloud, mug_model, "top", **settings)
+    monkeypatch.setattr(candidates, "_batched_checks", lambda: True)
+    got = plan(novel_scene.cloud, mug_model, "top", **settings)
+    assert [c.penetrating_points for c in got.candidates] == [c.penetrating_points for c in ref.candidates]
+    assert [c.rejected for c in got.candidates] == [c.rejected for c in ref.candidates]
+
+
 def test_a_candidate_through_the_observed_cloud_is_rejected(mug_model, novel_scene):
     # With no tolerance for observed points inside the hand and a huge margin on the negative side
     # (every point within 5 cm of a hand geom counts), every candidate is rejected and the rule says so.

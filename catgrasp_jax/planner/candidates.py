@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
 from catgrasp_jax.geometry import euler_to_matrix
@@ -24,7 +25,7 @@ from catgrasp_jax.planner.config import PlannerConfig
 from catgrasp_jax.planner.mixture import Mixtures
 from catgrasp_jax.sim.api import resolve_backend
 from catgrasp_jax.sim.category import SimulatedCategory
-from catgrasp_jax.sim.clearance import points_in_hand
+from catgrasp_jax.sim.clearance import batch_points_in_hand, points_in_hand
 from catgrasp_jax.sim.trial import SUCCESS
 from catgrasp_jax.workspace import Workspace
 
@@ -141,40 +142,68 @@ def check_candidates(
     sim: SimulatedCategory,
     config: PlannerConfig,
 ) -> list[list[Checked]]:
-    """The distinct start results of every scene (``merge_starts``) with their checks (module docstring)."""
+    """The distinct start results of every scene (``merge_starts``) with their checks (module docstring).
+
+    The open-hand counts of every candidate (and its approach path) of every scene are one
+    ``clearance.batch_points_in_hand`` call on an accelerator, NumPy's ``points_in_hand`` per candidate
+    on the CPU."""
     task, mask, quality = (np.asarray(a) for a in (mixtures.scenes.task, mixtures.scenes.mask, mixtures.scenes.quality))
-    out = []
-    for s, cloud in enumerate(clouds):
+    found = []  # (scene, group, pose, spread) per candidate
+    for s in range(len(clouds)):
         order = np.argsort(-result.start_log_objective[s], kind="stable")
         groups = merge_starts(
             result.start_pose[s], result.start_valid[s], order, config.merge_position, config.merge_angle
         )
-        rows = []
         for g in groups:
             m0 = g[0]
             pose = result.start_pose[s, m0].astype(np.float64)
             spread = _start_spread(task[s, m0], mask[s, m0], quality[s, m0], mixtures.spreads[s, m0], label)
-            shape = sim.hand_shape(spread)
-            pts = int(points_in_hand(pose, cloud, shape, config.penetration_margin)[0])
-            rejected = []
-            if pts > config.max_penetrating_points:
-                rejected.append(f"passes through {pts} observed points")
-            if config.approach_distance > 0 and pts <= config.max_penetrating_points:
-                path = approach_path(pose, config.approach_distance)
-                on_path = int(np.max(points_in_hand(path, cloud, shape, config.penetration_margin)))
-                if on_path > config.max_penetrating_points:
-                    rejected.append(f"the approach passes through {on_path} observed points")
-            if pose[2] < config.z_min - 1e-6:
-                rejected.append("palm below the table bound")
-            if workspaces[s] is not None and (outside := workspaces[s].violation(pose)):
-                rejected.append(outside)
-            models = mixtures.fit_weights[s]
-            on = validation_models(models, config.validation_models) if config.validate else np.array([], int)
-            rows.append(
-                Checked(pose, spread, tuple(g), float(result.start_log_objective[s, m0]), pts, "; ".join(rejected), on)
-            )
-        out.append(rows)
+            found.append((s, g, pose, spread))
+    # The poses to check per candidate: the grasp, then its approach path (which ends at the grasp).
+    paths = [
+        approach_path(pose, config.approach_distance) if config.approach_distance > 0 else pose[None]
+        for _, _, pose, _ in found
+    ]
+    counts = _open_hand_counts(found, paths, clouds, sim, config.penetration_margin)
+    out: list[list[Checked]] = [[] for _ in clouds]
+    for (s, g, pose, spread), on_path in zip(found, counts, strict=True):
+        pts = int(on_path[-1])
+        rejected = []
+        if pts > config.max_penetrating_points:
+            rejected.append(f"passes through {pts} observed points")
+        if config.approach_distance > 0 and pts <= config.max_penetrating_points:
+            if int(np.max(on_path)) > config.max_penetrating_points:
+                rejected.append(f"the approach passes through {int(np.max(on_path))} observed points")
+        if pose[2] < config.z_min - 1e-6:
+            rejected.append("palm below the table bound")
+        if workspaces[s] is not None and (outside := workspaces[s].violation(pose)):
+            rejected.append(outside)
+        models = mixtures.fit_weights[s]
+        on = validation_models(models, config.validation_models) if config.validate else np.array([], int)
+        out[s].append(
+            Checked(pose, spread, tuple(g), float(result.start_log_objective[s, g[0]]), pts, "; ".join(rejected), on)
+        )
     return out
+
+
+def _batched_checks() -> bool:
+    """Whether the open-hand checks run as one JAX program (on an accelerator) or in NumPy."""
+    return jax.default_backend() != "cpu"
+
+
+def _open_hand_counts(found, paths, clouds, sim: SimulatedCategory, margin: float) -> list[np.ndarray]:
+    """Observed points inside the open hand at every pose of each candidate's path: one batched JAX
+    call on an accelerator, NumPy per candidate on the CPU."""
+    if not _batched_checks() or not found:
+        return [
+            points_in_hand(path, clouds[s], sim.hand_shape(spread), margin)
+            for (s, _, _, spread), path in zip(found, paths, strict=True)
+        ]
+    lengths = [len(p) for p in paths]
+    scene = np.repeat([s for s, _, _, _ in found], lengths)
+    shapes = [sim.hand_shape(spread) for (_, _, _, spread), n in zip(found, lengths, strict=True) for _ in range(n)]
+    flat = batch_points_in_hand(np.concatenate(paths), scene, clouds, shapes, margin)
+    return np.split(flat, np.cumsum(lengths)[:-1])
 
 
 def expected_stability(outcomes: np.ndarray, weights: np.ndarray) -> float:

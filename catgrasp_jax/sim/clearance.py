@@ -9,12 +9,20 @@ spread (``hand_shape``: C MuJoCo forward kinematics of the setup's hand with the
 and every pose then needs only a change of frame of the points (``points_in_hand``, NumPy-vectorised
 over poses x points). Capsules are tested as segment distances, boxes in their own frame; a point
 counts as inside when it lies deeper than ``margin`` [m] (sensor noise is a few millimetres).
+
+``batch_points_in_hand`` is the same test for many (pose, cloud, spread) checks at once in one jitted
+JAX program (``vmap`` over checks; clouds and check counts padded to buckets, one compiled shape for
+batches of nearby sizes): the planner's candidate check on an accelerator, where the NumPy loop over
+candidates cost 2-3 ms each on the host. It works in float32; a point within float32 rounding of a
+primitive's surface (minus the margin) may count differently from the float64 NumPy reference.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 
@@ -22,7 +30,10 @@ from catgrasp_jax.geometry import euler_to_matrix
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
 
-__all__ = ["HandShape", "hand_shape", "points_in_hand"]
+__all__ = ["HandShape", "batch_points_in_hand", "hand_shape", "points_in_hand"]
+
+#: Padding of ``batch_points_in_hand``: clouds to a multiple of this many points, checks to a power of two.
+POINT_BUCKET = 1024
 
 
 class HandShape(NamedTuple):
@@ -103,3 +114,65 @@ def points_in_hand(poses: np.ndarray, points: np.ndarray, shape: HandShape, marg
         rel = np.einsum("bki,npbk->npbi", shape.box_rot, local[:, :, None, :] - shape.box_center)
         inside |= np.any(np.all(np.abs(rel) < shape.box_half - margin, axis=-1), axis=-1)
     return inside.sum(axis=-1)
+
+
+def _count_one(pose, points, valid, shape: HandShape, margin):
+    """Points (Q, 3) with ``valid`` (Q,) inside the open hand ``shape`` at ``pose`` (6,): one check."""
+    rot = euler_to_matrix(pose[3:], jnp)
+    local = (points - pose[:3]) @ rot  # rot^T (p - t), row-wise: the palm frame
+    ab = shape.capsule_b - shape.capsule_a  # (C, 3)
+    rel = local[:, None, :] - shape.capsule_a  # (Q, C, 3)
+    t = jnp.clip(jnp.sum(rel * ab, -1) / jnp.maximum(jnp.sum(ab * ab, -1), 1e-12), 0.0, 1.0)
+    dist = jnp.linalg.norm(rel - t[..., None] * ab, axis=-1)
+    inside = jnp.any(dist < shape.capsule_r - margin, axis=-1)
+    in_box = jnp.einsum("bki,qbk->qbi", shape.box_rot, local[:, None, :] - shape.box_center)
+    inside |= jnp.any(jnp.all(jnp.abs(in_box) < shape.box_half - margin, axis=-1), axis=-1)
+    return jnp.sum(inside & valid)
+
+
+@jax.jit
+def _count_batch(poses, cloud_index, clouds, valid, shapes: HandShape, margin):
+    def one(pose, k, shape):
+        return _count_one(pose, clouds[k], valid[k], shape, margin)
+
+    return jax.vmap(one)(poses, cloud_index, shapes)
+
+
+def batch_points_in_hand(
+    poses: np.ndarray,
+    cloud_index: np.ndarray,
+    clouds: list[np.ndarray],
+    shapes: list[HandShape],
+    margin: float = 0.003,
+) -> np.ndarray:
+    """``points_in_hand`` for N checks at once: check n counts the points of ``clouds[cloud_index[n]]``
+    inside the open hand ``shapes[n]`` at ``poses[n]`` (6,) [m, rad]. Returns an int array (N,).
+
+    Every shape must have the same primitives (one hand at different spreads)."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 6)
+    cloud_index = np.asarray(cloud_index, dtype=np.int32).reshape(-1)
+    n = len(poses)
+    if len(cloud_index) != n or len(shapes) != n:
+        raise ValueError(f"{n} poses, {len(cloud_index)} cloud indices and {len(shapes)} shapes: need one each")
+    if n == 0:
+        return np.zeros(0, dtype=int)
+    size = -(-max(len(c) for c in clouds) // POINT_BUCKET) * POINT_BUCKET
+    padded = np.zeros((len(clouds), size, 3), dtype=np.float32)
+    valid = np.zeros((len(clouds), size), dtype=bool)
+    for k, c in enumerate(clouds):
+        padded[k, : len(c)] = c
+        valid[k, : len(c)] = True
+    rows = 8 if n <= 8 else 1 << (n - 1).bit_length()
+    take = np.concatenate([np.arange(n), np.zeros(rows - n, dtype=int)])
+    stacked = HandShape(
+        *(np.stack([np.asarray(getattr(sh, f), np.float32) for sh in shapes])[take] for f in HandShape._fields)
+    )
+    counts = _count_batch(
+        jnp.asarray(poses[take], jnp.float32),
+        jnp.asarray(cloud_index[take]),
+        jnp.asarray(padded),
+        jnp.asarray(valid),
+        stacked,
+        jnp.float32(margin),
+    )
+    return np.asarray(counts)[:n].astype(int)
