@@ -107,7 +107,7 @@ def test_training_benchmark_writes_its_figure_with_or_without_the_exploration_ti
     # Every demonstration found or reported left out: top, side and handle of the one mug.
     assert report["demonstrations"] + len(report["left_out"]) == 3
     report = _run_benchmark("bench_training.py", tmp_path / "timed.json", *args)
-    assert report["exploration_trials"] == report["demonstrations"] * (6 * 2 * 7 + 2 * 12)
+    assert report["exploration_trials"] == report["demonstrations"] * (6 * 2 * 7 + 3 * 12)  # grid + 3 cuts
     assert report["exploration_trials_per_s"] > 0
 
 
