@@ -179,6 +179,21 @@ def test_bad_inputs_raise(mug_scene):
     assert resolve_backend("auto") == "mujoco"  # the tests run on a CPU
 
 
+def test_auto_backend_weighs_the_batch_beside_a_gpu(monkeypatch):
+    """``"auto"`` with a GPU: MJX for a large call, C MuJoCo for a small one (``SMALL_BATCH``: any MJX
+    call costs its sequential steps); without a GPU always C MuJoCo; a named back end stays."""
+    from catgrasp_jax.sim import api
+
+    monkeypatch.setattr(api, "_gpu_present", lambda: True)
+    assert resolve_backend("auto") == "mjx"
+    assert resolve_backend("auto", api.SMALL_BATCH + 1) == "mjx"
+    assert resolve_backend("auto", api.SMALL_BATCH) == "mujoco"
+    assert resolve_backend("auto", 3) == "mujoco"
+    assert resolve_backend("mjx", 3) == "mjx" and resolve_backend("warp", 3) == "warp"
+    monkeypatch.setattr(api, "_gpu_present", lambda: False)
+    assert resolve_backend("auto", 10_000) == "mujoco"
+
+
 def test_render_writes_png(mug_scene, tmp_path):
     from catgrasp_jax.sim.render import render_trial
 

@@ -239,7 +239,7 @@ def validate(
             spread=np.array([checked[s][c].spread for s, c, _ in batch]),
             object_index=np.array([i for _, _, i in batch]),
             config=config.trial_config,
-            backend=config.backend,
+            backend=backend,
             mesh=mesh,
         )
         for n, (s, c, _) in enumerate(batch):
@@ -250,9 +250,12 @@ def validate(
             np.array([o for o, _ in trials[(s, c)]]), fit_weights[s][list(checked[s][c].validate_on)]
         )
 
+    # One back end for every round: "auto" weighs the whole batch's trials (a single scene's few go to
+    # C MuJoCo on the host even beside a GPU, ``sim.api.SMALL_BATCH``).
+    backend = resolve_backend(config.backend, len(jobs))
     lazy = config.lazy_validation
     if lazy is None:
-        lazy = resolve_backend(config.backend) == "mujoco"
+        lazy = backend == "mujoco"
     if not lazy:
         run(jobs)
     else:

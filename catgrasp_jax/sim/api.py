@@ -13,7 +13,7 @@ from catgrasp_jax.sim.quality import QualityOptions
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import TrialConfig, TrialResult, trial_batch
 
-__all__ = ["BACKEND_OPTIONS", "available_backends", "resolve_backend", "run_trials"]
+__all__ = ["BACKEND_OPTIONS", "SMALL_BATCH", "available_backends", "resolve_backend", "run_trials"]
 
 #: The options each back end takes besides the trial's inputs (``run_trials(..., **options)``).
 BACKEND_OPTIONS = {
@@ -30,8 +30,21 @@ def available_backends() -> tuple[str, ...]:
     return ("mjx", "mujoco", "warp") if available() else ("mjx", "mujoco")
 
 
-def resolve_backend(backend: str = "auto") -> str:
-    """``"auto"`` -> ``"mjx"`` where JAX sees a GPU, else ``"mujoco"`` (C MuJoCo is far faster on CPU).
+#: ``"auto"`` on a GPU runs a call of at most this many trials in C MuJoCo on the host's cores: any MJX
+#: call costs its 3 800 sequential steps (7.7 s for 256 trials on one H100, ``benchmarks/README.md``,
+#: training), while C MuJoCo on that host's 16 threads ran about 52 trials/s (12.2 on one core, 4.3x
+#: on 16), so below about 400 trials the host is the faster; a single scene's 3-9 trials take it
+#: from seconds to a fraction of one.
+SMALL_BATCH = 256
+
+
+def _gpu_present() -> bool:
+    return any(d.platform == "gpu" for d in jax.devices())
+
+
+def resolve_backend(backend: str = "auto", trials: int | None = None) -> str:
+    """``"auto"`` -> ``"mjx"`` where JAX sees a GPU, else ``"mujoco"`` (C MuJoCo is far faster on CPU);
+    with ``trials`` given, a call of at most ``SMALL_BATCH`` trials -> ``"mujoco"`` on a GPU too.
 
     ``"auto"`` never picks ``"warp"``: it is chosen by name until a measurement on a GPU shows it the
     faster (``benchmarks/bench_warp.py``)."""
@@ -39,7 +52,9 @@ def resolve_backend(backend: str = "auto") -> str:
         raise CatgraspInputError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
     if backend != "auto":
         return backend
-    return "mjx" if any(d.platform == "gpu" for d in jax.devices()) else "mujoco"
+    if not _gpu_present() or (trials is not None and trials <= SMALL_BATCH):
+        return "mujoco"
+    return "mjx"
 
 
 def run_trials(
@@ -81,11 +96,13 @@ def run_trials(
         run this call (Warp without warp-lang or with parallel disturbances; MJX or Warp on objects
         of different topologies).
     """
-    which = resolve_backend(backend)
+    resolve_backend(backend)  # an unknown back end is refused before the inputs are checked
+    batch = trial_batch(setup, poses, object_poses, spread, config, fingers, object_index)
+    # A back end's own options name it; without them "auto" also weighs the call's size.
+    which = resolve_backend(backend, None if options else batch.hand7.shape[0])
     if unknown := sorted(set(options) - set(BACKEND_OPTIONS[which])):
         known = ", ".join(BACKEND_OPTIONS[which])
         raise CatgraspInputError(f"the {which} back end takes no option {', '.join(unknown)}; its options: {known}")
-    batch = trial_batch(setup, poses, object_poses, spread, config, fingers, object_index)
     if which == "mjx":
         from catgrasp_jax.sim.mjx_backend import run_batch_mjx
 
