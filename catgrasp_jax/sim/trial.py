@@ -395,7 +395,7 @@ def batch_chunks(n: int, max_batch: int | None, fixed_batch: int | None = None) 
     """
     if fixed_batch is not None:
         if int(fixed_batch) < 1:
-            raise ValueError(f"fixed_batch must be positive; got {fixed_batch}")
+            raise CatgraspInputError(f"fixed_batch must be positive; got {fixed_batch}")
         step = int(fixed_batch)
         return [(start, min(step, n - start), step) for start in range(0, n, step)]
     step = n if max_batch is None or n <= max_batch else int(max_batch)

@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 import jax
 import numpy as np
 
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import wrap_angle
 from catgrasp_jax.sim import resolve_backend, run_trials
 from catgrasp_jax.sim.setup import TrialSetup
@@ -53,9 +54,10 @@ def category_trials(
     config: TrialConfig,
     backend: str,
 ):
-    """One training round's trials (N poses, (N,) spreads and object indices) on the resolved back end;
-    batched back ends on an accelerator run them in chunks of exactly ``TRAINING_BATCH``."""
-    which = resolve_backend(backend)
+    """One training round's trials (N poses, (N,) spreads and object indices) on the resolved back end
+    (``"auto"`` weighs the round's size, ``sim.api.SMALL_BATCH``); batched back ends on an accelerator
+    run them in chunks of exactly ``TRAINING_BATCH``."""
+    which = resolve_backend(backend, len(poses))
     options = {}
     if which in ("mjx", "warp") and jax.default_backend() != "cpu":
         options["fixed_batch"] = TRAINING_BATCH
@@ -154,9 +156,9 @@ class ExplorationConfig:
 
     def __post_init__(self):
         if not 0 <= int(self.bisections) <= 6:
-            raise ValueError(f"bisections must be 0 .. 6 (2^b - 1 points per bracket); got {self.bisections}")
+            raise CatgraspInputError(f"bisections must be 0 .. 6 (2^b - 1 points per bracket); got {self.bisections}")
         if self.c <= 0:
-            raise ValueError(f"c must be positive; got {self.c}")
+            raise CatgraspInputError(f"c must be positive; got {self.c}")
 
 
 def _cut_brackets(setups, owner, theta, spread, lo, hi, k: int, config: TrialConfig, backend: str):
