@@ -12,7 +12,7 @@ normal and a shift on the table (a valid partial view of the moved mug: the came
 
 Timed, with the shipped default mug model and the top task (``planner.plan_batch``: registration
 over ``--workers`` processes, one batched L-BFGS solve, one batched validation call with
-``backend="auto"``: MJX on a GPU, C MuJoCo on a CPU):
+``backend="auto"``: MJX on a GPU for large batches, C MuJoCo on a CPU or for a few trials):
 
 * ``single``: ``plan`` of one cloud after a warm-up, the median of ``--repeats`` (registration
   included);
@@ -21,6 +21,8 @@ over ``--workers`` processes, one batched L-BFGS solve, one batched validation c
   the same batch, or ``--warmup-scenes K`` of them: MJX validates large batches in chunks of
   ``sim.mjx_backend.MAX_BATCH`` trials, so any warm-up of more than half a chunk's trials compiles
   the program the big batch runs (the GPU's budget does not allow planning 1 000 scenes twice).
+  With ``--keep-pool`` both runs register on one ``registration_pool`` (``plan_batch(pool=...)``),
+  so the timed run no longer includes starting the registration processes.
 
 Writes ``benchmarks/results/pipeline_<device>.json`` + ``.md`` (and ``--json PATH``).
 """
@@ -31,6 +33,7 @@ import argparse
 import json
 import sys
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +100,11 @@ def main(argv=None) -> int:
     ap.add_argument("--no-validate", action="store_true", help="time without the validation trials")
     ap.add_argument("--schedule", default="full", choices=["full", "quick"], help="validation trial schedule")
     ap.add_argument("--quick", action="store_true", help="short sizes (tests)")
+    ap.add_argument(
+        "--keep-pool",
+        action="store_true",
+        help="one registration pool for the warm-up and the timed run (its processes start once)",
+    )
     ap.add_argument("--json", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -112,7 +120,7 @@ def main(argv=None) -> int:
     logging.getLogger("catgrasp_jax.sim.mjx_backend").setLevel(logging.INFO)
 
     from catgrasp_jax.data import default_model
-    from catgrasp_jax.planner import PlannerConfig, plan, plan_batch
+    from catgrasp_jax.planner import PlannerConfig, plan, plan_batch, registration_pool
     from catgrasp_jax.sim import resolve_backend
 
     model = default_model("mug")
@@ -135,10 +143,12 @@ def main(argv=None) -> int:
         stages_single = p.timings
         print(f"single scene: median {np.median(single):.3f} s", flush=True)
     # The batch: a warm-up run (the same batch, or its first --warmup-scenes), then the timed run.
+    keep = ExitStack()
+    pool = keep.enter_context(registration_pool(model, args.workers)) if args.keep_pool else None
     t0 = time.perf_counter()
     warm_clouds = [] if args.no_warmup else clouds[: args.warmup_scenes] if args.warmup_scenes > 0 else clouds
     if warm_clouds:
-        warm = plan_batch(warm_clouds, model, args.task, config)
+        warm = plan_batch(warm_clouds, model, args.task, config, pool=pool)
         if len(warm_clouds) < len(clouds):
             # Compile the solve for the full scene count too (the warm-up's fits, no validation).
             cycled = [warm[k % len(warm)].fits for k in range(len(clouds))]
@@ -146,14 +156,16 @@ def main(argv=None) -> int:
         print(f"warm-up run ({len(warm_clouds)} scenes): {time.perf_counter() - t0:.1f} s", flush=True)
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    plans = plan_batch(clouds, model, args.task, config)
+    plans = plan_batch(clouds, model, args.task, config, pool=pool)
     seconds = time.perf_counter() - t0
+    keep.close()
     stages = {k: v * len(clouds) for k, v in plans[0].timings.items()}
     trials = sum(len(c.outcomes) for p in plans for c in p.candidates)
     out = {
         "device": device_name(),
         "backend": resolve_backend(args.backend),
         "chunk": args.chunk,
+        "kept_pool": args.keep_pool,
         "task": args.task,
         "validate": not args.no_validate,
         "schedule": args.schedule,

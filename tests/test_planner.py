@@ -141,6 +141,15 @@ def test_register_chunks_registers_one_chunk_ahead_in_order(mug_model):
     np.testing.assert_allclose(
         [[f.transform for f in fs] for fs in got], [[f.transform for f in fs] for fs in expected], atol=1e-9
     )
+    # A pool the caller keeps: every chunk registers on it, and it is still open afterwards.
+    with fanout.registration_pool(mug_model, 2) as pool:
+        kept = list(fanout.register_chunks(chunks, mug_model, params, 0, workers=2, device="numpy", pool=pool))
+        assert pool.submit(abs, -3).result() == 3
+    np.testing.assert_allclose(
+        [[f.transform for f in fs] for fits, _ in kept for fs in fits],
+        [[f.transform for f in fs] for fs in expected],
+        atol=1e-9,
+    )
     gen = fanout.register_chunks(chunks, mug_model, params, 0, workers=1, device="numpy")
     next(gen)
     gen.close()  # stopping early waits for the chunk in flight and returns

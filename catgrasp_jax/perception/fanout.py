@@ -172,7 +172,7 @@ def register_many(
             check = partial(check_points, size_range=object_size_range(model))
             return register_batch(clouds, list(model.clouds), params, seed, viewpoints, mapper=mapper, check=check)
     clouds = [check_cloud(c, model, f"cloud {i}" if len(clouds) > 1 else "cloud") for i, c in enumerate(clouds)]
-    if not _use_pool(workers, len(clouds)):  # few clouds: the models of each on threads instead
+    if pool is None and not _use_pool(workers, len(clouds)):  # few clouds: the models of each on threads
         models = list(model.clouds)
         return [register_all(c, models, params, seed, workers, v) for c, v in zip(clouds, viewpoints, strict=True)]
     jobs = [(c, params, seed, v) for c, v in zip(clouds, viewpoints, strict=True)]
@@ -203,6 +203,7 @@ def register_chunks(
     workers: int = 0,
     viewpoints: list[list[np.ndarray | None] | None] | None = None,
     device: str = "auto",
+    pool: ProcessPoolExecutor | None = None,
 ) -> Iterator[tuple[list[list[Fit]], float]]:
     """``register_many`` of each chunk of clouds in turn, one chunk ahead: while the caller works on
     the chunk just yielded, the next one registers on a background thread (``plan_batch``'s overlap of
@@ -210,8 +211,9 @@ def register_chunks(
 
     Yields ``(fits, seconds)`` per chunk, in order: its fits (one list per cloud) and the seconds its
     registration took. ``device`` is resolved once for all chunks (``resolve_device`` of the whole
-    count), and one ``registration_pool`` serves every chunk when they go to processes. Closing the
-    generator early waits for the registration in flight, then ends the pool.
+    count), and one ``registration_pool`` serves every chunk when they go to processes: ``pool``, an
+    open one of this model kept by the caller across calls, or one started here and ended with the
+    generator. Closing the generator early waits for the registration in flight, then ends its pool.
     """
     if not chunks:
         return
@@ -220,8 +222,7 @@ def register_chunks(
         raise CatgraspInputError(f"{len(viewpoints)} viewpoint lists for {len(chunks)} chunks")
     device = resolve_device(device, params, sum(len(c) for c in chunks))
     with ExitStack() as stack:
-        pool = None
-        if _use_pool(_workers(workers), max(len(c) for c in chunks)):  # NumPy ICP, or JAX's host work
+        if pool is None and _use_pool(_workers(workers), max(len(c) for c in chunks)):  # NumPy ICP, or JAX's host work
             pool = stack.enter_context(registration_pool(model, workers))
         ahead = stack.enter_context(ThreadPoolExecutor(1, thread_name_prefix="catgrasp-registration"))
 

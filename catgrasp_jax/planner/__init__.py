@@ -30,7 +30,7 @@ The planner never sees the true object: it takes only the cloud, the model and t
 runs it with every evaluation-only object absent from its inputs). Settings: ``planner.config``.
 """
 
-from catgrasp_jax.perception.fanout import check_cloud, object_size_range, register_many
+from catgrasp_jax.perception.fanout import check_cloud, object_size_range, register_many, registration_pool
 from catgrasp_jax.planner.baseline import BestSingle, best_single, best_singles
 from catgrasp_jax.planner.candidates import APPROACH_STEP, Candidate, approach_path
 from catgrasp_jax.planner.choice import RULES, STATUSES, membership
@@ -69,5 +69,6 @@ __all__ = [
     "plan",
     "plan_batch",
     "register_many",
+    "registration_pool",
     "success_scale",
 ]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import closing, contextmanager
 
 import jax
@@ -68,6 +69,7 @@ def plan_batch(
     fits: list[list[Fit]] | None = None,
     workspaces: list[Workspace | None] | None = None,
     viewpoints: list[np.ndarray | None] | None = None,
+    pool: ProcessPoolExecutor | None = None,
     **changes,
 ) -> list[Plan]:
     """``plan`` for many clouds: registration over processes, one solve, one batch of trials.
@@ -82,6 +84,13 @@ def plan_batch(
     overlaps the device's work); the plans are the same as in one chunk. Every plan's ``timings`` is
     its share of the batch's seconds per stage (summed over the chunks: with the overlap their sum
     exceeds the wall time).
+
+    ``pool``: an open ``perception.fanout.registration_pool(model, workers)`` to register on, kept by
+    the caller across batches (its spawned processes start once, not once per call)::
+
+        with registration_pool(model, 16) as pool:  # catgrasp_jax.planner.registration_pool
+            for views in batches:
+                plans = plan_batch(views, model, "top", pool=pool)
     """
     config = dataclasses.replace(config or PlannerConfig(), **changes)
     check_task(model, task)
@@ -105,6 +114,7 @@ def plan_batch(
             config.workers,
             [viewpoints[span] for span in spans],
             config.registration_device,
+            pool,
         )
     plans: list[Plan] = []
     with closing(registered):  # stage 1 (perception.fanout), one chunk ahead
