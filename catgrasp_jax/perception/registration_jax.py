@@ -257,8 +257,9 @@ def cloud_coverages(
     params: RegistrationParams,
 ) -> list[Fit]:
     """One cloud's fits with ``registration.add_coverages``'s coverages (the host's KD-tree and z-buffer);
-    a worker process's job when ``register_batch`` is given a pool's ``mapper``."""
-    models = [Prepared(None, None, m, cKDTree(m)) for m in model_points]
+    a worker process's job when ``register_batch`` is given a pool's ``mapper``. The coverage queries
+    the observed cloud's tree only: the models go as bare points."""
+    models = [Prepared(None, None, m, None) for m in model_points]
     return add_coverages(row, Prepared(None, None, observed, cKDTree(observed)), models, voxel, params, viewpoint)
 
 
@@ -316,13 +317,14 @@ def register_batch(
     voxel, observed, model_pts = batch.voxel, batch.observed, batch.model_points
     parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]
     host = BatchFits(*(np.concatenate([np.asarray(p[j], dtype=np.float64) for p in parts]) for j in range(6)))
+    poses = np.asarray(matrix_to_pose(host.transform, np), dtype=float)  # (S, M, 6), every fit at once
     rows = []
     for s in range(len(clouds)):
         rows.append(
             [
                 Fit(
                     host.transform[s, m],
-                    np.asarray(matrix_to_pose(host.transform[s, m], np), dtype=float),
+                    poses[s, m],
                     float(host.epsilon[s, m]),
                     float(host.epsilon_mean[s, m]),
                     float(host.sigma[s, m]),

@@ -28,7 +28,7 @@ import numpy as np
 
 from catgrasp_jax.geometry import euler_to_matrix
 from catgrasp_jax.sim.setup import TrialSetup
-from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
+from catgrasp_jax.sim.trial import initial_qpos, padded_batch_size, pose_to_qpos7
 
 __all__ = ["HandShape", "batch_points_in_hand", "hand_shape", "points_in_hand"]
 
@@ -162,8 +162,7 @@ def batch_points_in_hand(
     for k, c in enumerate(clouds):
         padded[k, : len(c)] = c
         valid[k, : len(c)] = True
-    rows = 8 if n <= 8 else 1 << (n - 1).bit_length()
-    take = np.concatenate([np.arange(n), np.zeros(rows - n, dtype=int)])
+    take = np.concatenate([np.arange(n), np.zeros(padded_batch_size(n) - n, dtype=int)])
     stacked = HandShape(
         *(np.stack([np.asarray(getattr(sh, f), np.float32) for sh in shapes])[take] for f in HandShape._fields)
     )
