@@ -21,8 +21,9 @@ def setups():
 
 @pytest.mark.timeout(900)
 def test_warp_trials_agree_with_c_mujoco_on_two_objects(setups):
-    """Eight probe poses on each of two mugs in one call (one program, each object's own model): the
-    same outcome as C MuJoCo for every trial, epsilon and shift close."""
+    """Eight probe poses on each of two mugs in one call (one program; each trial's object fields
+    as per-world model fields): the same outcome as C MuJoCo for every trial, epsilon and shift
+    close."""
     poses, spreads = [], []
     for sc in setups:
         p, s, _ = probe_poses(sc.obj, n=8)

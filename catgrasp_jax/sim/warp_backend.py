@@ -14,10 +14,12 @@ Where it differs from the MJX-JAX back end, and why:
   lists them with their world's index, not per world: the closed grasp's contacts are gathered into
   each trial's ``max_contact_points`` slots after the step (deepest first is not needed: a world
   rarely has more; any beyond are dropped, as MJX-JAX drops them).
-* MJX cannot batch Warp models whose fields differ per world through ``vmap``, so the objects of a
-  category run one object at a time, each with its own model (``mjx.put_model`` of its setup; the
-  same topology, so one compiled program serves them all); objects of different topologies (an
-  imported mesh beside a procedural one) go in separate calls.
+* The objects of a category run in one call of one program: they share their topology, and the
+  fields that differ (``mjx_backend.OBJECT_FIELDS``: geom sizes, poses and bounds, body masses and
+  inertias) ride with each trial through the ``vmap``, which MuJoCo Warp takes as per-world model
+  fields (``geom_aabb`` in its (2, 3) layout). Meshes could not (``geom_dataid`` is not per world):
+  objects of different topologies (an imported mesh beside a procedural one) are refused
+  (``trial.check_one_topology``).
 * Only sequential disturbances (``TrialConfig.disturbances == "sequential"``): parallel worlds would
   multiply the batch's contact allocation mid-trial.
 """
@@ -37,7 +39,7 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back e
     from mujoco import mjx
 
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.sim.mjx_backend import open_hand_data, with_controls
+from catgrasp_jax.sim.mjx_backend import OBJECT_FIELDS, object_fields, open_hand_data, with_controls
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
@@ -46,7 +48,6 @@ from catgrasp_jax.sim.trial import (
     TrialConfig,
     TrialResult,
     batch_chunks,
-    check_one_topology,
     classify,
     collision_result,
     contact_readout,
@@ -126,46 +127,51 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
     hand_geoms, object_geoms = jnp.asarray(setup.hand_geoms), jnp.asarray(setup.object_geoms)
     readout = jax.vmap(lambda contacts: contact_readout(hand_geoms, object_geoms, contacts))
 
-    def place(mx, hand7, obj7, spread):
-        d = mjx.make_data(m, impl="warp", naconmax=n * k, njmax=NJMAX)
-        return mjx.forward(mx, open_hand_data(setup, d, hand7, obj7, spread))
+    def model_of(mx, fields):
+        return mx.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
 
-    def placed(mx, hand7, obj7, spread):
-        d = jax.vmap(place, in_axes=(None, 0, 0, 0))(mx, hand7, obj7, spread)
+    def place(mx, fields, hand7, obj7, spread):
+        d = mjx.make_data(m, impl="warp", naconmax=n * k, njmax=NJMAX)
+        return mjx.forward(model_of(mx, fields), open_hand_data(setup, d, hand7, obj7, spread))
+
+    def placed(mx, fields, hand7, obj7, spread):
+        d = jax.vmap(place, in_axes=(None, 0, 0, 0, 0))(mx, fields, hand7, obj7, spread)
         return d, readout(_gather_contacts(d, n, k))[3]
 
-    def rollout(mx, d, part, hand7, obj7, spread, fingers, mass, lock):
-        def one(d, row, hand7, obj7, spread, fingers, lock):
-            c = step_controls(setup, *row, hand7, obj7, spread, mass, fingers=fingers, lock=lock, xp=jnp)
-            return mjx.step(mx, with_controls(d, c))
+    def rollout(mx, fields, d, part, hand7, obj7, spread, fingers, lock):
+        def one(d, row, fields, hand7, obj7, spread, fingers, lock):
+            c = step_controls(setup, *row, hand7, obj7, spread, fields["mass"], fingers=fingers, lock=lock, xp=jnp)
+            return mjx.step(model_of(mx, fields), with_controls(d, c))
 
         lock_axis = None if lock is None else 0
-        step = jax.vmap(one, in_axes=(0, None, 0, 0, 0, 0, lock_axis))
+        step = jax.vmap(one, in_axes=(0, None, 0, 0, 0, 0, 0, lock_axis))
 
         def body(d, row):
-            return step(d, row, hand7, obj7, spread, fingers, lock), None
+            return step(d, row, fields, hand7, obj7, spread, fingers, lock), None
 
         return jax.lax.scan(body, d, jax.tree_util.tree_map(lambda x: x[part], rows))[0]
 
-    def screen(mx, hand7, obj7, spread):
-        return placed(mx, hand7, obj7, spread)[1]
+    def screen(mx, fields, hand7, obj7, spread):
+        return placed(mx, fields, hand7, obj7, spread)[1]
 
-    def trial(mx, hand7, obj7, spread, fingers, mass, max_radius):
-        d, depth0 = placed(mx, hand7, obj7, spread)
+    def trial(mx, fields, hand7, obj7, spread, fingers):
+        d, depth0 = placed(mx, fields, hand7, obj7, spread)
         qpos0 = d.qpos
-        args = (hand7, obj7, spread, fingers, mass)
-        d = rollout(mx, d, slice(0, close), *args, None)
-        d = jax.vmap(mjx.forward, in_axes=(None, 0))(mx, d)
+        args = (hand7, obj7, spread, fingers)
+        d = rollout(mx, fields, d, slice(0, close), *args, None)
+        d = jax.vmap(lambda f, d: mjx.forward(model_of(mx, f), d))(fields, d)
         contacts = _gather_contacts(d, n, k)
         pos = contacts.pos
         mask, inward, count, _ = readout(contacts)
         com = d.xipos[:, setup.object_body]
-        eps = jax.vmap(lambda *a: epsilon_quality(*a, max_radius, options=quality))(pos, inward, mask, com)
+        eps = jax.vmap(lambda *a: epsilon_quality(*a[:-1], a[-1], options=quality))(
+            pos, inward, mask, com, fields["max_radius"]
+        )
         finite = jnp.all(jnp.isfinite(d.qpos), axis=1) & jnp.all(jnp.isfinite(d.qvel), axis=1)
         lock = lock_targets(setup, d.qpos, xp=jnp)
-        d = rollout(mx, d, slice(close, carried), *args, lock)
+        d = rollout(mx, fields, d, slice(close, carried), *args, lock)
         qpos_carried = d.qpos
-        end = rollout(mx, d, slice(carried, None), *args, lock)
+        end = rollout(mx, fields, d, slice(carried, None), *args, lock)
         finite = finite & jnp.all(jnp.isfinite(end.qpos), axis=1) & jnp.all(jnp.isfinite(end.qvel), axis=1)
         res = jax.vmap(lambda *a: classify(setup.palm_qpos, setup.object_qpos, config, *a))(
             qpos0, qpos_carried, end.qpos, depth0, eps, count, finite
@@ -195,46 +201,55 @@ def run_batch_warp(
         raise CatgraspInputError("the Warp back end runs sequential disturbances only (TrialConfig.disturbances)")
     setups, index, hand7, obj7, spread, fingers = batch
     n = hand7.shape[0]
-    check_one_topology(setups)
+    # One program and one model for the category (the objects share their topology and the trial's
+    # indices); each trial's object fields ride with it, as MuJoCo Warp's per-world model fields.
+    mx = _warp_model(setups[0])
+    per_object = {k: np.asarray(v) for k, v in object_fields(setups).items()}
+    per_object["geom_aabb"] = per_object["geom_aabb"].reshape(
+        per_object["geom_aabb"].shape[:-1] + (2, 3)
+    )  # Warp's layout
 
-    # One program for the category (built from the first setup: the objects share their topology and
-    # the trial's indices), run with each object's own model.
     def programs(size: int):
         return _functions(setups[0], config, quality, size)
 
-    parts = []
     t0 = time.perf_counter()
-    for i in np.unique(index):
-        sc = setups[int(i)]
-        mx = _warp_model(sc)
-        rows = np.flatnonzero(index == i)
-        depth0 = np.concatenate(
-            [
-                np.asarray(programs(size)[0](mx, *chunk))[:count]
-                for count, size, chunk in _chunks((hand7[rows], obj7[rows], spread[rows]), max_batch, fixed_batch)
+    depth0 = np.concatenate(
+        [
+            np.asarray(programs(size)[0](mx, _take(per_object, index[take]), *_device(take, hand7, obj7, spread)))[
+                :count
             ]
-        )
-        dead, live = rows[depth0 > config.collision_depth], rows[depth0 <= config.collision_depth]
-        parts.append((dead, collision_result(depth0[depth0 > config.collision_depth])))
-        if not len(live):
-            continue
-        mass, rho = np.float32(sc.obj.mass), np.float32(sc.obj.max_radius)
+            for count, size, take in _chunks(n, max_batch, fixed_batch)
+        ]
+    )
+    hit = depth0 > config.collision_depth
+    dead, live = np.flatnonzero(hit), np.flatnonzero(~hit)
+    parts = [(dead, collision_result(depth0[hit]))]
+    if len(live):
         results = []
-        for count, size, chunk in _chunks(
-            (hand7[live], obj7[live], spread[live], fingers[live]), max_batch, fixed_batch
-        ):
-            out = programs(size)[1](mx, *chunk, mass, rho)
+        for count, size, take in _chunks(len(live), max_batch, fixed_batch):
+            rows = live[take]
+            out = programs(size)[1](mx, _take(per_object, index[rows]), *_device(rows, hand7, obj7, spread, fingers))
             results.append(jax.tree_util.tree_map(lambda a, count=count: np.asarray(a)[:count], out))
         res, (pos, inward, mask, com) = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
+        rho = per_object["max_radius"][index[live]]
         res = res._replace(epsilon=exact_small_epsilon(res.epsilon, pos, inward, mask, com, rho, quality))
         parts.append((live, res))
     _log.info("Warp: %d trials in %.2f s", n, time.perf_counter() - t0)
     return merge_results(n, parts)
 
 
-def _chunks(arrays: tuple[np.ndarray, ...], max_batch: int | None, fixed_batch: int | None = None):
-    """(trials, compiled size, float32 device arrays) per chunk of ``trial.batch_chunks`` (padded with
-    the chunk's first trial repeated)."""
-    for start, count, size in batch_chunks(arrays[0].shape[0], max_batch, fixed_batch):
-        take = np.concatenate([np.arange(start, start + count), np.full(size - count, start)])
-        yield count, size, tuple(jnp.asarray(a[take], jnp.float32) for a in arrays)
+def _take(per_object: dict[str, np.ndarray], index: np.ndarray) -> dict[str, jax.Array]:
+    """Each trial's object fields (``mjx_backend.object_fields``, indexed by ``index``) on the device."""
+    return {k: jnp.asarray(v[index]) for k, v in per_object.items()}
+
+
+def _chunks(n: int, max_batch: int | None, fixed_batch: int | None = None):
+    """(trials, compiled size, row indices) per chunk of ``trial.batch_chunks`` over ``n`` trials (a
+    short chunk padded with its first row repeated)."""
+    for start, count, size in batch_chunks(n, max_batch, fixed_batch):
+        yield count, size, np.concatenate([np.arange(start, start + count), np.full(size - count, start)])
+
+
+def _device(rows: np.ndarray, *arrays: np.ndarray) -> tuple[jax.Array, ...]:
+    """The rows of each array as float32 device arrays."""
+    return tuple(jnp.asarray(a[rows], jnp.float32) for a in arrays)
