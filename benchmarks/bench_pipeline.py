@@ -30,6 +30,7 @@ Writes ``benchmarks/results/pipeline_<device>.json`` + ``.md`` (and ``--json PAT
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -97,6 +98,12 @@ def main(argv=None) -> int:
         "--chunk", type=int, default=None, help="PlannerConfig.chunk: scenes per chunk, registration one chunk ahead"
     )
     ap.add_argument("--backend", default="auto", choices=["auto", "mjx", "mujoco", "warp"], help="validation back end")
+    ap.add_argument(
+        "--single-backend",
+        default="auto",
+        choices=["auto", "mjx", "mujoco", "warp"],
+        help="validation back end of the single-scene latency (default auto: C MuJoCo for a scene's few trials)",
+    )
     ap.add_argument("--no-validate", action="store_true", help="time without the validation trials")
     ap.add_argument("--schedule", default="full", choices=["full", "quick"], help="validation trial schedule")
     ap.add_argument("--quick", action="store_true", help="short sizes (tests)")
@@ -134,11 +141,12 @@ def main(argv=None) -> int:
     # One scene, after a warm-up (skipped with --repeats 0).
     single, stages_single = [float("nan")], {}
     if args.repeats > 0:
-        plan(clouds[0], model, args.task, config)
+        one = dataclasses.replace(config, backend=args.single_backend)
+        plan(clouds[0], model, args.task, one)
         single = []
         for k in range(args.repeats):
             t0 = time.perf_counter()
-            p = plan(clouds[k % len(clouds)], model, args.task, config)
+            p = plan(clouds[k % len(clouds)], model, args.task, one)
             single.append(time.perf_counter() - t0)
         stages_single = p.timings
         print(f"single scene: median {np.median(single):.3f} s", flush=True)
@@ -164,6 +172,7 @@ def main(argv=None) -> int:
     out = {
         "device": device_name(),
         "backend": resolve_backend(args.backend),
+        "single_backend": resolve_backend(args.single_backend, 1),
         "chunk": args.chunk,
         "kept_pool": args.keep_pool,
         "task": args.task,
