@@ -39,23 +39,26 @@ from catgrasp_jax.sim.trial import DISTURBANCES, OUTCOME_NAMES, TrialConfig, mak
 from catgrasp_jax.testing.probes import probe_poses  # noqa: E402
 
 
-def tiled(poses, spreads, batch):
+def tiled(poses, spreads, batch, index=None):
     reps = int(np.ceil(batch / len(poses)))
-    return np.tile(poses, (reps, 1))[:batch], np.tile(spreads, reps)[:batch]
+    index = np.zeros(len(poses), np.int32) if index is None else index
+    return np.tile(poses, (reps, 1))[:batch], np.tile(spreads, reps)[:batch], np.tile(index, reps)[:batch]
 
 
-def time_mjx(setup, poses, spreads, batch, config, repeats=1, backend="mjx"):
-    """Batched trials/s of MJX-JAX (``backend="mjx"``) or MJX-Warp (``"warp"``) after the first call."""
+def time_mjx(setup, poses, spreads, batch, config, repeats=1, backend="mjx", index=None):
+    """Batched trials/s of MJX-JAX (``backend="mjx"``) or MJX-Warp (``"warp"``) after the first call;
+    ``setup`` one setup, or a list with ``index`` (the object of each pose)."""
 
     run = functools.partial(run_trials, backend=backend)
-    p, s = tiled(poses, spreads, batch)
+    p, s, i = tiled(poses, spreads, batch, index)
+    kw = {} if index is None else {"object_index": i}
     t0 = time.perf_counter()
-    res = run(setup, p, spread=s, config=config)
+    res = run(setup, p, spread=s, config=config, **kw)
     compile_s = time.perf_counter() - t0
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
-        res = run(setup, p, spread=s, config=config)
+        res = run(setup, p, spread=s, config=config, **kw)
         best = min(best, time.perf_counter() - t0)
     return {
         "backend": backend,
@@ -68,7 +71,7 @@ def time_mjx(setup, poses, spreads, batch, config, repeats=1, backend="mjx"):
 
 
 def time_mujoco(setup, poses, spreads, batch, config, nthread):
-    p, s = tiled(poses, spreads, batch)
+    p, s, _ = tiled(poses, spreads, batch)
     run_trials(setup, p[:2], spread=s[:2], config=config, nthread=nthread, backend="mujoco")  # warm the JAX read-out
     t0 = time.perf_counter()
     run_trials(setup, p, spread=s, config=config, nthread=nthread, backend="mujoco")
@@ -106,6 +109,13 @@ def main(argv=None) -> int:
         choices=["mjx", "warp"],
         default=None,
         help="the batched implementations to time (default: mjx; --warp: mjx warp)",
+    )
+    ap.add_argument(
+        "--objects",
+        type=int,
+        default=1,
+        help="time the batched back ends on trials spread over the first N default mugs in each call, as the "
+        "planner's validation and training make them (parity and C MuJoCo stay on mug 0)",
     )
     ap.add_argument("--no-mujoco", action="store_true", help="skip the C MuJoCo timing (parity still runs C)")
     ap.add_argument("--tag", default="", help="suffix of the result files")
@@ -161,9 +171,21 @@ def main(argv=None) -> int:
             out["parity"] = parity(setup, poses[:n_parity], spreads[:n_parity], labels, config)
         if "warp" in backends:
             out["parity_warp"] = parity(setup, poses[:n_parity], spreads[:n_parity], labels, config, "warp")
+    if args.objects < 1:
+        ap.error("--objects must be >= 1")
+    timed, timed_poses, timed_spreads, timed_index = setup, poses, spreads, None
+    if args.objects > 1:
+        timed = [setup] + [build_setup(make_object("mug", k), physics=physics) for k in range(1, args.objects)]
+        probes = [probe_poses(sc.obj, 32, seed=0)[:2] for sc in timed]
+        # Interleaved (probe j of every object, then probe j + 1), so that any batch spans the objects.
+        timed_poses = np.stack([p for p, _ in probes], axis=1).reshape(-1, 6)
+        timed_spreads = np.stack([s for _, s in probes], axis=1).reshape(-1)
+        timed_index = np.tile(np.arange(args.objects, dtype=np.int32), 32)
+        out["timed_objects"] = [sc.obj.name for sc in timed]
     for backend in backends:
         for batch in batches:
-            run = time_mjx(setup, poses, spreads, batch, config, args.repeats, backend)
+            run = time_mjx(timed, timed_poses, timed_spreads, batch, config, args.repeats, backend, timed_index)
+            run["objects"] = args.objects
             out["runs"].append(run)
             print(
                 f"{backend:6s} batch {batch:6d}: {run['trials_per_s']:10.1f} trials/s "
