@@ -151,10 +151,14 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
 
         return jax.lax.scan(body, d, jax.tree_util.tree_map(lambda x: x[part], rows))[0]
 
-    def screen(mx, fields, hand7, obj7, spread):
-        return placed(mx, fields, hand7, obj7, spread)[1]
+    def per_trial(fields, index):
+        return jax.tree_util.tree_map(lambda x: x[index], fields)
 
-    def trial(mx, fields, hand7, obj7, spread, fingers):
+    def screen(mx, objects, index, hand7, obj7, spread):
+        return placed(mx, per_trial(objects, index), hand7, obj7, spread)[1]
+
+    def trial(mx, objects, index, hand7, obj7, spread, fingers):
+        fields = per_trial(objects, index)
         d, depth0 = placed(mx, fields, hand7, obj7, spread)
         qpos0 = d.qpos
         args = (hand7, obj7, spread, fingers)
@@ -164,9 +168,7 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
         pos = contacts.pos
         mask, inward, count, _ = readout(contacts)
         com = d.xipos[:, setup.object_body]
-        eps = jax.vmap(lambda *a: epsilon_quality(*a[:-1], a[-1], options=quality))(
-            pos, inward, mask, com, fields["max_radius"]
-        )
+        eps = jax.vmap(lambda *a: epsilon_quality(*a, options=quality))(pos, inward, mask, com, fields["max_radius"])
         finite = jnp.all(jnp.isfinite(d.qpos), axis=1) & jnp.all(jnp.isfinite(d.qvel), axis=1)
         lock = lock_targets(setup, d.qpos, xp=jnp)
         d = rollout(mx, fields, d, slice(close, carried), *args, lock)
@@ -202,12 +204,11 @@ def run_batch_warp(
     setups, index, hand7, obj7, spread, fingers = batch
     n = hand7.shape[0]
     # One program and one model for the category (the objects share their topology and the trial's
-    # indices); each trial's object fields ride with it, as MuJoCo Warp's per-world model fields.
+    # indices); each trial's object fields (gathered on the device by its object index) ride with it,
+    # as MuJoCo Warp's per-world model fields.
     mx = _warp_model(setups[0])
-    per_object = {k: np.asarray(v) for k, v in object_fields(setups).items()}
-    per_object["geom_aabb"] = per_object["geom_aabb"].reshape(
-        per_object["geom_aabb"].shape[:-1] + (2, 3)
-    )  # Warp's layout
+    objects = object_fields(setups)
+    objects["geom_aabb"] = objects["geom_aabb"].reshape(objects["geom_aabb"].shape[:-1] + (2, 3))  # Warp's layout
 
     def programs(size: int):
         return _functions(setups[0], config, quality, size)
@@ -215,7 +216,7 @@ def run_batch_warp(
     t0 = time.perf_counter()
     depth0 = np.concatenate(
         [
-            np.asarray(programs(size)[0](mx, _take(per_object, index[take]), *_device(take, hand7, obj7, spread)))[
+            np.asarray(programs(size)[0](mx, objects, jnp.asarray(index[take]), *_device(take, hand7, obj7, spread)))[
                 :count
             ]
             for count, size, take in _chunks(n, max_batch, fixed_batch)
@@ -228,19 +229,14 @@ def run_batch_warp(
         results = []
         for count, size, take in _chunks(len(live), max_batch, fixed_batch):
             rows = live[take]
-            out = programs(size)[1](mx, _take(per_object, index[rows]), *_device(rows, hand7, obj7, spread, fingers))
+            out = programs(size)[1](mx, objects, jnp.asarray(index[rows]), *_device(rows, hand7, obj7, spread, fingers))
             results.append(jax.tree_util.tree_map(lambda a, count=count: np.asarray(a)[:count], out))
         res, (pos, inward, mask, com) = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
-        rho = per_object["max_radius"][index[live]]
+        rho = np.asarray(objects["max_radius"])[index[live]]
         res = res._replace(epsilon=exact_small_epsilon(res.epsilon, pos, inward, mask, com, rho, quality))
         parts.append((live, res))
     _log.info("Warp: %d trials in %.2f s", n, time.perf_counter() - t0)
     return merge_results(n, parts)
-
-
-def _take(per_object: dict[str, np.ndarray], index: np.ndarray) -> dict[str, jax.Array]:
-    """Each trial's object fields (``mjx_backend.object_fields``, indexed by ``index``) on the device."""
-    return {k: jnp.asarray(v[index]) for k, v in per_object.items()}
 
 
 def _chunks(n: int, max_batch: int | None, fixed_batch: int | None = None):
