@@ -17,7 +17,7 @@ listed with both outcomes and the object's shift.
 The time per variant is that of the whole run on this machine and back end (the same trials), so
 the ratio to the reference is the variant's speed-up for this mix of trials.
 
-Writes ``benchmarks/results/trial_variants_<backend>_<device>.{json,md}`` (and ``--json PATH``):
+Writes ``benchmarks/results/trial_variants_<backend>_<device>[_<tag>].{json,md}`` (and ``--json PATH``):
 ``{"reference": {...}, "variants": {name: {"trial", "physics", "seconds", "speedup", "agreement",
 "sets": {"probes/mug": {"n", "agreement", "reference", "variant"}, "mug/top": ...},
 "disagreements": [...]}}}``.
@@ -77,6 +77,11 @@ VARIANTS: dict[str, tuple[dict, dict]] = {
     "dt4_iter5": (SEQ, {"timestep": 0.004, "iterations": 5, "ls_iterations": 5}),
     "iter4": (SEQ, {"iterations": 4, "ls_iterations": 4}),
     "iter5_ls3": (SEQ, {"iterations": 5, "ls_iterations": 3}),
+    # The default solver (Newton 5/5) with shorter disturbances: fewer sequential steps, the same six
+    # pushes; another judge unless its verdicts agree (a slip under 2 cm per shorter push may add up
+    # to more over the reference's 1 s ones).
+    "iter5_push05": ({**SEQ, "disturb_time": 0.5}, {"iterations": 5, "ls_iterations": 5}),
+    "iter5_push033": ({**SEQ, "disturb_time": 1 / 3}, {"iterations": 5, "ls_iterations": 5}),
     # MJX only (C MuJoCo ignores both): candidate pairs per collision group, contact slots.
     "pairs32_slots24": (SEQ, {"max_geom_pairs": 32, "max_contact_points": 24}),
     "iter5_pairs32_slots24": (
@@ -215,6 +220,7 @@ def main(argv=None) -> int:
     ap.add_argument("--per-object-scale", type=float, default=1.0, help="times bench_hand.py's poses per object")
     ap.add_argument("--batch", type=int, help="MJX: repeat each category's trials to this batch for the timing")
     ap.add_argument("--json", type=Path, help="also write the results here")
+    ap.add_argument("--tag", default="", help="suffix of the result files (e.g. pushes)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
     sets = trial_sets(args.categories, args.probes, args.per_object_scale)
@@ -257,7 +263,7 @@ def write(report: dict, args, argv, echo: bool = True) -> None:
         "physics": {k: v for k, v in dataclasses.asdict(PhysicsConfig()).items() if not isinstance(v, tuple)},
     }
     command = "python benchmarks/bench_trial_variants.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    stem = f"trial_variants_{args.backend}_{device_slug(report['device'])}"
+    stem = f"trial_variants_{args.backend}_{device_slug(report['device'])}" + (f"_{args.tag}" if args.tag else "")
     title = f"Trial variants against the reference judge ({report['device']})"
     write_report(args.out, stem, report, title, command, markdown(report), echo=echo)
     if args.json:
