@@ -485,3 +485,35 @@ def test_batch_chunks_cover_every_trial_once_in_few_shapes():
                     assert len(sizes) <= 2  # chunks of max_batch, the last padded, or one bucket
     with pytest.raises(ValueError, match="fixed_batch"):
         batch_chunks(10, 4096, 0)
+
+
+def test_mjx_calls_on_the_cpu_stay_under_the_deadlock_size(mug_scene, monkeypatch):
+    """XLA's CPU back end deadlocks in trial calls of more than ``CPU_MAX_WORLDS`` worlds, so MJX on
+    the CPU splits every batch (default, ``max_batch`` or ``fixed_batch``) into calls no larger."""
+    import jax
+
+    from catgrasp_jax.sim import mjx_backend
+
+    assert jax.default_backend() == "cpu"
+    sequential = mjx_backend.cpu_max_batch(mug_scene, TrialConfig())
+    parallel = mjx_backend.cpu_max_batch(mug_scene, TrialConfig(disturbances="parallel"))
+    assert (sequential, parallel) == (64, 8)  # powers of two: one compiled bucket size
+    assert sequential * 1 <= mjx_backend.CPU_MAX_WORLDS and parallel * 6 <= mjx_backend.CPU_MAX_WORLDS
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def spy(fn, arrays, fields, max_batch, mesh, fixed_batch=None):
+        seen.append((len(arrays[0]), max_batch, fixed_batch))
+        raise Stop  # the sizes are decided before the first call; nothing needs to run
+
+    monkeypatch.setattr(mjx_backend, "_dispatch", spy)
+    poses = np.tile(probe_poses(mug_scene.obj, 4)[0], (50, 1))  # 200 trials
+    for options, config in (({}, TrialConfig()), ({"fixed_batch": 512}, TrialConfig())):
+        with pytest.raises(Stop):
+            run_trials(mug_scene, poses, config=config, backend="mjx", **options)
+    with pytest.raises(Stop):
+        run_trials(mug_scene, poses, config=TrialConfig(disturbances="parallel"), backend="mjx", max_batch=4096)
+    assert seen == [(200, 64, None), (200, 64, 64), (200, 8, None)]

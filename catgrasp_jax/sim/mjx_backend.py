@@ -52,6 +52,8 @@ from catgrasp_jax.sim.trial import (
 )
 
 __all__ = [
+    "CPU_MAX_WORLDS",
+    "cpu_max_batch",
     "MAX_BATCH",
     "OBJECT_FIELDS",
     "object_fields",
@@ -67,6 +69,12 @@ _log = logging.getLogger(__name__)
 #: Trials per compiled MJX call for large batches: the largest and fastest batch of
 #: ``benchmarks/bench_validation.py`` on a GPU (``benchmarks/README.md``).
 MAX_BATCH = 4096
+#: The most worlds (trials x disturbance worlds) of one compiled trial call on XLA's CPU back end.
+#: jaxlib 0.10.2 on the CPU deadlocks in larger calls of the trial's program: every thread asleep, no
+#: error, the call never returns (128 trials x 1 world, the placement's survivors of 128 probes,
+#: three times in three runs, with Eigen single-threaded or CPU async dispatch off as well; 16 x 6),
+#: while 64 x 1 and 8 x 6 ran.
+CPU_MAX_WORLDS = 64
 
 
 OBJECT_FIELDS = (
@@ -233,6 +241,13 @@ def screen_function(setup: TrialSetup):
     return setup.compiled.get_or_build("mjx_screen", lambda: _build_screen_function(setup))
 
 
+def cpu_max_batch(setup: TrialSetup, config: TrialConfig) -> int:
+    """Trials per compiled call on the CPU: ``CPU_MAX_WORLDS`` over the trial's worlds, down to a
+    power of two (64 sequential, 8 with six parallel worlds)."""
+    fit = max(1, CPU_MAX_WORLDS // len(make_schedule(setup, config).world_accel))
+    return 1 << (fit.bit_length() - 1)
+
+
 def run_batch_mjx(
     batch: TrialBatch,
     config: TrialConfig,
@@ -255,7 +270,8 @@ def run_batch_mjx(
       mesh: a ``sharding.scene_mesh``: the trials are split over its devices (padded to a multiple
         of their count), the objects' fields replicated; the same program, partitioned.
       max_batch: the largest batch compiled; more trials run in chunks of exactly this size, one
-        program for every large call (None: one call of any size).
+        program for every large call (None: one call of any size). On the CPU never more than
+        ``cpu_max_batch`` (XLA's CPU back end deadlocks in larger calls: ``CPU_MAX_WORLDS``).
       fixed_batch: every call in chunks of exactly this many trials (``trial.batch_chunks``): one
         compiled program for a run of calls of different sizes (training).
 
@@ -266,10 +282,10 @@ def run_batch_mjx(
     n = hand7.shape[0]
     base = setups[0]
     fields = object_fields(setups)
-    if config.disturbances == "parallel" and jax.default_backend() == "cpu":
-        # XLA on the CPU (jaxlib 0.10.2) never returned from a call of 16 trials x 6 worlds (threads
-        # idle, no error), while 8 x 6 and 64 x 1 ran: such calls run in chunks of 8 there.
-        max_batch = min(max_batch or 8, 8)
+    if jax.default_backend() == "cpu":
+        per_call = cpu_max_batch(base, config)
+        max_batch = min(max_batch or per_call, per_call)
+        fixed_batch = None if fixed_batch is None else min(int(fixed_batch), per_call)
     if mesh is not None and mesh.size > 1:
         from jax.sharding import NamedSharding
         from jax.sharding import PartitionSpec as P
