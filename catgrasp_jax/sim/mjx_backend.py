@@ -73,7 +73,8 @@ MAX_BATCH = 4096
 #: jaxlib 0.10.2 on the CPU deadlocks in larger calls of the trial's program: every thread asleep, no
 #: error, the call never returns (128 trials x 1 world, the placement's survivors of 128 probes,
 #: three times in three runs, with Eigen single-threaded or CPU async dispatch off as well; 16 x 6),
-#: while 64 x 1 and 8 x 6 ran.
+#: while 64 x 1 and 8 x 6 ran (DESIGN.md's feasibility prototype saw it in the Newton solver's batched
+#: Cholesky from 128 trials on).
 CPU_MAX_WORLDS = 64
 
 
