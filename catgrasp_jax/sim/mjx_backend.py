@@ -72,8 +72,8 @@ MAX_BATCH = 4096
 #: The most worlds (trials x disturbance worlds) of one compiled trial call on XLA's CPU back end.
 #: jaxlib 0.10.2 on the CPU deadlocks in larger calls of the trial's program: every thread asleep, no
 #: error, the call never returns (a call compiled for 128 trials x 1 world: the 68 of 128 probe trials
-#: that passed the placement check, padded; three times in three runs, with Eigen single-threaded or
-#: CPU async dispatch off as well; 16 x 6), while 64 x 1 and 8 x 6 ran (DESIGN.md's feasibility
+#: that passed the placement check, padded; in each of four runs, two plain, one with Eigen
+#: single-threaded, one with CPU async dispatch off; 16 x 6), while 64 x 1 and 8 x 6 ran (DESIGN.md's feasibility
 #: prototype saw it in the Newton solver's batched Cholesky from 128 trials on).
 CPU_MAX_WORLDS = 64
 
