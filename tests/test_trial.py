@@ -511,9 +511,9 @@ def test_mjx_calls_on_the_cpu_stay_under_the_deadlock_size(mug_scene, monkeypatc
 
     monkeypatch.setattr(mjx_backend, "_dispatch", spy)
     poses = np.tile(probe_poses(mug_scene.obj, 4)[0], (50, 1))  # 200 trials
-    for options, config in (({}, TrialConfig()), ({"fixed_batch": 512}, TrialConfig())):
+    for options in ({}, {"fixed_batch": 512}):
         with pytest.raises(Stop):
-            run_trials(mug_scene, poses, config=config, backend="mjx", **options)
+            run_trials(mug_scene, poses, backend="mjx", **options)
     with pytest.raises(Stop):
         run_trials(mug_scene, poses, config=TrialConfig(disturbances="parallel"), backend="mjx", max_batch=4096)
     assert seen == [(200, 64, None), (200, 64, 64), (200, 8, None)]

@@ -60,6 +60,7 @@ __all__ = [
     "open_hand_data",
     "run_batch_mjx",
     "screen_function",
+    "trial_fields",
     "trial_function",
     "with_controls",
 ]
@@ -73,8 +74,8 @@ MAX_BATCH = 4096
 #: jaxlib 0.10.2 on the CPU deadlocks in larger calls of the trial's program: every thread asleep, no
 #: error, the call never returns (a call compiled for 128 trials x 1 world: the 68 of 128 probe trials
 #: that passed the placement check, padded; in each of four runs, two plain, one with Eigen
-#: single-threaded, one with CPU async dispatch off; 16 x 6), while 64 x 1 and 8 x 6 ran (DESIGN.md's feasibility
-#: prototype saw it in the Newton solver's batched Cholesky from 128 trials on).
+#: single-threaded, one with CPU async dispatch off; 16 x 6), while 64 x 1 and 8 x 6 ran
+#: (DESIGN.md's feasibility prototype saw it in the Newton solver's batched Cholesky from 128 on).
 CPU_MAX_WORLDS = 64
 
 
@@ -106,6 +107,12 @@ def object_fields(setups: Sequence[TrialSetup]) -> dict[str, jax.Array]:
     fields["mass"] = jnp.asarray([sc.obj.mass for sc in setups], jnp.float32)
     fields["max_radius"] = jnp.asarray([sc.obj.max_radius for sc in setups], jnp.float32)
     return fields
+
+
+def trial_fields(fields: dict[str, jax.Array], object_index: jax.Array) -> dict[str, jax.Array]:
+    """Each trial's row of ``object_fields`` (N, ...) by its object index (N,), gathered on the device
+    inside the jitted program (the category's fields go to the device once per call)."""
+    return jax.tree_util.tree_map(lambda x: x[object_index], fields)
 
 
 def _contacts(d) -> ContactSet:
@@ -158,7 +165,7 @@ def _build_trial_function(setup: TrialSetup, config: TrialConfig, quality: Quali
         )
 
     def batched(hand7, obj7, spread, fingers, object_index, fields):
-        per_trial = jax.tree_util.tree_map(lambda x: x[object_index], fields)
+        per_trial = trial_fields(fields, object_index)
         d, shared, contacts = jax.vmap(grasp)(hand7, obj7, spread, fingers, per_trial)
         # Every trial's W disturbance worlds side by side in one flat batch (N * W, trial-major).
         n, w = hand7.shape[0], sched.worlds
@@ -216,7 +223,7 @@ def _build_screen_function(setup: TrialSetup):
         return contact_readout(hand_geoms, object_geoms, _contacts(d))[3]
 
     def batched(hand7, obj7, spread, object_index, fields):
-        per_trial = jax.tree_util.tree_map(lambda x: x[object_index], fields)
+        per_trial = trial_fields(fields, object_index)
         return jax.vmap(depth)(hand7, obj7, spread, per_trial)
 
     return jax.jit(batched)
@@ -245,7 +252,7 @@ def screen_function(setup: TrialSetup):
 def cpu_max_batch(setup: TrialSetup, config: TrialConfig) -> int:
     """Trials per compiled call on the CPU: ``CPU_MAX_WORLDS`` over the trial's worlds, down to a
     power of two (64 sequential, 8 with six parallel worlds)."""
-    fit = max(1, CPU_MAX_WORLDS // len(make_schedule(setup, config).world_accel))
+    fit = max(1, CPU_MAX_WORLDS // make_schedule(setup, config).worlds)
     return 1 << (fit.bit_length() - 1)
 
 

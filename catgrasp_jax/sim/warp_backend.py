@@ -39,7 +39,7 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back e
     from mujoco import mjx
 
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.sim.mjx_backend import OBJECT_FIELDS, object_fields, open_hand_data, with_controls
+from catgrasp_jax.sim.mjx_backend import OBJECT_FIELDS, object_fields, open_hand_data, trial_fields, with_controls
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
@@ -151,14 +151,11 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
 
         return jax.lax.scan(body, d, jax.tree_util.tree_map(lambda x: x[part], rows))[0]
 
-    def per_trial(fields, index):
-        return jax.tree_util.tree_map(lambda x: x[index], fields)
-
     def screen(mx, objects, index, hand7, obj7, spread):
-        return placed(mx, per_trial(objects, index), hand7, obj7, spread)[1]
+        return placed(mx, trial_fields(objects, index), hand7, obj7, spread)[1]
 
     def trial(mx, objects, index, hand7, obj7, spread, fingers):
-        fields = per_trial(objects, index)
+        fields = trial_fields(objects, index)
         d, depth0 = placed(mx, fields, hand7, obj7, spread)
         qpos0 = d.qpos
         args = (hand7, obj7, spread, fingers)
