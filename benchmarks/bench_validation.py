@@ -249,7 +249,8 @@ def parity(setup, poses, spreads, labels, config, backend="mjx") -> dict:
         "first_call_s": {"mujoco": t_ref, "mjx": t_mjx},
     }
     print(
-        f"parity: {np.sum(agree)}/{len(agree)} outcomes agree; C {t_ref:.1f} s, MJX first call {t_mjx:.1f} s",
+        f"parity ({backend}): {np.sum(agree)}/{len(agree)} outcomes agree; C {t_ref:.1f} s, {backend} first call "
+        f"{t_mjx:.1f} s",
         flush=True,
     )
     for d in disagreements:
