@@ -271,6 +271,41 @@ def test_object_batch_needs_one_topology(mug_scene):
     assert fields["geom_size"].shape[0] == 2 and float(fields["mass"][0]) != float(fields["mass"][1])
 
 
+@pytest.mark.parametrize("backend", ["mjx", "warp"])
+def test_batched_back_ends_run_one_call_per_topology(mug_pair, backend, monkeypatch):
+    """Objects of two topologies in one call (two mugs and a bottle, as a model of imported meshes
+    has): ``run_trials`` splits it into one batch per topology, each with only its own setups and
+    indices into them, and puts every result back at its trial."""
+    from catgrasp_jax.sim import mjx_backend, warp_backend
+    from catgrasp_jax.sim.trial import TrialResult
+
+    bottle = build_setup(make_object("bottle", 0))
+    setups = [mug_pair[0], bottle, mug_pair[1]]
+    index = np.array([1, 0, 2, 1, 0, 0])
+    poses = np.column_stack([np.arange(6) * 0.01, np.zeros((6, 2)), np.zeros((6, 2)), np.full(6, np.pi / 2)])
+    calls = []
+
+    def fake(part, config, quality, mesh=None, **options):
+        calls.append(([sc.obj.name for sc in part.setups], part.index.tolist()))
+        n = len(part.index)
+        owner = np.array([next(k for k, sc in enumerate(setups) if sc is part.setups[i]) for i in part.index])
+        zeros = np.zeros(n)
+        # epsilon carries the pose (which trial), contacts the setup it ran on (which object).
+        return TrialResult(owner, part.hand7[:, 0], owner, zeros, zeros, zeros > 0, zeros, zeros > 0)
+
+    monkeypatch.setattr(mjx_backend, "run_batch_mjx", fake)
+    monkeypatch.setattr(warp_backend, "run_batch_warp", fake)
+    res = run_trials(setups, poses, object_index=index, backend=backend)
+    mug0, mug2, bot = (sc.obj.name for sc in (mug_pair[0], mug_pair[1], bottle))
+    assert calls == [([mug0, mug2], [0, 1, 0, 0]), ([bot], [0, 0])]
+    np.testing.assert_array_equal(res.contacts, index)
+    np.testing.assert_allclose(res.epsilon, poses[:, 0], atol=1e-12)
+    # One topology: one call with the setups as given.
+    calls.clear()
+    run_trials(mug_pair, poses[:2], object_index=np.array([1, 0]), backend=backend)
+    assert calls == [([mug0, mug2], [1, 0])]
+
+
 def touching_hand_object(setup, traj):
     """Points and inward normals of a trajectory's closed-grasp hand-object contacts, read here
     independently of the back ends' own read-out."""

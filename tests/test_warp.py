@@ -43,13 +43,39 @@ def test_warp_trials_agree_with_c_mujoco_on_two_objects(setups):
     np.testing.assert_array_equal(w.contacts[~held], 0)
 
 
+@pytest.mark.timeout(900)
+def test_objects_of_two_topologies_run_in_one_warp_call(setups):
+    """A mug and a bottle in one call (two programs, ``trial.split_by_topology``): every trial's
+    result is that of a call on its own object alone, and the outcomes C MuJoCo's."""
+    bottle = build_setup(make_object("bottle", 0))
+    poses, spreads, index = [], [], []
+    for k, sc in enumerate((setups[0], bottle)):
+        p, s, _ = probe_poses(sc.obj, n=6, seed=1)
+        poses.append(p)
+        spreads.append(s)
+        index.append(np.full(6, k))
+    # Interleaved, so that each object's trials come back from its own call to their places.
+    poses = np.stack(poses, axis=1).reshape(-1, 6)
+    spreads = np.stack(spreads, axis=1).reshape(-1)
+    index = np.stack(index, axis=1).reshape(-1)
+    config = TrialConfig.quick()
+    both = [setups[0], bottle]
+    c = run_trials(both, poses, spread=spreads, config=config, object_index=index, backend="mujoco")
+    w = run_trials(both, poses, spread=spreads, config=config, object_index=index, backend="warp")
+    for k, sc in enumerate(both):
+        alone = run_trials(sc, poses[index == k], spread=spreads[index == k], config=config, backend="warp")
+        for name in ("outcome", "epsilon", "shift", "contacts"):
+            np.testing.assert_array_equal(getattr(w, name)[index == k], getattr(alone, name))
+    # As on one object (test above), within the edge cases of two implementations (seen: 1 of 12, a
+    # mug grasp partial in C and a success in Warp).
+    assert np.sum(w.outcome != c.outcome) <= 1, (w.outcome, c.outcome)
+    assert len(set(c.outcome[index == 1].tolist())) >= 2  # the bottle's probes are not all one class
+
+
 def test_warp_refuses_what_it_does_not_run(setups, monkeypatch):
     pose = np.array([[-0.06, 0.0, 0.05, 0.0, np.pi / 2, 0.0]])
     with pytest.raises(CatgraspInputError, match="sequential"):
         run_trials(setups[0], pose, config=TrialConfig(disturbances="parallel"), backend="warp")
-    other = build_setup(make_object("bottle", 0))
-    with pytest.raises(CatgraspInputError, match="topolog"):
-        run_trials([setups[0], other], np.repeat(pose, 2, axis=0), object_index=np.array([0, 1]), backend="warp")
     import catgrasp_jax.sim.warp_backend as wb
 
     monkeypatch.setattr(wb, "available", lambda: False)

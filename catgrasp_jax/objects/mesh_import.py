@@ -25,8 +25,10 @@ Steps (metres, kilograms):
    cells filled: an open wall counts one cell thick), unless ``mass`` is given (kg: the density is
    scaled to match). A mass outside the category's ``MASS_RANGES`` gives a ``CatgraspWarning``.
 
-Imported objects have their own topology (a list of convex mesh pieces): MJX batches them over
-poses, not together with the procedural categories.
+Imported objects have their own topology (a list of convex mesh pieces): MJX batches each over
+poses, not together with other objects; ``sim.run_trials`` runs one program per topology
+(``sim.trial.split_by_topology``), so a model trained on imported meshes validates and trains on a
+GPU with one compile per object.
 """
 
 from __future__ import annotations

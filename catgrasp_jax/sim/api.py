@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 
 import jax
@@ -11,9 +12,11 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.names import BACKENDS
 from catgrasp_jax.sim.quality import QualityOptions
 from catgrasp_jax.sim.setup import TrialSetup
-from catgrasp_jax.sim.trial import TrialConfig, TrialResult, trial_batch
+from catgrasp_jax.sim.trial import TrialBatch, TrialConfig, TrialResult, merge_results, split_by_topology, trial_batch
 
 __all__ = ["BACKEND_OPTIONS", "SMALL_BATCH", "available_backends", "resolve_backend", "run_trials"]
+
+_log = logging.getLogger(__name__)
 
 #: The options each back end takes besides the trial's inputs (``run_trials(..., **options)``).
 BACKEND_OPTIONS = {
@@ -73,9 +76,11 @@ def run_trials(
     """Run grasp trials of palm ``poses`` (N, 6) [m, rad] on ``setup`` with the chosen back end.
 
     Args:
-      setup: one compiled setup (``build_setup``), or several (objects of one category for MJX and
-        Warp, of any for C MuJoCo, which runs each object's trials in a rollout of its own model);
-        then ``object_index`` (N,) says which object each trial grasps (default: all the first).
+      setup: one compiled setup (``build_setup``), or several; then ``object_index`` (N,) says which
+        object each trial grasps (default: all the first). C MuJoCo runs each object's trials in a
+        rollout of its own model; MJX and Warp compile one program per collision topology
+        (``trial.split_by_topology``): a procedural category's objects batch together in one call,
+        imported meshes (each its own topology) take a call and a compile each.
       poses: palm poses in the world frame. object_poses: optional (N, 6) or (6,) object placements
         (default: upright at the origin). spread: finger spread [rad], scalar or (N,) (default 0, the
         fingers side by side). config: the trial's schedule. backend: ``resolve_backend``'s choices.
@@ -93,8 +98,7 @@ def run_trials(
 
     Raises:
       CatgraspInputError: bad inputs (``trial.trial_batch``), an unknown back end or option, or a back end that cannot
-        run this call (Warp without warp-lang or with parallel disturbances; MJX or Warp on objects
-        of different topologies).
+        run this call (Warp without warp-lang or with parallel disturbances).
     """
     resolve_backend(backend)  # an unknown back end is refused before the inputs are checked
     batch = trial_batch(setup, poses, object_poses, spread, config, fingers, object_index)
@@ -103,14 +107,25 @@ def run_trials(
     if unknown := sorted(set(options) - set(BACKEND_OPTIONS[which])):
         known = ", ".join(BACKEND_OPTIONS[which])
         raise CatgraspInputError(f"the {which} back end takes no option {', '.join(unknown)}; its options: {known}")
+    if which == "mujoco":
+        from catgrasp_jax.sim.mujoco_backend import run_batch_mujoco
+
+        return run_batch_mujoco(batch, config, quality, **options)
     if which == "mjx":
         from catgrasp_jax.sim.mjx_backend import run_batch_mjx
 
-        return run_batch_mjx(batch, config, quality, mesh=mesh, **options)
-    if which == "warp":
+        def run(part: TrialBatch) -> TrialResult:
+            return run_batch_mjx(part, config, quality, mesh=mesh, **options)
+    else:
         from catgrasp_jax.sim.warp_backend import run_batch_warp
 
-        return run_batch_warp(batch, config, quality, **options)
-    from catgrasp_jax.sim.mujoco_backend import run_batch_mujoco
+        def run(part: TrialBatch) -> TrialResult:
+            return run_batch_warp(part, config, quality, **options)
 
-    return run_batch_mujoco(batch, config, quality, **options)
+    # One compiled program per collision topology: a category's procedural objects in one call, each
+    # imported mesh (its own topology) in a call of its own.
+    parts = split_by_topology(batch)
+    if len(parts) == 1:
+        return run(parts[0][1])
+    _log.info("%s: %d trials on %d collision topologies, one program each", which, len(batch.index), len(parts))
+    return merge_results(len(batch.index), [(rows, run(part)) for rows, part in parts])

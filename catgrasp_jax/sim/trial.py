@@ -98,6 +98,7 @@ __all__ = [
     "hand_penetration",
     "initial_qpos",
     "lock_targets",
+    "split_by_topology",
     "step_controls",
     "make_schedule",
     "worst_of_worlds",
@@ -538,12 +539,16 @@ def contact_readout(
     return hand_obj, inward, jnp.sum(hand_obj), depth
 
 
+def _topology_key(setup: TrialSetup) -> tuple:
+    return setup.obj.topology, setup.model.nq
+
+
 def check_one_topology(setups: Sequence[TrialSetup]) -> None:
     """Raise ``CatgraspInputError`` unless every setup's object shares the first's collision topology
     (primitive types and counts, ``GraspObject.topology``): what one compiled MJX program can batch."""
     base = setups[0]
     for sc in setups[1:]:
-        if sc.obj.topology != base.obj.topology or sc.model.nq != base.model.nq:
+        if _topology_key(sc) != _topology_key(base):
             raise CatgraspInputError(
                 f"objects {base.obj.name!r} and {sc.obj.name!r} have different collision topologies; "
                 "MJX batches only objects of one procedural category (run them in separate calls)"
@@ -594,6 +599,33 @@ def trial_batch(
     if index.shape != (n,) or not whole or np.any(index < 0) or np.any(index >= len(setups)):
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(setups)})")
     return TrialBatch(setups, index.astype(np.int32), hand7, obj7, spread, fingers)
+
+
+def split_by_topology(batch: TrialBatch) -> list[tuple[np.ndarray, TrialBatch]]:
+    """``batch`` split into one batch per collision topology among its trials' objects, for the back
+    ends that compile one program per topology (MJX-JAX, Warp): [(the trials' indices in ``batch``
+    (M,), their batch with only that topology's setups, re-indexed)], in order of first use.
+
+    Procedural objects of one category share one topology (one part, the whole batch); imported
+    meshes each have their own (one part per object that has trials)."""
+    groups: dict[tuple, list[int]] = {}
+    for k in np.unique(batch.index):
+        groups.setdefault(_topology_key(batch.setups[int(k)]), []).append(int(k))
+    parts = []
+    for members in sorted(groups.values(), key=min):
+        rows = np.flatnonzero(np.isin(batch.index, members))
+        remap = np.full(len(batch.setups), -1, dtype=np.int32)
+        remap[members] = np.arange(len(members), dtype=np.int32)
+        part = TrialBatch(
+            [batch.setups[k] for k in members],
+            remap[batch.index[rows]],
+            batch.hand7[rows],
+            batch.obj7[rows],
+            batch.spread[rows],
+            batch.fingers[rows],
+        )
+        parts.append((rows, part))
+    return parts
 
 
 def batch_inputs(

@@ -18,8 +18,9 @@ Where it differs from the MJX-JAX back end, and why:
   fields that differ (``mjx_backend.OBJECT_FIELDS``: geom sizes, poses and bounds, body masses and
   inertias) ride with each trial through the ``vmap``, which MuJoCo Warp takes as per-world model
   fields (``geom_aabb`` in its (2, 3) layout). Meshes could not (``geom_dataid`` is not per world):
-  objects of different topologies (an imported mesh beside a procedural one) are refused
-  (``trial.check_one_topology``).
+  objects of different topologies (imported meshes) run one program each (``sim.run_trials`` splits
+  the call, ``trial.split_by_topology``; one batch of them here is refused,
+  ``trial.check_one_topology``).
 * Only sequential disturbances (``TrialConfig.disturbances == "sequential"``): parallel worlds would
   multiply the batch's contact allocation mid-trial.
 """
