@@ -19,11 +19,10 @@ def setups():
     return [build_setup(make_object("mug", 0)), build_setup(make_object("mug", 2))]
 
 
-@pytest.mark.timeout(900)
-def test_warp_trials_agree_with_c_mujoco_on_two_objects(setups):
-    """Eight probe poses on each of two mugs in one call (one program; each trial's object fields
-    as per-world model fields): the same outcome as C MuJoCo for every trial, epsilon and shift
-    close."""
+@pytest.fixture(scope="module")
+def mug_trials(setups):
+    """Eight probe poses on each of two mugs, quick schedule: (poses, spreads, index, C MuJoCo's
+    results, Warp's results of one call)."""
     poses, spreads = [], []
     for sc in setups:
         p, s, _ = probe_poses(sc.obj, n=8)
@@ -34,6 +33,15 @@ def test_warp_trials_agree_with_c_mujoco_on_two_objects(setups):
     config = TrialConfig.quick()
     c = run_trials(setups, poses, spread=spreads, config=config, object_index=index, backend="mujoco")
     w = run_trials(setups, poses, spread=spreads, config=config, object_index=index, backend="warp")
+    return poses, spreads, index, c, w
+
+
+@pytest.mark.timeout(900)
+def test_warp_trials_agree_with_c_mujoco_on_two_objects(mug_trials):
+    """Eight probe poses on each of two mugs in one call (one program; each trial's object fields
+    as per-world model fields): the same outcome as C MuJoCo for every trial, epsilon and shift
+    close."""
+    *_, c, w = mug_trials
     np.testing.assert_array_equal(w.outcome, c.outcome)
     assert np.any(c.outcome == COLLISION) and np.any(c.outcome != COLLISION)
     held = c.outcome != COLLISION
@@ -44,32 +52,26 @@ def test_warp_trials_agree_with_c_mujoco_on_two_objects(setups):
 
 
 @pytest.mark.timeout(900)
-def test_objects_of_two_topologies_run_in_one_warp_call(setups):
-    """A mug and a bottle in one call (two programs, ``trial.split_by_topology``): every trial's
-    result is that of a call on its own object alone, and the outcomes C MuJoCo's."""
+def test_objects_of_two_topologies_run_in_one_warp_call(setups, mug_trials):
+    """The two mugs' trials and six on a bottle in one call (two programs,
+    ``trial.split_by_topology``): every trial's result is that of a call on its own objects alone,
+    the bottle's outcomes C MuJoCo's."""
+    mug_poses, mug_spreads, mug_index, _, mugs_alone = mug_trials
     bottle = build_setup(make_object("bottle", 0))
-    poses, spreads, index = [], [], []
-    for k, sc in enumerate((setups[0], bottle)):
-        p, s, _ = probe_poses(sc.obj, n=6, seed=1)
-        poses.append(p)
-        spreads.append(s)
-        index.append(np.full(6, k))
-    # Interleaved, so that each object's trials come back from its own call to their places.
-    poses = np.stack(poses, axis=1).reshape(-1, 6)
-    spreads = np.stack(spreads, axis=1).reshape(-1)
-    index = np.stack(index, axis=1).reshape(-1)
+    p, s, _ = probe_poses(bottle.obj, n=6, seed=1)
+    # The bottle's trials among the mugs', so that each part's results come back to their places.
+    at = np.array([1, 4, 7, 10, 13, 16])
+    poses, spreads = np.insert(mug_poses, at, p, axis=0), np.insert(mug_spreads, at, s)
+    index = np.insert(mug_index, at, 2)
     config = TrialConfig.quick()
-    both = [setups[0], bottle]
-    c = run_trials(both, poses, spread=spreads, config=config, object_index=index, backend="mujoco")
-    w = run_trials(both, poses, spread=spreads, config=config, object_index=index, backend="warp")
-    for k, sc in enumerate(both):
-        alone = run_trials(sc, poses[index == k], spread=spreads[index == k], config=config, backend="warp")
-        for name in ("outcome", "epsilon", "shift", "contacts"):
-            np.testing.assert_array_equal(getattr(w, name)[index == k], getattr(alone, name))
-    # As on one object (test above), within the edge cases of two implementations (seen: 1 of 12, a
-    # mug grasp partial in C and a success in Warp).
-    assert np.sum(w.outcome != c.outcome) <= 1, (w.outcome, c.outcome)
-    assert len(set(c.outcome[index == 1].tolist())) >= 2  # the bottle's probes are not all one class
+    w = run_trials(setups + [bottle], poses, spread=spreads, config=config, object_index=index, backend="warp")
+    bottle_alone = run_trials(bottle, p, spread=s, config=config, backend="warp")
+    c = run_trials(bottle, p, spread=s, config=config, backend="mujoco")
+    for name in ("outcome", "epsilon", "shift", "contacts"):
+        np.testing.assert_array_equal(getattr(w, name)[index < 2], getattr(mugs_alone, name))
+        np.testing.assert_array_equal(getattr(w, name)[index == 2], getattr(bottle_alone, name))
+    np.testing.assert_array_equal(bottle_alone.outcome, c.outcome)
+    assert len(set(c.outcome.tolist())) >= 2  # the bottle's probes are not all one class
 
 
 def test_warp_refuses_what_it_does_not_run(setups, monkeypatch):
