@@ -274,7 +274,7 @@ def test_object_batch_needs_one_topology(mug_scene):
 @pytest.mark.parametrize("backend", ["mjx", "warp"])
 def test_batched_back_ends_run_one_call_per_topology(mug_pair, backend, monkeypatch):
     """Objects of two topologies in one call (two mugs and a bottle, as a model of imported meshes
-    has): ``run_trials`` splits it into one batch per topology, each with only its own setups and
+    has): ``run_trials`` splits it into one batch per topology, each with its topology's setups and
     indices into them, and puts every result back at its trial."""
     from catgrasp_jax.sim import mjx_backend, warp_backend
     from catgrasp_jax.sim.trial import TrialResult
@@ -300,6 +300,14 @@ def test_batched_back_ends_run_one_call_per_topology(mug_pair, backend, monkeypa
     assert calls == [([mug0, mug2], [0, 1, 0, 0]), ([bot], [0, 0])]
     np.testing.assert_array_equal(res.contacts, index)
     np.testing.assert_allclose(res.epsilon, poses[:, 0], atol=1e-12)
+    # A part keeps every setup of its topology, used or not (one fields shape from call to call);
+    # a topology without trials makes no call.
+    calls.clear()
+    run_trials(setups, poses[:3], object_index=np.array([0, 1, 0]), backend=backend)
+    assert calls == [([mug0, mug2], [0, 0]), ([bot], [0])]
+    calls.clear()
+    run_trials(setups, poses[:2], object_index=np.array([1, 1]), backend=backend)
+    assert calls == [([bot], [0, 0])]
     # One topology: one call with the setups as given.
     calls.clear()
     run_trials(mug_pair, poses[:2], object_index=np.array([1, 0]), backend=backend)

@@ -602,18 +602,24 @@ def trial_batch(
 
 
 def split_by_topology(batch: TrialBatch) -> list[tuple[np.ndarray, TrialBatch]]:
-    """``batch`` split into one batch per collision topology among its trials' objects, for the back
-    ends that compile one program per topology (MJX-JAX, Warp): [(the trials' indices in ``batch``
-    (M,), their batch with only that topology's setups, re-indexed)], in order of first use.
+    """``batch`` split by the collision topology of its objects, for the back ends that compile one
+    program per topology (MJX-JAX, Warp): [(trial indices in ``batch`` (M,), their batch)], one per
+    topology that has trials, in the order of the setups.
 
-    Procedural objects of one category share one topology (one part, the whole batch); imported
-    meshes each have their own (one part per object that has trials)."""
+    Each part holds every setup of its topology, whether or not its trials use them all, re-indexed
+    into that list: the objects' fields keep one shape from call to call (a planner validating on a
+    varying few of a model's objects compiles once). Procedural objects of one category share one
+    topology: one part, ``batch`` itself. Imported meshes each have their own."""
     groups: dict[tuple, list[int]] = {}
-    for k in np.unique(batch.index):
-        groups.setdefault(_topology_key(batch.setups[int(k)]), []).append(int(k))
+    for k, sc in enumerate(batch.setups):
+        groups.setdefault(_topology_key(sc), []).append(k)
+    if len(groups) == 1:
+        return [(np.arange(len(batch.index)), batch)]
     parts = []
-    for members in sorted(groups.values(), key=min):
+    for members in groups.values():
         rows = np.flatnonzero(np.isin(batch.index, members))
+        if not len(rows):
+            continue
         remap = np.full(len(batch.setups), -1, dtype=np.int32)
         remap[members] = np.arange(len(members), dtype=np.int32)
         part = TrialBatch(
