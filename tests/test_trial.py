@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import trimesh
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import make_object
@@ -288,7 +289,7 @@ def test_batched_back_ends_run_one_call_per_topology(mug_pair, backend, monkeypa
     def fake(part, config, quality, mesh=None, **options):
         calls.append(([sc.obj.name for sc in part.setups], part.index.tolist()))
         n = len(part.index)
-        owner = np.array([next(k for k, sc in enumerate(setups) if sc is part.setups[i]) for i in part.index])
+        owner = np.array([next((k for k, sc in enumerate(setups) if sc is part.setups[i]), -1) for i in part.index])
         zeros = np.zeros(n)
         # epsilon carries the pose (which trial), contacts the setup it ran on (which object).
         return TrialResult(owner, part.hand7[:, 0], owner, zeros, zeros, zeros > 0, zeros, zeros > 0)
@@ -312,6 +313,28 @@ def test_batched_back_ends_run_one_call_per_topology(mug_pair, backend, monkeypa
     calls.clear()
     run_trials(mug_pair, poses[:2], object_index=np.array([1, 0]), backend=backend)
     assert calls == [([mug0, mug2], [1, 0])]
+    # Two imported-like objects of one convex piece each: the same primitive types, other vertices
+    # (which MJX does not swap per object): apart. The same mesh twice: together.
+    box, cylinder = (mesh_object(name, m) for name, m in (("box", BOX), ("cylinder", CYLINDER)))
+    assert box.topology != cylinder.topology and [p.type for p in box.primitives] == ["mesh"]
+    calls.clear()
+    pieces = [build_setup(box), build_setup(cylinder), build_setup(mesh_object("box_again", BOX))]
+    run_trials(pieces, poses[:3], object_index=np.array([0, 1, 2]), backend=backend)
+    assert calls == [(["box", "box_again"], [0, 1]), (["cylinder"], [0])]
+
+
+BOX = trimesh.creation.box([0.06, 0.06, 0.1])
+CYLINDER = trimesh.creation.cylinder(0.03, 0.1, sections=12)
+
+
+def mesh_object(name, mesh):
+    """An object of one convex mesh piece resting on the table, as ``import_mesh`` makes them."""
+    from catgrasp_jax.objects.base import Part, Primitive, build_object
+
+    mesh = mesh.copy()
+    mesh.apply_translation([0.0, 0.0, -mesh.bounds[0][2]])
+    piece = Primitive("mesh", np.zeros(3), np.zeros(3), vertices=np.asarray(mesh.vertices))
+    return build_object(name, "imported", {}, [piece], [Part(mesh, 700.0)])
 
 
 def touching_hand_object(setup, traj):

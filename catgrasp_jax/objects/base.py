@@ -6,6 +6,7 @@ object's footprint on the table (the table top is z = 0 when the object rests up
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -123,13 +124,19 @@ class GraspObject:
 
     @property
     def topology(self) -> tuple[str, ...]:
-        """The primitive types in order: objects with equal topology batch together in MJX."""
-        return tuple(p.type for p in self.primitives)
+        """The primitive types in order, a mesh piece named by a digest of its vertices: objects with
+        equal topology batch together in MJX, which swaps a primitive's size and pose per object but
+        not a mesh's vertices (two imported objects of as many convex pieces stay apart)."""
+        return tuple(p.type if p.vertices is None else f"mesh:{_vertex_digest(p.vertices)}" for p in self.primitives)
 
     def sample_surface(self, count: int, seed: int = 0) -> np.ndarray:
         """(count, 3) points [m] sampled uniformly on the visual surface, object frame."""
         points, _ = trimesh.sample.sample_surface(self.mesh, count, seed=seed)
         return np.asarray(points)
+
+
+def _vertex_digest(vertices: np.ndarray) -> str:
+    return hashlib.sha1(np.ascontiguousarray(vertices, dtype=np.float64).tobytes()).hexdigest()[:16]
 
 
 def build_object(

@@ -545,13 +545,14 @@ def _topology_key(setup: TrialSetup) -> tuple:
 
 def check_one_topology(setups: Sequence[TrialSetup]) -> None:
     """Raise ``CatgraspInputError`` unless every setup's object shares the first's collision topology
-    (primitive types and counts, ``GraspObject.topology``): what one compiled MJX program can batch."""
+    (primitive types in order, mesh pieces by their vertices: ``GraspObject.topology``): what one
+    compiled MJX program can batch."""
     base = setups[0]
     for sc in setups[1:]:
         if _topology_key(sc) != _topology_key(base):
             raise CatgraspInputError(
                 f"objects {base.obj.name!r} and {sc.obj.name!r} have different collision topologies; "
-                "MJX batches only objects of one procedural category (run them in separate calls)"
+                "one MJX program batches only objects of one topology (sim.run_trials splits such calls)"
             )
 
 
