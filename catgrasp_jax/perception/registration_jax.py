@@ -37,6 +37,7 @@ import numpy as np
 from jax import Array
 from scipy.spatial import cKDTree
 
+from catgrasp_jax.device_lock import DEVICE_LOCK
 from catgrasp_jax.geometry import matrix_to_pose
 from catgrasp_jax.perception.cloud_io import validate_cloud
 from catgrasp_jax.perception.registration import (
@@ -308,15 +309,17 @@ def register_batch(
     The host's work per cloud (``observe`` before the device, ``cloud_coverages`` after) goes through
     ``mapper`` (default the built-in ``map``; ``perception.fanout`` passes its process pool's, so that
     16 host cores share it); ``check(cloud, source)`` replaces ``validate_cloud`` (a picklable callable
-    for a pool: ``fanout.check_points`` with the model's size range)."""
+    for a pool: ``fanout.check_points`` with the model's size range). The device work holds
+    ``device_lock.DEVICE_LOCK``."""
     if not params.upright:
         raise ValueError("register_batch implements the upright mode only; use registration.register_all")
     viewpoints = [None] * len(clouds) if viewpoints is None else list(viewpoints)
     t0 = time.perf_counter()
-    batch = prepare_batch(clouds, models, params, seed, chunk, mapper, check)
-    voxel, observed, model_pts = batch.voxel, batch.observed, batch.model_points
-    parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]
-    host = BatchFits(*(np.concatenate([np.asarray(p[j], dtype=np.float64) for p in parts]) for j in range(6)))
+    with DEVICE_LOCK:  # not beside a Warp trial's graph capture on another thread (device_lock)
+        batch = prepare_batch(clouds, models, params, seed, chunk, mapper, check)
+        voxel, observed, model_pts = batch.voxel, batch.observed, batch.model_points
+        parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]
+        host = BatchFits(*(np.concatenate([np.asarray(p[j], dtype=np.float64) for p in parts]) for j in range(6)))
     poses = np.asarray(matrix_to_pose(host.transform, np), dtype=float)  # (S, M, 6), every fit at once
     rows = []
     for s in range(len(clouds)):

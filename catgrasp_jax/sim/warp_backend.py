@@ -39,6 +39,7 @@ import numpy as np
 with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back end prints when absent
     from mujoco import mjx
 
+from catgrasp_jax.device_lock import DEVICE_LOCK
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.sim.mjx_backend import OBJECT_FIELDS, object_fields, open_hand_data, trial_fields, with_controls
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
@@ -192,6 +193,9 @@ def run_batch_warp(
     backend="warp")``); the arguments and the results are ``mjx_backend.run_batch_mjx``'s (no
     ``mesh``: one device).
 
+    The call holds ``device_lock.DEVICE_LOCK``: MuJoCo Warp captures CUDA graphs, which device work
+    of another thread (the planner's look-ahead registration) would break.
+
     Raises:
       CatgraspInputError: ``warp-lang`` is not installed, or parallel disturbances were asked for.
     """
@@ -199,6 +203,18 @@ def run_batch_warp(
         raise CatgraspInputError("the Warp back end needs warp-lang: pip install 'catgrasp-jax[warp]'")
     if config.disturbances != "sequential":
         raise CatgraspInputError("the Warp back end runs sequential disturbances only (TrialConfig.disturbances)")
+    with DEVICE_LOCK:
+        return _run_locked(batch, config, quality, max_batch, fixed_batch)
+
+
+def _run_locked(
+    batch: TrialBatch,
+    config: TrialConfig,
+    quality: QualityOptions,
+    max_batch: int | None,
+    fixed_batch: int | None,
+) -> TrialResult:
+    """``run_batch_warp``'s work, under ``DEVICE_LOCK``."""
     setups, index, hand7, obj7, spread, fingers = batch
     n = hand7.shape[0]
     # One program and one model for the category (the objects share their topology and the trial's
