@@ -10,6 +10,10 @@ probe poses on which both back ends give the same outcome; the disagreements are
 
 Writes ``benchmarks/results/validation_<device>.json`` + ``.md`` (and ``--json PATH``) with at least
 ``{"device", "parity": {"n", "agreement"}, "runs": [{"backend", "batch", "trials_per_s"}]}``.
+
+Runs of one card made apart (say MJX-JAX with C MuJoCo in one, Warp in another) join into that card's
+file with ``--combine validation_<device>_mjx.json validation_<device>_warp.json``: their runs side by
+side, each one's parity, and the ratios over all of them.
 """
 
 from __future__ import annotations
@@ -119,8 +123,20 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--no-mujoco", action="store_true", help="skip the C MuJoCo timing (parity still runs C)")
     ap.add_argument("--tag", default="", help="suffix of the result files")
+    ap.add_argument(
+        "--combine",
+        type=Path,
+        nargs="+",
+        help="join result files of one card and schedule (runs made apart) into one; nothing is run",
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
+    if args.combine:
+        out = combine([json.loads(f.read_text()) for f in args.combine])
+        out["combined_from"] = [f.name for f in args.combine]
+        print(ratios(out))
+        write(out, args, argv, out["scene"])
+        return 0
 
     on_gpu = jax.devices()[0].platform == "gpu"
     backends = args.backends or (["mjx", "warp"] if args.warp else ["mjx"])
@@ -196,23 +212,57 @@ def main(argv=None) -> int:
         run = time_mujoco(setup, poses, spreads, mujoco_batch, config, nthread)
         out["runs"].append(run)
         print(f"mujoco batch {mujoco_batch:6d}, {nthread} thread(s): {run['trials_per_s']:10.1f} trials/s", flush=True)
-    serial = next(
-        (r["trials_per_s"] for r in out["runs"] if r["backend"] == "mujoco" and r["threads"] == 1), float("nan")
-    )
-    best_mjx = max((r["trials_per_s"] for r in out["runs"] if r["backend"] == "mjx"), default=float("nan"))
-    out["mjx_best_over_mujoco_serial"] = best_mjx / serial
-    print(f"best MJX / C MuJoCo on one core: {out['mjx_best_over_mujoco_serial']:.1f}x", flush=True)
-    if "warp" in backends:
-        best_warp = max(r["trials_per_s"] for r in out["runs"] if r["backend"] == "warp")
-        out["warp_best_over_mujoco_serial"] = best_warp / serial
-        out["warp_best_over_mjx_best"] = best_warp / best_mjx
-        print(
-            f"best Warp / C MuJoCo on one core: {out['warp_best_over_mujoco_serial']:.1f}x; / best MJX: "
-            f"{out['warp_best_over_mjx_best']:.2f}x",
-            flush=True,
-        )
+    print(ratios(out), flush=True)
     write(out, args, argv, obj.name)
     return 0
+
+
+def ratios(out: dict) -> str:
+    """Put the speed-ups over C MuJoCo on one core (and Warp over MJX-JAX) into ``out``, from its runs
+    (None where a side was not run); returns them as a line."""
+
+    def best(backend: str, **match) -> float | None:
+        rates = [
+            r["trials_per_s"]
+            for r in out["runs"]
+            if r["backend"] == backend and all(r.get(k) == v for k, v in match.items())
+        ]
+        return max(rates) if rates else None
+
+    serial, mjx, warp = best("mujoco", threads=1), best("mjx"), best("warp")
+    over = lambda a, b: None if a is None or b is None else a / b  # noqa: E731
+    out["mjx_best_over_mujoco_serial"] = over(mjx, serial)
+    out["warp_best_over_mujoco_serial"] = over(warp, serial)
+    out["warp_best_over_mjx_best"] = over(warp, mjx)
+    show = lambda x: "not run" if x is None else f"{x:.1f}x"  # noqa: E731
+    line = f"best MJX / C MuJoCo on one core: {show(out['mjx_best_over_mujoco_serial'])}"
+    if warp is not None:
+        line += (
+            f"; best Warp / C MuJoCo on one core: {show(out['warp_best_over_mujoco_serial'])}; / best MJX: "
+            f"{show(out['warp_best_over_mjx_best'])}"
+        )
+    return line
+
+
+#: What must be equal in result files that ``combine`` joins.
+_SAME = ("device", "schedule", "disturbances", "timestep", "physics", "steps_per_trial", "worlds", "scene")
+
+
+def combine(parts: list[dict]) -> dict:
+    """One result of several runs of one card and trial configuration: their runs in order, each
+    parity from the file that has it. Raises ``ValueError`` where the files differ in ``_SAME``."""
+    first = parts[0]
+    for p in parts[1:]:
+        diff = [k for k in _SAME if p.get(k) != first.get(k)]
+        if diff:
+            raise ValueError(f"cannot combine results that differ in {diff}")
+    out = {k: v for k, v in first.items() if k in _SAME or k == "jax"}
+    out["runs"] = [r for p in parts for r in p["runs"]]
+    for key in ("parity", "parity_warp", "timed_objects"):
+        found = [p[key] for p in parts if key in p]
+        if found:
+            out[key] = found[0]
+    return out
 
 
 def parity(setup, poses, spreads, labels, config, backend="mjx") -> dict:
@@ -268,7 +318,7 @@ def write(out: dict, args, argv, scene_name: str) -> None:
         "",
         f"Schedule `{out['schedule']}`, {out['disturbances']} disturbances ({out['steps_per_trial']} steps of "
         f"{1000 * out['timestep']:g} ms per world, {out['worlds']} world(s) in the disturbances), setup "
-        f"{scene_name}, JAX {jax.__version__}. Command: "
+        f"{scene_name}, JAX {out.get('jax', jax.__version__)}. Command: "
         f"`python benchmarks/bench_validation.py {' '.join(argv or sys.argv[1:])}`.",
         "",
         "| backend | batch | threads | trials/s |",
@@ -276,6 +326,9 @@ def write(out: dict, args, argv, scene_name: str) -> None:
     ]
     for r in out["runs"]:
         lines.append(f"| {r['backend']} | {r['batch']} | {r.get('threads', '')} | {r['trials_per_s']:.1f} |")
+    lines += ["", ratios(out) + "."]
+    if "combined_from" in out:
+        lines += ["", f"Joined from the runs of {', '.join(out['combined_from'])}."]
     p = out.get("parity", {"disagreements": []})
     if "n" in p:
         lines += [
