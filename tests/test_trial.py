@@ -181,16 +181,21 @@ def test_bad_inputs_raise(mug_scene):
 
 
 def test_auto_backend_weighs_the_batch_beside_a_gpu(monkeypatch):
-    """``"auto"`` with a GPU: MJX for a large call, C MuJoCo for a small one (``SMALL_BATCH``: any MJX
-    call costs its sequential steps); without a GPU always C MuJoCo; a named back end stays."""
-    from catgrasp_jax.sim import api
+    """``"auto"`` with a GPU: Warp for a large call where warp-lang is installed and the disturbances
+    are sequential, else MJX-JAX; C MuJoCo for a small one (``SMALL_BATCH``: any batched call costs
+    its sequential steps); without a GPU always C MuJoCo; a named back end stays."""
+    from catgrasp_jax.sim import api, warp_backend
 
     monkeypatch.setattr(api, "_gpu_present", lambda: True)
-    assert resolve_backend("auto") == "mjx"
-    assert resolve_backend("auto", api.SMALL_BATCH + 1) == "mjx"
+    monkeypatch.setattr(warp_backend, "available", lambda: True)
+    assert resolve_backend("auto") == "warp"
+    assert resolve_backend("auto", api.SMALL_BATCH + 1) == "warp"
+    assert resolve_backend("auto", api.SMALL_BATCH + 1, "parallel") == "mjx"  # Warp runs sequential only
     assert resolve_backend("auto", api.SMALL_BATCH) == "mujoco"
     assert resolve_backend("auto", 3) == "mujoco"
     assert resolve_backend("mjx", 3) == "mjx" and resolve_backend("warp", 3) == "warp"
+    monkeypatch.setattr(warp_backend, "available", lambda: False)
+    assert resolve_backend("auto", api.SMALL_BATCH + 1) == "mjx"
     monkeypatch.setattr(api, "_gpu_present", lambda: False)
     assert resolve_backend("auto", 10_000) == "mujoco"
 

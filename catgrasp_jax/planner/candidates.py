@@ -252,7 +252,7 @@ def validate(
 
     # One back end for every round: "auto" weighs the whole batch's trials (a single scene's few go to
     # C MuJoCo on the host even beside a GPU, ``sim.api.SMALL_BATCH``).
-    backend = resolve_backend(config.backend, len(jobs))
+    backend = resolve_backend(config.backend, len(jobs), config.trial_config.disturbances)
     lazy = config.lazy_validation
     if lazy is None:
         lazy = backend == "mujoco"

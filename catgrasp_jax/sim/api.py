@@ -45,19 +45,24 @@ def _gpu_present() -> bool:
     return any(d.platform == "gpu" for d in jax.devices())
 
 
-def resolve_backend(backend: str = "auto", trials: int | None = None) -> str:
-    """``"auto"`` -> ``"mjx"`` where JAX sees a GPU, else ``"mujoco"`` (C MuJoCo is far faster on CPU);
-    with ``trials`` given, a call of at most ``SMALL_BATCH`` trials -> ``"mujoco"`` on a GPU too.
+def resolve_backend(backend: str = "auto", trials: int | None = None, disturbances: str = "sequential") -> str:
+    """``"auto"`` where JAX sees a GPU -> ``"warp"`` (MJX's Warp implementation) where ``warp-lang`` is
+    installed and the disturbances are sequential (``TrialConfig.disturbances``; Warp runs no others),
+    else ``"mjx"``; without a GPU ``"mujoco"`` (C MuJoCo is far faster on a CPU). With ``trials``
+    given, a call of at most ``SMALL_BATCH`` trials -> ``"mujoco"`` on a GPU too.
 
-    ``"auto"`` never picks ``"warp"``: it is chosen by name until a measurement on a GPU shows it the
-    faster (``benchmarks/bench_warp.py``)."""
+    Warp over MJX-JAX: on one H200 (JAX 0.11.2, mujoco 3.17.0, warp-lang 1.18.0) a batch of 4 096
+    trials of the default schedule ran at 993 trials/s on Warp and 194 on MJX-JAX, the 16 probe
+    poses' outcomes all C MuJoCo's (``benchmarks/results/validation_nvidia_h200.md``)."""
     if backend not in BACKENDS:
         raise CatgraspInputError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
     if backend != "auto":
         return backend
     if not _gpu_present() or (trials is not None and trials <= SMALL_BATCH):
         return "mujoco"
-    return "mjx"
+    from catgrasp_jax.sim.warp_backend import available
+
+    return "warp" if disturbances == "sequential" and available() else "mjx"
 
 
 def run_trials(
@@ -103,7 +108,7 @@ def run_trials(
     resolve_backend(backend)  # an unknown back end is refused before the inputs are checked
     batch = trial_batch(setup, poses, object_poses, spread, config, fingers, object_index)
     # A back end's own options name it; without them "auto" also weighs the call's size.
-    which = resolve_backend(backend, None if options else batch.hand7.shape[0])
+    which = resolve_backend(backend, None if options else batch.hand7.shape[0], config.disturbances)
     if unknown := sorted(set(options) - set(BACKEND_OPTIONS[which])):
         known = ", ".join(BACKEND_OPTIONS[which])
         raise CatgraspInputError(f"the {which} back end takes no option {', '.join(unknown)}; its options: {known}")

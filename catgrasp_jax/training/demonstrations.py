@@ -57,7 +57,7 @@ def category_trials(
     """One training round's trials (N poses, (N,) spreads and object indices) on the resolved back end
     (``"auto"`` weighs the round's size, ``sim.api.SMALL_BATCH``); batched back ends on an accelerator
     run them in chunks of exactly ``TRAINING_BATCH``."""
-    which = resolve_backend(backend, len(poses))
+    which = resolve_backend(backend, len(poses), config.disturbances)
     options = {}
     if which in ("mjx", "warp") and jax.default_backend() != "cpu":
         options["fixed_batch"] = TRAINING_BATCH
