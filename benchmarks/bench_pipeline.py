@@ -170,6 +170,7 @@ def main(argv=None) -> int:
     stages = {k: v * len(clouds) for k, v in plans[0].timings.items()}
     trials = sum(len(c.outcomes) for p in plans for c in p.candidates)
     out = {
+        "command": "python benchmarks/bench_pipeline.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "device": device_name(),
         "backend": resolve_backend(args.backend),
         "single_backend": resolve_backend(args.single_backend, 1),

@@ -65,6 +65,7 @@ def main(argv=None) -> int:
     )
     seconds = time.perf_counter() - t0
     out = {
+        "command": "python benchmarks/bench_training.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "device": device_name(),
         "backend": resolve_backend(args.backend),
         "category": args.category,

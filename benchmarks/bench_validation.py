@@ -132,8 +132,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
     if args.combine:
-        out = combine([json.loads(f.read_text()) for f in args.combine])
+        try:
+            out = combine([json.loads(f.read_text()) for f in args.combine])
+        except ValueError as e:
+            ap.error(str(e))
         out["combined_from"] = [f.name for f in args.combine]
+        out["command"] = "python benchmarks/bench_validation.py " + " ".join(argv if argv is not None else sys.argv[1:])
         print(ratios(out))
         write(out, args, argv, out["scene"])
         return 0
@@ -166,6 +170,7 @@ def main(argv=None) -> int:
     poses, spreads, labels = probe_poses(obj, max(n_parity, 32), seed=0)
     sched = make_schedule(setup, config)
     out = {
+        "command": "python benchmarks/bench_validation.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "device": device_name(),
         "jax": jax.__version__,
         "schedule": schedule,
@@ -258,6 +263,7 @@ def combine(parts: list[dict]) -> dict:
             raise ValueError(f"cannot combine results that differ in {diff}")
     out = {k: v for k, v in first.items() if k in _SAME or k == "jax"}
     out["runs"] = [r for p in parts for r in p["runs"]]
+    out["commands_of_the_runs"] = [p.get("command") for p in parts]
     for key in ("parity", "parity_warp", "timed_objects"):
         found = [p[key] for p in parts if key in p]
         if found:

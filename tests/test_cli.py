@@ -97,6 +97,20 @@ def test_validation_benchmark_quick_writes_its_stable_keys(tmp_path):
     backends = {run["backend"] for run in report["runs"]}
     assert backends == {"mjx", "mujoco"}
     assert all(run["batch"] >= 1 and run["trials_per_s"] > 0 for run in report["runs"])
+    # --combine: another run of the same card and trial (here a made-up Warp row) joins this one.
+    serial = next(r["trials_per_s"] for r in report["runs"] if r["backend"] == "mujoco" and r["threads"] == 1)
+    part = tmp_path / "warp_part.json"
+    part.write_text(json.dumps(dict(report, runs=[{"backend": "warp", "batch": 32, "trials_per_s": 4 * serial}])))
+    both = ("--combine", str(tmp_path / "validation.json"), str(part), "--out", str(tmp_path))
+    joined = _run_benchmark("bench_validation.py", tmp_path / "joined.json", *both)
+    assert [r["backend"] for r in joined["runs"]] == [r["backend"] for r in report["runs"]] + ["warp"]
+    assert joined["warp_best_over_mujoco_serial"] == pytest.approx(4.0)
+    assert joined["parity"] == report["parity"] and "--combine" in joined["command"]
+    part.write_text(json.dumps(dict(report, device="another card")))
+    refused = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_validation.py"), *both], capture_output=True, text=True
+    )
+    assert refused.returncode == 2 and "differ in ['device']" in refused.stderr
 
 
 def test_training_benchmark_writes_its_figure_with_or_without_the_exploration_timing(tmp_path):
