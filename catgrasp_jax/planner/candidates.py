@@ -13,6 +13,7 @@ which it succeeded (``expected_stability``). With C MuJoCo the candidates are va
 
 from __future__ import annotations
 
+import os
 from typing import NamedTuple
 
 import jax
@@ -36,6 +37,7 @@ __all__ = [
     "approach_path",
     "check_candidates",
     "expected_stability",
+    "lazy_by_default",
     "merge_starts",
     "validate",
     "validation_models",
@@ -211,6 +213,19 @@ def expected_stability(outcomes: np.ndarray, weights: np.ndarray) -> float:
     return float(np.sum(weights * (np.asarray(outcomes) == SUCCESS)) / np.sum(weights))
 
 
+def lazy_by_default(backend: str, trials: int) -> bool:
+    """``PlannerConfig.lazy_validation=None``'s choice: lazy with C MuJoCo when the trials outnumber
+    the threads its rollout runs on (the CPUs this process may use), where every round costs about
+    one trial per thread; all at once otherwise (a round of at most one trial per thread costs about
+    one trial, so rounds only add up; batched back ends run one call)."""
+    return backend == "mujoco" and trials > _host_threads()
+
+
+def _host_threads() -> int:
+    """The threads of a C MuJoCo call without ``nthread`` (``sim.mujoco_backend``'s default)."""
+    return len(os.sched_getaffinity(0))
+
+
 def validate(
     checked: list[list[Checked]],
     all_fits: list[list[Fit]],
@@ -255,7 +270,7 @@ def validate(
     backend = resolve_backend(config.backend, len(jobs), config.trial_config.disturbances)
     lazy = config.lazy_validation
     if lazy is None:
-        lazy = backend == "mujoco"
+        lazy = lazy_by_default(backend, len(jobs))
     if not lazy:
         run(jobs)
     else:

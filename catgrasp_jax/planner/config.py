@@ -68,9 +68,10 @@ class PlannerConfig:
         before rejected ones), and stop at the first unrejected one that passes the threshold: the
         same choice as validating all (it is the best objective among the stable ones), in fewer
         trials; the candidates after it keep NaN stability. One trial call per round. None (the
-        default): lazy with C MuJoCo, where a trial costs the same in any call (a bottle, whose
-        symmetric starts end at 3-8 distinct yaws, validated 9-24 trials a scene instead of about 3),
-        all at once with MJX, where one batched call beats sequential rounds.
+        default): lazy with C MuJoCo when the trials outnumber its threads, where a round costs about
+        a trial per thread (a bottle, whose symmetric starts end at 3-8 distinct yaws, validated 9-24
+        trials a scene instead of about 3; ``candidates.lazy_by_default``), all at once with fewer
+        trials (one round) and with MJX or Warp, where one batched call beats sequential rounds.
       min_membership: the least membership score (``perception.membership``) of a cloud the plan is
         not refused for; None: the model's calibrated threshold (``info["min_membership"]``, written
         by ``benchmarks/bench_membership.py --write-models``), else ``DEFAULT_MIN_MEMBERSHIP``; 0: never
