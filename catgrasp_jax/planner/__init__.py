@@ -15,7 +15,7 @@ returns a ``Plan``. ``plan_batch`` (``planner.pipeline``) calls the stages in or
    trial's table contact instead); the scenes split over the devices of a mesh.
 4. **Candidates** (``planner.candidates``, beyond the paper, which validated nothing online): the
    distinct start results, checked against the observed cloud (the open hand and its approach),
-   the table and the workspace, then validated by the grasp trial (``sim.run_trials``: MJX on a GPU,
+   the table and the workspace, then validated by the grasp trial (``sim.run_trials``: Warp or MJX on a GPU,
    C MuJoCo on a CPU; the full ``TrialConfig()`` schedule by default: the short one, 0.25 s shakes,
    passes top grasps that the full one sees twist out of the hand) on the best-fitting registered
    training models (``sim.category``): their *expected stability*.
