@@ -138,7 +138,8 @@ def main(argv=None) -> int:
             ap.error(str(e))
         out["combined_from"] = [f.name for f in args.combine]
         out["command"] = "python benchmarks/bench_validation.py " + " ".join(argv if argv is not None else sys.argv[1:])
-        print(ratios(out))
+        add_ratios(out)
+        print(ratio_line(out))
         write(out, args, argv, out["scene"])
         return 0
 
@@ -217,14 +218,15 @@ def main(argv=None) -> int:
         run = time_mujoco(setup, poses, spreads, mujoco_batch, config, nthread)
         out["runs"].append(run)
         print(f"mujoco batch {mujoco_batch:6d}, {nthread} thread(s): {run['trials_per_s']:10.1f} trials/s", flush=True)
-    print(ratios(out), flush=True)
+    add_ratios(out)
+    print(ratio_line(out), flush=True)
     write(out, args, argv, obj.name)
     return 0
 
 
-def ratios(out: dict) -> str:
+def add_ratios(out: dict) -> None:
     """Put the speed-ups over C MuJoCo on one core (and Warp over MJX-JAX) into ``out``, from its runs
-    (None where a side was not run); returns them as a line."""
+    (None where a side was not run)."""
 
     def best(backend: str, **match) -> float | None:
         rates = [
@@ -239,9 +241,13 @@ def ratios(out: dict) -> str:
     out["mjx_best_over_mujoco_serial"] = over(mjx, serial)
     out["warp_best_over_mujoco_serial"] = over(warp, serial)
     out["warp_best_over_mjx_best"] = over(warp, mjx)
+
+
+def ratio_line(out: dict) -> str:
+    """``add_ratios``' figures of ``out`` as one line."""
     show = lambda x: "not run" if x is None else f"{x:.1f}x"  # noqa: E731
     line = f"best MJX / C MuJoCo on one core: {show(out['mjx_best_over_mujoco_serial'])}"
-    if warp is not None:
+    if any(r["backend"] == "warp" for r in out["runs"]):
         line += (
             f"; best Warp / C MuJoCo on one core: {show(out['warp_best_over_mujoco_serial'])}; / best MJX: "
             f"{show(out['warp_best_over_mjx_best'])}"
@@ -332,7 +338,7 @@ def write(out: dict, args, argv, scene_name: str) -> None:
     ]
     for r in out["runs"]:
         lines.append(f"| {r['backend']} | {r['batch']} | {r.get('threads', '')} | {r['trials_per_s']:.1f} |")
-    lines += ["", ratios(out) + "."]
+    lines += ["", ratio_line(out) + "."]
     if "combined_from" in out:
         lines += ["", f"Joined from the runs of {', '.join(out['combined_from'])}."]
     p = out.get("parity", {"disagreements": []})

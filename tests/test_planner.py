@@ -383,10 +383,10 @@ def test_lazy_validation_by_default_only_where_rounds_save_time(monkeypatch):
     round of at most one trial per thread costs about one trial); never with a batched back end."""
     from catgrasp_jax.planner import candidates
 
-    monkeypatch.setattr(candidates, "_host_threads", lambda: 16)
+    monkeypatch.setattr(candidates, "default_threads", lambda: 16)
     assert not candidates.lazy_by_default("mujoco", 9)  # a scene's trials in one round of 16 threads
     assert not candidates.lazy_by_default("mujoco", 16)
     assert candidates.lazy_by_default("mujoco", 17)
     assert not candidates.lazy_by_default("mjx", 10_000) and not candidates.lazy_by_default("warp", 10_000)
-    monkeypatch.setattr(candidates, "_host_threads", lambda: 2)
+    monkeypatch.setattr(candidates, "default_threads", lambda: 2)
     assert candidates.lazy_by_default("mujoco", 3)  # this project's 2-core CI machine: lazy, as before

@@ -283,12 +283,13 @@ def prepare_batch(
     observed, subsets = (list(x) for x in zip(*mapper(jobs, clouds, sources), strict=True))
     size = -(-max(len(o) for o in observed) // POINT_BUCKET) * POINT_BUCKET
     chunk = max(1, min(chunk, len(clouds)))
-    chunks = []
+    host = []
     for a in range(0, len(clouds), chunk):
         sub, sub_mask = pad_clouds(subsets[a : a + chunk], params.icp_points)
         obs, obs_mask = pad_clouds(observed[a : a + chunk], size)
-        chunks.append(jax.device_put(tuple(_pad_rows(x, chunk) for x in (sub, sub_mask, obs, obs_mask))))
-    return DeviceBatch(voxel, observed, model_pts, jax.device_put(pad_clouds(model_pts)), chunks)
+        host.append(tuple(_pad_rows(x, chunk) for x in (sub, sub_mask, obs, obs_mask)))
+    with DEVICE_LOCK:  # the transfers: not beside a Warp trial's graph capture on another thread
+        return DeviceBatch(voxel, observed, model_pts, jax.device_put(pad_clouds(model_pts)), jax.device_put(host))
 
 
 def register_batch(
@@ -309,15 +310,15 @@ def register_batch(
     The host's work per cloud (``observe`` before the device, ``cloud_coverages`` after) goes through
     ``mapper`` (default the built-in ``map``; ``perception.fanout`` passes its process pool's, so that
     16 host cores share it); ``check(cloud, source)`` replaces ``validate_cloud`` (a picklable callable
-    for a pool: ``fanout.check_points`` with the model's size range). The device work holds
-    ``device_lock.DEVICE_LOCK``."""
+    for a pool: ``fanout.check_points`` with the model's size range). The device work (the transfers,
+    the program) holds ``device_lock.DEVICE_LOCK``; the host's does not."""
     if not params.upright:
         raise ValueError("register_batch implements the upright mode only; use registration.register_all")
     viewpoints = [None] * len(clouds) if viewpoints is None else list(viewpoints)
     t0 = time.perf_counter()
+    batch = prepare_batch(clouds, models, params, seed, chunk, mapper, check)
+    voxel, observed, model_pts = batch.voxel, batch.observed, batch.model_points
     with DEVICE_LOCK:  # not beside a Warp trial's graph capture on another thread (device_lock)
-        batch = prepare_batch(clouds, models, params, seed, chunk, mapper, check)
-        voxel, observed, model_pts = batch.voxel, batch.observed, batch.model_points
         parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]
         host = BatchFits(*(np.concatenate([np.asarray(p[j], dtype=np.float64) for p in parts]) for j in range(6)))
     poses = np.asarray(matrix_to_pose(host.transform, np), dtype=float)  # (S, M, 6), every fit at once

@@ -13,7 +13,6 @@ which it succeeded (``expected_stability``). With C MuJoCo the candidates are va
 
 from __future__ import annotations
 
-import os
 from typing import NamedTuple
 
 import jax
@@ -27,6 +26,7 @@ from catgrasp_jax.planner.mixture import Mixtures
 from catgrasp_jax.sim.api import resolve_backend
 from catgrasp_jax.sim.category import SimulatedCategory
 from catgrasp_jax.sim.clearance import batch_points_in_hand, points_in_hand
+from catgrasp_jax.sim.mujoco_backend import default_threads
 from catgrasp_jax.sim.trial import SUCCESS
 from catgrasp_jax.workspace import Workspace
 
@@ -218,12 +218,7 @@ def lazy_by_default(backend: str, trials: int) -> bool:
     the threads its rollout runs on (the CPUs this process may use), where every round costs about
     one trial per thread; all at once otherwise (a round of at most one trial per thread costs about
     one trial, so rounds only add up; batched back ends run one call)."""
-    return backend == "mujoco" and trials > _host_threads()
-
-
-def _host_threads() -> int:
-    """The threads of a C MuJoCo call without ``nthread`` (``sim.mujoco_backend``'s default)."""
-    return len(os.sched_getaffinity(0))
+    return backend == "mujoco" and trials > default_threads()
 
 
 def validate(

@@ -47,7 +47,7 @@ from catgrasp_jax.sim.trial import (
     worst_of_worlds,
 )
 
-__all__ = ["ContactSet", "read_contacts", "run_batch_mujoco", "run_trial_steps"]
+__all__ = ["ContactSet", "default_threads", "read_contacts", "run_batch_mujoco", "run_trial_steps"]
 
 _CONTROL_SPEC = int(
     mujoco.mjtState.mjSTATE_CTRL.value
@@ -251,6 +251,11 @@ def _initial_qpos_batch(setup: TrialSetup, h7: np.ndarray, o7: np.ndarray, sp: n
     return np.asarray(q0, dtype=np.float64)[:n]
 
 
+def default_threads() -> int:
+    """The rollout threads of a call without ``nthread``: the CPUs this process may use."""
+    return len(os.sched_getaffinity(0))
+
+
 def run_batch_mujoco(
     batch: TrialBatch,
     config: TrialConfig,
@@ -276,7 +281,7 @@ def run_batch_mujoco(
     n = hand7.shape[0]
     groups = [(k, np.flatnonzero(index == k)) for k in range(len(setups))]
     groups = [(k, sel) for k, sel in groups if len(sel)]
-    threads = nthread or len(os.sched_getaffinity(0))
+    threads = nthread or default_threads()
 
     def run(group: tuple[int, np.ndarray], threads: int) -> tuple[np.ndarray, TrialResult]:
         k, sel = group
@@ -310,7 +315,7 @@ def _run_setup(
     """The trials of one setup from validated inputs (``trial.batch_inputs``)."""
     sched = make_schedule(setup, config)
     m = setup.model
-    nthread = nthread or len(os.sched_getaffinity(0))
+    nthread = nthread or default_threads()
     probe = mujoco.MjData(m)
     nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
     total = hand7.shape[0]
