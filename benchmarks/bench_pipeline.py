@@ -104,6 +104,21 @@ def main(argv=None) -> int:
         choices=["auto", "mjx", "mujoco", "warp"],
         help="validation back end of the single-scene latency (default auto: C MuJoCo for a scene's few trials)",
     )
+    ap.add_argument(
+        "--trial-batch", type=int, default=None, help="PlannerConfig.trial_batch: most trials per MJX or Warp call"
+    )
+    ap.add_argument(
+        "--registration-device",
+        default="auto",
+        choices=["auto", "jax", "numpy"],
+        help="PlannerConfig.registration_device of the batch",
+    )
+    ap.add_argument(
+        "--single-registration-device",
+        default="auto",
+        choices=["auto", "jax", "numpy"],
+        help="PlannerConfig.registration_device of the single-scene latency (auto: NumPy for one cloud)",
+    )
     ap.add_argument("--no-validate", action="store_true", help="time without the validation trials")
     ap.add_argument("--schedule", default="full", choices=["full", "quick"], help="validation trial schedule")
     ap.add_argument("--quick", action="store_true", help="short sizes (tests)")
@@ -112,6 +127,7 @@ def main(argv=None) -> int:
         action="store_true",
         help="one registration pool for the warm-up and the timed run (its processes start once)",
     )
+    ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args(argv)
@@ -135,14 +151,26 @@ def main(argv=None) -> int:
 
     trial = TrialConfig.quick() if args.schedule == "quick" else TrialConfig()
     config = PlannerConfig(
-        workers=args.workers, validate=not args.no_validate, trial=trial, chunk=args.chunk, backend=args.backend
+        workers=args.workers,
+        validate=not args.no_validate,
+        trial=trial,
+        chunk=args.chunk,
+        backend=args.backend,
+        trial_batch=args.trial_batch,
+        registration_device=args.registration_device,
     )
     clouds = load_scenes(args.scenes, path=args.views)
     # One scene, after a warm-up (skipped with --repeats 0).
-    single, stages_single = [float("nan")], {}
+    single, stages_single, first_pass = [float("nan")], {}, []
     if args.repeats > 0:
-        one = dataclasses.replace(config, backend=args.single_backend)
-        plan(clouds[0], model, args.task, one)
+        one = dataclasses.replace(
+            config, backend=args.single_backend, registration_device=args.single_registration_device
+        )
+        first_pass = []  # warm-up: every timed cloud once (the JAX registration compiles per size bucket)
+        for k in range(args.repeats):
+            t0 = time.perf_counter()
+            plan(clouds[k % len(clouds)], model, args.task, one)
+            first_pass.append(time.perf_counter() - t0)
         single = []
         for k in range(args.repeats):
             t0 = time.perf_counter()
@@ -175,12 +203,16 @@ def main(argv=None) -> int:
         "backend": resolve_backend(args.backend),
         "single_backend": resolve_backend(args.single_backend, 1),
         "chunk": args.chunk,
+        "trial_batch": args.trial_batch,
+        "registration_device": args.registration_device,
+        "single_registration_device": args.single_registration_device,
         "kept_pool": args.keep_pool,
         "task": args.task,
         "validate": not args.no_validate,
         "schedule": args.schedule,
         "scenes": len(clouds),
         "single_scene_seconds_median": float(np.median(single)) if args.repeats > 0 else None,
+        "single_scene_first_pass_seconds": [round(t, 3) for t in first_pass],
         "single_scene_stages": {k: round(v, 4) for k, v in stages_single.items()},
         "warmup_scenes": len(warm_clouds),
         "batch_first_seconds": first,
@@ -196,7 +228,9 @@ def main(argv=None) -> int:
         slug = device_slug(out["device"])
         mode = "novalidation" if args.no_validate else args.schedule
         base = args.out / f"pipeline_{slug}_{mode}{'' if args.backend == 'auto' else '_' + args.backend}"
-        base = base.with_name(base.name + ("" if args.chunk is None else f"_chunk{args.chunk}"))
+        base = base.with_name(
+            base.name + ("" if args.chunk is None else f"_chunk{args.chunk}") + (f"_{args.tag}" if args.tag else "")
+        )
         base.with_suffix(".json").write_text(json.dumps(out, indent=1))
         lines = [
             f"# End-to-end planning on {out['device']} ({out['backend']} validation, {mode})",

@@ -102,9 +102,6 @@ def _write(out: dict, model, args) -> None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / f"training_{tag}.json").write_text(json.dumps(out, indent=2))
         cache = os.environ.get("JAX_COMPILATION_CACHE_DIR", "off")
-        flag = (f" --backend {args.backend}" if args.backend != "auto" else "") + (
-            f" --tag {args.tag}" if args.tag else ""
-        )
         rate = out["exploration_trials_per_s"]
         explore = (
             f"- covariance exploration: {rate:.1f} trials/s ({out['exploration_trials']} trials for object 0)"
@@ -115,7 +112,7 @@ def _write(out: dict, model, args) -> None:
             [
                 f"# Training the default {args.category} model: {out['device']}",
                 "",
-                f"`python benchmarks/bench_training.py{flag}` ({out['backend']} back end, {out['schedule']} "
+                f"`{out['command']}` ({out['backend']} back end, {out['schedule']} "
                 f"schedule; JAX compilation cache: {cache}).",
                 "",
                 f"- wall time: {out['seconds']:.1f} s for {out['objects']} objects, {out['demonstrations']} "

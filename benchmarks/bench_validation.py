@@ -49,11 +49,13 @@ def tiled(poses, spreads, batch, index=None):
     return np.tile(poses, (reps, 1))[:batch], np.tile(spreads, reps)[:batch], np.tile(index, reps)[:batch]
 
 
-def time_mjx(setup, poses, spreads, batch, config, repeats=1, backend="mjx", index=None):
+def time_mjx(setup, poses, spreads, batch, config, repeats=1, backend="mjx", index=None, max_batch=None):
     """Batched trials/s of MJX-JAX (``backend="mjx"``) or MJX-Warp (``"warp"``) after the first call;
-    ``setup`` one setup, or a list with ``index`` (the object of each pose)."""
+    ``setup`` one setup, or a list with ``index`` (the object of each pose); ``max_batch``: the most
+    trials per compiled call (default the back end's ``MAX_BATCH``)."""
 
-    run = functools.partial(run_trials, backend=backend)
+    options = {} if max_batch is None else {"max_batch": max_batch}
+    run = functools.partial(run_trials, backend=backend, **options)
     p, s, i = tiled(poses, spreads, batch, index)
     kw = {} if index is None else {"object_index": i}
     t0 = time.perf_counter()
@@ -120,6 +122,9 @@ def main(argv=None) -> int:
         default=1,
         help="time the batched back ends on trials spread over the first N default mugs in each call, as the "
         "planner's validation and training make them (parity and C MuJoCo stay on mug 0)",
+    )
+    ap.add_argument(
+        "--max-batch", type=int, help="most trials per compiled MJX / Warp call (default: the back end's MAX_BATCH)"
     )
     ap.add_argument("--no-mujoco", action="store_true", help="skip the C MuJoCo timing (parity still runs C)")
     ap.add_argument("--tag", default="", help="suffix of the result files")
@@ -206,7 +211,10 @@ def main(argv=None) -> int:
         out["timed_objects"] = [sc.obj.name for sc in timed]
     for backend in backends:
         for batch in batches:
-            run = time_mjx(timed, timed_poses, timed_spreads, batch, config, args.repeats, backend, timed_index)
+            run = time_mjx(
+                timed, timed_poses, timed_spreads, batch, config, args.repeats, backend, timed_index, args.max_batch
+            )
+            run["max_batch"] = args.max_batch
             run["objects"] = args.objects
             out["runs"].append(run)
             print(

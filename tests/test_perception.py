@@ -277,3 +277,27 @@ def test_table_left_in_a_cloud_is_found_and_a_segmented_one_passes():
     assert not table_in_cloud(view.points[view.on_object])[0]
     knife = partial_view(make_object("knife", 0), np.zeros(6), seed=2)
     assert not table_in_cloud(knife.points[knife.on_object])[0]
+
+
+def test_prepared_model_clouds_are_kept_until_they_change():
+    """``register_all`` prepares each model cloud once and reuses it for the next cloud (the same fits
+    as preparing anew); a model cloud whose points change is prepared again."""
+    from catgrasp_jax.data import default_model
+    from catgrasp_jax.perception import registration
+
+    models = [np.array(c) for c in default_model("mug").clouds[:2]]
+    params = RegistrationParams(upright=True)
+    cloud = models[0][::3] + np.array([0.01, -0.02, 0.0])
+    registration._MODEL_CACHE.clear()
+    first = register_all(cloud, models, params)
+    assert len(registration._MODEL_CACHE) == 2
+    kept = list(registration._MODEL_CACHE.values())
+    again = register_all(cloud, models, params)
+    assert [a is b for a, b in zip(kept, registration._MODEL_CACHE.values(), strict=True)] == [True, True]
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a.transform, b.transform)
+        assert a.epsilon == b.epsilon
+    assert not kept[0].points.flags.writeable
+    models[1] = models[1] + np.array([0.001, 0.0, 0.0])  # changed points (same voxel): prepared again
+    register_all(cloud, models, params)
+    assert len(registration._MODEL_CACHE) == 3

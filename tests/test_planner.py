@@ -6,6 +6,7 @@ import subprocess
 import sys
 import threading
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -390,3 +391,34 @@ def test_lazy_validation_by_default_only_where_rounds_save_time(monkeypatch):
     assert not candidates.lazy_by_default("mjx", 10_000) and not candidates.lazy_by_default("warp", 10_000)
     monkeypatch.setattr(candidates, "default_threads", lambda: 2)
     assert candidates.lazy_by_default("mujoco", 3)  # this project's 2-core CI machine: lazy, as before
+
+
+def test_trial_batch_reaches_the_batched_back_end_only(monkeypatch):
+    """``PlannerConfig.trial_batch`` is ``max_batch`` of an MJX or Warp validation call, absent for C
+    MuJoCo (which has no such option); a bad value is refused when the config is made."""
+    from catgrasp_jax.planner import candidates
+    from catgrasp_jax.planner.candidates import Checked
+
+    for bad in (0, -4, 2.5, True):
+        with pytest.raises(CatgraspInputError, match="trial_batch"):
+            PlannerConfig(trial_batch=bad)
+    seen = []
+
+    class FakeSim:
+        def run_trials(self, poses, **kwargs):
+            seen.append((kwargs["backend"], {k: v for k, v in kwargs.items() if k == "max_batch"}))
+            n = len(poses)
+            return SimpleNamespace(outcome=np.zeros(n, int), epsilon=np.full(n, 0.1))
+
+    row = Checked(np.zeros(6), 0.0, (0,), -1.0, 0, "", (0, 1))
+    for backend, batch, want in (
+        ("mjx", 8192, {"max_batch": 8192}),
+        ("warp", 512, {"max_batch": 512}),
+        ("mujoco", 8192, {}),
+        ("warp", None, {}),
+    ):
+        monkeypatch.setattr(candidates, "resolve_backend", lambda *a, backend=backend: backend)
+        config = PlannerConfig(trial_batch=batch, lazy_validation=False)
+        fits = [[SimpleNamespace(pose=np.zeros(6))] * 2]
+        candidates.validate([[row]], fits, np.array([[0.5, 0.5]]), FakeSim(), config)
+        assert seen[-1] == (backend, want)

@@ -25,6 +25,7 @@ deviation of those squared distances, ``inlier_fraction`` = share of points with
 
 from __future__ import annotations
 
+import hashlib
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -230,6 +231,29 @@ def prepare(points: np.ndarray, voxel: float, params: RegistrationParams, source
     return Prepared(pcd, feat, pts, cKDTree(pts))
 
 
+#: Prepared model clouds kept by ``_prepared_model`` (a category's few models, every scene).
+_MODEL_CACHE: dict[tuple, Prepared] = {}
+_MODEL_CACHE_SIZE = 64
+
+
+def _prepared_model(points: np.ndarray, voxel: float, params: RegistrationParams, source: str) -> Prepared:
+    """``prepare`` of a model cloud, kept for the next scene (upright mode; the 6-DOF mode's open3d
+    features are made anew): keyed by the points' bytes and the voxel, so a changed cloud is prepared
+    again. Its points are read-only."""
+    if not params.upright:
+        return prepare(points, voxel, params, source)
+    arr = np.ascontiguousarray(points)
+    key = (hashlib.blake2b(arr.tobytes(), digest_size=16).hexdigest(), arr.dtype.str, arr.shape, float(voxel))
+    hit = _MODEL_CACHE.get(key)
+    if hit is None:
+        hit = prepare(points, voxel, params, source)
+        hit.points.setflags(write=False)
+        if len(_MODEL_CACHE) >= _MODEL_CACHE_SIZE:
+            _MODEL_CACHE.pop(next(iter(_MODEL_CACHE)))
+        _MODEL_CACHE[key] = hit
+    return hit
+
+
 def model_voxel(models: list[np.ndarray], params: RegistrationParams) -> float:
     """One voxel size [m] for a category: ``voxel_fraction`` x the median bounding-box diagonal."""
     diags = [float(np.linalg.norm(np.max(m, axis=0) - np.min(m, axis=0))) for m in models]
@@ -301,7 +325,7 @@ def register_prepared(
         if best_scores is None or scores[0] < best_scores[0]:
             best, best_scores = transform, scores
     eps, eps_mean, sigma, inliers = best_scores
-    pose = np.asarray(matrix_to_pose(best), dtype=float)
+    pose = np.asarray(matrix_to_pose(best, np), dtype=float)  # NumPy: no device dispatch per fit
     explained = _scores(observed.points, model.tree, best, params.coverage_factor * voxel)[3]
     fit = Fit(best, pose, eps, eps_mean, sigma, inliers, time.perf_counter() - t0, explained)
     if with_coverage:
@@ -373,7 +397,7 @@ def register_all(
     voxel = model_voxel(models, params)
     observed = prepare(cloud, voxel, params, "observed cloud")
 
-    prepared = [prepare(m, voxel, params, f"model cloud {i}") for i, m in enumerate(models)]
+    prepared = [_prepared_model(m, voxel, params, f"model cloud {i}") for i, m in enumerate(models)]
 
     def one(i: int) -> Fit:
         return register_prepared(observed, prepared[i], voxel, params, seed, viewpoint, with_coverage=False)

@@ -251,6 +251,7 @@ def validate(
             config=config.trial_config,
             backend=backend,
             mesh=mesh,
+            **options,
         )
         for n, (s, c, _) in enumerate(batch):
             trials.setdefault((s, c), []).append((int(res.outcome[n]), float(res.epsilon[n])))
@@ -263,6 +264,7 @@ def validate(
     # One back end for every round: "auto" weighs the whole batch's trials (a single scene's few go to
     # C MuJoCo on the host even beside a GPU, ``sim.api.SMALL_BATCH``).
     backend = resolve_backend(config.backend, len(jobs), config.trial_config.disturbances)
+    options = {"max_batch": int(config.trial_batch)} if config.trial_batch and backend in ("mjx", "warp") else {}
     lazy = config.lazy_validation
     if lazy is None:
         lazy = lazy_by_default(backend, len(jobs))

@@ -46,6 +46,10 @@ class PlannerConfig:
       max_penetrating_points, penetration_margin: the observed-cloud collision check.
       trial: the validation trial's schedule (default: the full ``TrialConfig()``; ``TrialConfig.quick()``
         is 3x faster and more optimistic). backend: ``"auto"``, ``"mjx"``, ``"mujoco"`` or ``"warp"`` (``sim.api``).
+      trial_batch: the most validation trials in one compiled call of MJX or Warp (``sim.run_trials``'s
+        ``max_batch``; more run in calls of exactly this many); None: the back end's own
+        (``mjx_backend.MAX_BATCH``, ``warp_backend.MAX_BATCH``). Larger calls fill a GPU better and
+        take more of its memory; C MuJoCo ignores it.
       workers: registration processes in ``plan_batch`` (0: one per CPU core, at most 16).
       registration_device: ``"numpy"`` (KD-trees on the CPU, over ``workers`` processes), ``"jax"``
         (``perception.registration_jax``: every cloud of the batch in one device program; upright
@@ -93,6 +97,7 @@ class PlannerConfig:
     penetration_margin: float = 0.003
     trial: TrialConfig | None = None  # None: TrialConfig(), the evaluation's own schedule
     backend: str = "auto"
+    trial_batch: int | None = None
     workers: int = 0
     registration_device: str = "auto"
     chunk: int | None = None
@@ -114,6 +119,12 @@ class PlannerConfig:
                 )
         if self.chunk is not None and (isinstance(self.chunk, bool) or int(self.chunk) != self.chunk or self.chunk < 1):
             raise CatgraspInputError(f"chunk must be a positive whole number of clouds or None, got {self.chunk!r}")
+        if self.trial_batch is not None and (
+            isinstance(self.trial_batch, bool) or int(self.trial_batch) != self.trial_batch or self.trial_batch < 1
+        ):
+            raise CatgraspInputError(
+                f"trial_batch must be a positive whole number of trials or None, got {self.trial_batch!r}"
+            )
         if not (self.approach_distance >= 0 and self.approach_distance < float("inf")):
             raise CatgraspInputError(f"approach_distance must be >= 0 m, got {self.approach_distance}")
 

@@ -42,9 +42,10 @@ class SimulatedCategory:
         backend: str = "auto",
         mesh=None,
         quality: QualityOptions = QualityOptions(),
+        **options,
     ) -> TrialResult:
         """Trials of palm ``poses`` (N, 6) on the objects ``object_index`` (N,) placed at ``object_poses``
-        (N, 6): ``sim.run_trials`` over this category's setups."""
+        (N, 6): ``sim.run_trials`` over this category's setups (``options``: the back end's own)."""
         return run_trials(
             list(self.setups),
             poses,
@@ -55,6 +56,7 @@ class SimulatedCategory:
             object_index=object_index,
             mesh=mesh,
             quality=quality,
+            **options,
         )
 
 
