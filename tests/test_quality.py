@@ -30,26 +30,45 @@ batched = jax.jit(jax.vmap(epsilon_quality, in_axes=(0, 0, 0, None, None)))
 
 
 def test_matches_qhull_on_random_contact_sets():
+    """The search is an upper bound of qhull's epsilon, within 5 % where it is kept (>= ``exact_below``,
+    0.1); below that it may miss the nearest facet (the module docstring: up to 8 % at 0.02-0.05 on
+    simulated sets; 9 % on one of these random sets on an AMD EPYC CPU, whose rounding differs) and
+    ``exact_small_epsilon`` puts qhull's value there, which the returned epsilons equal."""
     pos, nrm, mask, sizes = _random_sets(120, seed=3)
     ours = np.asarray(batched(pos, nrm, mask, jnp.zeros(3), 0.04))
     ref = np.array([epsilon_qhull(p[:k], n[:k], np.zeros(3), 0.04) for p, n, k in zip(pos, nrm, sizes, strict=True)])
     closure = ref > 0
     assert 0.3 < closure.mean() < 0.95  # both classes are present
-    rel = np.abs(ours[closure] - ref[closure]) / ref[closure]
+    kept = closure & (ours >= QualityOptions().exact_below)
+    assert kept.sum() >= 60
+    rel = np.abs(ours[kept] - ref[kept]) / ref[kept]
     assert np.all(rel < 0.05), rel.max()
+    assert np.median(np.abs(ours[closure] - ref[closure]) / ref[closure]) < 1e-3  # most sets snap to the facet
     # Sign: the only misses are sets whose origin lies on the hull's boundary (qhull: 0 -> -1).
     assert np.mean((ours > 0) == closure) >= 0.97
     assert np.all(ours[closure] >= ref[closure] * (1 - 1e-4))  # never below the true facet distance
+    final = exact_small_epsilon(ours, pos, nrm, mask, np.zeros(3), 0.04)
+    small = closure & (ours < QualityOptions().exact_below)
+    np.testing.assert_allclose(final[small], ref[small], rtol=1e-5)
 
 
 def test_invariant_to_translation_and_contact_order():
+    """The returned epsilon (search, then qhull below ``exact_below``) does not depend on where the set
+    sits or on its contacts' order. The search itself is invariant only up to its rounding: above 0.1
+    one order may miss the nearest facet's snap by a fraction of a percent (0.12 % on one set on an
+    AMD EPYC CPU); below, qhull's float64 value is exact."""
     # (A rotation is not an exact invariance: the eight cone edges turn with the tangent frame.)
     pos, nrm, mask, _ = _random_sets(20, seed=5)
     shift = np.array([0.3, -0.2, 0.1])
     perm = np.random.default_rng(0).permutation(K)
     a = np.asarray(batched(pos, nrm, mask, jnp.zeros(3), 0.04))
     b = np.asarray(batched(pos[:, perm] + shift, nrm[:, perm], mask[:, perm], jnp.asarray(shift), 0.04))
-    np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-5)
+    a = exact_small_epsilon(a, pos, nrm, mask, np.zeros(3), 0.04)
+    b = exact_small_epsilon(b, pos[:, perm] + shift, nrm[:, perm], mask[:, perm], shift, 0.04)
+    np.testing.assert_array_equal(a > 0, b > 0)
+    small = (a > 0) & (a < QualityOptions().exact_below)
+    np.testing.assert_allclose(a[small], b[small], rtol=1e-9)
+    np.testing.assert_allclose(a, b, rtol=5e-3, atol=1e-5)
 
 
 def test_too_few_contacts_and_no_closure_give_minus_one():
