@@ -48,8 +48,8 @@ class PlannerConfig:
         is 3x faster and more optimistic). backend: ``"auto"``, ``"mjx"``, ``"mujoco"`` or ``"warp"`` (``sim.api``).
       trial_batch: the most validation trials in one compiled call of MJX or Warp (``sim.run_trials``'s
         ``max_batch``; more run in calls of exactly this many); None: the back end's own
-        (``mjx_backend.MAX_BATCH``, ``warp_backend.MAX_BATCH``). Larger calls fill a GPU better and
-        take more of its memory; C MuJoCo ignores it.
+        (``mjx_backend.MAX_BATCH``, ``warp_backend.MAX_BATCH``). A larger call takes more GPU memory
+        and may fill the GPU better (``benchmarks/README.md``); C MuJoCo ignores it.
       workers: registration processes in ``plan_batch`` (0: one per CPU core, at most 16).
       registration_device: ``"numpy"`` (KD-trees on the CPU, over ``workers`` processes), ``"jax"``
         (``perception.registration_jax``: every cloud of the batch in one device program; upright
