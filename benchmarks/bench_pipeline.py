@@ -167,7 +167,7 @@ def main(argv=None) -> int:
         one = dataclasses.replace(
             config, backend=args.single_backend, registration_device=args.single_registration_device
         )
-        first_pass = []  # warm-up: every timed cloud once (the JAX registration compiles per size bucket)
+        # warm-up: every timed cloud once (the JAX registration compiles per size bucket)
         for k in range(args.repeats):
             t0 = time.perf_counter()
             plan(clouds[k % len(clouds)], model, args.task, one)

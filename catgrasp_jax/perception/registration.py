@@ -48,6 +48,7 @@ __all__ = [
     "RegistrationParams",
     "model_voxel",
     "prepare",
+    "prepare_model",
     "register",
     "register_all",
     "register_prepared",
@@ -231,13 +232,14 @@ def prepare(points: np.ndarray, voxel: float, params: RegistrationParams, source
     return Prepared(pcd, feat, pts, cKDTree(pts))
 
 
-#: Prepared model clouds kept by ``_prepared_model`` (a category's few models, every scene).
+#: Prepared model clouds kept by ``prepare_model`` (a category's few models, every scene).
 _MODEL_CACHE: dict[tuple, Prepared] = {}
 _MODEL_CACHE_SIZE = 64
 
 
-def _prepared_model(points: np.ndarray, voxel: float, params: RegistrationParams, source: str) -> Prepared:
-    """``prepare`` of a model cloud, kept for the next scene (upright mode; the 6-DOF mode's open3d
+def prepare_model(points: np.ndarray, voxel: float, params: RegistrationParams, source: str) -> Prepared:
+    """``prepare`` of a model cloud, kept for the next scene (``register_all``, and the device path's
+    ``registration_jax.prepare_batch``; upright mode; the 6-DOF mode's open3d
     features are made anew): keyed by the points' bytes and the voxel, so a changed cloud is prepared
     again. Its points are read-only."""
     if not params.upright:
@@ -397,7 +399,7 @@ def register_all(
     voxel = model_voxel(models, params)
     observed = prepare(cloud, voxel, params, "observed cloud")
 
-    prepared = [_prepared_model(m, voxel, params, f"model cloud {i}") for i, m in enumerate(models)]
+    prepared = [prepare_model(m, voxel, params, f"model cloud {i}") for i, m in enumerate(models)]
 
     def one(i: int) -> Fit:
         return register_prepared(observed, prepared[i], voxel, params, seed, viewpoint, with_coverage=False)

@@ -46,6 +46,7 @@ from catgrasp_jax.perception.registration import (
     RegistrationParams,
     add_coverages,
     model_voxel,
+    prepare_model,
     voxel_down_sample,
 )
 
@@ -277,7 +278,7 @@ def prepare_batch(
     process pool's ``map``) and down-sample the models at the category's voxel, then pad them into
     ``chunk``-cloud device arrays of one shape (the clouds' length padded to a ``POINT_BUCKET``)."""
     voxel = model_voxel(models, params)
-    model_pts = [voxel_down_sample(validate_cloud(m, f"model cloud {i}"), voxel) for i, m in enumerate(models)]
+    model_pts = [prepare_model(m, voxel, params, f"model cloud {i}").points for i, m in enumerate(models)]
     sources = [f"cloud {i}" for i in range(len(clouds))] if len(clouds) > 1 else ["cloud"]
     jobs = partial(observe, voxel=voxel, params=params, seed=seed, check=check)
     observed, subsets = (list(x) for x in zip(*mapper(jobs, clouds, sources), strict=True))

@@ -117,14 +117,10 @@ class PlannerConfig:
                     f"PlannerConfig.density is {self.density!r} but its objective's density is "
                     f"{self.objective.density!r}: give the same density to both"
                 )
-        if self.chunk is not None and (isinstance(self.chunk, bool) or int(self.chunk) != self.chunk or self.chunk < 1):
-            raise CatgraspInputError(f"chunk must be a positive whole number of clouds or None, got {self.chunk!r}")
-        if self.trial_batch is not None and (
-            isinstance(self.trial_batch, bool) or int(self.trial_batch) != self.trial_batch or self.trial_batch < 1
-        ):
-            raise CatgraspInputError(
-                f"trial_batch must be a positive whole number of trials or None, got {self.trial_batch!r}"
-            )
+        for name, unit in (("chunk", "clouds"), ("trial_batch", "trials")):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or int(value) != value or value < 1):
+                raise CatgraspInputError(f"{name} must be a positive whole number of {unit} or None, got {value!r}")
         if not (self.approach_distance >= 0 and self.approach_distance < float("inf")):
             raise CatgraspInputError(f"approach_distance must be >= 0 m, got {self.approach_distance}")
 
