@@ -138,9 +138,9 @@ def matrix_to_pose(matrix: ArrayLike, xp: Any = jnp) -> Array:
     return xp.concatenate([matrix[..., :3, 3], matrix_to_euler(matrix[..., :3, :3], xp)], axis=-1)
 
 
-def compose(a: ArrayLike, b: ArrayLike) -> Array:
+def compose(a: ArrayLike, b: ArrayLike, xp: Any = jnp) -> Array:
     """``a ∘ b`` for ``(..., 4, 4)`` transforms: apply ``b`` first, then ``a``."""
-    return jnp.matmul(jnp.asarray(a), jnp.asarray(b))
+    return xp.matmul(xp.asarray(a), xp.asarray(b))
 
 
 def inverse(matrix: ArrayLike, xp: Any = jnp) -> Array:
@@ -152,14 +152,17 @@ def inverse(matrix: ArrayLike, xp: Any = jnp) -> Array:
     return xp.concatenate([top, matrix[..., 3:, :]], axis=-2)
 
 
-def compose_poses(a: ArrayLike, b: ArrayLike) -> Array:
-    """``a ∘ b`` for ``(..., 6)`` poses; e.g. ``X_ik = T_i ∘ θ_ik`` (world ← model ← hand)."""
-    return matrix_to_pose(compose(pose_to_matrix(a), pose_to_matrix(b)))
+def compose_poses(a: ArrayLike, b: ArrayLike, xp: Any = jnp) -> Array:
+    """``a ∘ b`` for ``(..., 6)`` poses; e.g. ``X_ik = T_i ∘ θ_ik`` (world ← model ← hand).
+
+    ``xp=np`` computes it on the host (the planner's per-scene bookkeeping: eager JAX would dispatch
+    some thirty small device operations per call, each a round trip beside a GPU)."""
+    return matrix_to_pose(compose(pose_to_matrix(a, xp), pose_to_matrix(b, xp), xp), xp)
 
 
-def inverse_pose(pose: ArrayLike) -> Array:
+def inverse_pose(pose: ArrayLike, xp: Any = jnp) -> Array:
     """Inverse of ``(..., 6)`` poses."""
-    return matrix_to_pose(inverse(pose_to_matrix(pose)))
+    return matrix_to_pose(inverse(pose_to_matrix(pose, xp), xp), xp)
 
 
 def transform_points(transform: ArrayLike, points: ArrayLike, xp: Any = jnp) -> Array:

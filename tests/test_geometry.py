@@ -58,6 +58,18 @@ def test_composition_matches_scipy(a, b):
     np.testing.assert_allclose(got, reference_matrix(a) @ reference_matrix(b), atol=5e-5)
 
 
+@given(poses, poses)
+def test_host_composition_is_float64_and_matches_jax(a, b):
+    host = g.compose_poses(a, b, np)
+    assert isinstance(host, np.ndarray) and host.dtype == np.float64
+    want = reference_matrix(a) @ reference_matrix(b)
+    np.testing.assert_allclose(g.pose_to_matrix(host, np), want, atol=1e-9)
+    np.testing.assert_allclose(g.pose_to_matrix(np.asarray(g.compose_poses(a, b)), np), want, atol=5e-5)
+    ident = g.compose_poses(a, g.inverse_pose(a, np), np)
+    np.testing.assert_allclose(ident[:3], 0.0, atol=1e-9)
+    np.testing.assert_allclose(g.wrap_angle(ident[3:], np), 0.0, atol=1e-9)
+
+
 @given(poses, poses, poses)
 def test_composition_is_associative(a, b, c):
     ma, mb, mc = (g.pose_to_matrix(x) for x in (a, b, c))

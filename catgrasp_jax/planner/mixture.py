@@ -89,11 +89,11 @@ def build_scenes_for(model: CategoryModel, all_fits: list[list[Fit]]):
     n = len(all_fits)
     t = np.array([[f.pose for f in fits] for fits in all_fits], dtype=np.float64)  # (S, M, 6)
     means = np.asarray(
-        compose_poses(np.broadcast_to(t[:, :, None], (n, m, k, 6)), np.broadcast_to(theta, (n, m, k, 6))),
+        compose_poses(np.broadcast_to(t[:, :, None], (n, m, k, 6)), np.broadcast_to(theta, (n, m, k, 6)), np),
         dtype=np.float64,
     )
     # Rotate the position variances by each registration's rotation, keeping the diagonal.
-    rot = np.asarray(euler_to_matrix(t[..., 3:]), dtype=np.float64)  # (S, M, 3, 3)
+    rot = euler_to_matrix(t[..., 3:], np)  # (S, M, 3, 3)
     var_pos = np.einsum("smij,mkj->smki", rot**2, var[..., :3])
     var = np.concatenate([var_pos, np.broadcast_to(var[..., 3:], (n, m, k, 3))], axis=-1)
     var = np.where(mask[..., None], np.maximum(var, 1e-10), 1.0)
