@@ -43,5 +43,5 @@ def best_singles(model: CategoryModel, all_fits: list[list[Fit]], task: str) -> 
         picks.append(next(int(i) for i in order if int(i) in best))
     t = np.array([fits[i].pose for fits, i in zip(all_fits, picks, strict=True)])
     theta = np.array([best[i].theta for i in picks])
-    poses = np.asarray(compose_poses(t, theta, np), dtype=np.float64)
+    poses = compose_poses(t, theta, np)
     return [BestSingle(poses[n], float(best[i].spread), i, float(best[i].quality)) for n, i in enumerate(picks)]

@@ -88,10 +88,7 @@ def build_scenes_for(model: CategoryModel, all_fits: list[list[Fit]]):
             var[i, j] = np.square(d.sigma)
     n = len(all_fits)
     t = np.array([[f.pose for f in fits] for fits in all_fits], dtype=np.float64)  # (S, M, 6)
-    means = np.asarray(
-        compose_poses(np.broadcast_to(t[:, :, None], (n, m, k, 6)), np.broadcast_to(theta, (n, m, k, 6)), np),
-        dtype=np.float64,
-    )
+    means = compose_poses(np.broadcast_to(t[:, :, None], (n, m, k, 6)), np.broadcast_to(theta, (n, m, k, 6)), np)
     # Rotate the position variances by each registration's rotation, keeping the diagonal.
     rot = euler_to_matrix(t[..., 3:], np)  # (S, M, 3, 3)
     var_pos = np.einsum("smij,mkj->smki", rot**2, var[..., :3])
