@@ -108,6 +108,13 @@ def main(argv=None) -> int:
         "--trial-batch", type=int, default=None, help="PlannerConfig.trial_batch: most trials per MJX or Warp call"
     )
     ap.add_argument(
+        "--lazy-validation",
+        default="auto",
+        choices=["auto", "on", "off"],
+        help="PlannerConfig.lazy_validation of the batch (auto: lazy with C MuJoCo only; on: rounds, one "
+        "candidate per scene each, on any back end; off: every candidate's trials in one round)",
+    )
+    ap.add_argument(
         "--registration-device",
         default="auto",
         choices=["auto", "jax", "numpy"],
@@ -159,13 +166,17 @@ def main(argv=None) -> int:
         backend=args.backend,
         trial_batch=args.trial_batch,
         registration_device=args.registration_device,
+        lazy_validation={"auto": None, "on": True, "off": False}[args.lazy_validation],
     )
     clouds = load_scenes(args.scenes, path=args.views)
     # One scene, after a warm-up (skipped with --repeats 0).
     single, stages_single, first_pass = [float("nan")], {}, []
     if args.repeats > 0:
         one = dataclasses.replace(
-            config, backend=args.single_backend, registration_device=args.single_registration_device
+            config,
+            backend=args.single_backend,
+            registration_device=args.single_registration_device,
+            lazy_validation=None,
         )
         # warm-up: every timed cloud once (the JAX registration compiles per size bucket)
         for k in range(args.repeats):
@@ -205,6 +216,7 @@ def main(argv=None) -> int:
         "single_backend": resolve_backend(args.single_backend, 1),
         "chunk": args.chunk,
         "trial_batch": args.trial_batch,
+        "lazy_validation": args.lazy_validation,
         "registration_device": args.registration_device,
         "single_registration_device": args.single_registration_device,
         "kept_pool": args.keep_pool,
