@@ -301,3 +301,35 @@ def test_prepared_model_clouds_are_kept_until_they_change():
     models[1] = models[1] + np.array([0.001, 0.0, 0.0])  # changed points (same voxel): prepared again
     register_all(cloud, models, params)
     assert len(registration._MODEL_CACHE) == 3
+
+
+def test_bounded_neighbour_queries_change_no_upright_fit(mug_models, monkeypatch):
+    """The ICP and the scores query the model's KD-tree only out to the correspondence bound (a point
+    beyond it has no weight): every fit equals, bit for bit, the one from unbounded queries."""
+    from scipy.spatial import cKDTree
+
+    from catgrasp_jax.perception import registration
+
+    rng = np.random.default_rng(11)
+    target = make_object("mug", 2)
+    pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
+    seg = segment_object(partial_view(target, pose, cam, seed=11).points)
+    bounded = register_all(seg, mug_models, RegistrationParams(upright=True), seed=3)
+
+    class Unbounded(cKDTree):
+        def query(self, x, *args, distance_upper_bound=np.inf, **kwargs):
+            return super().query(x, *args, **kwargs)
+
+    monkeypatch.setattr(registration, "cKDTree", Unbounded)
+    monkeypatch.setattr(registration, "_MODEL_CACHE", {})
+    unbounded = register_all(seg, mug_models, RegistrationParams(upright=True), seed=3)
+    assert isinstance(registration.prepare_model(mug_models[0], 0.005, RegistrationParams(), "m").tree, Unbounded)
+    for a, b in zip(bounded, unbounded, strict=True):
+        np.testing.assert_array_equal(a.transform, b.transform)
+        assert (a.epsilon, a.sigma, a.inlier_fraction, a.explained) == (
+            b.epsilon,
+            b.sigma,
+            b.inlier_fraction,
+            b.explained,
+        )
+        assert a.coverage == b.coverage or (np.isnan(a.coverage) and np.isnan(b.coverage))

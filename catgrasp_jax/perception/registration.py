@@ -137,7 +137,7 @@ def _scores(observed: np.ndarray, model_tree: cKDTree, transform: np.ndarray, d_
     """Fit scores of ``observed`` (N, 3) world points against the model at ``transform``."""
     inv = np.linalg.inv(transform)
     local = observed @ inv[:3, :3].T + inv[:3, 3]
-    d, _ = model_tree.query(local)
+    d, _ = model_tree.query(local, distance_upper_bound=d_max)  # farther: inf, truncated at d_max below
     sq = np.minimum(d, d_max) ** 2
     return float(np.sum(sq)), float(np.mean(sq)), float(np.std(sq)), float(np.mean(d < d_max))
 
@@ -183,8 +183,10 @@ def _upright_icp(
             [c[:, None] * dx + s[:, None] * dy, -s[:, None] * dx + c[:, None] * dy, np.broadcast_to(o_z, (h, n))],
             axis=-1,
         )
-        d, idx = tree.query(local.reshape(-1, 3), workers=1)
-        d, idx = d.reshape(h, n), idx.reshape(h, n)
+        # Bounded query: a point farther than the bound has no weight, so its neighbour is never needed
+        # (the tree stops searching there; such a point gets d = inf and index len(model), clipped).
+        d, idx = tree.query(local.reshape(-1, 3), workers=1, distance_upper_bound=bound)
+        d, idx = d.reshape(h, n), np.minimum(idx, len(model) - 1).reshape(h, n)
         w = (d < bound).astype(float)
         cnt = np.maximum(w.sum(axis=1), 1.0)
         m_xy = model[idx, :2]
