@@ -124,7 +124,7 @@ def main(argv=None) -> int:
         "--single-registration-device",
         default="auto",
         choices=["auto", "jax", "numpy"],
-        help="PlannerConfig.registration_device of the single-scene latency (auto: NumPy for one cloud)",
+        help="PlannerConfig.registration_device of the single-scene latency (auto: JAX beside a GPU, NumPy on a CPU)",
     )
     ap.add_argument("--no-validate", action="store_true", help="time without the validation trials")
     ap.add_argument("--schedule", default="full", choices=["full", "quick"], help="validation trial schedule")

@@ -333,3 +333,17 @@ def test_bounded_neighbour_queries_change_no_upright_fit(mug_models, monkeypatch
             b.explained,
         )
         assert a.coverage == b.coverage or (np.isnan(a.coverage) and np.isnan(b.coverage))
+
+
+def test_auto_registration_device(monkeypatch):
+    """``registration_device="auto"``: the JAX program beside an accelerator for the upright default,
+    one cloud or many; NumPy on a CPU and for the 6-DOF mode (open3d); explicit choices stay."""
+    from catgrasp_jax.perception import fanout
+
+    upright, full = RegistrationParams(upright=True), RegistrationParams(upright=False)
+    assert fanout.resolve_device("auto", upright) == "numpy"  # this test machine: a CPU
+    monkeypatch.setattr(fanout.jax, "default_backend", lambda: "gpu")
+    assert fanout.resolve_device("auto", upright) == "jax"
+    assert fanout.resolve_device("auto", full) == "numpy"
+    assert fanout.resolve_device("numpy", upright) == "numpy"
+    assert fanout.resolve_device("jax", upright) == "jax"

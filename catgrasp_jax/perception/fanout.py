@@ -158,7 +158,7 @@ def register_many(
     if device not in REGISTRATION_DEVICES:
         raise CatgraspInputError(f"registration device must be auto, jax or numpy, got {device!r}")
     viewpoints = check_viewpoints(viewpoints, len(clouds))
-    device = resolve_device(device, params, len(clouds))
+    device = resolve_device(device, params)
     workers = _workers(workers)
     if device == "jax":
         # The host's work per cloud (the check, the down-sampling, the coverages) on the pool's
@@ -187,11 +187,13 @@ def _chunksize(count: int, workers: int) -> int:
     return max(1, count // (4 * workers))
 
 
-def resolve_device(device: str, params: RegistrationParams, count: int) -> str:
-    """``"auto"`` -> ``"jax"`` when the default device is an accelerator, the registration upright and
-    there are several clouds, else ``"numpy"``; other values unchanged."""
+def resolve_device(device: str, params: RegistrationParams) -> str:
+    """``"auto"`` -> ``"jax"`` when the default device is an accelerator and the registration upright
+    (one cloud too: on one H100 a single cloud's seven models took 0.030 s in the device program
+    against 0.124 s for the NumPy path on 16 host threads, ``benchmarks/README.md``), else
+    ``"numpy"``; other values unchanged."""
     if device == "auto":
-        return "jax" if jax.default_backend() != "cpu" and params.upright and count > 1 else "numpy"
+        return "jax" if jax.default_backend() != "cpu" and params.upright else "numpy"
     return device
 
 
@@ -210,17 +212,17 @@ def register_chunks(
     the host's registration with the device's solve and trials).
 
     Yields ``(fits, seconds)`` per chunk, in order: its fits (one list per cloud) and the seconds its
-    registration took. ``device`` is resolved once for all chunks (``resolve_device`` of the whole
-    count), and one ``registration_pool`` serves every chunk when they go to processes: ``pool``, an
-    open one of this model kept by the caller across calls, or one started here and ended with the
-    generator. Closing the generator early waits for the registration in flight, then ends its pool.
+    registration took. ``device`` is resolved once for all chunks (``resolve_device``), and one
+    ``registration_pool`` serves every chunk when they go to processes: ``pool``, an open one of this
+    model kept by the caller across calls, or one started here and ended with the generator. Closing
+    the generator early waits for the registration in flight, then ends its pool.
     """
     if not chunks:
         return
     viewpoints = [None] * len(chunks) if viewpoints is None else viewpoints
     if len(viewpoints) != len(chunks):
         raise CatgraspInputError(f"{len(viewpoints)} viewpoint lists for {len(chunks)} chunks")
-    device = resolve_device(device, params, sum(len(c) for c in chunks))
+    device = resolve_device(device, params)
     with ExitStack() as stack:
         if pool is None and _use_pool(_workers(workers), max(len(c) for c in chunks)):  # NumPy ICP, or JAX's host work
             pool = stack.enter_context(registration_pool(model, workers))

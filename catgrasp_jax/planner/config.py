@@ -53,8 +53,8 @@ class PlannerConfig:
       workers: registration processes in ``plan_batch`` (0: one per CPU core, at most 16).
       registration_device: ``"numpy"`` (KD-trees on the CPU, over ``workers`` processes), ``"jax"``
         (``perception.registration_jax``: every cloud of the batch in one device program; upright
-        mode only) or ``"auto"``: JAX when the default device is an accelerator, the registration is
-        upright and there are several clouds, NumPy otherwise.
+        mode only) or ``"auto"``: JAX when the default device is an accelerator and the registration is
+        upright (one cloud as well: its first plan of a cloud-size bucket compiles), NumPy otherwise.
       chunk: ``plan_batch`` takes the clouds through the stages this many at a time, registering the
         next chunk on a background thread while the device solves and validates this one (None: all
         at once, no overlap). The plans do not depend on it.

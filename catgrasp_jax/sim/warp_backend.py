@@ -63,8 +63,11 @@ __all__ = ["MAX_BATCH", "NJMAX", "available", "run_batch_warp"]
 
 _log = logging.getLogger(__name__)
 
-#: Trials per compiled call for large batches (larger ones run in chunks of this size).
-MAX_BATCH = 4096
+#: Trials per compiled call for large batches (larger ones run in chunks of this size). On one H100
+#: (``benchmarks/bench_validation.py``) a call of 8 192 ran 1 305 trials/s and one of 16 384 1 554,
+#: against 993 for 4 096 (an H200); 8 192 holds the planner's 1 000 scenes (about 6 000 trials) in one
+#: call. A 32 768-trial call ran out of the H100's memory; ``PlannerConfig.trial_batch`` sets it.
+MAX_BATCH = 8192
 #: Constraint rows allocated per world (contacts x 4 pyramidal rows, joint limits, the welds).
 NJMAX = 256
 
