@@ -126,6 +126,13 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--max-batch", type=int, help="most trials per compiled MJX / Warp call (default: the back end's MAX_BATCH)"
     )
+    ap.add_argument(
+        "--ccd-slots",
+        type=int,
+        default=None,
+        help="warp_backend.CCD_SLOTS: convex-collision workspace slots per Warp trial (default: MuJoCo Warp's, "
+        "one per contact slot); the results do not depend on it, the call's GPU memory does",
+    )
     ap.add_argument("--no-mujoco", action="store_true", help="skip the C MuJoCo timing (parity still runs C)")
     ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument(
@@ -209,6 +216,10 @@ def main(argv=None) -> int:
         timed_spreads = np.stack([s for _, s in probes], axis=1).reshape(-1)
         timed_index = np.tile(np.arange(args.objects, dtype=np.int32), 32)
         out["timed_objects"] = [sc.obj.name for sc in timed]
+    if args.ccd_slots is not None:
+        from catgrasp_jax.sim import warp_backend
+
+        warp_backend.CCD_SLOTS = args.ccd_slots
     for backend in backends:
         for batch in batches:
             run = time_mjx(
@@ -216,6 +227,8 @@ def main(argv=None) -> int:
             )
             run["max_batch"] = args.max_batch
             run["objects"] = args.objects
+            if backend == "warp":
+                run["ccd_slots"] = args.ccd_slots
             out["runs"].append(run)
             print(
                 f"{backend:6s} batch {batch:6d}: {run['trials_per_s']:10.1f} trials/s "

@@ -83,3 +83,26 @@ def test_warp_refuses_what_it_does_not_run(setups, monkeypatch):
     monkeypatch.setattr(wb, "available", lambda: False)
     with pytest.raises(CatgraspInputError, match="warp-lang"):
         run_trials(setups[0], pose, backend="warp")
+
+
+@pytest.mark.timeout(900)
+def test_fewer_ccd_slots_give_the_same_trials(setups, mug_trials, monkeypatch, caplog):
+    """``CCD_SLOTS`` shrinks MuJoCo Warp's convex-collision workspaces: with one slot a trial the
+    probe trials' results equal the default allocation's bit for bit; with none, every trial whose
+    convex pairs needed a slot (its CCD overflow flag) runs again with the default, and again the
+    results are the default's."""
+    import logging
+
+    from catgrasp_jax.sim import warp_backend
+
+    poses, spreads, index, _, default = mug_trials
+    config = TrialConfig.quick()
+    for slots in (1, 0):
+        monkeypatch.setattr(warp_backend, "CCD_SLOTS", slots)
+        with caplog.at_level(logging.INFO, logger="catgrasp_jax.sim.warp_backend"):
+            caplog.clear()
+            w = run_trials(setups, poses, spread=spreads, config=config, object_index=index, backend="warp")
+        for name in w._fields:
+            np.testing.assert_array_equal(getattr(w, name), getattr(default, name), err_msg=f"{name}, {slots} slots")
+        reran = [r.getMessage() for r in caplog.records if "CCD slots" in r.getMessage()]
+        assert bool(reran) == (slots == 0), reran

@@ -70,6 +70,14 @@ _log = logging.getLogger(__name__)
 MAX_BATCH = 8192
 #: Constraint rows allocated per world (contacts x 4 pyramidal rows, joint limits, the welds).
 NJMAX = 256
+#: Convex-collision (GJK/EPA) slots per trial: MuJoCo Warp allocates its EPA and multi-contact
+#: workspaces for ``naccdmax`` pairs of the whole call, by default ``naconmax`` (batch x
+#: ``max_contact_points`` = 48 a trial); a slot is taken only by a pair that penetrates or needs
+#: several contacts, from one pool per pair of geom types. Those workspaces were most of the memory
+#: of a 32 768-trial call, which did not fit one H100. ``n``: batch x n slots; a trial whose pairs
+#: found the pool empty (MuJoCo Warp's CCD overflow flag, sticky over the trial) runs again with the
+#: default allocation, so the results never depend on it. None: MuJoCo Warp's default.
+CCD_SLOTS: int | None = None
 
 
 def available() -> bool:
@@ -117,13 +125,21 @@ def _gather_contacts(d, n: int, k: int) -> ContactSet:
     return ContactSet(dist, c.contact__pos[idx], c.contact__frame[idx, 0, :], g1, g2)
 
 
-def _functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int):
-    """(screen, trial) jitted for batches of exactly ``n`` trials, kept in ``setup.compiled``."""
-    key = ("warp_functions", config, quality, n)
-    return setup.compiled.get_or_build(key, lambda: _build_functions(setup, config, quality, n))
+def _functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int, ccd: int | None):
+    """(screen, trial) jitted for batches of exactly ``n`` trials and ``ccd`` CCD slots a trial
+    (``CCD_SLOTS``), kept in ``setup.compiled``; each also returns the per-trial CCD overflow."""
+    key = ("warp_functions", config, quality, n, ccd)
+    return setup.compiled.get_or_build(key, lambda: _build_functions(setup, config, quality, n, ccd))
 
 
-def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int):
+def _ccd_overflow(d) -> jax.Array:
+    """(n,) bool: a convex pair of the trial found no CCD slot at some step (the flag is sticky)."""
+    from mujoco.mjx.third_party.mujoco_warp import OverflowType
+
+    return (d._impl.overflow.reshape(d.qpos.shape[0], -1)[:, 0] & int(OverflowType.CCD)) != 0
+
+
+def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int, ccd: int | None):
     m = setup.model
     sched = make_schedule(setup, config)
     rows = tuple(jnp.asarray(a) for a in (sched.flex, sched.lift, sched.accel, sched.hold))
@@ -136,7 +152,8 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
         return mx.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
 
     def place(mx, fields, hand7, obj7, spread):
-        d = mjx.make_data(m, impl="warp", naconmax=n * k, njmax=NJMAX)
+        naccdmax = None if ccd is None else n * min(ccd, k)
+        d = mjx.make_data(m, impl="warp", naconmax=n * k, naccdmax=naccdmax, njmax=NJMAX)
         return mjx.forward(model_of(mx, fields), open_hand_data(setup, d, hand7, obj7, spread))
 
     def placed(mx, fields, hand7, obj7, spread):
@@ -157,7 +174,8 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
         return jax.lax.scan(body, d, jax.tree_util.tree_map(lambda x: x[part], rows))[0]
 
     def screen(mx, objects, index, hand7, obj7, spread):
-        return placed(mx, trial_fields(objects, index), hand7, obj7, spread)[1]
+        d, depth = placed(mx, trial_fields(objects, index), hand7, obj7, spread)
+        return depth, _ccd_overflow(d)
 
     def trial(mx, objects, index, hand7, obj7, spread, fingers):
         fields = trial_fields(objects, index)
@@ -180,7 +198,7 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
         res = jax.vmap(lambda *a: classify(setup.palm_qpos, setup.object_qpos, config, *a))(
             qpos0, qpos_carried, end.qpos, depth0, eps, count, finite
         )
-        return res, (pos, inward, mask, com)
+        return res, (pos, inward, mask, com), _ccd_overflow(end)
 
     return jax.jit(screen), jax.jit(trial)
 
@@ -227,28 +245,34 @@ def _run_locked(
     objects = object_fields(setups)
     objects["geom_aabb"] = objects["geom_aabb"].reshape(objects["geom_aabb"].shape[:-1] + (2, 3))  # Warp's layout
 
-    def programs(size: int):
-        return _functions(setups[0], config, quality, size)
+    def run(which: int, rows: np.ndarray, *arrays: np.ndarray) -> tuple:
+        """Program ``which`` (0: the placement screen, 1: the trial) over ``rows`` in chunks, with
+        ``CCD_SLOTS``; the rows whose CCD pool ran dry run again with MuJoCo Warp's default."""
+
+        def calls(rows: np.ndarray, ccd: int | None):
+            out = []
+            for count, size, take in _chunks(len(rows), max_batch, fixed_batch):
+                fn = _functions(setups[0], config, quality, size, ccd)[which]
+                res = fn(mx, objects, jnp.asarray(index[rows[take]]), *_device(rows[take], *arrays))
+                out.append(jax.tree_util.tree_map(lambda a, count=count: np.asarray(a)[:count], res))
+            return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *out)
+
+        *res, over = calls(rows, CCD_SLOTS)
+        if CCD_SLOTS is not None and over.any():
+            again = np.flatnonzero(over)
+            _log.info("Warp: %d of %d trials ran out of CCD slots; run again with the default", len(again), len(rows))
+            *redo, _ = calls(rows[again], None)
+            for leaf, fixed in zip(jax.tree_util.tree_leaves(res), jax.tree_util.tree_leaves(redo), strict=True):
+                leaf[again] = fixed
+        return tuple(res)
 
     t0 = time.perf_counter()
-    depth0 = np.concatenate(
-        [
-            np.asarray(programs(size)[0](mx, objects, jnp.asarray(index[take]), *_device(take, hand7, obj7, spread)))[
-                :count
-            ]
-            for count, size, take in _chunks(n, max_batch, fixed_batch)
-        ]
-    )
+    (depth0,) = run(0, np.arange(n), hand7, obj7, spread)
     hit = depth0 > config.collision_depth
     dead, live = np.flatnonzero(hit), np.flatnonzero(~hit)
     parts = [(dead, collision_result(depth0[hit]))]
     if len(live):
-        results = []
-        for count, size, take in _chunks(len(live), max_batch, fixed_batch):
-            rows = live[take]
-            out = programs(size)[1](mx, objects, jnp.asarray(index[rows]), *_device(rows, hand7, obj7, spread, fingers))
-            results.append(jax.tree_util.tree_map(lambda a, count=count: np.asarray(a)[:count], out))
-        res, (pos, inward, mask, com) = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
+        res, (pos, inward, mask, com) = run(1, live, hand7, obj7, spread, fingers)
         rho = np.asarray(objects["max_radius"])[index[live]]
         res = res._replace(epsilon=exact_small_epsilon(res.epsilon, pos, inward, mask, com, rho, quality))
         parts.append((live, res))
