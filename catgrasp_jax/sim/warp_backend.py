@@ -75,9 +75,9 @@ NJMAX = 256
 #: ``max_contact_points`` = 48 a trial); a slot is taken only by a pair that penetrates or needs
 #: several contacts, from one pool per pair of geom types. By their sizes they are likely most of
 #: the 36.7 GiB that a 32 768-trial call asked for on one H100 and did not get (not measured
-#: apart). ``n``: batch x n slots; a trial whose pairs
-#: found the pool empty (MuJoCo Warp's CCD overflow flag, sticky over the trial) runs again with the
-#: default allocation, so the results never depend on it. None: MuJoCo Warp's default.
+#: apart). ``n``: batch x n slots; a trial whose pairs found the pool empty (MuJoCo Warp's CCD
+#: overflow flag, sticky over the trial) runs again with the default allocation, so the results never
+#: depend on it. None: MuJoCo Warp's default.
 CCD_SLOTS: int | None = None
 
 
