@@ -106,3 +106,37 @@ def test_fewer_ccd_slots_give_the_same_trials(setups, mug_trials, monkeypatch, c
             np.testing.assert_array_equal(getattr(w, name), getattr(default, name), err_msg=f"{name}, {slots} slots")
         reran = [r.getMessage() for r in caplog.records if "CCD slots" in r.getMessage()]
         assert bool(reran) == (slots == 0), reran
+
+
+def test_a_warp_call_holds_the_epsilon_search_of_a_chunk_of_trials_at_once(setups, monkeypatch):
+    """The epsilon search's temporaries (most of a trial's memory in the compiled call) are held for
+    ``EPSILON_CHUNK`` trials at a time: doubling the batch past it adds far less than double the
+    call's temporary memory (XLA's own count, from the compiled program; nothing runs)."""
+    import jax.numpy as jnp
+
+    from catgrasp_jax.sim import warp_backend
+    from catgrasp_jax.sim.mjx_backend import object_fields
+    from catgrasp_jax.sim.quality import QualityOptions
+
+    monkeypatch.setattr(warp_backend, "EPSILON_CHUNK", 64)
+    setup = setups[0]
+    mx = warp_backend._warp_model(setup)
+    objects = object_fields([setup])
+    objects["geom_aabb"] = objects["geom_aabb"].reshape(objects["geom_aabb"].shape[:-1] + (2, 3))
+
+    def temp_bytes(n: int) -> int:
+        # a configuration of its own, so that the compiled programs are this test's
+        trial = warp_backend._functions(setup, TrialConfig.quick(), QualityOptions(), n, None)[1]
+        args = (
+            mx,
+            objects,
+            jnp.zeros(n, jnp.int32),
+            jnp.zeros((n, 7)),
+            jnp.zeros((n, 7)),
+            jnp.zeros(n),
+            jnp.ones((n, 3)),
+        )
+        return trial.lower(*args).compile().memory_analysis().temp_size_in_bytes
+
+    small, large = temp_bytes(128), temp_bytes(256)
+    assert small < large < 1.5 * small, (small, large)

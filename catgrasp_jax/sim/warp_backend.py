@@ -70,6 +70,9 @@ _log = logging.getLogger(__name__)
 MAX_BATCH = 8192
 #: Constraint rows allocated per world (contacts x 4 pyramidal rows, joint limits, the welds).
 NJMAX = 256
+#: Trials whose epsilon search runs at once inside a call (``jax.lax.map``'s ``batch_size``): its
+#: temporaries are about 0.8 MB a trial, so a call's memory no longer grows with them past this many.
+EPSILON_CHUNK = 1024
 #: Convex-collision (GJK/EPA) slots per trial: MuJoCo Warp allocates its EPA and multi-contact
 #: workspaces for ``naccdmax`` pairs of the whole call, by default ``naconmax`` (batch x
 #: ``max_contact_points`` = 48 a trial); a slot is taken only by a pair that penetrates or needs
@@ -189,7 +192,13 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
         pos = contacts.pos
         mask, inward, count, _ = readout(contacts)
         com = d.xipos[:, setup.object_body]
-        eps = jax.vmap(lambda *a: epsilon_quality(*a, options=quality))(pos, inward, mask, com, fields["max_radius"])
+        # In chunks: the epsilon search's temporaries (192 directions x 384 wrenches a trial, about
+        # 0.8 MB) would otherwise be held for every trial at once, most of the call's memory.
+        eps = jax.lax.map(
+            lambda a: epsilon_quality(*a, options=quality),
+            (pos, inward, mask, com, fields["max_radius"]),
+            batch_size=min(n, EPSILON_CHUNK),
+        )
         finite = jnp.all(jnp.isfinite(d.qpos), axis=1) & jnp.all(jnp.isfinite(d.qvel), axis=1)
         lock = lock_targets(setup, d.qpos, xp=jnp)
         d = rollout(mx, fields, d, slice(close, carried), *args, lock)
