@@ -66,7 +66,8 @@ _log = logging.getLogger(__name__)
 #: Trials per compiled call for large batches (larger ones run in chunks of this size). On one H100
 #: (``benchmarks/bench_validation.py``) a call of 8 192 ran 1 305 trials/s and one of 16 384 1 554,
 #: against 993 for 4 096 (an H200); 8 192 holds the planner's 1 000 scenes (about 6 000 trials) in one
-#: call. A 32 768-trial call ran out of the H100's memory; ``PlannerConfig.trial_batch`` sets it.
+#: call. A 32 768-trial call ran out of the H100's memory before the epsilon search ran in chunks
+#: (``EPSILON_CHUNK``; not measured on a GPU since); ``PlannerConfig.trial_batch`` sets it.
 MAX_BATCH = 8192
 #: Constraint rows allocated per world (contacts x 4 pyramidal rows, joint limits, the welds).
 NJMAX = 256
@@ -76,11 +77,10 @@ EPSILON_CHUNK = 1024
 #: Convex-collision (GJK/EPA) slots per trial: MuJoCo Warp allocates its EPA and multi-contact
 #: workspaces for ``naccdmax`` pairs of the whole call, by default ``naconmax`` (batch x
 #: ``max_contact_points`` = 48 a trial); a slot is taken only by a pair that penetrates or needs
-#: several contacts, from one pool per pair of geom types. By their sizes they are likely most of
-#: the 36.7 GiB that a 32 768-trial call asked for on one H100 and did not get (not measured
-#: apart). ``n``: batch x n slots; a trial whose pairs found the pool empty (MuJoCo Warp's CCD
-#: overflow flag, sticky over the trial) runs again with the default allocation, so the results never
-#: depend on it. None: MuJoCo Warp's default.
+#: several contacts, from one pool per pair of geom types; about 5 KB a slot here (EPA at 35
+#: iterations), 7.5 GiB at 32 768 trials, in Warp's own allocations. ``n``: batch x n slots; a trial
+#: whose pairs found the pool empty (MuJoCo Warp's CCD overflow flag, sticky over the trial) runs
+#: again with the default allocation, so the results never depend on it. None: MuJoCo Warp's default.
 CCD_SLOTS: int | None = None
 
 
