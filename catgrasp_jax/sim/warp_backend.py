@@ -132,7 +132,7 @@ def _gather_contacts(d, n: int, k: int) -> ContactSet:
 def _functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int, ccd: int | None):
     """(screen, trial) jitted for batches of exactly ``n`` trials and ``ccd`` CCD slots a trial
     (``CCD_SLOTS``), kept in ``setup.compiled``; each also returns the per-trial CCD overflow."""
-    key = ("warp_functions", config, quality, n, ccd)
+    key = ("warp_functions", config, quality, n, ccd, EPSILON_CHUNK)
     return setup.compiled.get_or_build(key, lambda: _build_functions(setup, config, quality, n, ccd))
 
 
