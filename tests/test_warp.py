@@ -115,17 +115,15 @@ def test_a_warp_call_holds_the_epsilon_search_of_a_chunk_of_trials_at_once(setup
     import jax.numpy as jnp
 
     from catgrasp_jax.sim import warp_backend
-    from catgrasp_jax.sim.mjx_backend import object_fields
     from catgrasp_jax.sim.quality import QualityOptions
 
     monkeypatch.setattr(warp_backend, "EPSILON_CHUNK", 64)
     setup = setups[0]
     mx = warp_backend._warp_model(setup)
-    objects = object_fields([setup])
-    objects["geom_aabb"] = objects["geom_aabb"].reshape(objects["geom_aabb"].shape[:-1] + (2, 3))
+    objects = warp_backend._object_fields([setup])
 
     def temp_bytes(n: int) -> int:
-        # a configuration of its own, so that the compiled programs are this test's
+        # EPSILON_CHUNK is part of the programs' key: these are compiled for the patched chunk
         trial = warp_backend._functions(setup, TrialConfig.quick(), QualityOptions(), n, None)[1]
         args = (
             mx,

@@ -136,6 +136,13 @@ def _functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, 
     return setup.compiled.get_or_build(key, lambda: _build_functions(setup, config, quality, n, ccd))
 
 
+def _object_fields(setups: list[TrialSetup]) -> dict:
+    """``mjx_backend.object_fields`` of the setups, ``geom_aabb`` in MuJoCo Warp's (2, 3) layout."""
+    objects = object_fields(setups)
+    objects["geom_aabb"] = objects["geom_aabb"].reshape(objects["geom_aabb"].shape[:-1] + (2, 3))
+    return objects
+
+
 def _ccd_overflow(d) -> jax.Array:
     """(n,) bool: a convex pair of the trial found no CCD slot at some step (the flag is sticky)."""
     from mujoco.mjx.third_party.mujoco_warp import OverflowType
@@ -252,8 +259,7 @@ def _run_locked(
     # indices); each trial's object fields (gathered on the device by its object index) ride with it,
     # as MuJoCo Warp's per-world model fields.
     mx = _warp_model(setups[0])
-    objects = object_fields(setups)
-    objects["geom_aabb"] = objects["geom_aabb"].reshape(objects["geom_aabb"].shape[:-1] + (2, 3))  # Warp's layout
+    objects = _object_fields(setups)
 
     def run(which: int, rows: np.ndarray, *arrays: np.ndarray) -> tuple:
         """Program ``which`` (0: the placement screen, 1: the trial) over ``rows`` in chunks, with
