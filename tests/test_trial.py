@@ -558,6 +558,30 @@ def test_batch_chunks_cover_every_trial_once_in_few_shapes():
         batch_chunks(10, 4096, 0)
 
 
+def test_finer_batch_buckets_pad_less_and_keep_the_power_of_two_ones():
+    """``steps`` sizes per octave: every size holds its n, pads at most n / steps past it (the
+    power-of-two buckets up to n), the octave's powers of two stay sizes, and steps=1 is the
+    power-of-two rule."""
+    from catgrasp_jax.sim.trial import batch_chunks, padded_batch_size
+
+    n = np.arange(1, 70_000)
+    for steps in (1, 2, 4, 8):
+        size = np.array([padded_batch_size(int(k), steps) for k in n])
+        assert np.all(size >= n) and np.all(size >= 8)
+        big = n > 8
+        assert np.all(size[big] - n[big] < n[big] / steps), steps
+        assert np.all(np.diff(size) >= 0)  # more trials never get a smaller program
+        powers = 1 << np.arange(3, 17)
+        assert set(powers) <= set(size.tolist())
+        octave = size[(n > 1024) & (n <= 2048)]
+        assert len(set(octave.tolist())) == steps  # steps programs per octave
+    assert [padded_batch_size(k) for k in (1, 9, 17, 1000, 17_408)] == [8, 16, 32, 1024, 32_768]
+    assert padded_batch_size(17_408, 4) == 20_480 and padded_batch_size(5_967, 4) == 6_144
+    assert batch_chunks(17_408, 65_536, None, 4) == [(0, 17_408, 20_480)]
+    with pytest.raises(ValueError, match="power of two"):
+        padded_batch_size(100, 3)
+
+
 def test_mjx_calls_on_the_cpu_stay_under_the_deadlock_size(mug_scene, monkeypatch):
     """XLA's CPU back end deadlocks in trial calls of more than ``CPU_MAX_WORLDS`` worlds, so MJX on
     the CPU splits every batch (default, ``max_batch`` or ``fixed_batch``) into calls no larger."""

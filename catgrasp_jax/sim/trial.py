@@ -376,23 +376,38 @@ def collision_result(penetration: np.ndarray) -> TrialResult:
     )
 
 
-def padded_batch_size(n: int) -> int:
-    """The compiled batch size for ``n`` trials (or contact sets): the next power of two, at least 8.
+def padded_batch_size(n: int, steps: int = 1) -> int:
+    """The compiled batch size for ``n`` trials (or contact sets): the next power of two, at least 8;
+    with ``steps`` > 1 (a power of two) the next of ``steps`` sizes per octave (``steps`` = 4: 8, 10,
+    12, 14, 16, 20, ...), at the price of more compiled shapes for less padding (at most 1 / (1 +
+    ``steps``) of a call, against one half).
 
     Both back ends pad their jitted calls (MJX trials; the C path's read-outs) to it, so that calls of
     nearby sizes share one program; ``mjx_backend.run_batch_mjx`` never compiles more than ``max_batch`` trials
     (larger calls run in chunks of exactly that size), so a process compiles at most a dozen shapes.
+    The Warp back end, whose programs compile in seconds and whose calls are the longest, takes
+    finer steps (``warp_backend.PAD_STEPS``).
     """
-    return 8 if n <= 8 else 1 << (n - 1).bit_length()
+    steps = int(steps)
+    if steps < 1 or steps & (steps - 1):
+        raise CatgraspInputError(f"steps must be a power of two; got {steps}")
+    if n <= 8:
+        return 8
+    octave = 1 << (n - 1).bit_length() - 1  # the power of two below n (n > octave)
+    quantum = max(octave // steps, 1)
+    return -(-n // quantum) * quantum
 
 
-def batch_chunks(n: int, max_batch: int | None, fixed_batch: int | None = None) -> list[tuple[int, int, int]]:
+def batch_chunks(
+    n: int, max_batch: int | None, fixed_batch: int | None = None, steps: int = 1
+) -> list[tuple[int, int, int]]:
     """How a batched back end splits ``n`` trials into compiled calls: [(start, trials, compiled size)].
 
     By default a call of at most ``max_batch`` trials runs in one program of ``padded_batch_size``
-    trials, and a larger one in chunks of exactly ``max_batch`` (the last padded). ``fixed_batch``
-    makes every chunk exactly that size, whatever ``n``: one compiled program for calls of every size
-    (training's search, refinement and Eq. 6 calls), at the price of padding the small ones.
+    trials (``steps`` sizes per octave), and a larger one in chunks of exactly ``max_batch`` (the
+    last padded). ``fixed_batch`` makes every chunk exactly that size, whatever ``n``: one compiled
+    program for calls of every size (training's search, refinement and Eq. 6 calls), at the price of
+    padding the small ones.
     """
     if fixed_batch is not None:
         if int(fixed_batch) < 1:
@@ -403,7 +418,7 @@ def batch_chunks(n: int, max_batch: int | None, fixed_batch: int | None = None) 
     out = []
     for start in range(0, n, max(step, 1)):
         count = min(step, n - start)
-        size = step if step < n else padded_batch_size(count)
+        size = step if step < n else padded_batch_size(count, steps)
         if max_batch is not None:
             size = min(size, int(max_batch))
         out.append((start, count, size))
