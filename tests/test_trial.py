@@ -578,6 +578,9 @@ def test_finer_batch_buckets_pad_less_and_keep_the_power_of_two_ones():
     assert [padded_batch_size(k) for k in (1, 9, 17, 1000, 17_408)] == [8, 16, 32, 1024, 32_768]
     assert padded_batch_size(17_408, 4) == 20_480 and padded_batch_size(5_967, 4) == 6_144
     assert batch_chunks(17_408, 65_536, None, 4) == [(0, 17_408, 20_480)]
+    # Past max_batch the last chunk takes its own bucket with finer steps, max_batch with one step.
+    assert batch_chunks(9_000, 8_192, None, 4) == [(0, 8_192, 8_192), (8_192, 808, 896)]
+    assert batch_chunks(9_000, 8_192) == [(0, 8_192, 8_192), (8_192, 808, 8_192)]
     with pytest.raises(ValueError, match="power of two"):
         padded_batch_size(100, 3)
 

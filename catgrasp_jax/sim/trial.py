@@ -405,9 +405,9 @@ def batch_chunks(
 
     By default a call of at most ``max_batch`` trials runs in one program of ``padded_batch_size``
     trials (``steps`` sizes per octave), and a larger one in chunks of exactly ``max_batch`` (the
-    last padded). ``fixed_batch`` makes every chunk exactly that size, whatever ``n``: one compiled
-    program for calls of every size (training's search, refinement and Eq. 6 calls), at the price of
-    padding the small ones.
+    last padded to ``max_batch``; with ``steps`` > 1 to its own size's bucket). ``fixed_batch``
+    makes every chunk exactly that size, whatever ``n``: one compiled program for calls of every size
+    (training's search, refinement and Eq. 6 calls), at the price of padding the small ones.
     """
     if fixed_batch is not None:
         if int(fixed_batch) < 1:
@@ -418,7 +418,7 @@ def batch_chunks(
     out = []
     for start in range(0, n, max(step, 1)):
         count = min(step, n - start)
-        size = step if step < n else padded_batch_size(count, steps)
+        size = step if step < n and steps == 1 else padded_batch_size(count, steps)
         if max_batch is not None:
             size = min(size, int(max_batch))
         out.append((start, count, size))
