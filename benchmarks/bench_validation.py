@@ -22,6 +22,7 @@ import argparse
 import dataclasses
 import functools
 import json
+import logging
 import os
 import sys
 import time
@@ -133,6 +134,20 @@ def main(argv=None) -> int:
         help="warp_backend.CCD_SLOTS: convex-collision workspace slots per Warp trial (default: MuJoCo Warp's, "
         "one per contact slot); the results do not depend on it, the call's GPU memory does",
     )
+    ap.add_argument(
+        "--constraint-rows",
+        type=int,
+        default=None,
+        help="warp_backend.CONSTRAINT_ROWS: constraint rows per Warp world in the first try (default NJMAX); "
+        "a trial that needs more runs again with the default",
+    )
+    ap.add_argument(
+        "--contact-slots",
+        type=int,
+        default=None,
+        help="warp_backend.CONTACT_SLOTS: the Warp call's contact pool per trial in the first try (default: "
+        "max_contact_points); a call whose pool overflows runs again with the default",
+    )
     ap.add_argument("--no-mujoco", action="store_true", help="skip the C MuJoCo timing (parity still runs C)")
     ap.add_argument("--tag", default="", help="suffix of the result files")
     ap.add_argument(
@@ -155,6 +170,8 @@ def main(argv=None) -> int:
         write(out, args, argv, out["scene"])
         return 0
 
+    logging.basicConfig(format="%(name)s: %(message)s")
+    logging.getLogger("catgrasp_jax.sim.warp_backend").setLevel(logging.INFO)  # its calls, and any reruns
     on_gpu = jax.devices()[0].platform == "gpu"
     backends = args.backends or (["mjx", "warp"] if args.warp else ["mjx"])
     schedule = args.schedule or ("quick" if args.quick else "default")
@@ -216,10 +233,12 @@ def main(argv=None) -> int:
         timed_spreads = np.stack([s for _, s in probes], axis=1).reshape(-1)
         timed_index = np.tile(np.arange(args.objects, dtype=np.int32), 32)
         out["timed_objects"] = [sc.obj.name for sc in timed]
-    if args.ccd_slots is not None:
+    allocation = {name: getattr(args, name) for name in ("ccd_slots", "constraint_rows", "contact_slots")}
+    if any(v is not None for v in allocation.values()):
         from catgrasp_jax.sim import warp_backend
 
-        warp_backend.CCD_SLOTS = args.ccd_slots
+        for name, value in allocation.items():
+            setattr(warp_backend, name.upper(), value)
     for backend in backends:
         for batch in batches:
             run = time_mjx(
@@ -228,7 +247,7 @@ def main(argv=None) -> int:
             run["max_batch"] = args.max_batch
             run["objects"] = args.objects
             if backend == "warp":
-                run["ccd_slots"] = args.ccd_slots
+                run.update(allocation)
             out["runs"].append(run)
             print(
                 f"{backend:6s} batch {batch:6d}: {run['trials_per_s']:10.1f} trials/s "

@@ -86,26 +86,29 @@ def test_warp_refuses_what_it_does_not_run(setups, monkeypatch):
 
 
 @pytest.mark.timeout(900)
-def test_fewer_ccd_slots_give_the_same_trials(setups, mug_trials, monkeypatch, caplog):
-    """``CCD_SLOTS`` shrinks MuJoCo Warp's convex-collision workspaces: with one slot a trial the
-    probe trials' results equal the default allocation's bit for bit; with none, every trial whose
-    convex pairs needed a slot (its CCD overflow flag) runs again with the default, and again the
-    results are the default's."""
+@pytest.mark.parametrize(
+    ("name", "small", "reruns"),
+    [("CCD_SLOTS", 1, False), ("CCD_SLOTS", 0, True), ("CONSTRAINT_ROWS", 128, False), ("CONSTRAINT_ROWS", 8, True)]
+    + [("CONTACT_SLOTS", 1, True)],
+)
+def test_a_smaller_first_allocation_gives_the_same_trials(setups, mug_trials, monkeypatch, caplog, name, small, reruns):
+    """A first try with fewer CCD slots, constraint rows or contact slots per trial gives the default
+    allocation's results bit for bit: with enough for these probes (one CCD slot, 128 rows) nothing
+    runs again; with too few (no CCD slot, 8 rows, a pool of one contact a trial) the trials that
+    overflowed them (MuJoCo Warp's flags) run again with the default."""
     import logging
 
     from catgrasp_jax.sim import warp_backend
 
     poses, spreads, index, _, default = mug_trials
-    config = TrialConfig.quick()
-    for slots in (1, 0):
-        monkeypatch.setattr(warp_backend, "CCD_SLOTS", slots)
-        with caplog.at_level(logging.INFO, logger="catgrasp_jax.sim.warp_backend"):
-            caplog.clear()
-            w = run_trials(setups, poses, spread=spreads, config=config, object_index=index, backend="warp")
-        for name in w._fields:
-            np.testing.assert_array_equal(getattr(w, name), getattr(default, name), err_msg=f"{name}, {slots} slots")
-        reran = [r.getMessage() for r in caplog.records if "CCD slots" in r.getMessage()]
-        assert bool(reran) == (slots == 0), reran
+    monkeypatch.setattr(warp_backend, name, small)
+    with caplog.at_level(logging.INFO, logger="catgrasp_jax.sim.warp_backend"):
+        w = run_trials(setups, poses, spread=spreads, config=TrialConfig.quick(), object_index=index, backend="warp")
+    for field in w._fields:
+        np.testing.assert_array_equal(getattr(w, field), getattr(default, field), err_msg=f"{field}, {name}={small}")
+    messages = [r.getMessage() for r in caplog.records]
+    assert any("run again with" in m for m in messages) == reruns, messages
+    assert not any(r.levelno >= logging.WARNING for r in caplog.records), messages
 
 
 def test_a_warp_call_holds_the_epsilon_search_of_a_chunk_of_trials_at_once(setups, monkeypatch):
@@ -124,7 +127,8 @@ def test_a_warp_call_holds_the_epsilon_search_of_a_chunk_of_trials_at_once(setup
 
     def temp_bytes(n: int) -> int:
         # EPSILON_CHUNK is part of the programs' key: these are compiled for the patched chunk
-        trial = warp_backend._functions(setup, TrialConfig.quick(), QualityOptions(), n, None)[1]
+        alloc = warp_backend.Allocation.default(setup)
+        trial = warp_backend._functions(setup, TrialConfig.quick(), QualityOptions(), n, alloc)[1]
         args = (
             mx,
             objects,

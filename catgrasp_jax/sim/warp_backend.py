@@ -21,6 +21,11 @@ Where it differs from the MJX-JAX back end, and why:
   objects of different topologies (imported meshes) run one program each (``sim.run_trials`` splits
   the call, ``trial.split_by_topology``; one batch of them here is refused,
   ``trial.check_one_topology``).
+* MuJoCo Warp sizes its buffers for the whole call (constraint rows and CCD workspaces per world,
+  one contact pool), and several of its kernels are launched over every allocated row. A first try
+  may run with smaller ones (``Allocation``, set by ``CCD_SLOTS``, ``CONSTRAINT_ROWS`` and
+  ``CONTACT_SLOTS``); a trial that overflowed them runs again with the defaults, so its result is
+  the default allocation's.
 * Only sequential disturbances (``TrialConfig.disturbances == "sequential"``): parallel worlds would
   multiply the batch's contact allocation mid-trial.
 """
@@ -31,6 +36,7 @@ import contextlib
 import io
 import logging
 import time
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -59,29 +65,74 @@ from catgrasp_jax.sim.trial import (
     step_controls,
 )
 
-__all__ = ["MAX_BATCH", "NJMAX", "available", "run_batch_warp"]
+__all__ = ["MAX_BATCH", "NJMAX", "PAD_STEPS", "Allocation", "available", "run_batch_warp"]
 
 _log = logging.getLogger(__name__)
 
 #: Trials per compiled call for large batches (larger ones run in chunks of this size). On one H100
-#: (``benchmarks/bench_validation.py``) a call of 8 192 ran 1 305 trials/s and one of 16 384 1 554,
-#: against 993 for 4 096 (an H200); 8 192 holds the planner's 1 000 scenes (about 6 000 trials) in one
-#: call. A 32 768-trial call ran out of the H100's memory before the epsilon search ran in chunks
-#: (``EPSILON_CHUNK``; not measured on a GPU since); ``PlannerConfig.trial_batch`` sets it.
+#: (``benchmarks/bench_validation.py``, the probe trials of a mug) calls of 16 384 and 32 768 ran
+#: 2 037 and 2 324 trials/s with ``PAD_STEPS``; with power-of-two padding 1 305 / 1 554 / 1 703 /
+#: 1 784 at 8 192 ... 65 536. 8 192 holds the planner's 1 000 scenes (about 6 000 trials) in one call;
+#: ``PlannerConfig.trial_batch`` sets it (a 65 536-trial call fits an H100 since the epsilon search
+#: runs in chunks, ``EPSILON_CHUNK``).
 MAX_BATCH = 8192
-#: Constraint rows allocated per world (contacts x 4 pyramidal rows, joint limits, the welds).
+#: Compiled sizes per octave of batch sizes (``trial.padded_batch_size``): a call of n trials runs
+#: in a program of at most 1.2 n worlds (the power-of-two buckets of the other back ends: up to 2 n).
+#: The placement screen leaves about half of the benchmark's probe trials (17 408 of 32 768), which
+#: a power of two padded back to 32 768 (1 703 trials/s on one H100; 2 324 in 20 480 worlds); a
+#: program compiles in seconds once MuJoCo Warp's kernels are in its cache.
+PAD_STEPS = 4
+#: Constraint rows MuJoCo Warp allocates per world by default (contacts x 4 pyramidal rows, joint limits,
+#: the welds): the most a probe placement needs (C MuJoCo, the default sets' probes) is 254, all of them
+#: colliding placements (screened out before the trial); the held trials peak at 123 on a mug.
 NJMAX = 256
 #: Trials whose epsilon search runs at once inside a call (``jax.lax.map``'s ``batch_size``): its
 #: temporaries are about 0.8 MB a trial, so a call's memory no longer grows with them past this many.
 EPSILON_CHUNK = 1024
-#: Convex-collision (GJK/EPA) slots per trial: MuJoCo Warp allocates its EPA and multi-contact
-#: workspaces for ``naccdmax`` pairs of the whole call, by default ``naconmax`` (batch x
-#: ``max_contact_points`` = 48 a trial); a slot is taken only by a pair that penetrates or needs
-#: several contacts, from one pool per pair of geom types; about 5 KB a slot here (EPA at 35
-#: iterations), 7.5 GiB at 32 768 trials, in Warp's own allocations. ``n``: batch x n slots; a trial
-#: whose pairs found the pool empty (MuJoCo Warp's CCD overflow flag, sticky over the trial) runs
-#: again with the default allocation, so the results never depend on it. None: MuJoCo Warp's default.
+#: The first try's allocations (each None: the default). A trial that overflows one of them (MuJoCo
+#: Warp's sticky per-world overflow flags) runs again with the defaults, so the results never depend
+#: on them; what they change is the call's memory and the work of the kernels launched over them.
+#:
+#: ``CCD_SLOTS``: convex-collision (GJK/EPA) slots per trial. MuJoCo Warp allocates its EPA and
+#: multi-contact workspaces for ``naccdmax`` pairs of the whole call, by default ``naconmax``;
+#: a slot is taken only by a pair that penetrates or needs several contacts, from one pool per pair
+#: of geom types; about 5 KB a slot here (EPA at 35 iterations), 7.5 GiB at 32 768 trials.
 CCD_SLOTS: int | None = None
+#: ``CONSTRAINT_ROWS``: constraint rows per world (``njmax``; default ``NJMAX``). The solver's
+#: per-row kernels are launched over every allocated row of every world.
+#:
+#: Measured on one H100, 32 768 probe trials (``bench_validation.py --constraint-rows / --contact-slots
+#: / --ccd-slots``): 1 703 trials/s by default, 1 727 with 192 rows, 1 717 with 24 contact slots,
+#: 1 588 with 128 rows (21 and 31 trials ran again, in calls of their own); on an H200 8 CCD slots
+#: 1 766 against 1 768. The kernels over the allocations are not where a step's time goes, so all
+#: three stay at the defaults.
+CONSTRAINT_ROWS: int | None = None
+#: ``CONTACT_SLOTS``: the call's contact pool per trial (``naconmax`` = batch x this; default the
+#: setup's ``max_contact_points``). The pool (and the broadphase's candidate list, which shares its
+#: size) is shared by the call's worlds: an overflow flags every world, and the whole call runs again.
+CONTACT_SLOTS: int | None = None
+
+
+class Allocation(NamedTuple):
+    """MuJoCo Warp's per-call allocations of a compiled trial: CCD slots, constraint rows and contact
+    slots per trial (None: MuJoCo Warp's default for CCD)."""
+
+    ccd: int | None
+    rows: int
+    contacts: int
+
+    @classmethod
+    def default(cls, setup: TrialSetup) -> Allocation:
+        return cls(None, NJMAX, int(setup.physics.max_contact_points))
+
+    @classmethod
+    def first_try(cls, setup: TrialSetup) -> Allocation:
+        d = cls.default(setup)
+        return cls(
+            CCD_SLOTS,
+            d.rows if CONSTRAINT_ROWS is None else CONSTRAINT_ROWS,
+            d.contacts if CONTACT_SLOTS is None else CONTACT_SLOTS,
+        )
 
 
 def available() -> bool:
@@ -96,8 +147,10 @@ def available() -> bool:
 def _warp_model(setup: TrialSetup):
     """The setup's Warp model on the device, kept in ``setup.compiled``. Warp's notices are turned off
     (its kernel-cache lines, and the solver's iteration cap, which the trial's 5 Newton iterations
-    reach by design: ``sim.setup.PhysicsConfig``); its overflow warnings (contacts or constraint rows
-    beyond the allocation) stay on."""
+    reach by design: ``sim.setup.PhysicsConfig``), and so are its printed overflow warnings of the
+    allocations a first try may shrink (``Allocation``: constraint rows, CCD slots, the contact pool
+    and the broadphase's list): their flags are read after the call instead, and a trial that
+    overflows the default allocation too is logged (``_run_locked``). The others stay on."""
 
     def build():
         import warp as wp
@@ -105,7 +158,7 @@ def _warp_model(setup: TrialSetup):
 
         wp.config.log_level = max(wp.config.log_level, logging.WARNING)  # no kernel-cache lines
         mx = mjx.put_model(setup.model, impl="warp")
-        warn = int(OverflowType.ALL & ~(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS))
+        warn = int(OverflowType.ALL & ~(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS | _redo_flags()))
         return mx.tree_replace({"opt._impl.warn_overflow": warn})
 
     return setup.compiled.get_or_build("warp_model", build)
@@ -129,11 +182,11 @@ def _gather_contacts(d, n: int, k: int) -> ContactSet:
     return ContactSet(dist, c.contact__pos[idx], c.contact__frame[idx, 0, :], g1, g2)
 
 
-def _functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int, ccd: int | None):
-    """(screen, trial) jitted for batches of exactly ``n`` trials and ``ccd`` CCD slots a trial
-    (``CCD_SLOTS``), kept in ``setup.compiled``; each also returns the per-trial CCD overflow."""
-    key = ("warp_functions", config, quality, n, ccd, EPSILON_CHUNK)
-    return setup.compiled.get_or_build(key, lambda: _build_functions(setup, config, quality, n, ccd))
+def _functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int, alloc: Allocation):
+    """(screen, trial) jitted for batches of exactly ``n`` trials with MuJoCo Warp's allocations
+    ``alloc``, kept in ``setup.compiled``; each also returns the per-trial overflow (``_overflowed``)."""
+    key = ("warp_functions", config, quality, n, tuple(alloc), EPSILON_CHUNK)
+    return setup.compiled.get_or_build(key, lambda: _build_functions(setup, config, quality, n, alloc))
 
 
 def _object_fields(setups: list[TrialSetup]) -> dict:
@@ -143,14 +196,25 @@ def _object_fields(setups: list[TrialSetup]) -> dict:
     return objects
 
 
-def _ccd_overflow(d) -> jax.Array:
-    """(n,) bool: a convex pair of the trial found no CCD slot at some step (the flag is sticky)."""
-    from mujoco.mjx.third_party.mujoco_warp import OverflowType
+def _redo_flags(rows: bool = True) -> int:
+    """MuJoCo Warp's overflow flags of the allocations that ``Allocation`` sizes (``rows``: with the
+    constraint rows')."""
+    from mujoco.mjx.third_party.mujoco_warp import OverflowType as T
 
-    return (d._impl.overflow.reshape(d.qpos.shape[0], -1)[:, 0] & int(OverflowType.CCD)) != 0
+    return int(T.CCD | T.NARROWPHASE | T.BROADPHASE | (T.NEFC if rows else T.NONE))
 
 
-def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int, ccd: int | None):
+def _overflowed(d, pool: int, rows: bool = True) -> jax.Array:
+    """(n,) bool: the trial overflowed an ``Allocation`` (a CCD slot, the call's contact pool of
+    ``pool`` or its broadphase list, and with ``rows`` its constraint rows): at some step (the flags
+    are sticky; a step sets the pool's), or now (the counts of the pool and the list: ``forward``
+    sets no flag for them)."""
+    c = d._impl
+    flags = (c.overflow.reshape(d.qpos.shape[0], -1)[:, 0] & _redo_flags(rows)) != 0
+    return flags | (jnp.max(c.nacon) > pool) | (jnp.max(c.ncollision) > pool)
+
+
+def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOptions, n: int, alloc: Allocation):
     m = setup.model
     sched = make_schedule(setup, config)
     rows = tuple(jnp.asarray(a) for a in (sched.flex, sched.lift, sched.accel, sched.hold))
@@ -163,8 +227,9 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
         return mx.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
 
     def place(mx, fields, hand7, obj7, spread):
-        naccdmax = None if ccd is None else n * min(ccd, k)
-        d = mjx.make_data(m, impl="warp", naconmax=n * k, naccdmax=naccdmax, njmax=NJMAX)
+        pool = n * alloc.contacts
+        naccdmax = None if alloc.ccd is None else min(n * alloc.ccd, pool)
+        d = mjx.make_data(m, impl="warp", naconmax=pool, naccdmax=naccdmax, njmax=alloc.rows)
         return mjx.forward(model_of(mx, fields), open_hand_data(setup, d, hand7, obj7, spread))
 
     def placed(mx, fields, hand7, obj7, spread):
@@ -186,7 +251,7 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
 
     def screen(mx, objects, index, hand7, obj7, spread):
         d, depth = placed(mx, trial_fields(objects, index), hand7, obj7, spread)
-        return depth, _ccd_overflow(d)
+        return depth, _overflowed(d, n * alloc.contacts, rows=False)  # the depth is the contacts' alone
 
     def trial(mx, objects, index, hand7, obj7, spread, fingers):
         fields = trial_fields(objects, index)
@@ -215,7 +280,7 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
         res = jax.vmap(lambda *a: classify(setup.palm_qpos, setup.object_qpos, config, *a))(
             qpos0, qpos_carried, end.qpos, depth0, eps, count, finite
         )
-        return res, (pos, inward, mask, com), _ccd_overflow(end)
+        return res, (pos, inward, mask, com), _overflowed(end, n * alloc.contacts)
 
     return jax.jit(screen), jax.jit(trial)
 
@@ -261,25 +326,36 @@ def _run_locked(
     mx = _warp_model(setups[0])
     objects = _object_fields(setups)
 
+    first, default = Allocation.first_try(setups[0]), Allocation.default(setups[0])
+
     def run(which: int, rows: np.ndarray, *arrays: np.ndarray) -> tuple:
         """Program ``which`` (0: the placement screen, 1: the trial) over ``rows`` in chunks, with
-        ``CCD_SLOTS``; the rows whose CCD pool ran dry run again with MuJoCo Warp's default."""
+        the first try's ``Allocation``; the rows that overflowed it run again with the default."""
 
-        def calls(rows: np.ndarray, ccd: int | None):
+        def calls(rows: np.ndarray, alloc: Allocation):
             out = []
             for count, size, take in _chunks(len(rows), max_batch, fixed_batch):
-                fn = _functions(setups[0], config, quality, size, ccd)[which]
+                fn = _functions(setups[0], config, quality, size, alloc)[which]
                 res = fn(mx, objects, jnp.asarray(index[rows[take]]), *_device(rows[take], *arrays))
                 out.append(jax.tree_util.tree_map(lambda a, count=count: np.asarray(a)[:count], res))
             return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *out)
 
-        *res, over = calls(rows, CCD_SLOTS)
-        if CCD_SLOTS is not None and over.any():
+        *res, over = calls(rows, first)
+        if first != default and over.any():
             again = np.flatnonzero(over)
-            _log.info("Warp: %d of %d trials ran out of CCD slots; run again with the default", len(again), len(rows))
-            *redo, _ = calls(rows[again], None)
+            _log.info("Warp: %d of %d trials overflowed %s; run again with %s", len(again), len(rows), first, default)
+            *redo, over_again = calls(rows[again], default)
             for leaf, fixed in zip(jax.tree_util.tree_leaves(res), jax.tree_util.tree_leaves(redo), strict=True):
                 leaf[again] = fixed
+            over = np.zeros_like(over)
+            over[again] = over_again
+        if which == 1 and over.any():
+            _log.warning(
+                "Warp: %d of %d trials overflowed MuJoCo Warp's allocation %s (constraint rows or contacts dropped)",
+                int(over.sum()),
+                len(rows),
+                default,
+            )
         return tuple(res)
 
     t0 = time.perf_counter()
@@ -299,7 +375,7 @@ def _run_locked(
 def _chunks(n: int, max_batch: int | None, fixed_batch: int | None = None):
     """(trials, compiled size, row indices) per chunk of ``trial.batch_chunks`` over ``n`` trials (a
     short chunk padded with its first row repeated)."""
-    for start, count, size in batch_chunks(n, max_batch, fixed_batch):
+    for start, count, size in batch_chunks(n, max_batch, fixed_batch, PAD_STEPS):
         yield count, size, np.concatenate([np.arange(start, start + count), np.full(size - count, start)])
 
 
