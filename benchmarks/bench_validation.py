@@ -212,6 +212,14 @@ def main(argv=None) -> int:
         "scene": obj.name,
         "runs": [],
     }
+
+    def save(complete: bool) -> None:
+        """Write the result files with the runs so far: a run stopped later (a time limit, a crash at a
+        larger batch) still leaves the figures it measured, marked ``"complete": false``."""
+        out["complete"] = complete
+        add_ratios(out)
+        write(out, args, argv, obj.name)
+
     print(
         f"device: {out['device']}; schedule {schedule}: {sched.steps} steps per world, {sched.worlds} world(s) "
         "in the disturbances",
@@ -254,13 +262,14 @@ def main(argv=None) -> int:
                 f"(first call {run['first_call_s']:.1f} s)",
                 flush=True,
             )
+            save(complete=False)
     for nthread in [] if args.no_mujoco else sorted({1, len(os.sched_getaffinity(0))}):
         run = time_mujoco(setup, poses, spreads, mujoco_batch, config, nthread)
         out["runs"].append(run)
         print(f"mujoco batch {mujoco_batch:6d}, {nthread} thread(s): {run['trials_per_s']:10.1f} trials/s", flush=True)
-    add_ratios(out)
+        save(complete=False)
+    save(complete=True)
     print(ratio_line(out), flush=True)
-    write(out, args, argv, obj.name)
     return 0
 
 
@@ -379,6 +388,8 @@ def write(out: dict, args, argv, scene_name: str) -> None:
     for r in out["runs"]:
         lines.append(f"| {r['backend']} | {r['batch']} | {r.get('threads', '')} | {r['trials_per_s']:.1f} |")
     lines += ["", ratio_line(out) + "."]
+    if out.get("complete") is False:
+        lines += ["", "Partial: the command had not finished when these runs were written (stopped, or still running)."]
     if "combined_from" in out:
         lines += ["", f"Joined from the runs of {', '.join(out['combined_from'])}."]
     p = out.get("parity", {"disagreements": []})

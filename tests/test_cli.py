@@ -97,6 +97,7 @@ def test_validation_benchmark_quick_writes_its_stable_keys(tmp_path):
     backends = {run["backend"] for run in report["runs"]}
     assert backends == {"mjx", "mujoco"}
     assert all(run["batch"] >= 1 and run["trials_per_s"] > 0 for run in report["runs"])
+    assert report["complete"] is True  # written after each run; complete once the command finished
     # --combine: another run of the same card and trial (here a made-up Warp row) joins this one.
     serial = next(r["trials_per_s"] for r in report["runs"] if r["backend"] == "mujoco" and r["threads"] == 1)
     part = tmp_path / "warp_part.json"
