@@ -11,7 +11,13 @@ from catgrasp_jax.data import default_model
 from catgrasp_jax.experiments.cases import make_case
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.objects.distractors import make_distractor
-from catgrasp_jax.perception.membership import BLIND_VIEWS, coverage, membership_score, visible_mask
+from catgrasp_jax.perception.membership import (
+    BLIND_VIEWS,
+    blind_visible_masks,
+    coverage,
+    membership_score,
+    visible_mask,
+)
 from catgrasp_jax.planner import DEFAULT_MIN_MEMBERSHIP, PlannerConfig, membership_threshold, plan, success_scale
 from catgrasp_jax.training.store import load_model, save_model, update_info
 
@@ -41,6 +47,26 @@ def test_a_point_behind_another_is_hidden():
     assert mask.tolist() == [True, False, True]
     with pytest.raises(ValueError, match="exactly one"):
         visible_mask(pts, 0.005)
+
+
+def test_the_blind_views_at_once_are_each_view_alone():
+    """``blind_visible_masks`` (one product, one z-buffer for the 54 views) gives every view's
+    ``visible_mask`` exactly, on a sphere and on a mug's down-sampled points, and the blind coverage
+    is the best single view's share."""
+    mug = np.asarray(make_object("mug", 0).mesh.sample(3000, seed=1))
+    clouds = [_sphere(), _sphere(500, 0.03) + np.array([0.3, -0.1, 0.0]), mug]
+    rng = np.random.default_rng(3)
+    for pts in clouds:
+        for cell in (0.004, 0.01):
+            masks = blind_visible_masks(pts, cell)
+            assert masks.shape == (len(pts), len(BLIND_VIEWS))
+            for j, toward in enumerate(BLIND_VIEWS):
+                np.testing.assert_array_equal(masks[:, j], visible_mask(pts, cell, toward=toward))
+        seen = pts[rng.random(len(pts)) < 0.6]
+        tree = cKDTree(seen)
+        explained = tree.query(pts, distance_upper_bound=0.005)[0] < 0.005
+        one_by_one = max(float(np.mean(explained[visible_mask(pts, 0.01, toward=t)])) for t in BLIND_VIEWS)
+        assert coverage(tree, pts, 0.01, 0.005, -1.0) == one_by_one
 
 
 def test_coverage_counts_the_seen_surface_the_cloud_explains():

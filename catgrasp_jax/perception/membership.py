@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["BLIND_VIEWS", "coverage", "membership_score", "visible_mask"]
+__all__ = ["BLIND_VIEWS", "blind_visible_masks", "coverage", "membership_score", "visible_mask"]
 
 
 def _blind_views() -> np.ndarray:
@@ -43,6 +43,32 @@ def _blind_views() -> np.ndarray:
 
 #: (54, 3) unit directions from the object toward an unknown camera (module docstring).
 BLIND_VIEWS = _blind_views()
+
+
+def _image_frame(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(axis, side, up): the unit viewing axis (toward the camera) and the image's two axes."""
+    axis = axis / np.linalg.norm(axis)
+    side = np.cross(axis, [0.0, 0.0, 1.0])
+    if np.linalg.norm(side) < 1e-6:  # looking straight down or up
+        side = np.cross(axis, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    return axis, side, np.cross(axis, side)
+
+
+#: (3, 54, 3): ``_image_frame`` of every blind view (axis, side, up), made once.
+_BLIND_FRAMES = np.stack([np.stack(_image_frame(np.asarray(t, dtype=np.float64))) for t in BLIND_VIEWS], axis=1)
+
+
+def _front_most(nearness: np.ndarray, iu: np.ndarray, iv: np.ndarray, cell: float) -> np.ndarray:
+    """(N, V) bool: in each of V views, the points front-most within ``1.5 cell`` in their image cell
+    (cells ``iu``, ``iv``; ``nearness`` larger nearer the camera). One z-buffer, the views' cells kept
+    apart by an offset."""
+    key = (iu - iu.min(axis=0)) * (iv.max(axis=0) - iv.min(axis=0) + 1) + (iv - iv.min(axis=0))
+    cells = key.max(axis=0) + 1
+    key = key + (np.cumsum(cells) - cells)[None, :]
+    front = np.full(int(cells.sum()), -np.inf)
+    np.maximum.at(front, key.ravel(), nearness.ravel())
+    return nearness >= front[key] - 1.5 * cell
 
 
 def visible_mask(points: np.ndarray, cell: float, eye: np.ndarray | None = None, toward: np.ndarray | None = None):
@@ -57,12 +83,7 @@ def visible_mask(points: np.ndarray, cell: float, eye: np.ndarray | None = None,
         raise ValueError("give exactly one of eye and toward")
     rel = points - np.asarray(eye, dtype=np.float64) if eye is not None else points
     axis = -rel.mean(axis=0) if eye is not None else np.asarray(toward, dtype=np.float64)
-    axis = axis / np.linalg.norm(axis)  # toward the camera
-    side = np.cross(axis, [0.0, 0.0, 1.0])
-    if np.linalg.norm(side) < 1e-6:  # looking straight down or up
-        side = np.cross(axis, [1.0, 0.0, 0.0])
-    side /= np.linalg.norm(side)
-    up = np.cross(axis, side)
+    axis, side, up = _image_frame(axis)  # axis: toward the camera
     nearness = rel @ axis  # larger is nearer the camera
     u, v = rel @ side, rel @ up
     if eye is not None:  # perspective: image coordinates at the mean depth
@@ -70,10 +91,15 @@ def visible_mask(points: np.ndarray, cell: float, eye: np.ndarray | None = None,
         u, v = u * scale, v * scale
     iu = np.floor(u / cell).astype(np.int64)
     iv = np.floor(v / cell).astype(np.int64)
-    key = (iu - iu.min()) * (int(iv.max() - iv.min()) + 1) + (iv - iv.min())
-    front = np.full(int(key.max()) + 1, -np.inf)
-    np.maximum.at(front, key, nearness)
-    return nearness >= front[key] - 1.5 * cell
+    return _front_most(nearness[:, None], iu[:, None], iv[:, None], cell)[:, 0]
+
+
+def blind_visible_masks(points: np.ndarray, cell: float) -> np.ndarray:
+    """``visible_mask(points, cell, toward=t)`` for every ``t`` of ``BLIND_VIEWS`` at once: (N, 54)
+    bool (the projections as one product, one z-buffer for all views)."""
+    points = np.asarray(points, dtype=np.float64)
+    axis, side, up = (points @ f.T for f in _BLIND_FRAMES)  # (N, 54) each
+    return _front_most(axis, np.floor(side / cell).astype(np.int64), np.floor(up / cell).astype(np.int64), cell)
 
 
 def coverage(
@@ -103,11 +129,10 @@ def coverage(
     if viewpoint is not None:
         seen = visible_mask(pts, cell, eye=viewpoint)
         return float(np.mean(explained[seen]))
-    best = 0.0
-    for toward in BLIND_VIEWS:
-        seen = visible_mask(pts, cell, toward=toward)
-        best = max(best, float(np.mean(explained[seen])))
-    return best
+    seen = blind_visible_masks(pts, cell)
+    counts = seen.sum(axis=0)
+    shares = (seen & explained[:, None]).sum(axis=0)[counts > 0] / counts[counts > 0]
+    return float(max(shares.max(initial=0.0), 0.0))
 
 
 def membership_score(explained: np.ndarray, coverages: np.ndarray) -> tuple[float, int]:
