@@ -247,6 +247,10 @@ def test_numpy_voxel_down_sample_matches_open3d():
     assert np.max(d) < 1e-9
     # One point per voxel, inside the cloud's bounds.
     assert np.all(ours >= pts.min(0) - 1e-12) and np.all(ours <= pts.max(0) + 1e-12)
+    # A point kilometres away (a grid too large for one integer a cell: the rows' own sort) adds its
+    # own cell, last (the order of first occurrence), and leaves every other centroid bit for bit.
+    far = pts.max(axis=0) + 1e4
+    np.testing.assert_array_equal(voxel_down_sample(np.vstack([pts, far]), 0.005), np.vstack([ours, far]))
 
 
 def test_upright_registration_needs_no_open3d():

@@ -69,7 +69,14 @@ def voxel_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:
     centroids), in the order of first occurrence."""
     points = np.asarray(points, dtype=np.float64)
     keys = np.floor((points - (points.min(axis=0) - 0.5 * voxel)) / voxel).astype(np.int64)
-    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    span = keys.max(axis=0, initial=0) + 1
+    if float(np.prod(span.astype(np.float64))) < 2.0**62:
+        # One integer a cell, in the cells' lexicographic order: the same cells, first occurrences and
+        # order as np.unique over the rows, at a fraction of its cost (a sort of int64, not of rows).
+        keys = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    else:  # a grid too large for one int64 index (a cloud kilometres wide at a voxel of millimetres)
+        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.reshape(-1)
     counts = np.bincount(inverse)
     sums = np.stack([np.bincount(inverse, weights=points[:, j]) for j in range(3)], axis=1)
