@@ -123,10 +123,12 @@ class Allocation(NamedTuple):
 
     @classmethod
     def default(cls, setup: TrialSetup) -> Allocation:
+        """MuJoCo Warp's CCD default, ``NJMAX`` rows, the setup's ``max_contact_points`` contacts."""
         return cls(None, NJMAX, int(setup.physics.max_contact_points))
 
     @classmethod
     def first_try(cls, setup: TrialSetup) -> Allocation:
+        """The default with ``CCD_SLOTS``, ``CONSTRAINT_ROWS`` and ``CONTACT_SLOTS`` where set."""
         d = cls.default(setup)
         return cls(
             CCD_SLOTS,
