@@ -129,10 +129,8 @@ def coverage(
     if viewpoint is not None:
         seen = visible_mask(pts, cell, eye=viewpoint)
         return float(np.mean(explained[seen]))
-    seen = blind_visible_masks(pts, cell)
-    counts = seen.sum(axis=0)
-    shares = (seen & explained[:, None]).sum(axis=0)[counts > 0] / counts[counts > 0]
-    return float(max(shares.max(initial=0.0), 0.0))
+    seen = blind_visible_masks(pts, cell)  # every view sees its front-most points: no view is empty
+    return float(np.max((seen & explained[:, None]).sum(axis=0) / seen.sum(axis=0)))
 
 
 def membership_score(explained: np.ndarray, coverages: np.ndarray) -> tuple[float, int]:

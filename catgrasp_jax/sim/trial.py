@@ -393,7 +393,7 @@ def padded_batch_size(n: int, steps: int = 1) -> int:
         raise CatgraspInputError(f"steps must be a power of two; got {steps}")
     if n <= 8:
         return 8
-    octave = 1 << (n - 1).bit_length() - 1  # the power of two below n (n > octave)
+    octave = 1 << ((n - 1).bit_length() - 1)  # the power of two below n (n > octave)
     quantum = max(octave // steps, 1)
     return -(-n // quantum) * quantum
 

@@ -228,8 +228,9 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
     def model_of(mx, fields):
         return mx.tree_replace({f: fields[f] for f in OBJECT_FIELDS})
 
+    pool = n * alloc.contacts  # the call's contact pool
+
     def place(mx, fields, hand7, obj7, spread):
-        pool = n * alloc.contacts
         naccdmax = None if alloc.ccd is None else min(n * alloc.ccd, pool)
         d = mjx.make_data(m, impl="warp", naconmax=pool, naccdmax=naccdmax, njmax=alloc.rows)
         return mjx.forward(model_of(mx, fields), open_hand_data(setup, d, hand7, obj7, spread))
@@ -253,7 +254,7 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
 
     def screen(mx, objects, index, hand7, obj7, spread):
         d, depth = placed(mx, trial_fields(objects, index), hand7, obj7, spread)
-        return depth, _overflowed(d, n * alloc.contacts, rows=False)  # the depth is the contacts' alone
+        return depth, _overflowed(d, pool, rows=False)  # the depth is the contacts' alone
 
     def trial(mx, objects, index, hand7, obj7, spread, fingers):
         fields = trial_fields(objects, index)
@@ -282,7 +283,7 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
         res = jax.vmap(lambda *a: classify(setup.palm_qpos, setup.object_qpos, config, *a))(
             qpos0, qpos_carried, end.qpos, depth0, eps, count, finite
         )
-        return res, (pos, inward, mask, com), _overflowed(end, n * alloc.contacts)
+        return res, (pos, inward, mask, com), _overflowed(end, pool)
 
     return jax.jit(screen), jax.jit(trial)
 
