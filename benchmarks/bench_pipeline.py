@@ -149,6 +149,7 @@ def main(argv=None) -> int:
     logging.basicConfig(format="%(name)s: %(message)s")
     logging.getLogger("catgrasp_jax.sim.mjx_backend").setLevel(logging.INFO)
     logging.getLogger("catgrasp_jax.sim.warp_backend").setLevel(logging.INFO)
+    logging.getLogger("catgrasp_jax.perception.registration_jax").setLevel(logging.INFO)  # its split
 
     from catgrasp_jax.data import default_model
     from catgrasp_jax.planner import PlannerConfig, plan, plan_batch, registration_pool

@@ -26,6 +26,7 @@ The 6-DOF mode (FPFH + RANSAC) stays with open3d in ``registration``.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from functools import partial
@@ -66,6 +67,8 @@ __all__ = [
 FAR = 1.0e3
 #: Coarse ICP iterations per yaw hypothesis and the hypotheses refined (as ``register_prepared``).
 COARSE_ITERATIONS, REFINED = 6, 3
+
+_log = logging.getLogger(__name__)
 
 
 class BatchFits(NamedTuple):
@@ -319,9 +322,11 @@ def register_batch(
     t0 = time.perf_counter()
     batch = prepare_batch(clouds, models, params, seed, chunk, mapper, check)
     voxel, observed, model_pts = batch.voxel, batch.observed, batch.model_points
+    t1 = time.perf_counter()
     with DEVICE_LOCK:  # not beside a Warp trial's graph capture on another thread (device_lock)
         parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]
         host = BatchFits(*(np.concatenate([np.asarray(p[j], dtype=np.float64) for p in parts]) for j in range(6)))
+    t2 = time.perf_counter()
     poses = np.asarray(matrix_to_pose(host.transform, np), dtype=float)  # (S, M, 6), every fit at once
     rows = []
     for s in range(len(clouds)):
@@ -342,5 +347,16 @@ def register_batch(
         )
     jobs = partial(cloud_coverages, model_points=model_pts, voxel=voxel, params=params)
     rows = list(mapper(jobs, rows, observed, viewpoints))
-    seconds = (time.perf_counter() - t0) / max(1, len(clouds) * len(models))
+    t3 = time.perf_counter()
+    _log.info(
+        "registration of %d clouds x %d models: %.2f s (host preparation %.2f s, device program %.2f s, "
+        "fits and coverages %.2f s)",
+        len(clouds),
+        len(models),
+        t3 - t0,
+        t1 - t0,
+        t2 - t1,
+        t3 - t2,
+    )
+    seconds = (t3 - t0) / max(1, len(clouds) * len(models))
     return [[f._replace(seconds=seconds) for f in row] for row in rows]
