@@ -176,6 +176,37 @@ def test_jax_registration_host_work_on_the_pool_gives_the_same_fits():
         fanout.register_many(millimetres, model, params, workers=2, device="jax")
 
 
+def test_jax_registration_coverages_go_out_one_device_chunk_at_a_time(mug_models):
+    """``register_batch`` hands each device chunk's fits to the mapper as soon as that chunk is back
+    (the host's coverages beside the device's next chunk): the observe call takes every cloud, then one
+    coverage call per chunk in order, the last chunk's padding dropped; the fits equal one chunk's."""
+    from catgrasp_jax.perception.registration_jax import register_batch
+
+    rng = np.random.default_rng(8)
+    clouds = []
+    for seed in (4, 5, 6, 7):
+        target = make_object("mug", seed)
+        pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
+        clouds.append(segment_object(partial_view(target, pose, cam, seed=seed).points))
+    models = mug_models[:2]
+    calls = []
+
+    def recording_map(fn, *iterables):
+        items = list(zip(*iterables, strict=True))
+        calls.append(len(items))
+        return map(fn, *zip(*items, strict=True))
+
+    whole = register_batch(clouds, models, chunk=4)
+    chunked = register_batch(clouds, models, chunk=3, mapper=recording_map)  # chunks of 3 and 1 (padded to 3)
+    assert calls == [4, 3, 1]
+    assert [len(row) for row in chunked] == [2, 2, 2, 2]
+    for a, b in zip(whole, chunked, strict=True):
+        for fa, fb in zip(a, b, strict=True):
+            np.testing.assert_allclose(fa.transform, fb.transform, atol=1e-6)
+            assert fa.epsilon == pytest.approx(fb.epsilon, rel=1e-5)
+            np.testing.assert_equal(fa.coverage, fb.coverage)
+
+
 def test_full_6dof_registration_is_deterministic(mug_models):
     view = partial_view(make_object("mug", 0), np.zeros(6), seed=0)
     seg = segment_object(view.points)

@@ -323,34 +323,20 @@ def register_batch(
     batch = prepare_batch(clouds, models, params, seed, chunk, mapper, check)
     voxel, observed, model_pts = batch.voxel, batch.observed, batch.model_points
     t1 = time.perf_counter()
-    with DEVICE_LOCK:  # not beside a Warp trial's graph capture on another thread (device_lock)
-        parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]
-        host = BatchFits(*(np.concatenate([np.asarray(p[j], dtype=np.float64) for p in parts]) for j in range(6)))
-    t2 = time.perf_counter()
-    poses = np.asarray(matrix_to_pose(host.transform, np), dtype=float)  # (S, M, 6), every fit at once
-    rows = []
-    for s in range(len(clouds)):
-        rows.append(
-            [
-                Fit(
-                    host.transform[s, m],
-                    poses[s, m],
-                    float(host.epsilon[s, m]),
-                    float(host.epsilon_mean[s, m]),
-                    float(host.sigma[s, m]),
-                    float(host.inlier_fraction[s, m]),
-                    0.0,
-                    float(host.explained[s, m]),
-                )
-                for m in range(len(models))
-            ]
-        )
     jobs = partial(cloud_coverages, model_points=model_pts, voxel=voxel, params=params)
-    rows = list(mapper(jobs, rows, observed, viewpoints))
+    pending, size = [], len(batch.chunks[0][0])
+    with DEVICE_LOCK:  # not beside a Warp trial's graph capture on another thread (device_lock)
+        parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]  # all dispatched
+        for k, part in enumerate(parts):  # each chunk's coverages start while the device runs the next
+            span = slice(k * size, min((k + 1) * size, len(clouds)))
+            rows = _fit_rows(BatchFits(*(np.asarray(x, dtype=np.float64) for x in part)), span.stop - span.start)
+            pending.append(mapper(jobs, rows, observed[span], viewpoints[span]))  # a pool's map submits now
+    t2 = time.perf_counter()
+    rows = [row for chunk_rows in pending for row in chunk_rows]
     t3 = time.perf_counter()
     _log.info(
-        "registration of %d clouds x %d models: %.2f s (host preparation %.2f s, device program %.2f s, "
-        "fits and coverages %.2f s)",
+        "registration of %d clouds x %d models: %.2f s (host preparation %.2f s, device program and the "
+        "coverages beside it %.2f s, the coverages after it %.2f s)",
         len(clouds),
         len(models),
         t3 - t0,
@@ -360,3 +346,25 @@ def register_batch(
     )
     seconds = (t3 - t0) / max(1, len(clouds) * len(models))
     return [[f._replace(seconds=seconds) for f in row] for row in rows]
+
+
+def _fit_rows(fits: BatchFits, count: int) -> list[list[Fit]]:
+    """The first ``count`` clouds' fits of one device chunk (host arrays of shape (K, M, ...)) as one
+    list of ``Fit`` per cloud (coverage 0 until ``cloud_coverages``)."""
+    poses = np.asarray(matrix_to_pose(fits.transform[:count], np), dtype=float)  # (count, M, 6) at once
+    return [
+        [
+            Fit(
+                fits.transform[s, m],
+                poses[s, m],
+                float(fits.epsilon[s, m]),
+                float(fits.epsilon_mean[s, m]),
+                float(fits.sigma[s, m]),
+                float(fits.inlier_fraction[s, m]),
+                0.0,
+                float(fits.explained[s, m]),
+            )
+            for m in range(fits.transform.shape[1])
+        ]
+        for s in range(count)
+    ]
