@@ -2,6 +2,7 @@
 observed-cloud collision check, errors, and the line between the planner and the true object."""
 
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -143,9 +144,13 @@ def test_register_chunks_registers_one_chunk_ahead_in_order(mug_model):
         [[f.transform for f in fs] for fs in got], [[f.transform for f in fs] for fs in expected], atol=1e-9
     )
     # A pool the caller keeps: every chunk registers on it, and it is still open afterwards.
+    before = {k: os.environ.get(k) for k in fanout.WORKER_ENV}
     with fanout.registration_pool(mug_model, 2) as pool:
         kept = list(fanout.register_chunks(chunks, mug_model, params, 0, workers=2, device="numpy", pool=pool))
         assert pool.submit(abs, -3).result() == 3
+        # its workers: JAX on the CPU, one BLAS / OpenMP thread each
+        assert {k: pool.submit(os.getenv, k).result() for k in fanout.WORKER_ENV} == fanout.WORKER_ENV
+    assert {k: os.environ.get(k) for k in fanout.WORKER_ENV} == before  # the caller's environment back
     np.testing.assert_allclose(
         [[f.transform for f in fs] for fits, _ in kept for fs in fits],
         [[f.transform for f in fs] for fs in expected],

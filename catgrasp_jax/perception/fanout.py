@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "REGISTRATION_DEVICES",
+    "WORKER_ENV",
     "check_cloud",
     "check_viewpoints",
     "object_size_range",
@@ -44,6 +45,17 @@ __all__ = [
 
 #: ``PlannerConfig.registration_device`` values.
 REGISTRATION_DEVICES = ("auto", "jax", "numpy")
+
+#: The environment of ``registration_pool``'s spawned workers: JAX on the CPU, one BLAS / OpenMP
+#: thread a process, as Ray gives its tasks (the pool is one process a core; on a 2-core CPU the
+#: coverages cost the same either way, 8.6-10 ms a cloud: a guard against oversubscribed cores).
+WORKER_ENV = {
+    "JAX_PLATFORMS": "cpu",
+    "XLA_PYTHON_CLIENT_PREALLOCATE": "false",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+}
 
 _WORKER_MODELS: list[np.ndarray] = []
 
@@ -117,10 +129,12 @@ def registration_pool(model: CategoryModel, workers: int = 0) -> Iterator[Proces
     """A pool of ``workers`` spawned registration processes holding ``model``'s clouds, for several
     ``register_many`` calls (``plan_batch``'s chunks) without a new pool for each.
 
-    While it is open the spawned workers' JAX is kept on the CPU (no GPU claimed) and the caller's
+    While it is open the spawned workers' JAX is kept on the CPU (no GPU claimed), their BLAS and
+    OpenMP run one thread each (``WORKER_ENV``: the pool is one process a core, and a thread pool of
+    a core's count in each of them would put 256 threads on a 16-core host), and the caller's
     ``__main__`` script is hidden from them (``processes.caller_script_hidden``)."""
-    saved = {k: os.environ.get(k) for k in ("JAX_PLATFORMS", "XLA_PYTHON_CLIENT_PREALLOCATE")}
-    os.environ.update(JAX_PLATFORMS="cpu", XLA_PYTHON_CLIENT_PREALLOCATE="false")
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    os.environ.update(WORKER_ENV)
     try:
         with caller_script_hidden():  # workers start at a submit, inside the block
             with ProcessPoolExecutor(
