@@ -53,7 +53,8 @@ def resolve_backend(backend: str = "auto", trials: int | None = None, disturbanc
 
     Warp over MJX-JAX: on one H200 (JAX 0.11.2, mujoco 3.17.0, warp-lang 1.18.0) a batch of 4 096
     trials of the default schedule ran at 993 trials/s on Warp and 194 on MJX-JAX, the 16 probe
-    poses' outcomes all C MuJoCo's (``benchmarks/results/validation_nvidia_h200.md``)."""
+    poses' outcomes all C MuJoCo's (``benchmarks/results/validation_nvidia_h200_first_warp.md``); Warp
+    at 2 701 trials/s in calls of 65 536 since (``validation_nvidia_h200.md``)."""
     if backend not in BACKENDS:
         raise CatgraspInputError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
     if backend != "auto":
