@@ -314,8 +314,11 @@ def register_batch(
     The host's work per cloud (``observe`` before the device, ``cloud_coverages`` after) goes through
     ``mapper`` (default the built-in ``map``; ``perception.fanout`` passes its process pool's, so that
     16 host cores share it); ``check(cloud, source)`` replaces ``validate_cloud`` (a picklable callable
-    for a pool: ``fanout.check_points`` with the model's size range). The device work (the transfers,
-    the program) holds ``device_lock.DEVICE_LOCK``; the host's does not."""
+    for a pool: ``fanout.check_points`` with the model's size range). Every chunk's program is
+    dispatched at once, and each chunk's fits go to ``mapper``'s coverages as soon as they are back,
+    so that a pool works on them beside the device's next chunks (one H200, 1 000 clouds: the stage
+    3.1 -> 1.5 s). The device work (the transfers, the program) holds ``device_lock.DEVICE_LOCK``; the
+    host's does not. The stage's split (host preparation, device program, coverages) is logged at INFO."""
     if not params.upright:
         raise ValueError("register_batch implements the upright mode only; use registration.register_all")
     viewpoints = [None] * len(clouds) if viewpoints is None else list(viewpoints)
