@@ -114,17 +114,23 @@ def test_other_mugs_register_upright_on_the_table(mug_models):
         assert 0.0 < fit.epsilon_mean < fit.epsilon and fit.sigma > 0 and 0.5 < fit.inlier_fraction <= 1.0
 
 
+def _segmented_table_views(rng_seed: int, mug_seeds: tuple[int, ...]) -> list[np.ndarray]:
+    """One segmented partial view (N, 3) [m] of each generated mug, upright at a random table pose."""
+    rng = np.random.default_rng(rng_seed)
+    clouds = []
+    for seed in mug_seeds:
+        target = make_object("mug", seed)
+        pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
+        clouds.append(segment_object(partial_view(target, pose, cam, seed=seed).points))
+    return clouds
+
+
 def test_jax_registration_matches_the_numpy_path(mug_models):
     """``registration_jax.register_batch`` (the device program) gives the NumPy path's upright fits: the
     same hypotheses, iterations and scores, to float32 rounding (issue target: 2 mm / 2 deg)."""
     from catgrasp_jax.perception.registration_jax import register_batch
 
-    rng = np.random.default_rng(11)
-    clouds = []
-    for seed in (4, 5):
-        target = make_object("mug", seed)
-        pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
-        clouds.append(segment_object(partial_view(target, pose, cam, seed=seed).points))
+    clouds = _segmented_table_views(11, (4, 5))
     models = mug_models[:3]
     got = register_batch(clouds, models, chunk=1)  # two device calls of one program
     for cloud, row in zip(clouds, got, strict=True):
@@ -157,12 +163,7 @@ def test_jax_registration_host_work_on_the_pool_gives_the_same_fits():
 
     model = default_model("mug")
     model = dataclasses.replace(model, clouds=model.clouds[:2])  # two models: a small device program
-    rng = np.random.default_rng(3)
-    clouds = []
-    for seed in (4, 5, 6, 7):
-        target = make_object("mug", seed)
-        pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
-        clouds.append(segment_object(partial_view(target, pose, cam, seed=seed).points))
+    clouds = _segmented_table_views(3, (4, 5, 6, 7))
     params = RegistrationParams()
     serial = fanout.register_many(clouds, model, params, workers=1, device="jax")
     pooled = fanout.register_many(clouds, model, params, workers=2, device="jax")  # 4 clouds: a pool of 2
@@ -182,12 +183,7 @@ def test_jax_registration_coverages_go_out_one_device_chunk_at_a_time(mug_models
     coverage call per chunk in order, the last chunk's padding dropped; the fits equal one chunk's."""
     from catgrasp_jax.perception.registration_jax import register_batch
 
-    rng = np.random.default_rng(8)
-    clouds = []
-    for seed in (4, 5, 6, 7):
-        target = make_object("mug", seed)
-        pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
-        clouds.append(segment_object(partial_view(target, pose, cam, seed=seed).points))
+    clouds = _segmented_table_views(8, (4, 5, 6, 7))
     models = mug_models[:2]
     calls = []
 

@@ -332,8 +332,8 @@ def register_batch(
         parts = [register_padded(*c, *batch.models, voxel, params) for c in batch.chunks]  # all dispatched
         for k, part in enumerate(parts):  # each chunk's coverages start while the device runs the next
             span = slice(k * size, min((k + 1) * size, len(clouds)))
-            rows = _fit_rows(BatchFits(*(np.asarray(x, dtype=np.float64) for x in part)), span.stop - span.start)
-            pending.append(mapper(jobs, rows, observed[span], viewpoints[span]))  # a pool's map submits now
+            fits = _fit_rows(BatchFits(*(np.asarray(x, dtype=np.float64) for x in part)), span.stop - span.start)
+            pending.append(mapper(jobs, fits, observed[span], viewpoints[span]))  # a pool's map submits now
     t2 = time.perf_counter()
     rows = [row for chunk_rows in pending for row in chunk_rows]
     t3 = time.perf_counter()
