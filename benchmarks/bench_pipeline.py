@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import time
 from contextlib import ExitStack
@@ -144,7 +145,7 @@ def main(argv=None) -> int:
 
     import logging
 
-    from machine import device_name, device_slug
+    from machine import device_name, device_slug, software
 
     logging.basicConfig(format="%(name)s: %(message)s")
     logging.getLogger("catgrasp_jax.sim.mjx_backend").setLevel(logging.INFO)
@@ -213,6 +214,9 @@ def main(argv=None) -> int:
     out = {
         "command": "python benchmarks/bench_pipeline.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "device": device_name(),
+        "software": software(),
+        "host_cores": len(os.sched_getaffinity(0)),
+        "date": time.strftime("%Y-%m-%d"),
         "backend": resolve_backend(args.backend),
         "single_backend": resolve_backend(args.single_backend, 1),
         "chunk": args.chunk,
@@ -266,6 +270,8 @@ def main(argv=None) -> int:
             )
             + f"; {trials} validation trials",
             "* stages of the batch [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in out["batch_stages_seconds"].items()),
+            "",
+            f"Software: {out['software']}; {out['host_cores']} host cores ({out['date']}).",
         ]
         base.with_suffix(".md").write_text("\n".join(lines) + "\n")
     if args.json:

@@ -1,14 +1,15 @@
-"""The name of the machine a benchmark ran on (its first JAX device), for result files."""
+"""The machine a benchmark ran on (its first JAX device) and the software, for result files."""
 
 from __future__ import annotations
 
 import os
 import platform
 import re
+from importlib import metadata
 
 import jax
 
-__all__ = ["device_name", "device_slug"]
+__all__ = ["device_name", "device_slug", "software"]
 
 
 def device_name() -> str:
@@ -22,3 +23,25 @@ def device_name() -> str:
 def device_slug(name: str) -> str:
     """A result file's name part for a device name: "cpu (x86_64, 2 cores)" -> "cpu_x86_64_2_cores"."""
     return re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
+
+
+def software() -> str:
+    """The versions a figure depends on, e.g. "JAX 0.11.2 (jax-cuda13-plugin 0.11.2), mujoco 3.17.0,
+    mujoco-mjx 3.17.0, warp-lang 1.18.0"; a package that is not installed is left out."""
+
+    def version(name: str) -> str | None:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return None
+
+    plugins = sorted(
+        {
+            f"{d.metadata['Name'].lower()} {d.version}"
+            for d in metadata.distributions()
+            if re.fullmatch(r"jax[-_]cuda\d+[-_]plugin", (d.metadata["Name"] or "").lower())
+        }
+    )
+    parts = [f"JAX {jax.__version__}" + (f" ({', '.join(plugins)})" if plugins else "")]
+    parts += [f"{name} {v}" for name in ("mujoco", "mujoco-mjx", "warp-lang") if (v := version(name))]
+    return ", ".join(parts)
