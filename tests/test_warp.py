@@ -87,25 +87,31 @@ def test_warp_refuses_what_it_does_not_run(setups, monkeypatch):
 
 @pytest.mark.timeout(900)
 @pytest.mark.parametrize(
-    ("name", "small", "reruns"),
-    [("CCD_SLOTS", 1, False), ("CCD_SLOTS", 0, True), ("CONSTRAINT_ROWS", 128, False), ("CONSTRAINT_ROWS", 8, True)]
-    + [("CONTACT_SLOTS", 1, True)],
+    ("small", "reruns"),
+    [
+        ({"CCD_SLOTS": 1, "CONSTRAINT_ROWS": 128}, False),
+        ({"CCD_SLOTS": 0}, True),
+        ({"CONSTRAINT_ROWS": 8}, True),
+        ({"CONTACT_SLOTS": 1}, True),
+    ],
+    ids=["enough", "no-ccd-slot", "8-rows", "1-contact"],
 )
-def test_a_smaller_first_allocation_gives_the_same_trials(setups, mug_trials, monkeypatch, caplog, name, small, reruns):
+def test_a_smaller_first_allocation_gives_the_same_trials(setups, mug_trials, monkeypatch, caplog, small, reruns):
     """A first try with fewer CCD slots, constraint rows or contact slots per trial gives the default
-    allocation's results bit for bit: with enough for these probes (one CCD slot, 128 rows) nothing
-    runs again; with too few (no CCD slot, 8 rows, a pool of one contact a trial) the trials that
-    overflowed them (MuJoCo Warp's flags) run again with the default."""
+    allocation's results bit for bit: with enough for these probes (one CCD slot and 128 rows, in one
+    call) nothing runs again; with too few of one of them (no CCD slot, 8 rows, a pool of one contact a
+    trial) the trials that overflowed it (MuJoCo Warp's flags) run again with the default."""
     import logging
 
     from catgrasp_jax.sim import warp_backend
 
     poses, spreads, index, _, default = mug_trials
-    monkeypatch.setattr(warp_backend, name, small)
+    for name, value in small.items():
+        monkeypatch.setattr(warp_backend, name, value)
     with caplog.at_level(logging.INFO, logger="catgrasp_jax.sim.warp_backend"):
         w = run_trials(setups, poses, spread=spreads, config=TrialConfig.quick(), object_index=index, backend="warp")
     for field in w._fields:
-        np.testing.assert_array_equal(getattr(w, field), getattr(default, field), err_msg=f"{field}, {name}={small}")
+        np.testing.assert_array_equal(getattr(w, field), getattr(default, field), err_msg=f"{field}, {small}")
     messages = [r.getMessage() for r in caplog.records]
     assert any("run again with" in m for m in messages) == reruns, messages
     assert not any(r.levelno >= logging.WARNING for r in caplog.records), messages
