@@ -152,3 +152,6 @@ def test_pipeline_benchmark_quick_writes_its_stable_keys(tmp_path):
     assert report["scenes_per_s"] > 0 and report["single_scene_seconds_median"] > 0
     assert set(report["batch_stages_seconds"]) >= {"registration", "optimisation", "validation"}
     assert report["validation_trials"] >= 3 and sum(report["rules"].values()) == 3
+    # What a figure depends on travels with it: the versions, the host's cores, the day.
+    assert report["software"].startswith("JAX ") and "mujoco-mjx 3.17.0" in report["software"]
+    assert report["host_cores"] >= 1 and len(report["date"]) == 10
