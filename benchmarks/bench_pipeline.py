@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import sys
 import time
 from contextlib import ExitStack
@@ -145,7 +144,7 @@ def main(argv=None) -> int:
 
     import logging
 
-    from machine import device_name, device_slug, software
+    from machine import device_name, device_slug, provenance
 
     logging.basicConfig(format="%(name)s: %(message)s")
     logging.getLogger("catgrasp_jax.sim.mjx_backend").setLevel(logging.INFO)
@@ -214,9 +213,7 @@ def main(argv=None) -> int:
     out = {
         "command": "python benchmarks/bench_pipeline.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "device": device_name(),
-        "software": software(),
-        "host_cores": len(os.sched_getaffinity(0)),
-        "date": time.strftime("%Y-%m-%d"),
+        **provenance(),
         "backend": resolve_backend(args.backend),
         "single_backend": resolve_backend(args.single_backend, 1),
         "chunk": args.chunk,

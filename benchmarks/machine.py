@@ -5,11 +5,12 @@ from __future__ import annotations
 import os
 import platform
 import re
+import time
 from importlib import metadata
 
 import jax
 
-__all__ = ["device_name", "device_slug", "software"]
+__all__ = ["device_name", "device_slug", "host_cores", "provenance", "software"]
 
 
 def device_name() -> str:
@@ -17,7 +18,12 @@ def device_name() -> str:
     dev = jax.devices()[0]
     if dev.platform == "gpu":
         return dev.device_kind
-    return f"cpu ({platform.processor() or platform.machine()}, {len(os.sched_getaffinity(0))} cores)"
+    return f"cpu ({platform.processor() or platform.machine()}, {host_cores()} cores)"
+
+
+def host_cores() -> int:
+    """The CPU cores this process may run on."""
+    return len(os.sched_getaffinity(0))
 
 
 def device_slug(name: str) -> str:
@@ -45,3 +51,8 @@ def software() -> str:
     parts = [f"JAX {jax.__version__}" + (f" ({', '.join(plugins)})" if plugins else "")]
     parts += [f"{name} {v}" for name in ("mujoco", "mujoco-mjx", "warp-lang") if (v := version(name))]
     return ", ".join(parts)
+
+
+def provenance() -> dict:
+    """What a result file records beside its device: ``software``, ``host_cores`` and ``date``."""
+    return {"software": software(), "host_cores": host_cores(), "date": time.strftime("%Y-%m-%d")}
