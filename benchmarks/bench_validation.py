@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from machine import device_name, device_slug  # noqa: E402
+from machine import device_name, device_slug, provenance  # noqa: E402
 
 from catgrasp_jax.objects import make_object  # noqa: E402
 from catgrasp_jax.sim import run_trials  # noqa: E402
@@ -203,6 +203,7 @@ def main(argv=None) -> int:
         "command": "python benchmarks/bench_validation.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "device": device_name(),
         "jax": jax.__version__,
+        **provenance(),
         "schedule": schedule,
         "disturbances": config.disturbances,
         "timestep": setup.model.opt.timestep,
@@ -316,7 +317,7 @@ def combine(parts: list[dict]) -> dict:
         diff = [k for k in _SAME if p.get(k) != first.get(k)]
         if diff:
             raise ValueError(f"cannot combine results that differ in {diff}")
-    out = {k: v for k, v in first.items() if k in _SAME or k == "jax"}
+    out = {k: v for k, v in first.items() if k in _SAME or k in ("jax", "software", "host_cores", "date")}
     out["runs"] = [r for p in parts for r in p["runs"]]
     out["commands_of_the_runs"] = [p.get("command") for p in parts]
     for key in ("parity", "parity_warp", "timed_objects"):
@@ -388,6 +389,8 @@ def write(out: dict, args, argv, scene_name: str) -> None:
     for r in out["runs"]:
         lines.append(f"| {r['backend']} | {r['batch']} | {r.get('threads', '')} | {r['trials_per_s']:.1f} |")
     lines += ["", ratio_line(out) + "."]
+    if "software" in out:
+        lines += ["", f"Software: {out['software']}; {out['host_cores']} host cores ({out['date']})."]
     if out.get("complete") is False:
         lines += ["", "Partial: the command had not finished when these runs were written (stopped, or still running)."]
     if "combined_from" in out:

@@ -98,6 +98,9 @@ def test_validation_benchmark_quick_writes_its_stable_keys(tmp_path):
     assert backends == {"mjx", "mujoco"}
     assert all(run["batch"] >= 1 and run["trials_per_s"] > 0 for run in report["runs"])
     assert report["complete"] is True  # written after each run; complete once the command finished
+    assert "mujoco 3.17.0" in report["software"] and report["host_cores"] >= 1
+    (md,) = tmp_path.glob("validation_quick_*.md")
+    assert "Software: JAX " in md.read_text()
     # --combine: another run of the same card and trial (here a made-up Warp row) joins this one.
     serial = next(r["trials_per_s"] for r in report["runs"] if r["backend"] == "mujoco" and r["threads"] == 1)
     part = tmp_path / "warp_part.json"
@@ -119,6 +122,7 @@ def test_training_benchmark_writes_its_figure_with_or_without_the_exploration_ti
     report = _run_benchmark("bench_training.py", tmp_path / "training.json", *args, "--no-exploration")
     assert report["backend"] == "mujoco" and report["objects"] == 1 and report["schedule"] == "quick"
     assert report["seconds"] > 0 and report["exploration_trials_per_s"] is None
+    assert report["software"].startswith("JAX ") and report["host_cores"] >= 1 and len(report["date"]) == 10
     # Every demonstration found or reported left out: top, side and handle of the one mug.
     assert report["demonstrations"] + len(report["left_out"]) == 3
     report = _run_benchmark("bench_training.py", tmp_path / "timed.json", *args)
