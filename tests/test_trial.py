@@ -213,7 +213,8 @@ def test_render_writes_png(mug_scene, tmp_path):
 @pytest.mark.timeout(900)
 def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     """Parity: >= 90 % equal outcomes on 32 good and bad probe poses (short schedule), batched in
-    MJX over poses and over two mugs of the category at once (swapped geom sizes and masses)."""
+    MJX over poses and over two mugs of the category at once (swapped geom sizes and masses), in
+    chunks of 16 (a large call's chunks are put back in the order of the trials)."""
     from catgrasp_jax.sim import mjx_backend
     from catgrasp_jax.sim.quality import epsilon_qhull
 
@@ -225,7 +226,7 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     seen = []
     exact = mjx_backend.exact_small_epsilon
     monkeypatch.setattr(mjx_backend, "exact_small_epsilon", lambda *a: seen.append(a) or exact(*a))
-    mjx = run_trials(setups, poses, spread=spreads, config=config, backend="mjx", object_index=index)
+    mjx = run_trials(setups, poses, spread=spreads, config=config, backend="mjx", object_index=index, max_batch=16)
     monkeypatch.undo()
     # The contacts that come back with the MJX trials are each trial's counted hand-object set, and
     # the host turns the search's small epsilons into qhull's on them.
@@ -253,19 +254,11 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
         np.testing.assert_array_equal(hit, res.penetration > config.collision_depth)
     # (The depths themselves differ where the placements collide deeply: MJX's primitive-pair
     # routines are not C MuJoCo's; both are far past the threshold there.)
-    # A large batch runs in fixed chunks (one compiled program for every size): the same trials. XLA
-    # vectorises a batch of 16 differently from one of 32, so float rounding differs and a trial on
-    # the edge of a class can flip (seen: 1 of 32); the outcomes agree as closely as MJX and C do.
-
-    chunked = run_trials(setups, poses, spread=spreads, config=config, object_index=index, max_batch=16, backend="mjx")
-    assert chunked.outcome.shape == (32,)
-    assert np.mean(chunked.outcome == mjx.outcome) >= 0.9, (chunked.outcome, mjx.outcome)
-    same = chunked.outcome == mjx.outcome
-    np.testing.assert_allclose(np.median(chunked.epsilon[same]), np.median(mjx.epsilon[same]), rtol=0.05, atol=1e-4)
-    # fixed_batch=16 runs the same two chunks of 16 through the same program: the same results, bitwise.
+    # fixed_batch=16 runs the same chunks of 16 through the same program: the same results, bitwise.
+    # (One compiled shape: each batch size is a program of its own, a minute to compile on this CPU.)
     fixed = run_trials(setups, poses, spread=spreads, config=config, object_index=index, fixed_batch=16, backend="mjx")
     for name in ("outcome", "epsilon", "shift", "contacts"):
-        np.testing.assert_array_equal(getattr(fixed, name), getattr(chunked, name))
+        np.testing.assert_array_equal(getattr(fixed, name), getattr(mjx, name))
 
 
 def test_object_batch_needs_one_topology(mug_scene):
