@@ -11,7 +11,7 @@ first call compiles and is reported as ``first_seconds``); ``--chunk`` scenes go
 call. ``--check K`` registers the first K scenes with the NumPy path (``registration.register_all``)
 as well and reports the largest position and yaw differences of the fits.
 
-Writes ``benchmarks/results/registration_batch_<device>.json`` and ``.md`` (``{"device", "scenes",
+Writes ``benchmarks/results/registration_batch_<device>[_<tag>].json`` and ``.md`` (``{"device", "scenes",
 "models", "chunk", "host_seconds", "device_seconds", "first_seconds", "scenes_per_s",
 "scene_models_per_s", "check": {"scenes", "max_position_m", "max_yaw_deg"}}``).
 """
@@ -45,11 +45,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--chunk", type=int, default=250, help="scenes per device call")
     parser.add_argument("--check", type=int, default=8, help="scenes also registered by the NumPy path")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    parser.add_argument("--tag", default="", help="appended to the result files' names")
     args = parser.parse_args(argv)
 
     import jax
     from bench_pipeline import load_scenes
-    from machine import device_name, device_slug
+    from machine import device_name, device_slug, provenance
     from report import write_report
 
     from catgrasp_jax.data import default_model_path
@@ -97,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         "device": device,
         "jax": jax.__version__,
         "platform": platform,
+        **provenance(),
         "scenes": len(clouds),
         "models": len(models),
         "chunk": args.chunk,
@@ -122,13 +124,16 @@ def main(argv: list[str] | None = None) -> int:
                 if check["scenes"]
                 else "not checked."
             ),
+            "",
+            f"Software: {result['software']}; {result['host_cores']} host cores ({result['date']}).",
         ]
     )
     cmd = (
         "python benchmarks/bench_registration_batch.py "
         + f"--scenes {args.scenes} --chunk {args.chunk} --check {args.check}"
+        + (f" --tag {args.tag}" if args.tag else "")
     )
-    stem = f"registration_batch_{device_slug(device)}"
+    stem = f"registration_batch_{device_slug(device)}" + (f"_{args.tag}" if args.tag else "")
     write_report(args.out, stem, result, "Registration in JAX", cmd, table)
     return 0
 
