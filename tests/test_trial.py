@@ -510,13 +510,12 @@ def test_negative_controls_never_succeed_in_c_mujoco(category):
 @pytest.mark.timeout(900)
 def test_negative_controls_never_succeed_in_mjx(mug_pair):
     """The same controls in MJX (short schedule; the mug's top task and the side task's open hand and
-    one finger), in the program the parity test compiles (the same setups, 32 trials or fewer live)."""
+    one finger), in the program the parity test compiles (the same setups, in chunks of 16)."""
     from catgrasp_jax.testing.probes import negative_controls
 
     cases = [c for c in negative_controls("mug", setup=mug_pair[0]) if "/handle/" not in c.name]
     cases = [c for c in cases if "/top/" in c.name or c.name.endswith(("/open", "/one_finger"))]
     poses = np.concatenate([c.poses for c in cases])
-    assert len(poses) <= 32
     res = run_trials(
         mug_pair,
         poses,
@@ -525,6 +524,7 @@ def test_negative_controls_never_succeed_in_mjx(mug_pair):
         backend="mjx",
         object_index=np.zeros(len(poses), dtype=int),
         fingers=np.concatenate([c.fingers for c in cases]),
+        max_batch=16,
     )
     assert not np.any(res.outcome == SUCCESS), res.outcome
     assert not np.any(res.lifted)
