@@ -1,4 +1,5 @@
-"""The scene axis sharded over 4 forced host devices gives the single-device results."""
+"""The scene axis sharded over 4 forced host devices: the solver gives the single-device results, the
+MJX trials C MuJoCo's."""
 
 import os
 import subprocess
@@ -53,20 +54,25 @@ if os.environ.get("WITH_MJX"):
     from catgrasp_jax.sim import run_trials
     from catgrasp_jax.testing.probes import probe_poses
     from catgrasp_jax.sim.setup import build_setup
-    from catgrasp_jax.sim.trial import TrialConfig
+    from catgrasp_jax.sim.trial import COLLISION, TrialConfig
     scene = build_setup(make_object("mug", 2))
-    poses, spreads, _ = probe_poses(scene.obj, n=6)
-    a = run_trials(scene, poses, spread=spreads, config=TrialConfig.quick(), backend="mjx")
+    # Eight probes, two a device: successes on three devices and collisions on three, so a trial run
+    # with another shard's fields or put back at another place changes an outcome.
+    poses, spreads, _ = probe_poses(scene.obj, n=8, seed=1)
+    c = run_trials(scene, poses, spread=spreads, config=TrialConfig.quick(), backend="mujoco")
     b = run_trials(scene, poses, spread=spreads, config=TrialConfig.quick(), mesh=scene_mesh(4), backend="mjx")
-    np.testing.assert_array_equal(a.outcome, b.outcome)
-    # The annealed float32 epsilon search (sim.quality) moves by ~0.3 % with the partitioning.
-    np.testing.assert_allclose(a.epsilon, b.epsilon, rtol=1e-2, atol=1e-3)
-    print("mjx ok", a.outcome.tolist())
+    # The single-device MJX path's own parity with C MuJoCo is test_trial's (one MJX compile here, not two).
+    np.testing.assert_array_equal(b.outcome, c.outcome)
+    assert len(set(c.outcome.tolist())) >= 2 and not np.any(b.nonfinite)
+    held = c.outcome != COLLISION
+    np.testing.assert_allclose(b.epsilon[held], c.epsilon[held], atol=0.02)
+    np.testing.assert_array_equal(b.epsilon[~held], -1.0)
+    print("mjx ok", b.outcome.tolist())
 """
 
 
 @pytest.mark.timeout(900)
-def test_sharded_solve_and_mjx_trials_equal_the_single_device_path():
+def test_sharded_solve_equals_the_single_device_path_and_sharded_mjx_trials_c_mujoco():
     env = {
         **os.environ,
         "XLA_FLAGS": "--xla_force_host_platform_device_count=4",
