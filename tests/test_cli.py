@@ -91,9 +91,12 @@ def test_render_command_writes_pngs(tmp_path):
 
 @pytest.mark.timeout(900)
 def test_validation_benchmark_quick_writes_its_stable_keys(tmp_path):
-    report = _run_benchmark("bench_validation.py", tmp_path / "validation.json", "--quick", "--out", str(tmp_path))
+    # The smallest run that has every key: 8 parity probes, and one timed MJX batch of as many.
+    quick = ("--quick", "--parity", "8", "--mujoco-batch", "8", "--out", str(tmp_path))
+    report = _run_benchmark("bench_validation.py", tmp_path / "validation.json", *quick)
     assert isinstance(report["device"], str)
-    assert report["parity"]["n"] >= 32 and 0.0 <= report["parity"]["agreement"] <= 1.0
+    assert report["parity"]["n"] == 8 and 0.0 <= report["parity"]["agreement"] <= 1.0
+    assert [r["batch"] for r in report["runs"] if r["backend"] == "mjx"] == [8]
     backends = {run["backend"] for run in report["runs"]}
     assert backends == {"mjx", "mujoco"}
     assert all(run["batch"] >= 1 and run["trials_per_s"] > 0 for run in report["runs"])
