@@ -144,7 +144,7 @@ def main(argv=None) -> int:
 
     import logging
 
-    from machine import device_name, device_slug, provenance
+    from machine import device_name, device_slug, provenance, provenance_line
 
     logging.basicConfig(format="%(name)s: %(message)s")
     logging.getLogger("catgrasp_jax.sim.mjx_backend").setLevel(logging.INFO)
@@ -268,7 +268,7 @@ def main(argv=None) -> int:
             + f"; {trials} validation trials",
             "* stages of the batch [s]: " + ", ".join(f"{k} {v:.1f}" for k, v in out["batch_stages_seconds"].items()),
             "",
-            f"Software: {out['software']}; {out['host_cores']} host cores ({out['date']}).",
+            provenance_line(out),
         ]
         base.with_suffix(".md").write_text("\n".join(lines) + "\n")
     if args.json:

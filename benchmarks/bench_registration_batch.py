@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import jax
     from bench_pipeline import load_scenes
-    from machine import device_name, device_slug, provenance
+    from machine import device_name, device_slug, provenance, provenance_line
     from report import write_report
 
     from catgrasp_jax.data import default_model_path
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
                 else "not checked."
             ),
             "",
-            f"Software: {result['software']}; {result['host_cores']} host cores ({result['date']}).",
+            provenance_line(result),
         ]
     )
     cmd = (

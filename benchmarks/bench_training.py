@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from machine import device_name, device_slug, provenance  # noqa: E402
+from machine import device_name, device_slug, provenance, provenance_line  # noqa: E402
 
 from catgrasp_jax.sim import resolve_backend  # noqa: E402
 from catgrasp_jax.sim.setup import build_setup  # noqa: E402
@@ -116,7 +116,7 @@ def _write(out: dict, model, args) -> None:
                 f"`{out['command']}` ({out['backend']} back end, {out['schedule']} "
                 f"schedule; JAX compilation cache: {cache}).",
                 "",
-                f"Software: {out['software']}; {out['host_cores']} host cores ({out['date']}).",
+                provenance_line(out),
                 "",
                 f"- wall time: {out['seconds']:.1f} s for {out['objects']} objects, {out['demonstrations']} "
                 "demonstrations",

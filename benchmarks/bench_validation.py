@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from machine import device_name, device_slug, provenance  # noqa: E402
+from machine import device_name, device_slug, provenance, provenance_line  # noqa: E402
 
 from catgrasp_jax.objects import make_object  # noqa: E402
 from catgrasp_jax.sim import run_trials  # noqa: E402
@@ -390,7 +390,7 @@ def write(out: dict, args, argv, scene_name: str) -> None:
         lines.append(f"| {r['backend']} | {r['batch']} | {r.get('threads', '')} | {r['trials_per_s']:.1f} |")
     lines += ["", ratio_line(out) + "."]
     if "software" in out:
-        lines += ["", f"Software: {out['software']}; {out['host_cores']} host cores ({out['date']})."]
+        lines += ["", provenance_line(out)]
     if out.get("complete") is False:
         lines += ["", "Partial: the command had not finished when these runs were written (stopped, or still running)."]
     if "combined_from" in out:

@@ -10,7 +10,7 @@ from importlib import metadata
 
 import jax
 
-__all__ = ["device_name", "device_slug", "host_cores", "provenance", "software"]
+__all__ = ["device_name", "device_slug", "host_cores", "provenance", "provenance_line", "software"]
 
 
 def device_name() -> str:
@@ -56,3 +56,8 @@ def software() -> str:
 def provenance() -> dict:
     """What a result file records beside its device: ``software``, ``host_cores`` and ``date``."""
     return {"software": software(), "host_cores": host_cores(), "date": time.strftime("%Y-%m-%d")}
+
+
+def provenance_line(result: dict) -> str:
+    """``provenance()``'s keys of ``result`` as the sentence a result file's Markdown page ends with."""
+    return f"Software: {result['software']}; {result['host_cores']} host cores ({result['date']})."
