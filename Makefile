@@ -1,16 +1,21 @@
 # catgrasp-jax: the two set-up commands of the README are `make demo` and
 # `make test`.  Each creates or updates the virtual environment first.
+# `make test-fast` is the developer's loop: every test not marked slow (no MJX or Warp compiles,
+# no training, no notebooks), a few minutes on a 2-core CPU.
 VENV ?= .venv
 PYTHON ?= python3
 STAMP := $(VENV)/.catgrasp-installed
 
-.PHONY: demo test lint bench bench-quick notebooks env clean
+.PHONY: demo test test-fast lint bench headline notebooks env clean
 
 demo: $(STAMP)
 	$(VENV)/bin/catgrasp demo --out out/demo
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest
+
+test-fast: $(STAMP)
+	$(VENV)/bin/python -m pytest -m "not slow"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -21,6 +26,11 @@ bench: $(STAMP)
 	$(VENV)/bin/python benchmarks/bench_validation.py --batches 32 --parity 32 --mujoco-batch 32
 	$(VENV)/bin/python benchmarks/bench_registration.py
 
+# the README's table of headline figures, from benchmarks/results/*.json
+headline: $(STAMP)
+	$(VENV)/bin/python benchmarks/headline.py --write README.md
+
+# executed notebooks into notebooks/out/ (ignored); `--out notebooks` replaces the committed copies
 notebooks: $(STAMP)
 	$(VENV)/bin/python notebooks/build_notebooks.py --execute
 

@@ -32,6 +32,7 @@ def test_default_model_loads_with_the_current_schema(category):
         assert np.all(d.sigma > 0) and np.all(np.isfinite(d.theta))
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 @pytest.mark.parametrize("category", DEFAULT_MODELS)
 def test_every_shipped_demonstration_is_stable_in_the_reference(category):

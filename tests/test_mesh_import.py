@@ -38,6 +38,7 @@ def test_refusals_say_what_is_wrong(tmp_path):
         normalise_mesh(trimesh.Trimesh())
 
 
+@pytest.mark.slow
 def test_imported_mug_decomposes_and_grasps(tmp_path):
     from catgrasp_jax.sim import run_trials
     from catgrasp_jax.sim.setup import build_setup
@@ -146,6 +147,7 @@ def _defective_corpus() -> dict[str, trimesh.Trimesh]:
     }
 
 
+@pytest.mark.slow
 def test_the_defective_corpus_imports_or_is_refused_in_one_line():
     from catgrasp_jax.objects.mesh_import import normalise_mesh, voxel_mass_properties
 

@@ -114,6 +114,7 @@ def test_bound_transform_round_trips_and_respects_bounds():
     assert np.all(np.isfinite(np.asarray(jax.jacobian(lambda u: from_unconstrained(u, bounds, scale))(v[0]))))
 
 
+@pytest.mark.slow
 def test_lbfgs_and_nelder_mead_agree_on_well_posed_scenes():
     scenes = synthetic_scenes(4, seed=11)
     cfg = ObjectiveConfig(density="gaussian_r")
@@ -124,6 +125,7 @@ def test_lbfgs_and_nelder_mead_agree_on_well_posed_scenes():
     np.testing.assert_allclose(np.asarray(grad.pose)[:, :3], np.asarray(simplex.pose)[:, :3], atol=5e-3)
 
 
+@pytest.mark.slow
 def test_batched_solve_equals_one_scene_at_a_time():
     scenes = synthetic_scenes(3, seed=4)
     cfg = ObjectiveConfig()
@@ -135,6 +137,7 @@ def test_batched_solve_equals_one_scene_at_a_time():
     assert batched.start_pose.shape == (3, 7, 6) and batched.pose.shape == (3, 6)
 
 
+@pytest.mark.slow
 def test_every_start_is_returned_and_the_best_wins():
     scenes = synthetic_scenes(2, seed=8)
     result = solve(scenes, ObjectiveConfig(), "handle")

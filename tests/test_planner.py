@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from catgrasp_jax.cli import main
-from catgrasp_jax.data import default_model
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.experiments.cases import make_case
 from catgrasp_jax.geometry import compose_poses
@@ -31,15 +30,9 @@ from catgrasp_jax.planner import (
 )
 from catgrasp_jax.processes import caller_script_hidden
 from catgrasp_jax.sim.clearance import hand_shape, points_in_hand
-from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import TrialConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def mug_model():
-    return default_model("mug")
 
 
 @pytest.fixture(scope="module")
@@ -98,6 +91,7 @@ def test_batched_planning_equals_one_scene_at_a_time(mug_model, novel_scene):
         assert batch[k].rule == RULES[3]
 
 
+@pytest.mark.slow
 def test_chunked_planning_overlaps_registration_and_gives_the_same_plans(mug_model, novel_scene, monkeypatch):
     """``PlannerConfig.chunk``: the clouds in chunks, the next chunk registered on a background thread
     while this one is solved and validated; the plans are those of one chunk. The last, shorter chunk
@@ -221,8 +215,8 @@ def test_mixture_components_are_registrations_composed_with_demonstrations(side_
             np.testing.assert_allclose(v[2:], np.square(d.sigma[2:]), rtol=1e-4)
 
 
-def test_open_hand_point_check_is_rigid_and_finds_points_in_the_palm():
-    scene = build_setup(make_object("mug", 0))
+def test_open_hand_point_check_is_rigid_and_finds_points_in_the_palm(mug_scene):
+    scene = mug_scene
     shape = hand_shape(scene, 0.0)
     pose = np.array([0.1, -0.05, 0.2, 0.3, -0.2, 1.0])
     from catgrasp_jax.geometry import pose_to_matrix
@@ -235,12 +229,12 @@ def test_open_hand_point_check_is_rigid_and_finds_points_in_the_palm():
     assert points_in_hand(pose + np.array([1.0, 0, 0, 0, 0, 0]), world, shape)[0] == 0
 
 
-def test_batched_open_hand_check_counts_as_the_numpy_one():
+def test_batched_open_hand_check_counts_as_the_numpy_one(mug_scene):
     """``batch_points_in_hand`` (one JAX program for many checks, float32) counts what ``points_in_hand``
     counts, check by check: clouds of different sizes, three spreads, poses around the points."""
     from catgrasp_jax.sim.clearance import batch_points_in_hand
 
-    setup = build_setup(make_object("mug", 0))
+    setup = mug_scene
     rng = np.random.default_rng(0)
     clouds = [rng.normal(size=(int(rng.integers(300, 2500)), 3)) * 0.05 for _ in range(5)]
     n = 60
@@ -272,7 +266,8 @@ def test_a_candidate_through_the_observed_cloud_is_rejected(mug_model, novel_sce
     # With no tolerance for observed points inside the hand and a huge margin on the negative side
     # (every point within 5 cm of a hand geom counts), every candidate is rejected and the rule says so.
     p = plan(novel_scene.cloud, mug_model, "top", max_penetrating_points=-1, validate=False, backend="mujoco")
-    assert all("observed points" in c.rejected for c in p.candidates)
+    assert p.candidates and all("observed points" in c.rejected for c in p.candidates)  # not vacuous
+    assert p.status == "refused" and p.to_json()["grasp"] is None
 
 
 def test_bad_inputs_fail_clearly(mug_model, novel_scene):
@@ -376,7 +371,7 @@ def test_plan_command_prints_the_table_and_writes_json_and_png(tmp_path, novel_s
     out = capsys.readouterr().out
     assert "chosen by" in out and "best single" in out
     data = json.loads((tmp_path / "p.json").read_text())
-    assert len(data["pose"]) == 6 and data["task"] == "top"
+    assert len(data["grasp"]["pose"]) == 6 and data["task"] == "top"
     assert (tmp_path / "p.png").stat().st_size > 20_000
     assert (
         main(["plan", "--model", str(tmp_path / "missing"), "--cloud", str(tmp_path / "cloud.npy"), "--task", "top"])

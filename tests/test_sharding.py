@@ -71,6 +71,7 @@ if os.environ.get("WITH_MJX"):
 """
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_sharded_solve_equals_the_single_device_path_and_sharded_mjx_trials_c_mujoco():
     env = {

@@ -32,11 +32,6 @@ def test_task_rules_cover_the_papers_tasks():
         task_rule("teapot", "top")
 
 
-@pytest.fixture(scope="module")
-def mug_scene():
-    return build_setup(make_object("mug", 0))
-
-
 def test_found_demonstration_is_stable_in_the_reference(mug_scene):
     (demo,) = find_demonstrations(
         [mug_scene], [(0, task_rule("mug", "side"))], samples=12, refine=4, config=QUICK, backend="mujoco"
@@ -111,6 +106,7 @@ def test_exploration_config_refuses_bad_values():
         ExplorationConfig(c=0.0)
 
 
+@pytest.mark.slow
 def test_demonstrations_from_a_file_are_validated(tmp_path, mug_scene):
     import json
 
@@ -152,6 +148,7 @@ def test_demonstrations_from_a_file_are_validated(tmp_path, mug_scene):
             load_demonstrations(path, [obj], CATEGORY_TASKS["mug"])
 
 
+@pytest.mark.slow
 def test_train_and_inspect_commands(tmp_path, capsys):
     from catgrasp_jax.cli import main
     from catgrasp_jax.training import load_model
@@ -206,6 +203,7 @@ def test_task_tightness_orders_tasks_by_their_sigmas():
     assert "handle" in tightness_table(model)
 
 
+@pytest.mark.slow
 def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
     """``catgrasp train --meshes --category --tasks``: y-up millimetre OBJ files of a category with no
     built-in rules, one box-relative task rule, the stored model plans a novel member and refuses a box."""

@@ -15,17 +15,6 @@ from catgrasp_jax.sim.trial import COLLISION, FAILURE, SUCCESS, TrialConfig
 from catgrasp_jax.testing.probes import probe_poses
 
 
-@pytest.fixture(scope="module")
-def mug_scene():
-    return build_setup(make_object("mug", 0))
-
-
-@pytest.fixture(scope="module")
-def mug_pair(mug_scene):
-    """Two mugs of the category (one MJX batch swaps their fields)."""
-    return [mug_scene, build_setup(make_object("mug", 2))]
-
-
 def side_pose(obj, gap=0.025, height=0.55):
     return [-(obj.params["radius"] + gap), 0.0, height * obj.params["height"], 0.0, np.pi / 2, 0.0]
 
@@ -50,11 +39,11 @@ def test_side_grasp_succeeds_and_bad_poses_fail(mug_scene):
     assert np.all(res.shift[:2] < 0.02) and not np.any(res.nonfinite)
 
 
-def test_centred_top_grasp_succeeds_on_a_straight_mug():
+def test_centred_top_grasp_succeeds_on_a_straight_mug(mug2_scene):
     """Default mug 2 (slightly narrowing to the top): the palm above its axis, high enough that the
     125 mm fingers sweep clear of the table, holds through lift and disturbances at two heights; turned
     by 90 deg about the axis the same grasp is still held (it moves 2.1-2.2 cm: partial at the 2 cm line)."""
-    setup = build_setup(make_object("mug", 2))
+    setup = mug2_scene
     poses = np.array([[0.0, 0.0, z, np.pi, 0.0, yaw] for yaw in (np.pi / 2, 0.0) for z in (0.122, 0.126)])
     res = run_trials(setup, poses, spread=0.0, backend="mujoco")
     assert res.outcome[:2].tolist() == [SUCCESS, SUCCESS], res
@@ -116,6 +105,7 @@ def test_worst_of_worlds_takes_the_worst_outcome_and_the_largest_motion():
     assert res.contacts.tolist() == [5, 5] and res.epsilon.shape == (2,)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_parallel_disturbances_agree_between_the_step_loop_the_rollout_and_mjx(mug_scene):
     """The same six-world trial in the plain step loop, the batched C rollout and MJX."""
@@ -210,6 +200,7 @@ def test_render_writes_png(mug_scene, tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     """Parity: >= 90 % equal outcomes on 32 good and bad probe poses (short schedule), batched in
@@ -261,24 +252,24 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
         np.testing.assert_array_equal(getattr(fixed, name), getattr(mjx, name))
 
 
-def test_object_batch_needs_one_topology(mug_scene):
+def test_object_batch_needs_one_topology(mug_scene, bottle_scene):
     from catgrasp_jax.sim.mjx_backend import object_fields
 
     with pytest.raises(CatgraspInputError, match="topolog"):
-        object_fields([mug_scene, build_setup(make_object("bottle", 0))])
+        object_fields([mug_scene, bottle_scene])
     fields = object_fields([mug_scene, build_setup(make_object("mug", 2))])
     assert fields["geom_size"].shape[0] == 2 and float(fields["mass"][0]) != float(fields["mass"][1])
 
 
 @pytest.mark.parametrize("backend", ["mjx", "warp"])
-def test_batched_back_ends_run_one_call_per_topology(mug_pair, backend, monkeypatch):
+def test_batched_back_ends_run_one_call_per_topology(mug_pair, bottle_scene, backend, monkeypatch):
     """Objects of two topologies in one call (two mugs and a bottle, as a model of imported meshes
     has): ``run_trials`` splits it into one batch per topology, each with its topology's setups and
     indices into them, and puts every result back at its trial."""
     from catgrasp_jax.sim import mjx_backend, warp_backend
     from catgrasp_jax.sim.trial import TrialResult
 
-    bottle = build_setup(make_object("bottle", 0))
+    bottle = bottle_scene
     setups = [mug_pair[0], bottle, mug_pair[1]]
     index = np.array([1, 0, 2, 1, 0, 0])
     poses = np.column_stack([np.arange(6) * 0.01, np.zeros((6, 2)), np.zeros((6, 2)), np.full(6, np.pi / 2)])
@@ -480,10 +471,10 @@ def test_step_controls_are_one_definition_for_numpy_and_jax(mug_scene):
     assert rows.shape[-1] == m.nu + 6 * m.nbody + m.neq + 7 * m.nmocap
 
 
-def test_locked_worm_drives_hold_the_fingers_where_they_stalled():
+def test_locked_worm_drives_hold_the_fingers_where_they_stalled(mug_scene):
     """After closing, the finger joints stay within a few degrees through lift and disturbances (the
     worm drives hold); servos aimed at 144 deg let a thumb swing 40-80 deg as the mug slid."""
-    setup = build_setup(make_object("mug", 0))
+    setup = mug_scene
     res, traj = run_trial_steps(setup, [0.0, 0.0, 0.117, np.pi, 0.0, 0.0], spread=0.0, record_every=20)
     from catgrasp_jax.sim.trial import make_schedule
 
@@ -507,6 +498,7 @@ def test_negative_controls_never_succeed_in_c_mujoco(category):
         assert not np.any(res.lifted), (case.name, res.outcome)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_negative_controls_never_succeed_in_mjx(mug_pair):
     """The same controls in MJX (short schedule; the mug's top task and the side task's open hand and

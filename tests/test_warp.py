@@ -4,19 +4,17 @@ import numpy as np
 import pytest
 
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.objects import make_object
 from catgrasp_jax.sim import run_trials
-from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import COLLISION, TrialConfig
 from catgrasp_jax.sim.warp_backend import available
 from catgrasp_jax.testing.probes import probe_poses
 
-pytestmark = pytest.mark.skipif(not available(), reason="warp-lang is not installed")
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(not available(), reason="warp-lang is not installed")]
 
 
 @pytest.fixture(scope="module")
-def setups():
-    return [build_setup(make_object("mug", 0)), build_setup(make_object("mug", 2))]
+def setups(mug_pair):
+    return mug_pair
 
 
 @pytest.fixture(scope="module")
@@ -52,12 +50,12 @@ def test_warp_trials_agree_with_c_mujoco_on_two_objects(mug_trials):
 
 
 @pytest.mark.timeout(900)
-def test_objects_of_two_topologies_run_in_one_warp_call(setups, mug_trials):
+def test_objects_of_two_topologies_run_in_one_warp_call(setups, mug_trials, bottle_scene):
     """The two mugs' trials and six on a bottle in one call (two programs,
     ``trial.split_by_topology``): every trial's result is that of a call on its own objects alone,
     the bottle's outcomes C MuJoCo's."""
     mug_poses, mug_spreads, mug_index, _, mugs_alone = mug_trials
-    bottle = build_setup(make_object("bottle", 0))
+    bottle = bottle_scene
     p, s, _ = probe_poses(bottle.obj, n=6, seed=1)
     # The bottle's trials among the mugs', so that each part's results come back to their places.
     at = np.array([1, 4, 7, 10, 13, 16])
