@@ -8,7 +8,7 @@ exits with status 2.
 
 from __future__ import annotations
 
-__all__ = ["CatgraspError", "CatgraspInputError", "CatgraspWarning"]
+__all__ = ["CatgraspError", "CatgraspInputError", "CatgraspFileNotFoundError", "CatgraspWarning"]
 
 
 class CatgraspError(Exception):
@@ -17,6 +17,10 @@ class CatgraspError(Exception):
 
 class CatgraspInputError(CatgraspError, ValueError):
     """Bad input: wrong shape, non-finite values, unknown names, wrong units."""
+
+
+class CatgraspFileNotFoundError(CatgraspInputError, FileNotFoundError):
+    """An input file or directory that does not exist (also a ``FileNotFoundError``)."""
 
 
 class CatgraspWarning(UserWarning):

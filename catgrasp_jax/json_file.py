@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.errors import CatgraspFileNotFoundError, CatgraspInputError
 
 __all__ = ["read_json"]
 
@@ -15,11 +15,11 @@ def read_json(path: str | Path, what: str) -> Any:
     """The parsed contents of the JSON file ``path``, a ``what`` file ("task", "intrinsics", ...).
 
     Raises:
-      FileNotFoundError: no such file. CatgraspInputError: not valid JSON (with the parser's reason).
+      CatgraspFileNotFoundError: no such file. CatgraspInputError: not valid JSON (with the parser's reason).
     """
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"{what} file {path} does not exist")
+        raise CatgraspFileNotFoundError(f"{what} file {path} does not exist")
     try:
         return json.loads(path.read_text())
     except json.JSONDecodeError as exc:

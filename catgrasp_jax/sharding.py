@@ -21,6 +21,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from catgrasp_jax.errors import CatgraspInputError
+
 __all__ = ["AXIS", "pad_leading", "scene_mesh", "shard_leading"]
 
 AXIS = "scenes"
@@ -31,7 +33,7 @@ def scene_mesh(devices: int | list | None = None) -> Mesh:
     local = jax.local_devices()
     if isinstance(devices, int) and devices > 0:
         if devices > len(local):
-            raise ValueError(f"asked for {devices} devices; this process sees {len(local)}")
+            raise CatgraspInputError(f"asked for {devices} devices; this process sees {len(local)}")
         local = local[:devices]
     elif isinstance(devices, list):
         local = devices

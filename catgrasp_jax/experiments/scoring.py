@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.experiments.cases import ExperimentCase
 from catgrasp_jax.sim import run_trials
 from catgrasp_jax.sim.setup import build_setup
@@ -89,7 +90,7 @@ def compare(a: Score, b: Score, by: str = "outcome") -> int:
     if by == "epsilon":
         d = a.table_epsilon - b.table_epsilon
         return 0 if abs(d) <= EPS_TIE else int(np.sign(d))
-    raise ValueError(f"compare by 'outcome' or 'epsilon', not {by!r}")
+    raise CatgraspInputError(f"compare by 'outcome' or 'epsilon', not {by!r}")
 
 
 def failure_cause(

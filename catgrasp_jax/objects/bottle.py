@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object, capsule_between
 
 __all__ = ["BOTTLE_RANGES", "make_bottle"]
@@ -37,7 +38,7 @@ def make_bottle(seed: int = 0, name: str | None = None, **overrides: float) -> G
     """A bottle from ``seed`` (overrides replace single parameters, same units)."""
     unknown = set(overrides) - set(BOTTLE_RANGES)
     if unknown:
-        raise ValueError(f"unknown bottle parameters {sorted(unknown)}; known: {sorted(BOTTLE_RANGES)}")
+        raise CatgraspInputError(f"unknown bottle parameters {sorted(unknown)}; known: {sorted(BOTTLE_RANGES)}")
     rng = np.random.default_rng([20151, int(seed)])
     p = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in BOTTLE_RANGES.items()}
     p.update({k: float(v) for k, v in overrides.items()})

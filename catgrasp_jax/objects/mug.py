@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object, capsule_between
 
 __all__ = ["MUG_RANGES", "make_mug", "mug_params"]
@@ -56,7 +57,7 @@ def make_mug(seed: int = 0, handle: bool = True, name: str | None = None, **over
     p.update({k: float(v) for k, v in overrides.items()})
     unknown = set(overrides) - set(MUG_RANGES)
     if unknown:
-        raise ValueError(f"unknown mug parameters {sorted(unknown)}; known: {sorted(MUG_RANGES)}")
+        raise CatgraspInputError(f"unknown mug parameters {sorted(unknown)}; known: {sorted(MUG_RANGES)}")
     r0, h, t = p["radius"], p["height"], p["wall"]
     r1 = r0 * (1.0 + p["taper"])
     rc = WALL_CAPSULE_RADIUS

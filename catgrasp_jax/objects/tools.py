@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object, capsule_between
 
 __all__ = ["HAMMER_RANGES", "KNIFE_RANGES", "make_hammer", "make_knife"]
@@ -41,7 +42,7 @@ KNIFE_RANGES: dict[str, tuple[float, float]] = {
 def _draw(ranges, salt: int, seed: int, overrides: dict[str, float]) -> dict[str, float]:
     unknown = set(overrides) - set(ranges)
     if unknown:
-        raise ValueError(f"unknown parameters {sorted(unknown)}; known: {sorted(ranges)}")
+        raise CatgraspInputError(f"unknown parameters {sorted(unknown)}; known: {sorted(ranges)}")
     rng = np.random.default_rng([salt, int(seed)])
     p = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in ranges.items()}
     p.update({k: float(v) for k, v in overrides.items()})

@@ -31,6 +31,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from catgrasp_jax.errors import CatgraspInputError
+
 __all__ = ["BLIND_VIEWS", "blind_visible_masks", "coverage", "membership_score", "visible_mask"]
 
 
@@ -80,7 +82,7 @@ def visible_mask(points: np.ndarray, cell: float, eye: np.ndarray | None = None,
     """
     points = np.asarray(points, dtype=np.float64)
     if (eye is None) == (toward is None):
-        raise ValueError("give exactly one of eye and toward")
+        raise CatgraspInputError("give exactly one of eye and toward")
     rel = points - np.asarray(eye, dtype=np.float64) if eye is not None else points
     axis = -rel.mean(axis=0) if eye is not None else np.asarray(toward, dtype=np.float64)
     axis, side, up = _image_frame(axis)  # axis: toward the camera

@@ -39,6 +39,7 @@ from jax import Array
 from scipy.spatial import cKDTree
 
 from catgrasp_jax.device_lock import DEVICE_LOCK
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import matrix_to_pose
 from catgrasp_jax.perception.cloud_io import validate_cloud
 from catgrasp_jax.perception.registration import (
@@ -320,7 +321,7 @@ def register_batch(
     3.1 -> 1.5 s). The device work (the transfers, the program) holds ``device_lock.DEVICE_LOCK``; the
     host's does not. The stage's split (host preparation, device program, coverages) is logged at INFO."""
     if not params.upright:
-        raise ValueError("register_batch implements the upright mode only; use registration.register_all")
+        raise CatgraspInputError("register_batch implements the upright mode only; use registration.register_all")
     viewpoints = [None] * len(clouds) if viewpoints is None else list(viewpoints)
     t0 = time.perf_counter()
     batch = prepare_batch(clouds, models, params, seed, chunk, mapper, check)

@@ -21,7 +21,7 @@ import urllib.request
 
 import numpy as np
 
-from catgrasp_jax.errors import CatgraspError
+from catgrasp_jax.errors import CatgraspError, CatgraspInputError
 
 __all__ = ["PlanClient", "ServiceError", "encode_depth_png"]
 
@@ -40,7 +40,7 @@ def encode_depth_png(depth: np.ndarray) -> str:
 
     depth = np.asarray(depth)
     if depth.ndim != 2 or depth.min() < 0 or depth.max() > 65535:
-        raise ValueError("a 16-bit depth PNG holds a 2-D image of integers 0-65535")
+        raise CatgraspInputError("a 16-bit depth PNG holds a 2-D image of integers 0-65535")
     buffer = io.BytesIO()
     Image.fromarray(depth.astype(np.uint16)).save(buffer, format="PNG")
     return base64.b64encode(buffer.getvalue()).decode("ascii")

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import euler_to_matrix
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import initial_qpos, padded_batch_size, pose_to_qpos7
@@ -72,7 +73,9 @@ def _shape(setup: TrialSetup, spread: float) -> HandShape:
             box_r.append(rot)
             box_h.append(size[:3].copy())
         else:  # the hand is built from capsules and boxes only (``hand.barrett``)
-            raise ValueError(f"hand geom {g} has type {model.geom_type[g]}: only capsules and boxes are handled")
+            raise CatgraspInputError(
+                f"hand geom {g} has type {model.geom_type[g]}: only capsules and boxes are handled"
+            )
     return HandShape(
         np.reshape(caps_a, (-1, 3)),
         np.reshape(caps_b, (-1, 3)),
@@ -98,7 +101,7 @@ def points_in_hand(poses: np.ndarray, points: np.ndarray, shape: HandShape, marg
     poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
     points = np.asarray(points, dtype=np.float64)
     if poses.shape[-1] != 6 or points.ndim != 2 or points.shape[-1] != 3:
-        raise ValueError(f"poses must be (N, 6) and points (P, 3); got {poses.shape} and {points.shape}")
+        raise CatgraspInputError(f"poses must be (N, 6) and points (P, 3); got {poses.shape} and {points.shape}")
     rot = euler_to_matrix(poses[:, 3:], np)  # (N, 3, 3) palm -> world, R = Rz Ry Rx
     # Points in each palm frame: (N, P, 3).
     local = np.einsum("nji,npj->npi", rot, points[None, :, :] - poses[:, None, :3])
@@ -153,7 +156,7 @@ def batch_points_in_hand(
     cloud_index = np.asarray(cloud_index, dtype=np.int32).reshape(-1)
     n = len(poses)
     if len(cloud_index) != n or len(shapes) != n:
-        raise ValueError(f"{n} poses, {len(cloud_index)} cloud indices and {len(shapes)} shapes: need one each")
+        raise CatgraspInputError(f"{n} poses, {len(cloud_index)} cloud indices and {len(shapes)} shapes: need one each")
     if n == 0:
         return np.zeros(0, dtype=int)
     size = -(-max(len(c) for c in clouds) // POINT_BUCKET) * POINT_BUCKET

@@ -1,7 +1,7 @@
 """Grasp setup assembly: table plane, one object resting on it, the Barrett hand, explicit contact pairs.
 
-Physics settings and why (tuned on the default mugs' top and side grasps; DESIGN.md's feasibility
-prototype found the same):
+Physics settings and why (tuned on the default mugs' top and side grasps; the feasibility
+prototype of docs/design.md found the same):
 
 * ``timestep`` 2 ms, ``implicitfast`` integrator: stable with stiff position servos and the 10 ms weld.
 * Newton solver, 5 iterations, 5 line-search iterations: the verdicts of 10 and 10 within the judge's
@@ -39,6 +39,7 @@ import mujoco
 import numpy as np
 
 from catgrasp_jax.compiled import Compiled
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.hand.barrett import BARRETT, BarrettDims, HandNames, add_barrett
 from catgrasp_jax.objects.base import GraspObject
 
@@ -153,7 +154,7 @@ def _add_object(spec: mujoco.MjSpec, obj: GraspObject) -> list[str]:
             mesh = spec.add_mesh(name=f"object_mesh_{k}", uservert=np.asarray(prim.vertices, dtype=float).ravel())
             geom = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name, **kwargs)
         else:
-            raise ValueError(f"unknown primitive type {prim.type!r}")
+            raise CatgraspInputError(f"unknown primitive type {prim.type!r}")
         geom.mass = 0.0
         names.append(name)
     hold = spec.add_equality(

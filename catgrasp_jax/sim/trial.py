@@ -133,7 +133,7 @@ class TrialConfig:
 
     def __post_init__(self):
         if self.disturbances not in DISTURBANCES:
-            raise ValueError(f"disturbances must be one of {DISTURBANCES}; got {self.disturbances!r}")
+            raise CatgraspInputError(f"disturbances must be one of {DISTURBANCES}; got {self.disturbances!r}")
 
     @classmethod
     def quick(cls) -> TrialConfig:

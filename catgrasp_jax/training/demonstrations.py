@@ -188,7 +188,7 @@ def _steps(cfg: ExplorationConfig) -> np.ndarray:
     """(6, S) step grid per DOF."""
     pos, ang = np.asarray(cfg.position_steps), np.asarray(cfg.angle_steps)
     if pos.shape != ang.shape:
-        raise ValueError("position_steps and angle_steps need the same length")
+        raise CatgraspInputError("position_steps and angle_steps need the same length")
     return np.stack([pos, pos, pos, ang, ang, ang])
 
 
