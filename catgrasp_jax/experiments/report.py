@@ -12,14 +12,11 @@ import json
 import platform
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from catgrasp_jax.experiments.methods import DENSITY_METHODS, METHODS  # noqa: E402
-from catgrasp_jax.experiments.scoring import CAUSES  # noqa: E402
+from catgrasp_jax.experiments.methods import DENSITY_METHODS, METHODS
+from catgrasp_jax.experiments.scoring import CAUSES
+from catgrasp_jax.plots.files import new_figure
 
 __all__ = ["markdown", "write_report"]
 
@@ -119,7 +116,8 @@ def _plot(result: dict, path: Path) -> None:
     name = result["experiment"]
     s = result["summary"]
     if name.startswith("leave_one_out") or name == "tool_transfer":
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        fig = new_figure(figsize=(11, 4))
+        axes = fig.subplots(1, 2)
         ax = axes[0]
         labels, better, equal, worse = [], [], [], []
         for by in ("outcome", "epsilon"):
@@ -145,7 +143,8 @@ def _plot(result: dict, path: Path) -> None:
         ax.set_ylabel("trial success rate on the true object")
         ax.set_title("success rate", fontsize=9)
     elif name == "placements":
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        fig = new_figure(figsize=(11, 4))
+        axes = fig.subplots(1, 2)
         ms = list(s["counts"])
         bottom = np.zeros(len(ms))
         for o, col in zip(
@@ -169,7 +168,8 @@ def _plot(result: dict, path: Path) -> None:
         rows = result["rows"]
         lb = [r for r in rows if r["solver"] == "lbfgs"]
         nm = [r for r in rows if r["solver"] == "nelder_mead"]
-        fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+        fig = new_figure(figsize=(13, 4))
+        axes = fig.subplots(1, 3)
         a = [r["log_objective"] for r in lb]
         b = [r["log_objective"] for r in nm]
         axes[0].scatter(b, a, s=14)
@@ -186,7 +186,6 @@ def _plot(result: dict, path: Path) -> None:
         return
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def write_report(result: dict, out_dir: str | Path, command: str) -> list[Path]:

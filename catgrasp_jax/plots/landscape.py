@@ -13,10 +13,10 @@ from collections.abc import Mapping, Sequence
 
 import jax
 import jax.numpy as jnp
-import matplotlib.pyplot as plt
 import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
+from matplotlib.axes import Axes
 
 from catgrasp_jax.objective import ObjectiveConfig, Scene, log_objective
 
@@ -73,7 +73,7 @@ def landscape_slice(
 
 
 def plot_slice(
-    ax: plt.Axes,
+    ax: Axes,
     a: np.ndarray,
     b: np.ndarray,
     values: np.ndarray,
@@ -101,7 +101,7 @@ def plot_slice(
     da, db = dof_to_display(a, dims[0]), dof_to_display(b, dims[1])
     mesh = ax.contourf(da, db, shown, levels=24, cmap="viridis")
     ax.contour(da, db, shown, levels=8, colors="k", linewidths=0.3, alpha=0.5)
-    plt.colorbar(mesh, ax=ax, fraction=0.046, pad=0.04, label="log f(X)")
+    ax.figure.colorbar(mesh, ax=ax, fraction=0.046, pad=0.04, label="log f(X)")
     if components is not None:
         comp = np.asarray(components)
         ax.scatter(

@@ -3,34 +3,36 @@
 Left: the whole view in the base frame (grey), the segmented object (dark), the table frame's axes
 (x red, y green, z blue) and the base frame's at its origin when it is near. Right, closer: the
 object, the pre-grasp -> grasp approach line, the grasp, pre-grasp and lift palm frames, and the
-open hand's outline at the grasp.
+open hand at the grasp when it is given. Equal axes in both panels.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from catgrasp_jax.plots.files import save_figure  # noqa: E402
-from catgrasp_jax.robot.observation import Observation  # noqa: E402
-from catgrasp_jax.robot.output import RobotGrasp  # noqa: E402
+from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.plots.files import new_figure, save_figure
+from catgrasp_jax.plots.hand_outline import draw_open_hand
+from catgrasp_jax.robot.observation import Observation
+from catgrasp_jax.robot.output import RobotGrasp
+from catgrasp_jax.sim.clearance import HandShape
 
 __all__ = ["plot_robot_grasp"]
 
 _AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 
 
-def _triad(ax, matrix: np.ndarray, length: float, label: str = "", lw: float = 2.0) -> None:
+def _triad(ax, matrix: np.ndarray, length: float, label: str = "", lw: float = 2.0, offset=(0.0, 0.0, 0.0)) -> None:
+    """The frame's axes (x red, y green, z blue); ``label`` at the origin moved by ``offset`` [m, plot
+    frame], so that the labels of nearby frames stay apart."""
     origin = matrix[:3, 3]
     for k in range(3):
         ax.quiver(*origin, *(length * matrix[:3, k]), color=_AXIS_COLOURS[k], linewidth=lw, arrow_length_ratio=0.2)
     if label:
-        ax.text(*(origin + 0.3 * length * (matrix[:3, 0] + matrix[:3, 1])), label, fontsize=8)
+        ax.text(*(origin + np.asarray(offset, dtype=float)), label, fontsize=8, ha="center", va="center",
+                bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8})  # fmt: skip
 
 
 def _limits(ax, centre: np.ndarray, span: float) -> None:
@@ -42,22 +44,25 @@ def _limits(ax, centre: np.ndarray, span: float) -> None:
     ax.set_zlabel("z [m]")
 
 
-def plot_robot_grasp(grasp: RobotGrasp, path: str | Path, observation: Observation | None = None) -> Path:
-    """Write the PNG to ``path`` and return it (the view: ``grasp.observation`` unless given)."""
+def plot_robot_grasp(
+    grasp: RobotGrasp, path: str | Path, observation: Observation | None = None, hand: HandShape | None = None
+) -> Path:
+    """Write the PNG to ``path`` and return it (the view: ``grasp.observation`` unless given; ``hand``:
+    the open hand to draw at the grasp, ``sim.category.simulated(model).hand_shape(spread)``)."""
     observation = observation if observation is not None else grasp.observation
     if observation is None:
-        raise ValueError("plot_robot_grasp needs the Observation the grasp was planned from")
+        raise CatgraspInputError("plot_robot_grasp needs the Observation the grasp was planned from")
     pts = observation.points_base
     obj = pts[observation.on_object]
     rest = pts[~observation.on_object]
-    fig = plt.figure(figsize=(12, 5.5))
+    fig = new_figure(figsize=(12, 5.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     ax.scatter(*rest[:: max(1, len(rest) // 6000)].T, s=0.5, color="0.7", depthshade=False, label="view")
     ax.scatter(*obj[:: max(1, len(obj) // 2000)].T, s=1.5, color="0.15", depthshade=False, label="object")
-    _triad(ax, grasp.table_to_base, 0.1, "table")
+    _triad(ax, grasp.table_to_base, 0.1, "table", offset=(0.0, 0.0, -0.05))
     centre = grasp.table_to_base[:3, 3]
     if np.linalg.norm(centre) < 1.5:
-        _triad(ax, np.eye(4), 0.1, "base")
+        _triad(ax, np.eye(4), 0.1, "base", offset=(0.0, 0.0, 0.06))
     if grasp.grasp is not None:
         _triad(ax, grasp.grasp.matrix, 0.05, lw=1.5)
     cam = observation.camera_to_base
@@ -73,13 +78,14 @@ def plot_robot_grasp(grasp: RobotGrasp, path: str | Path, observation: Observati
         pre, at, lift = grasp.pre_grasp.matrix, grasp.grasp.matrix, grasp.lift.matrix
         ax.plot(*np.stack([pre[:3, 3], at[:3, 3]]).T, color="tab:orange", lw=2, label="approach")
         ax.plot(*np.stack([at[:3, 3], lift[:3, 3]]).T, color="tab:purple", lw=2, ls="--", label="lift")
-        _triad(ax, pre, 0.03, "pre-grasp", lw=1.2)
-        _triad(ax, at, 0.04, "grasp")
-        _triad(ax, lift, 0.03, "lift", lw=1.2)
-        # the palm (8.4 cm across) as a square in its x-y plane
-        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * 0.042
-        square = at[:3, 3] + corners[:, :1] * at[:3, 0] + corners[:, 1:] * at[:3, 1]
-        ax.plot(*square.T, color="tab:blue", lw=1.5)
+        # each label beyond its frame, away from the other two: back along the approach, below, above
+        back = pre[:3, 3] - at[:3, 3]
+        back = 0.03 * back / max(float(np.linalg.norm(back)), 1e-9)
+        _triad(ax, pre, 0.03, "pre-grasp", lw=1.2, offset=back + np.array([0.0, 0.0, 0.01]))
+        _triad(ax, at, 0.04, "grasp", offset=(0.0, 0.0, -0.035))
+        _triad(ax, lift, 0.03, "lift", lw=1.2, offset=(0.0, 0.0, 0.03))
+        if hand is not None:
+            draw_open_hand(ax, hand, at, color="tab:blue", linewidth=1.4)
         title = (
             f"task {grasp.plan.task}: {grasp.status}, expected success {grasp.expected_success:.2f}, "
             f"spread {np.rad2deg(grasp.spread):.0f} deg"

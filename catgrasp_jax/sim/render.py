@@ -9,13 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import mujoco
 import numpy as np
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from catgrasp_jax.hand import barrett_spec, coupled_distal
-from catgrasp_jax.plots.files import save_figure
+from catgrasp_jax.plots.files import new_figure, save_figure
 from catgrasp_jax.sim.mujoco_backend import run_trial_steps
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import OUTCOME_NAMES, TrialConfig, make_schedule
@@ -130,7 +129,7 @@ def render_trial(
         "closed": traj.qpos[sched.close_steps // every - 1],
         end: traj.world_ends[worst],
     }
-    fig = plt.figure(figsize=(12, 4.4))
+    fig = new_figure(figsize=(12, 4.4))
     for k, (label, qpos) in enumerate(frames.items()):
         ax = fig.add_subplot(1, 3, k + 1, projection="3d")
         draw_state(ax, setup, qpos, title=label)
@@ -147,7 +146,7 @@ def render_hand(path: str | Path, spread: float = 0.0, flexions: tuple[float, ..
     spec, names = barrett_spec()
     m = spec.compile()
     d = mujoco.MjData(m)
-    fig = plt.figure(figsize=(4.2 * len(flexions), 4.4))
+    fig = new_figure(figsize=(4.2 * len(flexions), 4.4))
     for k, flex in enumerate(flexions):
         d.qpos[:] = m.qpos0
         for j in names.spread_joints:

@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import jax.numpy as jnp
-import matplotlib.pyplot as plt
 import numpy as np
 
+from catgrasp_jax.plots.files import new_figure
 from catgrasp_jax.sim.render import draw_state
 from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
@@ -93,7 +93,7 @@ def write_pictures(model: CategoryModel, out: str | Path) -> list[Path]:
         if not demos:
             continue
         setup = build_setup(obj)
-        fig = plt.figure(figsize=(4.2 * len(demos), 4.4))
+        fig = new_figure(figsize=(4.2 * len(demos), 4.4))
         for j, d in enumerate(demos):
             hand7 = pose_to_qpos7(jnp.asarray(d.theta, jnp.float32))
             obj7 = jnp.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
@@ -111,6 +111,5 @@ def write_pictures(model: CategoryModel, out: str | Path) -> list[Path]:
         fig.tight_layout()
         path = out / f"{obj.name}.png"
         fig.savefig(path, dpi=90)
-        plt.close(fig)
         paths.append(path)
     return paths
