@@ -9,7 +9,7 @@ Steps (metres, kilograms):
 3. repair: merge duplicate vertices, drop degenerate faces, fix winding and normals. Holes are not
    filled: a downloaded mug is often one open surface, and closing its rim would put a lid on it.
    A mesh that is still open is rendered, sampled and registered as it is (``GraspObject.surface``);
-4. object frame (DESIGN.md): ``up`` (the mesh's axis that points up, "z" by default; "y" for the
+4. object frame (docs/design.md): ``up`` (the mesh's axis that points up, "z" by default; "y" for the
    many exports with y up) turned onto +z, resting on z = 0 (its lowest point), origin at the centre
    of its footprint (the xy bounding-box centre of the points within 5 mm of the table); the same
    rule for every mesh of a category, so that one task rule (``training.tasks.BoxSeed``) fits all;
@@ -39,9 +39,10 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from catgrasp_jax.errors import CatgraspInputError, CatgraspWarning
+from catgrasp_jax.errors import CatgraspFileNotFoundError, CatgraspInputError, CatgraspWarning
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object
 from catgrasp_jax.processes import WorkerFailed, call_isolated
+from catgrasp_jax.progress import stage
 
 __all__ = ["MASS_RANGES", "decompose", "import_mesh", "load_mesh", "normalise_mesh", "voxel_mass_properties"]
 
@@ -66,7 +67,7 @@ def load_mesh(path: str | Path) -> trimesh.Trimesh:
     """Read a triangle mesh (OBJ/STL/PLY/... as trimesh reads) with clear errors."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"mesh file {path} does not exist")
+        raise CatgraspFileNotFoundError(f"mesh file {path} does not exist")
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for unreadable files
@@ -103,8 +104,8 @@ def normalise_mesh(
     if scale is None:
         if extent > MAX_EXTENT_M:
             raise CatgraspInputError(
-                f"{source}: largest extent {extent:g} is over {MAX_EXTENT_M} m; it looks like millimetres. "
-                "Pass scale=0.001 (metres are the unit everywhere here)"
+                f"{source}: largest extent {extent:g} is over {MAX_EXTENT_M} m; it looks like millimetres: give "
+                "`--scale 0.001` (Python: scale=0.001); metres are the unit everywhere here"
             )
         scale = 1.0
     if not (np.isfinite(scale) and scale > 0):
@@ -280,7 +281,8 @@ def import_mesh(
         raise CatgraspInputError(f"{label}: the mesh encloses no volume to take a mass from; give mass=")
     ratio = 1.0 if mass is None else mass / closed_mass  # a stated mass: the density scaled to it
     density *= ratio
-    pieces, method = _collision_pieces(mesh, label, threshold, max_pieces, max_vertices, seed, fast)
+    with stage(f"{label}: convex decomposition (CoACD; a minute or two for a detailed mesh)"):
+        pieces, method = _collision_pieces(mesh, label, threshold, max_pieces, max_vertices, seed, fast)
     prims = [Primitive("mesh", np.zeros(3), np.zeros(3), vertices=v) for v in pieces]
     params = {
         "scale": float(scale or 1.0),

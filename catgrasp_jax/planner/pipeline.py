@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-import time
+import functools
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import closing, contextmanager
+from contextlib import closing
 
 import jax
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.optimize import Bounds, MultistartResult, solve
+from catgrasp_jax.perception.cloud_io import frame_hints
 from catgrasp_jax.perception.fanout import check_viewpoints, register_chunks
 from catgrasp_jax.perception.registration import Fit
 from catgrasp_jax.planner.baseline import best_singles
@@ -26,6 +27,7 @@ from catgrasp_jax.planner.config import (
 )
 from catgrasp_jax.planner.mixture import build_mixtures
 from catgrasp_jax.planner.record import Plan
+from catgrasp_jax.progress import stage
 from catgrasp_jax.sharding import pad_leading, scene_mesh
 from catgrasp_jax.sim.category import SimulatedCategory, simulated
 from catgrasp_jax.training.store import CategoryModel
@@ -118,7 +120,9 @@ def plan_batch(
         )
     plans: list[Plan] = []
     with closing(registered):  # stage 1 (perception.fanout), one chunk ahead
-        for span, (chunk_fits, seconds) in zip(spans, registered, strict=True):
+        for span in spans:
+            with stage("registration"):  # the notice only: the registration reports its own seconds
+                chunk_fits, seconds = next(registered)
             timings["registration"] = timings.get("registration", 0.0) + seconds
             plans += _plan_chunk(clouds[span], chunk_fits, workspaces[span], model, task, config, sim, timings)
     share = {k: v / len(clouds) for k, v in timings.items()} if len(clouds) > 1 else timings
@@ -139,7 +143,7 @@ def _plan_chunk(
 ) -> list[Plan]:
     """Stages 2-5 for the registered clouds of one chunk; each stage's seconds added to ``timings``."""
     mesh = _mesh(config, len(clouds))
-    timed = _timer(timings)
+    timed = functools.partial(stage, timings=timings)
     with timed("mixture"):  # stage 2 (Eq. 2)
         mixtures = build_mixtures(model, all_fits, objective_config(model, config))
     with timed("optimisation"):  # stage 3 (§3.3, optimize.solve)
@@ -168,7 +172,7 @@ def _plan_chunk(
         status, reason = verdict(cands[chosen], rule, config)
         score = membership(all_fits[s])
         success = float(np.minimum(1.0, scale * cands[chosen].stability))  # NaN stays NaN
-        if refusal := membership_refusal(score, threshold, model.category):
+        if refusal := membership_refusal(score, threshold, model.category, frame_hints(clouds[s])):
             status, reason = STATUSES[1], refusal
             success = float("nan")  # the models it was validated on are not this object's kind
         plans.append(
@@ -200,16 +204,6 @@ def _spans(count: int, chunk: int | None) -> list[slice]:
     """The chunks of ``count`` clouds, ``chunk`` at a time (None: one chunk)."""
     size = count if chunk is None else chunk
     return [slice(i, min(i + size, count)) for i in range(0, count, size)]
-
-
-def _timer(timings: dict[str, float]):
-    @contextmanager
-    def timed(stage: str):
-        t0 = time.perf_counter()
-        yield
-        timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
-
-    return timed
 
 
 def _workspaces(workspaces: list[Workspace | None] | None, config: PlannerConfig, count: int) -> list[Workspace | None]:
