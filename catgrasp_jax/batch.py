@@ -18,6 +18,10 @@ No scene is lost and none is done twice:
 * a scene's result is written atomically (``scenes/<name>.json``, temporary file + rename) as soon as
   its batch is planned; a rerun with the same ``out`` skips every scene that has a result (errors
   too, unless ``retry_failed``), so a stopped batch resumes where it stopped;
+* each result carries the key of what made it (``plan_key``: the task, the model's files, the
+  planner's settings that change a plan, the table removal, the package version) and the scene
+  file's size and modification time: a rerun with another task, model or setting, or over a changed
+  cloud file, plans that scene again instead of keeping a result of other inputs;
 * a bad file or a failed registration is recorded as ``{"status": "error", "stage", "reason"}``
   and the batch goes on; a registration whose best model explains less than
   ``min_inlier_fraction`` of the observed points is recorded as a registration failure;
@@ -30,7 +34,9 @@ each grasp, and gives the wall time and scenes/s of this run.
 
 from __future__ import annotations
 
+import dataclasses
 import glob as globlib
+import hashlib
 import json
 import os
 import time
@@ -43,7 +49,7 @@ import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 
-__all__ = ["CLOUD_SUFFIXES", "BatchSummary", "run_batch", "scene_files", "scene_names"]
+__all__ = ["CLOUD_SUFFIXES", "BatchSummary", "plan_key", "run_batch", "scene_files", "scene_names"]
 
 #: Files a scene directory is searched for (``perception.load_cloud`` reads them).
 CLOUD_SUFFIXES = (".npy", ".ply", ".pcd", ".xyz", ".txt")
@@ -166,14 +172,46 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def _result_done(path: Path, retry_failed: bool) -> bool:
+#: ``PlannerConfig`` fields that change how fast a batch is planned, never which plans come out.
+_SPEED_FIELDS = {"workers": 0, "chunk": None, "devices": 0, "trial_batch": None}
+
+
+def plan_key(model_dir: str | Path, task: str, config, segment: bool, min_inlier_fraction: float) -> str:
+    """A digest of everything that makes a scene's plan besides its cloud: the package version, the
+    task, the model's files (``model.json``, ``arrays.npz``), the ``PlannerConfig`` (less the fields
+    that only change the speed: workers, chunk, devices, trial_batch), the table removal and the
+    registration-failure bound. Two runs with the same key plan a cloud the same way."""
+    from catgrasp_jax import __version__
+
+    digest = hashlib.sha256()
+    for name in ("model.json", "arrays.npz"):
+        file = Path(model_dir) / name
+        digest.update(file.read_bytes() if file.exists() else b"")
+    settings = dataclasses.replace(config, **_SPEED_FIELDS)
+    for part in (__version__, task, repr(settings), repr(bool(segment)), repr(float(min_inlier_fraction))):
+        digest.update(b"\0" + part.encode())
+    return digest.hexdigest()[:20]
+
+
+def _file_stamp(path: Path) -> list[int]:
+    """The scene file's size and modification time [ns]: a cloud rewritten under the same name is new."""
+    stat = path.stat()
+    return [int(stat.st_size), int(stat.st_mtime_ns)]
+
+
+def _result_done(path: Path, key: str, stamp: list[int], retry_failed: bool) -> bool:
+    """Whether the result at ``path`` stands: made with this ``key`` from this version of the file,
+    and a plan (ok or refused) or, unless ``retry_failed``, an error."""
     if not path.exists():
         return False
     try:
-        status = json.loads(path.read_text()).get("status")
+        data = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return False  # a foreign or damaged file: plan the scene again
-    return status == "ok" or (status == "error" and not retry_failed)
+    if data.get("key") != key or data.get("source_stamp") != stamp:
+        return False  # made with another task, model, setting or version, or from an older file
+    status = data.get("status")
+    return status in ("ok", "refused") or (status == "error" and not retry_failed)
 
 
 def _ray_init(address: str | None, num_cpus: int | None) -> bool:
@@ -241,15 +279,19 @@ def run_batch(
     out = Path(out)
     result_dir = out / "scenes"
     result_dir.mkdir(parents=True, exist_ok=True)
+    key = plan_key(model_dir, task, config, segment, min_inlier_fraction)
+    stamps = {n: _file_stamp(f) for n, f in zip(names, files, strict=True)}
     todo = [
-        (n, f) for n, f in zip(names, files, strict=True) if not _result_done(result_dir / f"{n}.json", retry_failed)
+        (n, f)
+        for n, f in zip(names, files, strict=True)
+        if not _result_done(result_dir / f"{n}.json", key, stamps[n], retry_failed)
     ]
     t_start = time.perf_counter()
     planned = failed = 0
     errors: dict[str, str] = {}
 
     def record(name: str, path: Path, data: dict) -> None:
-        data = {"scene": name, "source": str(path), "task": task, **data}
+        data = {"scene": name, "source": str(path), "source_stamp": stamps[name], "key": key, "task": task, **data}
         _write_json(result_dir / f"{name}.json", data)
 
     def record_error(name: str, path: Path, stage: str, reason: str) -> None:
@@ -278,7 +320,7 @@ def run_batch(
                 record_error(name, path, "planning", f"{type(p).__name__}: {p}")
             else:
                 planned += 1
-                record(name, path, {"status": "ok", **p.to_json()})
+                record(name, path, p.to_json())
         buffer.clear()
 
     started = False
@@ -339,7 +381,7 @@ def _summarise(result_dir: Path, names, total, planned, skipped, failed, seconds
             continue
         data = json.loads(path.read_text())
         status[data["status"]] = status.get(data["status"], 0) + 1
-        if data["status"] == "ok":
+        if data["status"] in ("ok", "refused"):
             rules[data["rule"]] = rules.get(data["rule"], 0) + 1
     return BatchSummary(total, planned, skipped, failed, seconds, status, rules, errors)
 

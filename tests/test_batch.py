@@ -51,6 +51,7 @@ def _kill_one_worker(found: list, stop: threading.Event) -> None:
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_batch_survives_a_killed_worker_records_errors_and_resumes(tmp_path):
     from catgrasp_jax.batch import run_batch
@@ -81,7 +82,7 @@ def test_batch_survives_a_killed_worker_records_errors_and_resumes(tmp_path):
     assert "at least 50" in results["tiny"]["reason"]
     for k in range(6):
         r = results[f"view_{k:02d}"]
-        assert r["status"] == "ok" and len(r["pose"]) == 6 and len(r["fits"]) == 7 and r["task"] == "top"
+        assert r["status"] == "ok" and len(r["grasp"]["pose"]) == 6 and len(r["fits"]) == 7 and r["task"] == "top"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == {"ok": 6, "error": 2} and summary["task"] == "top"
     assert "| ok | 6 |" in (out / "summary.md").read_text()
@@ -91,10 +92,15 @@ def test_batch_survives_a_killed_worker_records_errors_and_resumes(tmp_path):
     s2 = run_batch(default_model_path("mug"), scene_dir, "top", out, config, batch_size=4, num_cpus=2, progress=False)
     assert (s2.planned, s2.failed, s2.skipped) == (1, 0, 7)
     after = json.loads((out / "scenes" / "view_03.json").read_text())
-    np.testing.assert_allclose(after["pose"], before["pose"], atol=1e-4)
+    np.testing.assert_allclose(after["grasp"]["pose"], before["grasp"]["pose"], atol=1e-4)
     # Nothing left to do: no Ray started, the summary still counts every result.
     s3 = run_batch(default_model_path("mug"), scene_dir, "top", out, config, progress=False)
     assert (s3.planned, s3.skipped, s3.status["ok"]) == (0, 8, 6)
+    # Another task on the same out: every scene is planned again, and every record is of that task.
+    s4 = run_batch(default_model_path("mug"), scene_dir, "side", out, config, num_cpus=2, progress=False)
+    assert (s4.planned, s4.skipped) == (6, 0)
+    again = [json.loads(p.read_text()) for p in (out / "scenes").glob("*.json")]
+    assert {r["task"] for r in again} == {"side"} and json.loads((out / "summary.json").read_text())["task"] == "side"
 
 
 def test_scene_discovery_and_bad_arguments(tmp_path):
@@ -117,3 +123,46 @@ def test_scene_discovery_and_bad_arguments(tmp_path):
         run_batch(default_model_path("mug"), tmp_path / "a", "pour", tmp_path / "out")
     with pytest.raises(CatgraspInputError, match="batch_size"):
         run_batch(default_model_path("mug"), tmp_path / "a", "top", tmp_path / "out", batch_size=0)
+
+
+def test_a_result_stands_only_for_the_inputs_that_made_it(tmp_path):
+    """A rerun on the same ``out`` with another task, model, setting or cloud file plans the scene
+    again: the result's key names what made it (on 3ba32b7 a rerun with another task kept every
+    scene file of the old task while the summary named the new one)."""
+    import dataclasses
+
+    from catgrasp_jax.batch import _file_stamp, _result_done, plan_key
+    from catgrasp_jax.data import default_model_path
+    from catgrasp_jax.planner import PlannerConfig
+
+    mug, bottle = default_model_path("mug"), default_model_path("bottle")
+    config = PlannerConfig()
+    key = plan_key(mug, "top", config, False, 0.3)
+    assert key == plan_key(mug, "top", PlannerConfig(), False, 0.3)  # deterministic
+    others = [
+        plan_key(mug, "side", config, False, 0.3),
+        plan_key(bottle, "top", config, False, 0.3),
+        plan_key(mug, "top", PlannerConfig(density="gaussian"), False, 0.3),
+        plan_key(mug, "top", PlannerConfig(validate=False), False, 0.3),
+        plan_key(mug, "top", config, True, 0.3),
+        plan_key(mug, "top", config, False, 0.5),
+    ]
+    assert key not in others and len(set(others)) == len(others)
+    # The fields that only change the speed keep the key.
+    assert key == plan_key(mug, "top", dataclasses.replace(config, workers=3, chunk=8, trial_batch=64), False, 0.3)
+
+    cloud = tmp_path / "view.npy"
+    np.save(cloud, np.zeros((60, 3)))
+    stamp = _file_stamp(cloud)
+    result = tmp_path / "view.json"
+    for status, done in (("ok", True), ("refused", True), ("error", True)):
+        result.write_text(json.dumps({"status": status, "key": key, "source_stamp": stamp}))
+        assert _result_done(result, key, stamp, retry_failed=False) is done
+    assert not _result_done(result, key, stamp, retry_failed=True)  # an error, retried
+    result.write_text(json.dumps({"status": "ok", "key": key, "source_stamp": stamp}))
+    assert not _result_done(result, others[0], stamp, retry_failed=False)  # another task
+    result.write_text(json.dumps({"status": "ok", "task": "top"}))  # a result of an older version: no key
+    assert not _result_done(result, key, stamp, retry_failed=False)
+    time.sleep(0.01)
+    np.save(cloud, np.ones((70, 3)))  # the cloud file rewritten under the same name
+    assert _file_stamp(cloud) != stamp
