@@ -87,8 +87,8 @@ def test_coverage_counts_the_seen_surface_the_cloud_explains():
     assert np.isnan(score) and best == -1
 
 
-def test_the_planner_refuses_a_box_and_plans_a_novel_mug():
-    model = default_model("mug")
+def test_the_planner_refuses_a_box_and_plans_a_novel_mug(mug_model):
+    model = mug_model
     threshold = membership_threshold(model, PlannerConfig())
     assert threshold == model.info["min_membership"] and 0.5 <= threshold < 1.0
     mug = make_case(make_object("mug", 900), seed=5)
@@ -106,6 +106,12 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug():
     assert p_box.reason.startswith("no model fits") and "not a mug" in p_box.reason
     data = p_box.to_json()
     assert data["membership"] == pytest.approx(p_box.membership) and data["membership_threshold"] == threshold
+    # A refused plan carries no pose to execute (on 3ba32b7 its JSON had the pose at the top level):
+    # "grasp" is null and what was inspected is under "inspected".
+    assert data["grasp"] is None and "pose" not in data
+    assert data["inspected"]["pose"] == pytest.approx(p_box.pose.tolist()) and "spread" in data["inspected"]
+    ok = p_mug.to_json()
+    assert ok["grasp"]["pose"] == pytest.approx(p_mug.pose.tolist()) and ok["grasp"] == ok["inspected"]
     assert all(0.0 <= f["explained"] <= 1.0 for f in data["fits"])
     # coverage only where it can decide the score: the models in order of explained until none can beat it
     covered = [f for f in data["fits"] if f["coverage"] is not None]

@@ -84,6 +84,7 @@ def mug_models():
     return [m.sample_surface(3000, seed=0) for m in default_set("mug")]
 
 
+@pytest.mark.slow
 def test_self_registration_within_1cm_10deg(mug_models):
     """Each default mug registered to its own noisy partial view (20 views) lands within 1 cm and 10
     degrees in >= 90 % of the views, and its epsilon is the lowest of the category in most."""
@@ -152,6 +153,7 @@ def test_jax_registration_matches_the_numpy_path(mug_models):
         register_many(clouds, default_model("mug"), RegistrationParams(), device="gpu")
 
 
+@pytest.mark.slow
 def test_jax_registration_host_work_on_the_pool_gives_the_same_fits():
     """The JAX path's host work per cloud (check, down-sampling, coverages) on a pool of two processes:
     the fits equal the serial host work's exactly; a bad cloud's error comes back through the pool
@@ -177,6 +179,7 @@ def test_jax_registration_host_work_on_the_pool_gives_the_same_fits():
         fanout.register_many(millimetres, model, params, workers=2, device="jax")
 
 
+@pytest.mark.slow
 def test_jax_registration_coverages_go_out_one_device_chunk_at_a_time(mug_models):
     """``register_batch`` hands each device chunk's fits to the mapper as soon as that chunk is back
     (the host's coverages beside the device's next chunk): the observe call takes every cloud, then one
@@ -248,7 +251,7 @@ def test_bad_clouds_fail_clearly(tmp_path):
         validate_cloud(cm, size_range=(0.03, 0.3))
     with pytest.raises(CatgraspInputError, match="not metres, or more than the object"):
         validate_cloud(cm / 10.0, size_range=(0.03, 0.3))  # 0.9 m: no unit makes it a mug
-    with pytest.raises(FileNotFoundError, match="does not exist"):
+    with pytest.raises(CatgraspInputError, match="does not exist"):  # a FileNotFoundError too
         load_cloud(tmp_path / "none.ply")
     (tmp_path / "junk.npy").write_text("not numpy")
     with pytest.raises(CatgraspInputError, match="junk.npy"):
@@ -256,6 +259,39 @@ def test_bad_clouds_fail_clearly(tmp_path):
     (tmp_path / "c.obj").write_text("v 0 0 0\n")
     with pytest.raises(CatgraspInputError, match="unknown cloud format"):
         load_cloud(tmp_path / "c.obj")
+
+
+def test_empty_and_foreign_ply_files_get_one_line_and_no_parser_noise(tmp_path, capfd):
+    """On 3ba32b7 an empty .ply printed open3d's parser errors (RPly, "Read PLY failed") before ours."""
+    (tmp_path / "empty.ply").write_text("")
+    (tmp_path / "text.ply").write_text("x y z\n0 0 0\n")
+    (tmp_path / "empty.pcd").write_bytes(b"")
+    for name, words in (("empty.ply", "is empty"), ("text.ply", "not a PLY file"), ("empty.pcd", "is empty")):
+        with pytest.raises(CatgraspInputError, match=words):
+            load_cloud(tmp_path / name)
+    out, err = capfd.readouterr()
+    assert "RPly" not in out + err and "Open3D" not in out + err
+
+
+def test_what_the_coordinates_say_against_the_table_frame():
+    """A cloud in the wrong frame gets the likely cause named (on 3ba32b7: "not a mug", or a Python
+    function for a table the command line removes with --segment)."""
+    from catgrasp_jax.perception.cloud_io import frame_hints
+    from catgrasp_jax.perception.views import partial_view
+
+    view = partial_view(make_object("mug", 201), np.zeros(6), seed=1)
+    mug = view.points[view.on_object]
+    assert frame_hints(mug) == []  # the table frame: nothing to say
+    to_camera = np.linalg.inv(view.camera.pose)
+    in_camera = mug @ to_camera[:3, :3].T + to_camera[:3, 3]
+    assert "camera-frame" in frame_hints(in_camera)[0] and "--camera-to-base" in frame_hints(in_camera)[0]
+    y_up = mug[:, [0, 2, 1]] * [1.0, 1.0, -1.0]
+    assert "up axis" in frame_hints(y_up)[0]
+    with pytest.raises(CatgraspInputError, match="still holds the table: remove it with `--segment`"):
+        validate_cloud(view.points, size_range=(0.03, 0.4))
+    everything_in_camera = view.points @ to_camera[:3, :3].T + to_camera[:3, 3]
+    with pytest.raises(CatgraspInputError, match="camera-frame cloud"):
+        validate_cloud(everything_in_camera, size_range=(0.03, 0.4))
 
 
 def test_numpy_voxel_down_sample_matches_open3d():

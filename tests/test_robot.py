@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.errors import CatgraspInputError, CatgraspWarning
 from catgrasp_jax.geometry import inverse, matrix_to_quaternion, pose_to_matrix, quaternion_to_matrix
 from catgrasp_jax.perception.depth import Intrinsics, depth_to_points, touches_border
 from catgrasp_jax.robot.frames import parse_transform, plane_in_frame, table_frame
@@ -15,13 +15,6 @@ from catgrasp_jax.workspace import Workspace
 # The robot's base: the table frame (world) seen from a base 60 cm away, turned 0.3 rad, table 2 cm up.
 BASE_FROM_WORLD = np.asarray(pose_to_matrix(np.array([0.6, -0.1, 0.02, 0.0, 0.0, 0.3]), np))
 MUG_POSE = np.array([0.02, -0.01, 0.0, 0.0, 0.0, 0.7])
-
-
-@pytest.fixture(scope="module")
-def mug_model():
-    from catgrasp_jax.data import default_model
-
-    return default_model("mug")
 
 
 @pytest.fixture(scope="module")
@@ -86,13 +79,22 @@ def test_parse_transform_forms_agree_and_bad_ones_are_refused():
     np.testing.assert_allclose(parse_transform(m.tolist()), m, atol=1e-15)
     np.testing.assert_allclose(as_lists, m, atol=1e-12)
     np.testing.assert_allclose(as_ros, m, atol=1e-12)
+    # A 3x4 [R | t] is the same transform (on 3ba32b7 it was refused).
+    np.testing.assert_array_equal(parse_transform(m[:3].tolist()), m)
+    # A quaternion a little off unit length (rounded digits) is normalised with a warning; far off, refused
+    # (on 3ba32b7 any non-unit quaternion was used silently).
+    with pytest.warns(CatgraspWarning, match="normalised"):
+        rounded = parse_transform({"position": m[:3, 3].tolist(), "orientation": (q * 1.004).tolist()})
+    np.testing.assert_allclose(rounded, m, atol=1e-12)
+    with pytest.raises(CatgraspInputError, match="unit quaternion"):
+        parse_transform({"position": [0, 0, 0], "orientation": [0.0, 0.0, 0.0, 2.0]})
     bad = [
         (np.eye(3).tolist(), "4x4"),
         ([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]], "bottom row"),
         ((np.diag([1.0, 1.0, -1.0, 1.0])).tolist(), "not a rotation"),
         ((2.0 * np.eye(4)).tolist(), "bottom row"),
         ([[float("nan")] * 4] * 4, "non-finite"),
-        ({"position": [0, 0, 0], "orientation": [0, 0, 0, 0]}, "zero quaternion"),
+        ({"position": [0, 0, 0], "orientation": [0, 0, 0, 0]}, "unit quaternion"),
         ({"position": [0, 0, 0]}, "orientation"),
         ({"position": [0, 0, 0, 1], "orientation": [0, 0, 0, 1]}, "3 finite"),
     ]
@@ -163,6 +165,7 @@ def test_intrinsics_from_json_and_ros_camera_info():
     np.testing.assert_allclose(plain.matrix, np.array([[525.0, 0, 319.5], [0, 526.0, 239.5], [0, 0, 1]]))
     for bad, words in (
         ({"fx": 500.0}, "fx, fy, cx, cy"),
+        ({"fx": 500.0, "fy": 500.0}, "missing cx, cy"),  # on 3ba32b7: "not numbers"
         ({"fx": -1.0, "fy": 500.0, "cx": 1.0, "cy": 1.0}, "> 0"),
         ({"fx": float("nan"), "fy": 500.0, "cx": 1.0, "cy": 1.0}, "finite"),
         ({"K": [1, 2, 3]}, "9 numbers"),
@@ -206,6 +209,21 @@ def test_observation_refuses_what_is_not_a_table_top_view(robot_view):
     tilted[:3, :3] = np.asarray(pose_to_matrix(np.array([0, 0, 0, 0.9, 0, 0]), np))[:3, :3] @ tilted[:3, :3]
     with pytest.raises(CatgraspInputError, match="camera_to_base"):
         observe_depth(robot_view["depth_mm"], robot_view["intrinsics"], tilted)
+    # A wrong focal length tilts the table too: the error names the intrinsics beside camera_to_base
+    # (on 3ba32b7 it blamed camera_to_base alone), and a wrong fx no longer reads as millimetres.
+    intr = robot_view["intrinsics"]
+    wrong = Intrinsics(100.0, 100.0, intr.cx, intr.cy, intr.width, intr.height)
+    with pytest.warns(CatgraspWarning, match="field of view"), pytest.raises(CatgraspInputError) as info:
+        observe_depth(robot_view["depth_mm"], wrong, cam_to_base)
+    assert "camera_to_base" in str(info.value) and "check fx and fy" in str(info.value)
+    # fx = 1 px stretches the view 500-fold sideways: on 3ba32b7 "it looks like millimetres"; the
+    # depth along the optical axis is right, so the unit check passes and the warning names fx.
+    squeezed = Intrinsics(1.0, intr.fy, intr.cx, intr.cy, intr.width, intr.height)
+    with pytest.warns(CatgraspWarning, match="check fx and fy"):
+        try:
+            observe_depth(robot_view["depth_mm"], squeezed, cam_to_base)
+        except CatgraspInputError as exc:
+            assert "millimetres" not in str(exc)
     # the object cut by the image border: keep only the image's left part up to the mug's middle
     depth = robot_view["depth_mm"].copy()
     cols = np.nonzero(np.any(depth > 0, axis=0))[0]
@@ -257,6 +275,7 @@ def test_robot_grasp_json_mirrors_pose_stamped(robot_plan):
     assert {"decode", "segment", "registration", "validation", "total"} <= set(data["timings"])
 
 
+@pytest.mark.slow
 def test_workspace_box_and_cone_bound_the_solver_and_the_checks(mug_model, robot_view, robot_plan):
     from catgrasp_jax.robot.planning import plan_robot
 
@@ -328,6 +347,7 @@ def test_workspace_in_another_frame_and_its_solver_bounds():
             Workspace.make(*args)
 
 
+@pytest.mark.slow
 def test_approach_cone_penalty_is_zero_inside_and_steers_the_solver():
     from catgrasp_jax.optimize import Bounds, approach_penalty, solve
     from catgrasp_jax.testing.synthetic import synthetic_scenes
@@ -364,6 +384,7 @@ def test_lazy_validation_chooses_what_validating_all_chooses(mug_model, robot_pl
     assert unvalidated.rule == "objective (not validated)" and not any(c.validated_on for c in unvalidated.candidates)
 
 
+@pytest.mark.slow
 def test_the_same_view_gets_the_same_plan_bit_for_bit_in_separate_processes(tmp_path, robot_view):
     """Table plane, segmentation, registration, solve and validation are deterministic for a seed:
     two fresh interpreters (run side by side) plan one depth image to identical bytes."""

@@ -195,6 +195,14 @@ def test_malformed_requests_get_a_4xx_one_line_and_the_server_stays_up(server, v
     assert b" 413 " in status_line and "error" in json.loads(rest.split(b"\r\n\r\n", 1)[1])
     with urllib.request.urlopen(server["url"] + "/health", timeout=30) as response:
         assert response.status == 200
+    # An unknown path or method answers in the same shape (on 3ba32b7: FastAPI's {"detail": ...}).
+    for method, path, expected in (("GET", "/nothing", 404), ("GET", "/plan", 405), ("DELETE", "/health", 405)):
+        request = urllib.request.Request(server["url"] + path, method=method)
+        with pytest.raises(urllib.error.HTTPError) as info:
+            urllib.request.urlopen(request, timeout=30)
+        answer = json.loads(info.value.read())
+        assert info.value.code == expected and set(answer) == {"error"} and path in answer["error"], answer
+    assert "POST" in info.value.headers.get("allow", "") or "GET" in info.value.headers.get("allow", "")
     status, answer = _post(server["url"], json.dumps(good).encode())
     assert status == 200 and answer["status"] == "ok"
 
@@ -282,3 +290,12 @@ def test_serve_command_starts_answers_health_and_stops(tmp_path):
     bad = subprocess.run(cmd[:5] + [str(tmp_path / "missing"), "--port", str(port)], env=env, capture_output=True,
                          text=True, timeout=120)  # fmt: skip
     assert bad.returncode == 2 and "catgrasp: error:" in bad.stderr
+    # A port in use: refused before the models are loaded and warmed up, with the bad-input exit code
+    # (on 3ba32b7 it failed after the warm-up, with exit 3, the refusal code).
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        taken = cmd[:6] + ["--port", str(busy.getsockname()[1])]  # warm-up on
+        bad = subprocess.run(taken, env=env, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "cannot listen on 127.0.0.1" in bad.stderr, bad.stderr[-2000:]
+    assert "warmed up" not in bad.stderr

@@ -104,6 +104,7 @@ def test_never_replaces_what_is_not_a_store(tmp_path):
     assert load_model(save_model(model, tmp_path / "empty")).category == "mug"  # an empty folder is fine
 
 
+@pytest.mark.slow
 def test_round_trip_of_an_imported_mesh_object(tmp_path):
     mesh = make_object("mug", 2).mesh
     obj = import_mesh(mesh, name="scan", fast=True)
@@ -128,8 +129,15 @@ def test_an_open_surface_survives_the_store(tmp_path):
 
 
 def test_bad_stores_fail_clearly(tmp_path):
-    with pytest.raises(FileNotFoundError, match="catgrasp train"):
+    from catgrasp_jax.errors import CatgraspFileNotFoundError
+
+    with pytest.raises(CatgraspFileNotFoundError, match="catgrasp train"):  # a FileNotFoundError too
         load_model(tmp_path / "nothing")
+    # A folder that is no model at all is named so (on 3ba32b7: "model.json is missing; the store is incomplete").
+    (tmp_path / "scans").mkdir()
+    with pytest.raises(CatgraspInputError, match="is not a category model directory") as info:
+        load_model(tmp_path / "scans")
+    assert "incomplete" not in str(info.value) and "catgrasp train" in str(info.value)
     path = save_model(_model(), tmp_path / "m")
     meta = json.loads((path / "model.json").read_text())
 

@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from catgrasp_jax.errors import CatgraspInputError, CatgraspWarning
+from catgrasp_jax.errors import CatgraspFileNotFoundError, CatgraspInputError, CatgraspWarning
 
 __all__ = [
+    "frame_hints",
     "MIN_POINTS",
     "OBJECT_EXTENT_M",
     "load_cloud",
@@ -82,11 +83,50 @@ def validate_cloud(
                 f"{source}: the cloud spans {extent:g} units and an object of this kind {lo:g}-{hi:g} m: it "
                 f"looks like {name}, not metres ({how})"
             )
+        hints = frame_hints(points)
+        if table_in_cloud(points)[0]:
+            cause = "it still holds the table: remove it with `--segment` (Python: perception.segment_object)"
+        elif hints:
+            cause = "; ".join(hints)
+        else:
+            cause = (
+                "not metres, or more than the object: remove the table and the background (`--segment`; "
+                "Python: perception.segment_object)"
+            )
         raise CatgraspInputError(
-            f"{source}: the cloud spans {extent:g} m, an object of this kind {lo:g}-{hi:g} m: not metres, or "
-            "more than the object (remove the table and the background: perception.segment_object)"
+            f"{source}: the cloud spans {extent:g} m, an object of this kind {lo:g}-{hi:g} m: {cause}"
         )
     return points
+
+
+#: How far below the table plane (z = 0) a table-frame cloud's points may reach: the sensor's noise.
+BELOW_TABLE_M = 0.02
+#: How high above the table a table-frame object's lowest observed point may be: a rest (the shipped
+#: tools lie 15 cm up) plus an occluded base.
+ABOVE_TABLE_M = 0.3
+
+
+def frame_hints(points: np.ndarray) -> list[str]:
+    """What the coordinates of an (N, 3) cloud say against the table frame the planner expects (z up,
+    the table top at z = 0, the object standing on it): likely causes for a clear message, or [].
+
+    * the lowest points far above the table and every z positive: a camera-frame cloud (z is depth);
+    * points well below the table: another up axis (a y-up export) or another frame.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    z_low = float(np.percentile(points[:, 2], 2))
+    hints = []
+    if z_low > ABOVE_TABLE_M:
+        hints.append(
+            f"its lowest points are {z_low:.2f} m above the table plane z = 0: a camera-frame cloud? give "
+            "`--camera-to-base` with it (Python: robot.plan_robot), or transform it into the table frame"
+        )
+    elif z_low < -BELOW_TABLE_M:
+        hints.append(
+            f"its points reach {-z_low:.2f} m below the table plane z = 0: is its up axis z (a y-up export needs "
+            "turning) and is it in the table frame?"
+        )
+    return hints
 
 
 def table_in_cloud(points: np.ndarray) -> tuple[bool, float]:
@@ -108,13 +148,28 @@ def table_in_cloud(points: np.ndarray) -> tuple[bool, float]:
     return spread(points[low, :2]) > TABLE_SPREAD * (spread(rest) if len(rest) >= 10 else 0.0), share
 
 
+def _check_header(path: Path, suffix: str) -> None:
+    """Refuse an empty file or one without a PLY / PCD header before open3d's parser sees it (it prints
+    its own errors to the terminal and returns no points)."""
+    with open(path, "rb") as f:
+        head = f.read(256)
+    if not head.strip():
+        raise CatgraspInputError(f"{path}: the file is empty")
+    if suffix == ".ply" and not head.startswith(b"ply"):
+        raise CatgraspInputError(f"{path}: not a PLY file (it does not start with the line 'ply')")
+    if suffix == ".pcd" and not any(line.split()[:1] in ([b"VERSION"], [b"FIELDS"]) for line in head.splitlines()):
+        raise CatgraspInputError(f"{path}: not a PCD file (no VERSION or FIELDS line in its header)")
+
+
 def read_points(path: str | Path) -> np.ndarray:
     """Read ``path`` (.ply, .pcd, .npy, .xyz / .txt) as it is: an array, no checks of shape or units
     (a camera-frame view with its table and background, see ``robot.observation``)."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"cloud file {path} does not exist")
+        raise CatgraspFileNotFoundError(f"cloud file {path} does not exist")
     suffix = path.suffix.lower()
+    if suffix in (".ply", ".pcd"):
+        _check_header(path, suffix)
     try:
         if suffix in (".ply", ".pcd"):
             import open3d as o3d

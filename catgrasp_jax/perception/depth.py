@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.errors import CatgraspFileNotFoundError, CatgraspInputError
 from catgrasp_jax.json_file import read_json
 
 __all__ = ["DEPTH_RANGE_M", "Intrinsics", "depth_to_points", "load_depth", "load_intrinsics", "touches_border"]
@@ -71,11 +71,15 @@ class Intrinsics:
                     raise CatgraspInputError(f"intrinsics: K must have 9 numbers (row-major 3x3), got {k.size}")
                 fx, fy, cx, cy = float(k[0]), float(k[4]), float(k[2]), float(k[5])
             else:
+                missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
                 raise CatgraspInputError(
-                    "intrinsics need fx, fy, cx, cy (pixels), or K as in ROS CameraInfo; got keys " + ", ".join(data)
+                    f"intrinsics: missing {', '.join(missing)} (they need fx, fy, cx, cy in pixels, or K as in ROS "
+                    f"CameraInfo; got the keys {', '.join(data) or 'none'})"
                 )
             scale = depth_scale if depth_scale is not None else float(data.get("depth_scale", 0.001))
             return cls(fx, fy, cx, cy, int(data.get("width", 0)), int(data.get("height", 0)), float(scale))
+        except CatgraspInputError:
+            raise
         except (TypeError, ValueError) as exc:
             raise CatgraspInputError(f"intrinsics: not numbers ({exc})") from exc
 
@@ -94,7 +98,7 @@ def load_depth(path: str | Path) -> np.ndarray:
     """A depth image (H, W) in its own units from a 16-bit PNG (e.g. millimetres) or a ``.npy``."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"depth file {path} does not exist")
+        raise CatgraspFileNotFoundError(f"depth file {path} does not exist")
     suffix = path.suffix.lower()
     if suffix == ".npy":
         depth = np.load(path, allow_pickle=False)

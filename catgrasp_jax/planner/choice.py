@@ -59,13 +59,15 @@ def membership(fits: list[Fit]) -> float:
     return membership_score(np.array([f.explained for f in fits]), np.array([f.coverage for f in fits]))[0]
 
 
-def membership_refusal(score: float, threshold: float, category: str) -> str:
+def membership_refusal(score: float, threshold: float, category: str, hints: list[str] | None = None) -> str:
     """The refusal reason of a cloud whose membership ``score`` is below ``threshold``; "" otherwise
-    (a NaN score, from fits without two-sided scores, never refuses)."""
+    (a NaN score, from fits without two-sided scores, never refuses). ``hints``: what the cloud's
+    coordinates say against the table frame (``perception.cloud_io.frame_hints``), named as the
+    likelier causes when there are any."""
     if not score < threshold:
         return ""
+    why = "; ".join(hints) if hints else f"not a {category}, or too partial a view to tell"
     return (
         f"no model fits: membership {score:.2f} < {threshold:.2f} (the shares of the cloud near the "
-        f"best-fitting {category} model and of that model's visible surface near the cloud): "
-        f"not a {category}, or too partial a view to tell"
+        f"best-fitting {category} model and of that model's visible surface near the cloud): {why}"
     )

@@ -79,16 +79,25 @@ class Plan:
         )
         return "\n".join(lines)
 
+    def _pose_json(self) -> dict:
+        return {"pose": [float(x) for x in self.pose], "spread": float(self.spread)}
+
     def to_json(self) -> dict:
-        """A JSON-ready summary (poses, checks, fits, timings)."""
+        """A JSON-ready summary (poses, checks, fits, timings).
+
+        ``"grasp"`` is the pose to execute, ``{"pose": [x y z ax ay az], "spread": rad}``, and ``null``
+        when the plan is refused, so that a script that reads the grasp alone cannot execute a refused
+        one; ``"inspected"`` is the chosen candidate's pose either way (for a refused plan: the best of
+        what failed, for inspection).
+        """
         return {
             "status": self.status,
             "reason": self.reason,
             "membership": None if np.isnan(self.membership) else float(self.membership),
             "membership_threshold": float(self.membership_threshold),
             "expected_success": None if np.isnan(self.expected_success) else float(self.expected_success),
-            "pose": [float(x) for x in self.pose],
-            "spread": float(self.spread),
+            "grasp": self._pose_json() if self.status == "ok" else None,
+            "inspected": self._pose_json(),
             "task": self.task,
             "density": self.density,
             "solver": self.solver,

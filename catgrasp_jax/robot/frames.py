@@ -1,7 +1,7 @@
 """Frames of a robot cell: the camera-to-base transform as users give it, and the table frame.
 
 The planner works in the table frame (z up along the table's normal, the table top at z = 0; see
-``DESIGN``). On a robot the table is found in the camera's view (``perception.segment.fit_table_plane``,
+``docs/design.md``). On a robot the table is found in the camera's view (``perception.segment.fit_table_plane``,
 the normal turned toward the camera) and its frame is derived here, in the robot's base frame:
 
 * z: the table's normal;
@@ -19,17 +19,21 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.errors import CatgraspFileNotFoundError, CatgraspInputError, CatgraspWarning
 from catgrasp_jax.geometry import quaternion_to_matrix
 
 __all__ = ["MAX_TABLE_TILT_DEG", "load_transform", "parse_transform", "plane_in_frame", "table_frame", "table_tilt_deg"]
 
 #: The table's normal may be at most this far [deg] from the base's +z (else camera_to_base is wrong).
 MAX_TABLE_TILT_DEG = 30.0
+#: A quaternion's norm within the first of 1 is taken as it is, within the second normalised with a
+#: warning, further off refused.
+QUAT_NORM_TOLERANCE = (1e-3, 0.05)
 
 
 def _vector(value, names: str, what: str) -> np.ndarray:
@@ -50,17 +54,33 @@ def _vector(value, names: str, what: str) -> np.ndarray:
 def parse_transform(value, what: str = "camera_to_base") -> np.ndarray:
     """A rigid (4, 4) transform from a nested 4x4 list / array, or a position + quaternion dict.
 
+    A 3x4 ``[R | t]`` (the top three rows, as OpenCV and many calibration tools write it) gets the
+    bottom row (0, 0, 0, 1). A quaternion must be a unit one to within ``QUAT_NORM_TOLERANCE``: a
+    little off (rounded digits) is normalised with a ``CatgraspWarning``, further off is refused (a
+    quaternion of another convention, or another value, read as one).
+
     Raises ``CatgraspInputError`` for a wrong shape, non-finite entries, a rotation block that is not
-    a rotation (orthonormal to 1e-3, determinant +1), a bottom row other than (0, 0, 0, 1) or a
-    zero quaternion.
+    a rotation (orthonormal to 1e-3, determinant +1), a bottom row other than (0, 0, 0, 1), or a
+    quaternion whose norm is not 1.
     """
     if isinstance(value, dict):
         if "position" not in value or "orientation" not in value:
             raise CatgraspInputError(f"{what}: a 4x4 matrix, or an object with 'position' and 'orientation'")
         position = _vector(value["position"], "xyz", f"{what}.position")
         quat = _vector(value["orientation"], "xyzw", f"{what}.orientation")
-        if np.linalg.norm(quat) < 1e-6:
-            raise CatgraspInputError(f"{what}.orientation is a zero quaternion")
+        norm = float(np.linalg.norm(quat))
+        if abs(norm - 1.0) > QUAT_NORM_TOLERANCE[1]:
+            raise CatgraspInputError(
+                f"{what}.orientation {quat.tolist()} has norm {norm:.4g}: a rotation is a unit quaternion "
+                "(x, y, z, w); check the order and the values"
+            )
+        if abs(norm - 1.0) > QUAT_NORM_TOLERANCE[0]:
+            warnings.warn(
+                f"{what}.orientation has norm {norm:.6f}; normalised to a unit quaternion",
+                CatgraspWarning,
+                stacklevel=2,
+            )
+        quat = quat / norm
         matrix = np.eye(4)
         matrix[:3, :3] = quaternion_to_matrix(quat, np)
         matrix[:3, 3] = position
@@ -69,8 +89,10 @@ def parse_transform(value, what: str = "camera_to_base") -> np.ndarray:
         matrix = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise CatgraspInputError(f"{what} must be a 4x4 matrix of numbers ({exc})") from exc
+    if matrix.shape == (3, 4):  # [R | t]
+        matrix = np.vstack([matrix, [0.0, 0.0, 0.0, 1.0]])
     if matrix.shape != (4, 4):
-        raise CatgraspInputError(f"{what} must be a 4x4 matrix, got shape {matrix.shape}")
+        raise CatgraspInputError(f"{what} must be a 4x4 matrix (or a 3x4 [R | t]), got shape {matrix.shape}")
     if not np.all(np.isfinite(matrix)):
         raise CatgraspInputError(f"{what} has non-finite entries")
     if not np.allclose(matrix[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
@@ -87,7 +109,7 @@ def load_transform(path: str | Path, what: str = "camera_to_base") -> np.ndarray
     """Read a transform from a JSON file (``parse_transform``'s forms), a ``.npy`` or a text 4x4."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"{what} file {path} does not exist")
+        raise CatgraspFileNotFoundError(f"{what} file {path} does not exist")
     suffix = path.suffix.lower()
     try:
         if suffix == ".json":

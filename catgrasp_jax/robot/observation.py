@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from typing import NamedTuple
@@ -28,7 +29,14 @@ from catgrasp_jax.perception.cloud_io import units_that_fit
 from catgrasp_jax.perception.depth import DEPTH_RANGE_M, Intrinsics, depth_to_points, touches_border
 from catgrasp_jax.robot.frames import MAX_TABLE_TILT_DEG, plane_in_frame, table_frame, table_tilt_deg
 
-__all__ = ["MIN_TABLE_SHARE", "Observation", "observe_cloud", "observe_depth"]
+__all__ = [
+    "FIELD_OF_VIEW_DEG",
+    "MIN_TABLE_SHARE",
+    "Observation",
+    "intrinsics_suspects",
+    "observe_cloud",
+    "observe_depth",
+]
 
 #: The table must hold at least this share of the view's points (within ``TABLE_BAND_M`` of the plane).
 MIN_TABLE_SHARE = 0.1
@@ -65,11 +73,13 @@ def observe_cloud(
     image_shape: tuple[int, int] | None = None,
     min_height: float = 0.006,
     max_height: float = 0.5,
+    suspects: str = "",
 ) -> Observation:
     """The ``Observation`` of a camera-frame cloud (N, 3) [m] with the table in it (module docstring).
 
     ``pixels`` (N, 2) (row, column) and ``image_shape`` (H, W), when the cloud comes from an image,
-    let it refuse an object cut by the border.
+    let it refuse an object cut by the border. ``suspects``: what else looked wrong in the inputs
+    (``intrinsics_suspects``), added to the errors that it could explain.
     """
     from catgrasp_jax.perception.segment import fit_table_plane, object_mask
 
@@ -85,13 +95,17 @@ def observe_cloud(
         pixels = None if pixels is None else np.asarray(pixels)[finite]
     if len(points) < 500:
         raise CatgraspInputError(f"the view has {len(points)} points; a table and an object need at least 500")
-    distance = float(np.median(np.linalg.norm(points, axis=1)))
+    also = f"; {suspects}" if suspects else ""
+    # The depth along the optical axis (camera z), as the sensor measured it: unlike the distance it
+    # does not grow with a wrong focal length.
+    distance = float(np.median(points[:, 2]))
     lo, hi = DEPTH_RANGE_M
     if not (lo <= distance <= hi):
         fits = units_that_fit(distance, lo, hi)
         raise CatgraspInputError(
-            f"the cloud's median distance from the camera is {distance:g}, outside a depth camera's {lo:g}-{hi:g} m"
+            f"the cloud's median depth (camera z) is {distance:g}, outside a depth camera's {lo:g}-{hi:g} m"
             + (f": it looks like {' or '.join(n for n, _ in fits)}, not metres" if fits else "")
+            + also
         )
     plane_cam, _ = fit_table_plane(points, distance=TABLE_BAND_M, seed=seed, toward=np.zeros(3))
     on_plane = np.abs(points @ plane_cam[:3] + plane_cam[3]) < TABLE_BAND_M
@@ -107,7 +121,7 @@ def observe_cloud(
         raise CatgraspInputError(
             f"no table plane found: the largest plane in view ({np.mean(on_plane):.0%} of the points) is {tilt:.0f} "
             f"deg from level in the base frame (at most {max_tilt_deg:g}); the camera must see the table around the "
-            "object, and camera_to_base must map camera points into the robot base (metres, base z up)"
+            "object, and camera_to_base must map camera points into the robot base (metres, base z up)" + also
         )
     # A provisional table frame (origin under the camera) to segment in z-up coordinates.
     provisional = table_frame(plane_base, camera_to_base[None, :3, 3], max_tilt_deg=None)  # checked above
@@ -145,5 +159,37 @@ def observe_depth(
     t0 = time.perf_counter()
     points, pixels = depth_to_points(depth, intrinsics)
     decode = time.perf_counter() - t0
-    obs = observe_cloud(points, camera_to_base, near, seed, pixels=pixels, image_shape=np.shape(depth), **kwargs)
+    suspects = intrinsics_suspects(intrinsics, np.shape(depth))
+    if suspects:
+        warnings.warn(suspects, CatgraspWarning, stacklevel=2)
+    obs = observe_cloud(
+        points, camera_to_base, near, seed, pixels=pixels, image_shape=np.shape(depth), suspects=suspects, **kwargs
+    )
     return obs._replace(timings={"decode": decode, **obs.timings})
+
+
+#: The horizontal and vertical fields of view [deg] of table-top depth cameras (Kinect v1 57 x 43,
+#: RealSense D435 87 x 58, Azure Kinect up to 120 x 120), widened.
+FIELD_OF_VIEW_DEG = (20.0, 130.0)
+
+
+def intrinsics_suspects(intrinsics: Intrinsics, image_shape: tuple[int, ...]) -> str:
+    """What looks wrong in ``intrinsics`` for an image of ``image_shape`` (H, W), or "": a field of
+    view outside ``FIELD_OF_VIEW_DEG`` (a wrong fx or fy), a principal point outside the image (a
+    wrong cx or cy). A wrong focal length stretches the view and tilts its table, which reads as a
+    wrong camera_to_base; the errors name this too."""
+    height, width = int(image_shape[0]), int(image_shape[1])
+    h_fov = math.degrees(2.0 * math.atan(0.5 * width / intrinsics.fx))
+    v_fov = math.degrees(2.0 * math.atan(0.5 * height / intrinsics.fy))
+    lo, hi = FIELD_OF_VIEW_DEG
+    out = []
+    if not (lo <= h_fov <= hi and lo <= v_fov <= hi):
+        out.append(
+            f"the intrinsics give this {width}x{height} image a {h_fov:.0f} x {v_fov:.0f} deg field of view (depth "
+            f"cameras: {lo:.0f}-{hi:.0f} deg): check fx and fy"
+        )
+    if not (0.0 <= intrinsics.cx <= width and 0.0 <= intrinsics.cy <= height):
+        out.append(
+            f"the principal point ({intrinsics.cx:g}, {intrinsics.cy:g}) px is outside the image: check cx and cy"
+        )
+    return "; ".join(out)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import logging
+import socket
 import threading
 import time
 from contextlib import asynccontextmanager
@@ -29,6 +30,7 @@ import numpy as np
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from catgrasp_jax.errors import CatgraspError, CatgraspInputError
 from catgrasp_jax.geometry import inverse, transform_points
@@ -38,7 +40,7 @@ from catgrasp_jax.robot.planning import plan_robot
 from catgrasp_jax.robot.request import parse_request
 from catgrasp_jax.training.store import CategoryModel, load_model
 
-__all__ = ["MAX_BODY_BYTES", "PlanService", "create_app", "serve", "warmup_view"]
+__all__ = ["MAX_BODY_BYTES", "PlanService", "create_app", "listen_socket", "serve", "warmup_view"]
 
 #: The largest request body accepted (a VGA depth image as a JSON list is about 2 MB; 4K about 80 MB).
 MAX_BODY_BYTES = 100 * 1024 * 1024
@@ -159,6 +161,14 @@ def create_app(service: PlanService, max_body_bytes: int = MAX_BODY_BYTES, warm_
     def error(status: int, message: str) -> JSONResponse:
         return JSONResponse({"error": message}, status_code=status)
 
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        """Every error answer has one shape, ``{"error": ...}``: an unknown path (404) or method (405) too."""
+        answer = error(exc.status_code, f"{request.method} {request.url.path}: {exc.detail}")
+        for name, value in (exc.headers or {}).items():  # e.g. 405's Allow
+            answer.headers[name] = value
+        return answer
+
     @app.get("/health")
     async def health() -> dict:
         return service.health()
@@ -195,9 +205,36 @@ def serve(
     config: PlannerConfig | None = None,
     warm_up: bool = True,
 ) -> None:
-    """Load the models and serve until interrupted (``catgrasp serve``)."""
+    """Load the models and serve until interrupted (``catgrasp serve``).
+
+    The port is taken first, before the models are loaded and warmed up: a port in use fails at once
+    with ``CatgraspInputError`` (the command's bad-input exit, 2), not after a minute of warm-up.
+    """
     import uvicorn  # the service's optional dependency
 
-    service = PlanService.from_dirs(model_dirs, config)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    uvicorn.run(create_app(service, warm_up=warm_up), host=host, port=port, log_level="info")
+    sock = listen_socket(host, port)
+    try:
+        service = PlanService.from_dirs(model_dirs, config)
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+        server = uvicorn.Server(uvicorn.Config(create_app(service, warm_up=warm_up), log_level="info"))
+        server.run(sockets=[sock])
+    finally:
+        sock.close()
+
+
+def listen_socket(host: str, port: int) -> socket.socket:
+    """A TCP socket bound to ``host``:``port`` (as uvicorn binds: address reuse on, so a port left in
+    TIME_WAIT is free); ``CatgraspInputError`` with the reason when it cannot be had."""
+    if not (0 <= int(port) <= 65535):
+        raise CatgraspInputError(f"--port must be 0-65535, got {port}")
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, int(port)))
+    except OSError as exc:
+        sock.close()
+        raise CatgraspInputError(
+            f"cannot listen on {host}:{port}: {exc.strerror or exc} (another server on that port? give another --port)"
+        ) from exc
+    return sock

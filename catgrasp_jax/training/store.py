@@ -29,7 +29,7 @@ import numpy as np
 import trimesh
 
 from catgrasp_jax.compiled import Compiled
-from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.errors import CatgraspFileNotFoundError, CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive
 
 __all__ = ["SCHEMA_VERSION", "CategoryModel", "Demonstration", "load_model", "save_model", "update_info"]
@@ -230,7 +230,12 @@ def load_model(path: str | Path) -> CategoryModel:
     path = Path(path)
     meta_path, arr_path = path / "model.json", path / "arrays.npz"
     if not path.is_dir():
-        raise FileNotFoundError(f"category model {path} does not exist (train one with `catgrasp train`)")
+        raise CatgraspFileNotFoundError(f"category model {path} does not exist (train one with `catgrasp train`)")
+    if not meta_path.exists() and not arr_path.exists():
+        raise CatgraspInputError(
+            f"{path} is not a category model directory (it has no model.json or arrays.npz): give a directory "
+            "written by `catgrasp train` (or training.save_model), e.g. catgrasp_jax/data/models/mug"
+        )
     for p in (meta_path, arr_path):
         if not p.exists():
             raise CatgraspInputError(f"{path}: {p.name} is missing; the store is incomplete")
