@@ -37,18 +37,20 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_landscape(args: argparse.Namespace) -> int:
-    from .apps.landscape_demo import format_table, run_landscape_demo
+    from .apps.landscape_study import format_table, run_landscape
 
-    rows, png = run_landscape_demo(
+    rows, png = run_landscape(
         args.out, seed=args.seed, task=args.task, z_min=args.z_min, quick=args.quick, show_progress=not args.no_progress
     )
     print(format_table(rows))
-    print(f"\nwrote {png} and {png.with_name('demo.txt')}")
+    print(f"\nwrote {png} and {png.with_name('landscape.txt')}")
     return 0
 
 
 #: ``catgrasp plan``'s exit status when the plan is refused (nothing stable and reachable); bad input: 2.
 EXIT_REFUSED = 3
+#: Where ``catgrasp experiment`` writes unless told: an ignored folder, not the committed results.
+EXPERIMENT_OUT = "out/experiments"
 
 
 def _workspace_from_args(args: argparse.Namespace):
@@ -71,12 +73,17 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from .errors import CatgraspInputError
     from .training.store import load_model
 
-    model = load_model(args.model)
     robot = args.camera_to_base is not None
     if (args.cloud is None) == (args.depth is None):
         raise CatgraspInputError("give --cloud or --depth (with --intrinsics and --camera-to-base)")
     if args.depth is not None and not (robot and args.intrinsics):
         raise CatgraspInputError("--depth needs --intrinsics JSON and --camera-to-base FILE")
+    model = load_model(args.model)
+    print(
+        f"planning task {args.task} with the {model.category} model ({len(model.objects)} objects) for "
+        f"{args.cloud or args.depth} ...",
+        flush=True,
+    )
     options = dict(density=args.density, solver=args.solver, validate=not args.no_validate, backend=args.backend)
     if robot:
         from .perception.cloud_io import read_points
@@ -120,11 +127,15 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     print(f"\nstatus: {p.status}; chosen by: {p.rule}")
     print(f"expected success {p.expected_success:.2f} (expected stability {p.candidate.stability:.2f})")
     print(f"membership in the category {p.membership:.2f} (threshold {p.membership_threshold:.2f})")
-    print(f"pose [m, rad] (table frame): {[round(float(x), 4) for x in p.pose]}, spread {p.spread:.3f} rad")
+    what = "pose" if p.status == "ok" else "inspected pose (refused: not for execution)"
+    print(f"{what} [m, rad] (table frame): {[round(float(x), 4) for x in p.pose]}, spread {p.spread:.3f} rad")
     if robot and grasp.grasp is not None:
         pos, quat = grasp.grasp.position, grasp.grasp.quaternion
         print(f"grasp in the base frame: position {pos.round(4).tolist()} m, quaternion xyzw {quat.round(4).tolist()}")
-    print("timings [s]: " + ", ".join(f"{k} {v:.3f}" for k, v in (grasp.timings if robot else p.timings).items()))
+    timings = grasp.timings if robot else p.timings
+    print("timings [s]: " + ", ".join(f"{k} {v:.3f}" for k, v in timings.items()))
+    if timings.get("compile", 0.0) > 1.0:
+        print("  (compile: the first run's JAX programs, kept in the compilation cache for the next runs)")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(answer, indent=1))
@@ -132,8 +143,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.png:
         if robot:
             from .robot.figure import plot_robot_grasp
+            from .sim.category import simulated
 
-            print(f"wrote {plot_robot_grasp(grasp, args.png)}")
+            print(f"wrote {plot_robot_grasp(grasp, args.png, hand=simulated(model).hand_shape(grasp.spread))}")
         else:
             from .plots.plan_figure import plot_plan
 
@@ -208,6 +220,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .objects import make_object
+    from .progress import stage
     from .sim.render import render_hand, render_trial
     from .sim.setup import build_setup
     from .sim.trial import TrialConfig
@@ -219,7 +232,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     if args.mesh:
         from .objects.mesh_import import import_mesh
 
-        obj = import_mesh(args.mesh, scale=args.scale, mass=args.mass)
+        print(f"importing {args.mesh} ...", flush=True)
+        obj = import_mesh(args.mesh, scale=args.scale, mass=args.mass, up=args.up)
     else:
         obj = make_object(args.category, args.seed)
     if args.pose is None:
@@ -229,8 +243,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
     else:
         pose = np.asarray(args.pose, dtype=float)
     config = TrialConfig.quick() if args.quick else TrialConfig()
-    scene = build_setup(obj)
-    path = render_trial(scene, pose, args.out, spread=args.spread, config=config)
+    with stage(f"{obj.name}: building the trial scene"):
+        scene = build_setup(obj)
+    with stage(f"{obj.name}: grasp trial ({'short' if args.quick else 'full'} schedule) and picture"):
+        path = render_trial(scene, pose, args.out, spread=args.spread, config=config)
     print(f"{obj.name}: pose {np.round(pose, 4).tolist()} spread {args.spread:.3f} rad")
     print(f"wrote {path}")
     return 0
@@ -376,22 +392,13 @@ def _add_planner_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", default="auto", choices=BACKENDS, help="trial back end")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``catgrasp`` (one sub-command per job)."""
-    parser = argparse.ArgumentParser(
-        prog="catgrasp",
-        description="Category-based task-specific grasp planning (Nikandrova & Kyrki 2015) in JAX. "
-        "Units: metres and radians.",
-    )
-    parser.add_argument("--version", action="version", version=f"catgrasp-jax {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-
+def _demo_parser(sub) -> None:
     demo = sub.add_parser(
         "demo",
         help="plan a grasp for a novel mug from one noisy view with the shipped mug model; score it in physics",
         description="Load the shipped default mug model, make a mug that is in no training set, place it on the "
         "table, render one noisy depth view, segment it, plan a grasp for the task (registration, Eq. 2, "
-        "multistart L-BFGS, validation on the registered models), then run the full grasp trial of the plan and "
+        "multistart L-BFGS, validation on the registered models), then run the grasp trial of the plan and "
         "of the best-single baseline on the true mug. Prints the candidates and results; writes OUT/plan.png, "
         "OUT/grasp.png, OUT/best_single.png, OUT/plan.json.",
     )
@@ -405,12 +412,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.set_defaults(func=_cmd_demo)
 
+
+def _landscape_parser(sub) -> None:
     land = sub.add_parser(
         "landscape",
         help="optimise a synthetic mug scene with every density and solver; print a table, write a PNG",
         description="Draw a synthetic mug scene (7 training models), maximise Eq. (2) with the Gaussian, "
         "Gaussian-R and Laplace densities and the lbfgs, optax_lbfgs, adam and nelder_mead solvers, print "
-        "the results and write OUT/landscape.png (objective slices with the optima and multistart paths).",
+        "the results and write OUT/landscape.png (objective slices with the optima and multistart paths) "
+        "and OUT/landscape.txt.",
     )
     land.add_argument("--task", default="top", choices=["top", "side", "handle"], help="task (default: top)")
     land.add_argument("--z-min", type=float, default=0.05, help="table bound on the palm height, m (default: 0.05)")
@@ -419,12 +429,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     land.set_defaults(func=_cmd_landscape)
 
+
+def _plan_parser(sub) -> None:
     plan = sub.add_parser(
         "plan",
         help="plan a task grasp for an observed cloud with a category model",
         description="Register the cloud (.ply/.pcd/.npy/.xyz, metres, world = table frame, z up) to every "
         "training model, maximise Eq. (2), validate the candidates on the registered models and print the "
-        "chosen grasp with its checks.",
+        "chosen grasp with its checks. Exit status: 0 planned, 3 refused (the JSON's grasp is null), 2 bad input.",
     )
     plan.add_argument(
         "--cloud",
@@ -435,7 +447,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--intrinsics", help="camera intrinsics JSON: fx, fy, cx, cy [, depth_scale] or ROS K")
     plan.add_argument("--depth-scale", type=float, help="metres per depth unit (default: the JSON's, or 0.001)")
     plan.add_argument(
-        "--camera-to-base", help="camera-to-base transform: JSON (4x4 or position+orientation), .npy, text"
+        "--camera-to-base",
+        help="camera-to-base transform: JSON (4x4, 3x4 [R|t], or position + unit quaternion), .npy, text",
     )
     plan.add_argument(
         "--approach-distance", type=float, default=0.10, help="pre-grasp distance back along the approach, m (0.10)"
@@ -457,11 +470,14 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--png", help="write a picture of the plan here")
     plan.set_defaults(func=_cmd_plan)
 
+
+def _serve_parser(sub) -> None:
     srv = sub.add_parser(
         "serve",
         help="serve plans over HTTP (POST /plan, GET /health)",
-        description="Load and warm up each model once, then answer POST /plan (a depth image or camera-frame "
-        "cloud, intrinsics, camera_to_base, task) with base-frame grasps, and GET /health.",
+        description="Take the port, load and warm up each model once, then answer POST /plan (a depth image or "
+        "camera-frame cloud, intrinsics, camera_to_base, task) with base-frame grasps, and GET /health. A port "
+        "in use fails at once (exit 2).",
     )
     srv.add_argument("--model", action="append", required=True, help="a model directory (repeat for several)")
     srv.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
@@ -470,12 +486,15 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--no-warmup", action="store_true", help="skip the start-up plans (the first answer compiles)")
     srv.set_defaults(func=_cmd_serve)
 
+
+def _batch_parser(sub) -> None:
     batch = sub.add_parser(
         "batch",
         help="plan a task grasp for every cloud of a directory or glob (Ray; resumable)",
         description="Ray reads and registers the clouds on the CPU cores (a local Ray by default, --address "
         "for a cluster); the planner solves and validates them in batches. One JSON per scene under "
-        "OUT/scenes (errors recorded with their reason) and OUT/summary.json; a rerun skips finished scenes.",
+        "OUT/scenes (errors recorded with their reason) and OUT/summary.json; a rerun skips the scenes "
+        "planned with the same task, model, settings and version from the same file.",
     )
     batch.add_argument("--scenes", required=True, help="a directory of clouds (.npy/.ply/.pcd/.xyz) or a glob")
     _add_common_options(batch, (None, "results directory"))
@@ -487,21 +506,26 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_argument("--quick-trials", action="store_true", help="validate with the short trial schedule")
     batch.set_defaults(func=_cmd_batch)
 
+
+def _experiment_parser(sub) -> None:
     exp = sub.add_parser(
         "experiment",
         help="reproduce one of the paper's experiments in simulation (JSON + markdown + PNG)",
         description="loo_mug, loo_bottle: §4 leave-one-out; tools: §5 hammers to knives; placements: §6 novel "
-        "mugs x placements with failure causes; solvers: L-BFGS vs Nelder-Mead in the pipeline; all: every one.",
+        "mugs x placements with failure causes; solvers: L-BFGS vs Nelder-Mead in the pipeline; all: every one. "
+        "The committed results are benchmarks/results/experiments (`--out` there to replace them).",
     )
     exp.add_argument("name", choices=["loo_mug", "loo_bottle", "tools", "placements", "solvers", "all"])
     _add_common_options(
         exp,
-        ("benchmarks/results/experiments", "output folder"),
+        (EXPERIMENT_OUT, "output folder"),
         "scene seed",
         "small sizes and the short trial schedule",
     )
     exp.set_defaults(func=_cmd_experiment)
 
+
+def _render_parser(sub) -> None:
     render = sub.add_parser(
         "render",
         help="run one grasp trial (C MuJoCo) and write a PNG of its start, grasp and end",
@@ -512,6 +536,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--category", default="mug", help="procedural category (default: mug)")
     render.add_argument("--mesh", help="an OBJ/STL/PLY file to grasp instead (metres, or give --scale)")
     render.add_argument("--scale", type=float, help="mesh units to metres (0.001 for millimetres)")
+    render.add_argument("--up", default="z", help="the mesh's up axis: z, y, x, -z, -y or -x (default: z)")
     render.add_argument("--mass", type=float, help="the mesh object's mass, kg (default: from 700 kg/m^3)")
     render.add_argument("--pose", type=float, nargs=6, metavar=("X", "Y", "Z", "AX", "AY", "AZ"), help="palm pose")
     render.add_argument("--spread", type=float, default=0.0, help="finger spread, rad in [0, pi] (default: 0)")
@@ -519,6 +544,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common_options(render, ("out/render.png", "PNG path"), "object seed", "short trial schedule", progress=False)
     render.set_defaults(func=_cmd_render)
 
+
+def _train_parser(sub) -> None:
     train = sub.add_parser(
         "train",
         help="find demonstrated task grasps, explore their covariances (Eq. 6) and save a category model",
@@ -546,11 +573,40 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.set_defaults(func=_cmd_train)
 
+
+def _inspect_parser(sub) -> None:
     inspect = sub.add_parser("inspect", help="summarise a category model and draw its demonstrated grasps")
     inspect.add_argument("model", help="a directory written by `catgrasp train`")
     inspect.add_argument("--png-dir", help="where the PNGs go (default: MODEL/pictures)")
     inspect.add_argument("--no-pictures", action="store_true", help="print the table only")
     inspect.set_defaults(func=_cmd_inspect)
+
+
+#: One function a command: each adds its sub-parser, options and handler.
+COMMANDS = (
+    _demo_parser,
+    _landscape_parser,
+    _plan_parser,
+    _serve_parser,
+    _batch_parser,
+    _experiment_parser,
+    _render_parser,
+    _train_parser,
+    _inspect_parser,
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``catgrasp`` (one sub-command per job, ``COMMANDS``)."""
+    parser = argparse.ArgumentParser(
+        prog="catgrasp",
+        description="Category-based task-specific grasp planning (Nikandrova & Kyrki 2015) in JAX. "
+        "Units: metres and radians.",
+    )
+    parser.add_argument("--version", action="version", version=f"catgrasp-jax {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for add in COMMANDS:
+        add(sub)
     return parser
 
 
@@ -571,7 +627,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except (CatgraspError, FileNotFoundError) as error:
+    except CatgraspError as error:
         print(f"catgrasp: error: {error}", file=sys.stderr)
         return 2
 

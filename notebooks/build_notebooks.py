@@ -1,7 +1,8 @@
 """Build the notebooks from the cells below, and optionally execute them in place.
 
-    python notebooks/build_notebooks.py            # write the .ipynb files (no outputs)
+    python notebooks/build_notebooks.py            # write the .ipynb files (no outputs) to notebooks/out/
     python notebooks/build_notebooks.py --execute  # ... and run them, saving the outputs
+    python notebooks/build_notebooks.py --execute --out notebooks   # replace the committed copies
 
 The committed notebooks carry their outputs (the pictures).  The test suite
 executes them again with ``CATGRASP_NOTEBOOK_SMALL=1`` (coarser grids).
@@ -447,19 +448,31 @@ def execute(nb: nbformat.NotebookNode, timeout: int = 900) -> nbformat.NotebookN
     return nb
 
 
-def main() -> int:
+#: Where the notebooks go unless ``--out`` says otherwise: an ignored folder, never the committed copies.
+DEFAULT_OUT = HERE / "out"
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--execute", action="store_true")
     parser.add_argument("--only", help="build just this notebook (file name)")
-    args = parser.parse_args()
+    parser.add_argument(
+        "--out",
+        default=str(DEFAULT_OUT),
+        help="folder to write the notebooks to (default: notebooks/out, not tracked; "
+        "`--out notebooks` replaces the committed copies)",
+    )
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     for name, cells in NOTEBOOKS.items():
         if args.only and name != args.only:
             continue
         nb = build(name, cells)
         if args.execute:
             execute(nb)
-        nbformat.write(nb, HERE / name)
-        print(f"wrote {HERE / name}")
+        nbformat.write(nb, out / name)
+        print(f"wrote {out / name}")
     return 0
 
 

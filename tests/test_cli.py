@@ -24,6 +24,7 @@ def test_python_dash_m_is_the_same_command():
     assert "usage: catgrasp" in out.stdout and "demo" in out.stdout
 
 
+@pytest.mark.slow
 def test_landscape_prints_every_density_and_solver_and_writes_a_png(tmp_path, capsys):
     assert main(["landscape", "--out", str(tmp_path), "--quick", "--no-progress", "--task", "side"]) == 0
     text = capsys.readouterr().out
@@ -31,8 +32,10 @@ def test_landscape_prints_every_density_and_solver_and_writes_a_png(tmp_path, ca
         assert name in text
     png = tmp_path / "landscape.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
-    rows = [line.split() for line in (tmp_path / "demo.txt").read_text().splitlines()[2:]]
+    rows = [line.split() for line in (tmp_path / "landscape.txt").read_text().splitlines()[2:]]
     assert len(rows) == 12
+    # Labelled as what it is (on 3ba32b7: "demo" in the progress bar, the title and demo.txt).
+    assert not (tmp_path / "demo.txt").exists() and "demo" not in text
     # for each density the gradient solver's optimum is at least as good as Nelder-Mead's (within 1e-3)
     by = {(r[0], r[1]): float(r[2]) for r in rows}
     for density in ("gaussian_r", "laplace"):
@@ -53,6 +56,7 @@ def _run_benchmark(script: str, out: Path, *args: str) -> dict:
     return json.loads(out.read_text())
 
 
+@pytest.mark.slow
 def test_benchmark_scripts_write_their_stable_keys(tmp_path):
     report = _run_benchmark(
         "bench_optimizers.py", tmp_path / "opt.json", "--scenes", "3", "--densities", "gaussian_r", "--no-figure"
@@ -89,6 +93,7 @@ def test_render_command_writes_pngs(tmp_path):
     assert main(["render", "--category", "teapot", "--out", str(tmp_path / "x.png")]) == 2
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_validation_benchmark_quick_writes_its_stable_keys(tmp_path):
     # The smallest run that has every key: 8 parity probes, and one timed MJX batch of as many.
@@ -120,6 +125,7 @@ def test_validation_benchmark_quick_writes_its_stable_keys(tmp_path):
     assert refused.returncode == 2 and "differ in ['device']" in refused.stderr
 
 
+@pytest.mark.slow
 def test_training_benchmark_writes_its_figure_with_or_without_the_exploration_timing(tmp_path):
     args = ("--objects", "1", "--samples", "8", "--quick")
     report = _run_benchmark("bench_training.py", tmp_path / "training.json", *args, "--no-exploration")
@@ -140,6 +146,7 @@ def test_registration_benchmark_quick_writes_its_stable_keys(tmp_path):
     assert 0.0 <= report["self_within_1cm_10deg"] <= 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_pipeline_benchmark_quick_writes_its_stable_keys(tmp_path):
     views = tmp_path / "views.npz"

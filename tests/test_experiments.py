@@ -42,6 +42,7 @@ def test_failure_causes_follow_the_documented_order():
     assert failure_cause(Score(PARTIAL, 0.1, 3), 0.005, 0.0, stability=0.2, **args) == CAUSES[3]
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_tool_transfer_quick_report(tmp_path):
     result = run_experiment("tools", quick=True, progress=False)
@@ -74,6 +75,7 @@ def test_demo_plans_a_novel_mug_and_writes_pictures(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--quick", "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "best single" in out and "chosen by" in out and "on the true mug" in out
+    assert "short trial" in out and "full trial" not in out  # --quick says which trial scored it
     for name in ("plan.png", "grasp.png", "best_single.png"):
         assert (tmp_path / name).stat().st_size > 20_000
     data = json.loads((tmp_path / "plan.json").read_text())

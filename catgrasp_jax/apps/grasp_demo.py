@@ -91,6 +91,11 @@ def run_grasp_demo(
     summary["best_single_score"] = {"outcome": OUTCOME_NAMES[single.outcome], "epsilon": single.epsilon}
     (out / "plan.json").write_text(json.dumps(summary, indent=1))
     files.append(out / "plan.json")
+    schedule = (
+        "short trial: close, lift, hold, six 0.25 s shakes"
+        if quick
+        else "full trial: close, lift, hold, six 1 s shakes"
+    )
     lines = [
         f"novel mug {mug.name} at x={scene.pose[0]:.3f} y={scene.pose[1]:.3f} m, yaw {scene.pose[5]:.2f} rad; "
         f"{len(scene.cloud)} observed points; task {task}; {density} / {solver}",
@@ -100,7 +105,7 @@ def run_grasp_demo(
         f"chosen by: {p.rule}",
         "timings [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in p.timings.items()),
         "",
-        "on the true mug (full trial: close, lift, hold, six shakes):",
+        f"on the true mug ({schedule}):",
         f"  {'planned':12} {OUTCOME_NAMES[chosen.outcome]:>9}  epsilon {chosen.epsilon:7.4f}",
         f"  {'best single':12} {OUTCOME_NAMES[single.outcome]:>9}  epsilon {single.epsilon:7.4f}",
         "",

@@ -1,7 +1,6 @@
 """Every density and solver on one synthetic mug scene, with pictures of the objective's landscape.
 
-``catgrasp landscape`` (the demo of the foundation stage; ``catgrasp demo`` is now the end-to-end
-pipeline) draws one synthetic mug scene (7 training models, tasks
+``catgrasp landscape`` draws one synthetic mug scene (7 training models, tasks
 top/side/handle: :mod:`catgrasp_jax.testing.synthetic`), maximises the objective of
 Eq. (2) with each density (Gaussian, Gaussian-R, Laplace) and each solver
 (jaxopt L-BFGS, optax L-BFGS, Adam ascent, scipy Nelder-Mead), prints a table
@@ -26,12 +25,12 @@ from catgrasp_jax.objective import DENSITIES, ObjectiveConfig, Scene, resolve_ta
 from catgrasp_jax.optimize import SOLVERS, Bounds, MultistartResult, SolverOptions, solve
 from catgrasp_jax.testing.synthetic import synthetic_scenes
 
-__all__ = ["DemoRow", "format_table", "run_landscape_demo"]
+__all__ = ["LandscapeRow", "format_table", "run_landscape"]
 
 
 @dataclass(frozen=True)
-class DemoRow:
-    """One (density, solver) result of the demo."""
+class LandscapeRow:
+    """One (density, solver) result of the landscape study."""
 
     density: str
     solver: str
@@ -56,8 +55,8 @@ def _timed(
     return result, again, max(first - (0.0 if solver == "nelder_mead" else again), 0.0)
 
 
-def format_table(rows: list[DemoRow]) -> str:
-    """A fixed-width table of the demo's results (positions in mm, angles in degrees)."""
+def format_table(rows: list[LandscapeRow]) -> str:
+    """A fixed-width table of the study's results (positions in mm, angles in degrees)."""
     head = (
         f"{'density':<11} {'solver':<12} {'log f':>9} {'x mm':>7} {'y mm':>7} {'z mm':>7} "
         f"{'αx °':>7} {'αy °':>7} {'αz °':>7} {'evals':>6} {'run s':>7} {'compile s':>9}"
@@ -73,26 +72,25 @@ def format_table(rows: list[DemoRow]) -> str:
     return "\n".join(lines)
 
 
-def run_landscape_demo(
-    out_dir: str | Path = "out/demo",
+def run_landscape(
+    out_dir: str | Path = "out/landscape",
     seed: int = 0,
     task: str = "top",
     z_min: float = 0.05,
     quick: bool = False,
     show_progress: bool = True,
-) -> tuple[list[DemoRow], Path]:
-    """Run the demo; return its rows and the PNG's path.
+) -> tuple[list[LandscapeRow], Path]:
+    """Run the study; return its rows and the PNG's path.
 
     Args:
-      out_dir: where ``landscape.png`` and ``demo.txt`` go (created).
+      out_dir: where ``landscape.png`` and ``landscape.txt`` go (created).
       seed: the synthetic scene's seed.
       task: ``"top"``, ``"side"`` or ``"handle"``.
       z_min: table bound on the palm height (m); the paper's robot used 50 mm (§6.2).
       quick: coarser picture (for tests).
       show_progress: a progress bar over the density x solver runs.
     """
-    from matplotlib import pyplot as plt
-
+    from catgrasp_jax.plots.files import new_figure
     from catgrasp_jax.plots.landscape import landscape_slice, plot_slice
 
     out = Path(out_dir)
@@ -101,15 +99,15 @@ def run_landscape_demo(
     label = resolve_task(scene, task)
     bounds = Bounds.table(z_min)
     options = SolverOptions(history=True)
-    rows: list[DemoRow] = []
+    rows: list[LandscapeRow] = []
     results: dict[tuple[str, str], MultistartResult] = {}
     combos = [(d, s) for d in DENSITIES for s in SOLVERS]
-    for density, solver in tqdm(combos, desc="demo: density x solver", disable=not show_progress):
+    for density, solver in tqdm(combos, desc="landscape: density x solver", disable=not show_progress):
         config = ObjectiveConfig(density=density)
         result, seconds, compile_s = _timed(scene, config, task, solver, bounds, options)
         results[(density, solver)] = result
         rows.append(
-            DemoRow(
+            LandscapeRow(
                 density,
                 solver,
                 float(result.log_objective),
@@ -120,7 +118,8 @@ def run_landscape_demo(
             )
         )
 
-    fig, axes = plt.subplots(1, len(DENSITIES), figsize=(6.2 * len(DENSITIES), 5.2))
+    fig = new_figure(figsize=(6.2 * len(DENSITIES), 5.2))
+    axes = fig.subplots(1, len(DENSITIES))
     resolution = 41 if quick else 121
     for ax, density in zip(axes, DENSITIES, strict=True):
         config = ObjectiveConfig(density=density)
@@ -147,10 +146,9 @@ def run_landscape_demo(
             paths,
             title=f"{density}: log f, x-y slice through the L-BFGS optimum (task {task})",
         )
-    fig.suptitle(f"catgrasp demo: synthetic mug scene (seed {seed}), 7 training models, multistart from each")
+    fig.suptitle(f"catgrasp landscape: synthetic mug scene (seed {seed}), 7 training models, multistart from each")
     fig.tight_layout()
     png = out / "landscape.png"
     fig.savefig(png, dpi=80 if quick else 110)
-    plt.close(fig)
-    (out / "demo.txt").write_text(format_table(rows) + "\n")
+    (out / "landscape.txt").write_text(format_table(rows) + "\n")
     return rows, png
