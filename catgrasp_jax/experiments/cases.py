@@ -3,7 +3,7 @@
 ``make_case`` places the object (random position within ±0.1 m and yaw, or a given placement),
 renders one Kinect-like view (``perception.views``; sensor noise on unless ``noise=False``), removes
 the table (``perception.segment_object``) and keeps the ground truth apart: the planner gets only
-``ExperimentCase.cloud``; ``obj`` and ``pose`` are for scoring (evaluation only, DESIGN.md).
+``ExperimentCase.cloud``; ``obj`` and ``pose`` are for scoring (evaluation only, docs/design.md).
 """
 
 from __future__ import annotations

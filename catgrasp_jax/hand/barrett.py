@@ -1,6 +1,6 @@
 """Barrett BH8-282 hand, built programmatically with ``mujoco.MjSpec``.
 
-Dimensions follow GraspIt!'s Barrett model (DESIGN.md, "The hand"), in metres:
+Dimensions follow GraspIt!'s Barrett model (docs/design.md, "The hand"), in metres:
 
 * fingers 1 and 2 have their spread axes at x = +0.025 and x = -0.025, z = -0.001 in the palm frame;
   a 0.050 m link runs from each spread axis to the knuckle; finger 3 (the thumb) has its knuckle at
@@ -40,14 +40,14 @@ value by its static ratio until it is stopped, then stays. Here:
 
 The three fingers are alike, as on the BH8-282, whose three finger assemblies are identical
 (``thumb_factor`` 1). GraspIt!'s model gives the thumb's DOF twice the ``maxEffort`` of the others,
-and DESIGN.md's prototype needed a thumb of twice the torque with servos aimed at 144 deg throughout
-and no breakaway; with the drives
-above a strong thumb hooks over a mug's rim and shoves it out of the other two fingers (measured:
+and the feasibility prototype (docs/design.md) needed a thumb of twice the torque with servos aimed
+at 144 deg throughout and no breakaway; with the drives above a strong thumb hooks over a mug's rim
+and shoves it out of the other two fingers (measured:
 mug top grasps held 0.48 of the time with equal fingers, 0.26 with the thumb at twice). The second
 spread joint follows the first through an equality constraint.
 
 Numbers and where they come from. Link lengths, joint ranges, the coupling and the mounts: GraspIt!'s
-Barrett model (DESIGN.md). The proximal drive's 3.5 N·m torque limit (about 35 N at a 10 cm lever)
+Barrett model (docs/design.md). The proximal drive's 3.5 N·m torque limit (about 35 N at a 10 cm lever)
 and the 15 N·m/rad gains are this project's, chosen with ``benchmarks/bench_hand.py`` (2.5 N·m held
 0.39 of mug side grasps, 3.5 N·m 0.62, on 56 poses each); the distal limit is 0.75 of it (gear
 ratios above). The palm face lies 2 mm below the finger-mount plane (the palm frame sits on the palm's

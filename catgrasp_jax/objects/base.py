@@ -1,6 +1,6 @@
 """What every graspable object carries: collision primitives, a watertight mesh, mass properties.
 
-Frames and units (DESIGN.md): metres, kilograms; the object frame has its origin at the centre of the
+Frames and units (docs/design.md): metres, kilograms; the object frame has its origin at the centre of the
 object's footprint on the table (the table top is z = 0 when the object rests upright) and z up.
 """
 

@@ -75,7 +75,7 @@ MAX_BATCH = 4096
 #: error, the call never returns (a call compiled for 128 trials x 1 world: the 68 of 128 probe trials
 #: that passed the placement check, padded; in each of four runs, two plain, one with Eigen
 #: single-threaded, one with CPU async dispatch off; 16 x 6), while 64 x 1 and 8 x 6 ran
-#: (DESIGN.md's feasibility prototype saw it in the Newton solver's batched Cholesky from 128 on).
+#: (a feasibility prototype (docs/design.md) saw it in the Newton solver's batched Cholesky from 128 on).
 CPU_MAX_WORLDS = 64
 
 

@@ -1,6 +1,6 @@
 """Task definitions per category (paper §4.1, §5): a seed pose rule in the object frame + a search region.
 
-Object frame (DESIGN.md): origin at the footprint centre on the table, z up; a mug's handle points
+Object frame (docs/design.md): origin at the footprint centre on the table, z up; a mug's handle points
 along +x; tools lie along x with the head at +x. Poses are palm poses X = [x, y, z, ax, ay, az] (m, rad,
 R = Rz Ry Rx); the palm approaches along its +z.
 

@@ -1,0 +1,197 @@
+"""The README's table of headline figures, read from the result files under benchmarks/results/.
+
+    python benchmarks/headline.py                   # print the table
+    python benchmarks/headline.py --write README.md # replace the table between the README's markers
+
+Each row names the result file it reads, so a figure in the README is the figure of a committed
+run, with its card and software; ``tests/test_docs.py`` checks that the README's table is what this
+script makes of the files. A benchmark rerun writes its result file; ``make headline`` then updates
+the README.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+START, END = "<!-- headline:start (benchmarks/headline.py) -->", "<!-- headline:end -->"
+
+
+@dataclass(frozen=True)
+class Row:
+    """One headline: what is measured, where, the figure (from the file's JSON), the target."""
+
+    what: str
+    file: str
+    figure: Callable[[dict], str]
+    target: str
+    where: Callable[[dict], str] = lambda d: _where(d)
+
+
+def _where(d: dict) -> str:
+    device = d.get("device", "")
+    if "cpu" in device.lower() or "xeon" in device.lower():
+        return "2-core CPU"
+    software = d.get("software") or (f"JAX {d['jax']}" if "jax" in d else "")
+    return f"one {device.removeprefix('NVIDIA ')}" + (f"; {software}" if software else "")
+
+
+def _best_run(d: dict, backend: str) -> dict:
+    runs = [r for r in d["runs"] if r["backend"] == backend]
+    return max(runs, key=lambda r: r["trials_per_s"])
+
+
+def _solvers(d: dict) -> str:
+    s = d["by_density"]["laplace"]
+    lb, nm = s["lbfgs"], s["nelder_mead"]
+    return (
+        f"{lb['frac_within_1e-3']:.2f} vs {nm['frac_within_1e-3']:.2f} of scenes at the best optimum; "
+        f"{1000 * lb['seconds_per_scene']:.1f} ms vs {nm['seconds_per_scene']:.2f} s a scene"
+    )
+
+
+def _loo(d: dict) -> str:
+    rate = d["summary"]["success_rate"]
+    return f"Laplace {rate['laplace']:.2f}, best single {rate['best_single']:.2f} ({d['summary']['cases']} cases)"
+
+
+def _membership(d: dict) -> str:
+    rows = [r for r in d["rows"] if r["model"] == "mug" and r["split"] == "test" and r["viewpoint"] == "known"]
+
+    def refused(kind: str) -> float:
+        sel = [r for r in rows if r["kind"] == kind]
+        return sum(r["refused"] * r["views"] for r in sel) / max(1, sum(r["views"] for r in sel))
+
+    return f"{refused('own'):.0%} of novel mugs refused, {refused('distractor'):.0%} of boxes and cylinders"
+
+
+def _calibration(d: dict) -> str:
+    c = d["summary"]["calibrated"]
+    return f"{c['success_rate']:.2f} held at a mean prediction of {c['mean_predicted']:.2f} ({c['confident']} plans)"
+
+
+ROWS = (
+    Row(
+        "1 000 scenes planned and validated (registration, L-BFGS, full-trial validation)",
+        "pipeline_nvidia_h100_80gb_hbm3_full.json",
+        lambda d: f"{d['batch_seconds']:.2f} s = {d['scenes_per_s']:.0f} scenes/s",
+        "<= 10 s",
+    ),
+    Row(
+        "one scene end to end (registration in JAX, trials in C MuJoCo on the host)",
+        "pipeline_nvidia_h100_80gb_hbm3_full_mujoco_single_jax.json",
+        lambda d: f"{d['single_scene_seconds_median']:.3f} s (median of {len(d['single_scene_first_pass_seconds'])})",
+        "<= 0.3 s",
+    ),
+    Row(
+        "grasp trials/s, MJX's Warp back end (3 800-step trial)",
+        "validation_nvidia_h100_80gb_hbm3.json",
+        lambda d: (
+            f"{_best_run(d, 'warp')['trials_per_s']:.0f} in calls of {_best_run(d, 'warp')['batch']}"
+            f" ({d['warp_best_over_mujoco_serial']:.0f}x C MuJoCo on one core)"
+        ),
+        ">= 2 000",
+    ),
+    Row(
+        "upright registration in JAX, scenes x 7 mug models (device program)",
+        "registration_batch_nvidia_h100_80gb_hbm3.json",
+        lambda d: f"{d['scenes_per_s']:.0f} scenes/s",
+        ">= 1 000",
+    ),
+    Row(
+        "train the default mug model (7 mugs x 3 tasks, Eq. 6), Warp",
+        "training_nvidia_h100_80gb_hbm3.json",
+        lambda d: f"{d['seconds']:.1f} s, {d['demonstrations']} demonstrations",
+        "<= 60 s",
+    ),
+    Row(
+        "one scene end to end",
+        "pipeline_cpu_x86_64_2_cores_full.json",
+        lambda d: f"{d['single_scene_seconds_median']:.2f} s (median of {len(d['single_scene_first_pass_seconds'])})",
+        "<= 1 s",
+    ),
+    Row(
+        "1 000 scenes planned and validated",
+        "pipeline_cpu_x86_64_2_cores_full.json",
+        lambda d: f"{d['batch_seconds']:.0f} s = {d['scenes_per_s']:.2f} scenes/s",
+        "",
+    ),
+    Row("Laplace objective: L-BFGS vs Nelder-Mead (100 scenes, 7 starts)", "optimizers.json", _solvers, ""),
+    Row(
+        "register a partial view to the 7 default mugs",
+        "registration.json",
+        lambda d: (
+            f"{d['seconds_per_scene']:.3f} s; own model within 1 cm and 10 deg in "
+            f"{round(d['self_within_1cm_10deg'] * d['views'])}/{d['views']} views"
+        ),
+        "",
+        lambda d: "2-core CPU",
+    ),
+    Row(
+        "membership test, mug model, held-out generator views, camera known",
+        "membership.json",
+        _membership,
+        "",
+        lambda d: "2-core CPU",
+    ),
+    Row(
+        "calibrated expected success >= 0.5, held-out generator objects",
+        "calibration.json",
+        _calibration,
+        "",
+        lambda d: "2-core CPU",
+    ),
+    Row(
+        "§4 leave-one-out, 7 mugs x top / side / handle: success",
+        "experiments/leave_one_out_mug.json",
+        _loo,
+        "Laplace above best single",
+        lambda d: "2-core CPU",
+    ),
+)
+
+
+def table(results: Path = RESULTS) -> str:
+    """The markdown table of ``ROWS`` (a row whose file is missing says so)."""
+    lines = ["| measured | on | figure | target | result file |", "|---|---|---|---|---|"]
+    for row in ROWS:
+        path = results / row.file
+        if path.exists():
+            data = json.loads(path.read_text())
+            figure, where = row.figure(data), row.where(data)
+        else:
+            figure, where = "(not measured: no result file)", "-"
+        lines.append(f"| {row.what} | {where} | {figure} | {row.target or '-'} | `{row.file}` |")
+    return "\n".join(lines)
+
+
+def replace_between_markers(text: str, body: str) -> str:
+    """``text`` with what lies between ``START`` and ``END`` replaced by ``body``."""
+    if START not in text or END not in text:
+        raise SystemExit(f"the markers {START!r} and {END!r} are not in the file")
+    head, rest = text.split(START, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{START}\n{body}\n{END}{tail}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--write", help="a markdown file whose table between the markers is replaced")
+    args = parser.parse_args(argv)
+    body = table()
+    if args.write:
+        path = Path(args.write)
+        path.write_text(replace_between_markers(path.read_text(), body))
+        print(f"wrote the headline table into {path}")
+    else:
+        print(body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
