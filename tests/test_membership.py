@@ -8,6 +8,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from catgrasp_jax.data import default_model
+from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.experiments.cases import make_case
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.objects.distractors import make_distractor
@@ -124,6 +125,28 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug(mug_model):
     assert not off.reason.startswith("no model fits") and np.array_equal(off.pose, p_box.pose)
     with pytest.raises(Exception, match="viewpoint"):
         plan(box.cloud, model, "top", validate=False, viewpoint=[0.0, 1.0])
+
+
+def test_a_viewpoint_where_no_camera_could_be_is_refused_in_one_line():
+    """On 3ba32b7 a viewpoint at the object's centre raised MemoryError (the coverage's z-buffer asked
+    for 397 PiB) and one in millimetres was accepted silently."""
+    from catgrasp_jax.perception.fanout import check_viewpoints
+
+    case = make_case(make_object("mug", 901), seed=6)
+    cloud, eye = case.cloud, np.asarray(case.camera_position, dtype=float)
+    centre = 0.5 * (cloud.min(axis=0) + cloud.max(axis=0))
+    np.testing.assert_array_equal(check_viewpoints([eye], [cloud])[0], eye)
+    assert check_viewpoints(None, [cloud, cloud]) == [None, None]
+    for where, words in (
+        (centre, "inside the cloud's bounding box"),
+        (eye * 1000.0, "millimetres"),
+        (centre + [0.0, 0.0, 40.0], "a depth camera sees from"),
+        (centre + [0.0, 0.5, -centre[2] - 0.2], "below the table plane"),
+    ):
+        with pytest.raises(CatgraspInputError, match=words):
+            check_viewpoints([where], [cloud])
+    with pytest.raises(CatgraspInputError, match="inside the cloud"):
+        plan(cloud, default_model("mug"), "top", validate=False, viewpoint=centre)
 
 
 def test_calibrations_are_stored_and_read(tmp_path):

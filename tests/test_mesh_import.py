@@ -25,8 +25,9 @@ def test_refusals_say_what_is_wrong(tmp_path):
     with pytest.raises(CatgraspInputError, match="no triangles|not a readable mesh"):
         load_mesh(tmp_path / "notes.obj")
     big = trimesh.creation.box(extents=[50.0, 80.0, 100.0])
-    with pytest.raises(CatgraspInputError, match="millimetres"):
+    with pytest.raises(CatgraspInputError, match="millimetres") as info:
         normalise_mesh(big)
+    assert "`--scale 0.001`" in str(info.value)  # the flag's name (on 3ba32b7: "Pass scale=0.001")
     np.testing.assert_allclose(normalise_mesh(big, scale=0.001).extents, [0.05, 0.08, 0.1])
     with pytest.raises(CatgraspInputError, match="hand-held"):
         normalise_mesh(trimesh.creation.box(extents=[0.001] * 3))

@@ -65,7 +65,7 @@ def test_plan_holds_candidates_fits_and_a_consistent_choice(side_plan, mug_model
     # Candidates are distinct start results: every valid start belongs to exactly one.
     starts = sorted(s for c in p.candidates for s in c.starts)
     assert starts == sorted(np.flatnonzero(p.result.start_valid).tolist())
-    assert set(p.timings) >= {"registration", "optimisation", "validation"}
+    assert set(p.timings) >= {"registration", "optimisation", "validation", "compile"}  # compile apart
     json.dumps(p.to_json())  # serialisable
 
 
@@ -422,3 +422,24 @@ def test_trial_batch_reaches_the_batched_back_end_only(monkeypatch):
         fits = [[SimpleNamespace(pose=np.zeros(6))] * 2]
         candidates.validate([[row]], fits, np.array([[0.5, 0.5]]), FakeSim(), config)
         assert seen[-1] == (backend, want)
+
+
+def test_the_plan_figure_shows_what_it_says(side_plan, novel_scene, mug_model):
+    """On 3ba32b7: "colour = expected stability" without a colour bar, the registered models' points
+    nearly invisible (alpha 0.35, size 1), candidates as short segments with no hand, "1 candidates"."""
+    from matplotlib.collections import PathCollection
+
+    from catgrasp_jax.plots.plan_figure import _plural, plan_figure
+
+    fig = plan_figure(side_plan, novel_scene.cloud, mug_model)
+    left, right, bar = fig.axes
+    assert "expected stability" in bar.get_ylabel()
+    models = [c for c in left.collections if isinstance(c, PathCollection)][1:]
+    assert len(models) == 3 and all(c.get_alpha() >= 0.6 for c in models)
+    hand = mug_model.compiled["simulated"].hand_shape(side_plan.spread)
+    assert len(right.lines) >= len(hand.capsule_a) + 12 * len(hand.box_center)  # the open hand's outline
+    for ax in (left, right):  # equal axes: a level table looks level
+        spans = [np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim()), np.ptp(ax.get_zlim())]
+        assert np.allclose(spans, spans[0]) and np.allclose(ax.get_box_aspect(), ax.get_box_aspect()[0])
+    assert _plural(1, "candidate") == "1 candidate" and _plural(3, "candidate") == "3 candidates"
+    assert "candidates" in right.get_title() or "1 candidate " in right.get_title()

@@ -416,3 +416,17 @@ print([c.pose.tobytes().hex() for c in g.plan.candidates])
     for p, (_out, err) in zip(procs, outs, strict=True):
         assert p.returncode == 0, err[-2000:]
     assert outs[0][0] == outs[1][0] and len(outs[0][0]) > 100
+
+
+def test_the_robot_picture_keeps_its_frame_labels_apart(robot_plan, tmp_path, monkeypatch):
+    """On 3ba32b7 the pre-grasp, grasp and lift labels sat on top of one another."""
+    from catgrasp_jax.robot import figure
+
+    drawn = []
+    monkeypatch.setattr(figure, "save_figure", lambda fig, path: drawn.append(fig) or path)
+    figure.plot_robot_grasp(robot_plan, tmp_path / "grasp.png")
+    close = drawn[0].axes[1]
+    where = {t.get_text(): np.array(t.get_position_3d(), dtype=float) for t in close.texts}
+    assert {"pre-grasp", "grasp", "lift"} <= set(where)
+    for a, b in (("pre-grasp", "grasp"), ("grasp", "lift"), ("pre-grasp", "lift")):
+        assert np.linalg.norm(where[a] - where[b]) > 0.03, (a, b)

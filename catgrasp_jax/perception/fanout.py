@@ -99,18 +99,55 @@ def check_points(cloud: np.ndarray, source: str, size_range: tuple[float, float]
     return points
 
 
-def check_viewpoints(viewpoints: list | None, count: int) -> list[np.ndarray | None]:
-    """One checked camera position (3,) [m] or None per cloud."""
+#: How far [m] a depth camera is from what it sees (``perception.depth.DEPTH_RANGE_M``).
+VIEW_DISTANCE_M = (0.1, 10.0)
+
+
+def check_viewpoints(viewpoints: list | None, clouds: list) -> list[np.ndarray | None]:
+    """One checked camera position (3,) [m, the cloud's table frame] or None per cloud.
+
+    A position must be where a camera could have been: outside the cloud's bounding box (1 cm
+    margin), 0.1-10 m from its centre (one at 100-10 000 "m" is refused as millimetres) and above the
+    table plane (z > 0). A camera inside the object made the coverage's z-buffer ask for petabytes.
+    """
+    count = len(clouds)
     if viewpoints is None:
         return [None] * count
     if len(viewpoints) != count:
         raise CatgraspInputError(f"{len(viewpoints)} viewpoints for {count} clouds")
     out = []
-    for v in viewpoints:
+    lo, hi = VIEW_DISTANCE_M
+    for v, cloud in zip(viewpoints, clouds, strict=True):
         if v is not None:
             v = np.asarray(v, dtype=float)
             if v.shape != (3,) or not np.all(np.isfinite(v)):
                 raise CatgraspInputError(f"a viewpoint must be 3 finite numbers (the camera's position, m), got {v}")
+            pts = np.asarray(cloud, dtype=float)
+            pts = pts[:, :3] if pts.ndim == 2 and pts.shape[1] >= 3 else np.zeros((0, 3))  # else: check_cloud says
+            pts = pts[np.all(np.isfinite(pts), axis=1)]
+            if len(pts):
+                centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+                distance = float(np.linalg.norm(v - centre))
+                where = f"the viewpoint {np.round(v, 4).tolist()} (the camera's position)"
+                if np.all(v > pts.min(axis=0) - 0.01) and np.all(v < pts.max(axis=0) + 0.01):
+                    raise CatgraspInputError(
+                        f"{where} lies inside the cloud's bounding box: give where the camera was, in the "
+                        f"cloud's table frame, {lo:g}-{hi:g} m away"
+                    )
+                if distance > hi and lo <= distance / 1000.0 <= hi:
+                    raise CatgraspInputError(
+                        f"{where} is {distance:g} from the cloud: it looks like millimetres; metres are the "
+                        "unit everywhere here"
+                    )
+                if not (lo <= distance <= hi):
+                    raise CatgraspInputError(
+                        f"{where} is {distance:.3g} m from the cloud; a depth camera sees from {lo:g}-{hi:g} m"
+                    )
+                if v[2] <= 0.0:
+                    raise CatgraspInputError(
+                        f"{where} is below the table plane (z = 0): the cloud's frame is the table frame, z up; "
+                        "the camera looks down at the table"
+                    )
         out.append(v)
     return out
 
@@ -171,7 +208,7 @@ def register_many(
     of starting one (the NumPy registration of many clouds, or the JAX path's host work)."""
     if device not in REGISTRATION_DEVICES:
         raise CatgraspInputError(f"registration device must be auto, jax or numpy, got {device!r}")
-    viewpoints = check_viewpoints(viewpoints, len(clouds))
+    viewpoints = check_viewpoints(viewpoints, clouds)
     device = resolve_device(device, params)
     workers = _workers(workers)
     if device == "jax":

@@ -101,7 +101,7 @@ def plan_batch(
         return []
     workspaces = _workspaces(workspaces, config, len(clouds))
     fits = _given_fits(fits, len(clouds))
-    viewpoints = check_viewpoints(viewpoints, len(clouds))
+    viewpoints = check_viewpoints(viewpoints, clouds)
     spans = _spans(len(clouds), config.chunk)
     sim = simulated(model)
     timings: dict[str, float] = {}

@@ -78,12 +78,14 @@ def plot_robot_grasp(
         pre, at, lift = grasp.pre_grasp.matrix, grasp.grasp.matrix, grasp.lift.matrix
         ax.plot(*np.stack([pre[:3, 3], at[:3, 3]]).T, color="tab:orange", lw=2, label="approach")
         ax.plot(*np.stack([at[:3, 3], lift[:3, 3]]).T, color="tab:purple", lw=2, ls="--", label="lift")
-        # each label beyond its frame, away from the other two: back along the approach, below, above
+        # each label beyond its frame and away from the others: a top grasp's pre-grasp and lift frames
+        # both lie 10 cm above it, so those two go to opposite sides along the palm's x axis
         back = pre[:3, 3] - at[:3, 3]
         back = 0.03 * back / max(float(np.linalg.norm(back)), 1e-9)
-        _triad(ax, pre, 0.03, "pre-grasp", lw=1.2, offset=back + np.array([0.0, 0.0, 0.01]))
+        side = 0.04 * at[:3, 0]
+        _triad(ax, pre, 0.03, "pre-grasp", lw=1.2, offset=back - side)
         _triad(ax, at, 0.04, "grasp", offset=(0.0, 0.0, -0.035))
-        _triad(ax, lift, 0.03, "lift", lw=1.2, offset=(0.0, 0.0, 0.03))
+        _triad(ax, lift, 0.03, "lift", lw=1.2, offset=np.array([0.0, 0.0, 0.03]) + side)
         if hand is not None:
             draw_open_hand(ax, hand, at, color="tab:blue", linewidth=1.4)
         title = (
