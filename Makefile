@@ -11,8 +11,12 @@ STAMP := $(VENV)/.catgrasp-installed
 demo: $(STAMP)
 	$(VENV)/bin/catgrasp demo --out out/demo
 
+# the whole suite over TEST_WORKERS processes (pytest-xdist), each test file kept on one worker so that
+# its module fixtures compile once; the compiled programs are shared through JAX's cache on disk
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 test-fast: $(STAMP)
 	$(VENV)/bin/python -m pytest -m "not slow"
