@@ -85,6 +85,38 @@ def test_an_open_mesh_stays_open_and_takes_its_mass_from_a_closed_version():
     # importing an open mesh (with a stated mass): the defective corpus's open cup below
 
 
+def test_repairs_never_open_a_closed_mesh_and_small_holes_close_for_the_mass():
+    """On 3ba32b7 two watertight boxes became open on import (their zero-area faces dropped), and a
+    closed can with three open edges weighed 0.019 kg (its one-voxel shell) instead of its 0.199."""
+    from catgrasp_jax.errors import CatgraspWarning
+    from catgrasp_jax.objects.mesh_import import close_small_holes
+
+    box = trimesh.creation.box(extents=[0.06, 0.08, 0.1])
+    v, f = box.vertices.copy(), box.faces.copy()
+    a, b, c = f[0]
+    v = np.vstack([v, 0.5 * (v[a] + v[b])])  # a vertex on an edge: a T-junction ...
+    m = len(v) - 1
+    f = np.vstack([f[1:], [[a, m, c], [m, b, c], [b, a, m]]])  # ... closed by a zero-area face
+    t_junction = trimesh.Trimesh(v, f, process=False)
+    assert t_junction.is_watertight and not np.all(t_junction.nondegenerate_faces())
+    out = normalise_mesh(t_junction)
+    assert out.is_watertight and out.volume == pytest.approx(0.06 * 0.08 * 0.1)
+
+    can = trimesh.creation.cylinder(radius=0.033, height=0.12, sections=48)
+    holed = trimesh.Trimesh(can.vertices, can.faces[1:], process=False)  # one face missing: three open edges
+    closed = close_small_holes(normalise_mesh(holed))
+    assert closed.is_watertight and closed.volume == pytest.approx(can.volume, rel=1e-9)
+    # a cup's open top is a large hole: no lid
+    cup = trimesh.creation.cylinder(radius=0.04, height=0.09, sections=48)
+    open_cup = trimesh.Trimesh(cup.vertices, cup.faces[cup.triangles_center[:, 2] < 0.044], process=False)
+    assert not close_small_holes(normalise_mesh(open_cup)).is_watertight
+    obj = import_mesh(holed, name="can", density=1000.0, category="can", fast=True)
+    assert obj.params["open_surface"] == 0.0 and obj.mass == pytest.approx(1000.0 * can.volume, rel=1e-6)
+    # an open single surface: its one-voxel shell is no mass to trust, and the import says so
+    with pytest.warns(CatgraspWarning, match="inside could not be told"):
+        import_mesh(open_cup, name="cup", category="cup", fast=True)
+
+
 def test_decomposition_failures_fall_back_to_the_hull_with_a_warning(monkeypatch):
     from catgrasp_jax.errors import CatgraspWarning
     from catgrasp_jax.objects import mesh_import

@@ -6,9 +6,12 @@ Steps (metres, kilograms):
 2. units: a mesh whose largest extent is over 2 m is refused as "plainly millimetres" unless
    ``scale`` is given (``scale=0.001`` converts millimetres); under 5 mm or over 1 m after scaling is
    refused as an absurd size for a hand-held object;
-3. repair: merge duplicate vertices, drop degenerate faces, fix winding and normals. Holes are not
-   filled: a downloaded mug is often one open surface, and closing its rim would put a lid on it.
-   A mesh that is still open is rendered, sampled and registered as it is (``GraspObject.surface``);
+3. repair: merge duplicate vertices, drop degenerate faces (unless one closes a T-junction of a
+   closed mesh: dropping it would open the mesh), fix winding and normals. Small holes (whose
+   closing adds at most ``SMALL_HOLE`` of the surface's area: a few missing faces) are closed
+   (``close_small_holes``); large ones are not: a downloaded mug is often one open surface, and
+   closing its rim would put a lid on it. A mesh that is still open is rendered, sampled and
+   registered as it is (``GraspObject.surface``);
 4. object frame (docs/design.md): ``up`` (the mesh's axis that points up, "z" by default; "y" for the
    many exports with y up) turned onto +z, resting on z = 0 (its lowest point), origin at the centre
    of its footprint (the xy bounding-box centre of the points within 5 mm of the table); the same
@@ -23,7 +26,9 @@ Steps (metres, kilograms):
 6. mass: from ``density`` (default 700 kg/m^3) and the watertight mesh, or for an open one its closed
    version (the surface voxelised at ``MASS_VOXELS`` cells across its largest extent and the enclosed
    cells filled: an open wall counts one cell thick), unless ``mass`` is given (kg: the density is
-   scaled to match). A mass outside the category's ``MASS_RANGES`` gives a ``CatgraspWarning``.
+   scaled to match). A mass outside the category's ``MASS_RANGES`` gives a ``CatgraspWarning``, and so
+   does an open mesh whose shell mass is under ``LIGHT_SHARE`` of its hull's solid mass (its inside
+   could not be told: give ``mass``).
 
 Imported objects have their own topology (a list of convex mesh pieces): MJX batches each over
 poses, not together with other objects; ``sim.run_trials`` runs one program per topology
@@ -44,7 +49,15 @@ from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object
 from catgrasp_jax.processes import WorkerFailed, call_isolated
 from catgrasp_jax.progress import stage
 
-__all__ = ["MASS_RANGES", "decompose", "import_mesh", "load_mesh", "normalise_mesh", "voxel_mass_properties"]
+__all__ = [
+    "MASS_RANGES",
+    "close_small_holes",
+    "decompose",
+    "import_mesh",
+    "load_mesh",
+    "normalise_mesh",
+    "voxel_mass_properties",
+]
 
 MAX_EXTENT_M = 2.0
 MIN_SIZE_M = 0.005
@@ -55,8 +68,16 @@ MASS_RANGES: dict[str, tuple[float, float]] = {
     "bottle": (0.05, 2.0),
     "hammer": (0.2, 2.0),
     "knife": (0.02, 0.5),
+    "cup": (0.005, 0.6),  # a paper cup 5-10 g, a ceramic one 0.2-0.4 kg
+    "can": (0.01, 1.0),  # an empty aluminium can 15 g, a full 0.5 l one 0.55 kg
+    "thermos": (0.15, 1.5),
     "imported": (0.005, 10.0),
 }
+#: Holes whose closing faces add at most this share of the surface's area are closed (a few missing
+#: faces of a can or a box); larger ones (a cup's open top: about a fifth of its area) stay open.
+SMALL_HOLE = 0.02
+#: An open mesh whose shell mass is under this share of its hull's solid mass gets a warning.
+LIGHT_SHARE = 0.1
 #: Voxel cells across the largest extent for an open mesh's closed version (``voxel_mass_properties``).
 MASS_VOXELS = 96
 #: Seconds one CoACD run may take before it is stopped.
@@ -121,10 +142,15 @@ def normalise_mesh(
             f"({MIN_SIZE_M}-{MAX_SIZE_M} m); check the units or the scale"
         )
     mesh.merge_vertices()
-    mesh.update_faces(mesh.nondegenerate_faces())
-    mesh.remove_unreferenced_vertices()
-    if len(mesh.faces) == 0:
+    keep = mesh.nondegenerate_faces()
+    if not np.any(keep):
         raise CatgraspInputError(f"{source}: every face is degenerate (zero area)")
+    closed = bool(mesh.is_watertight)
+    trimmed = mesh.copy()
+    trimmed.update_faces(keep)
+    if not closed or trimmed.is_watertight:
+        mesh = trimmed  # a zero-area face that closes a T-junction stays: dropping it would open the mesh
+    mesh.remove_unreferenced_vertices()
     trimesh.repair.fix_winding(mesh)
     trimesh.repair.fix_normals(mesh)
     v = mesh.vertices
@@ -193,6 +219,21 @@ def decompose(
     if not pieces:
         raise CatgraspInputError("convex decomposition produced no usable piece")
     return pieces
+
+
+def close_small_holes(mesh: trimesh.Trimesh, small: float = SMALL_HOLE) -> trimesh.Trimesh:
+    """``mesh`` with its holes closed when they are small: the faces that close them add at most
+    ``small`` of the surface's area (a few missing faces of a can or a box). A mesh with a large hole
+    (a cup's open top, a scan's missing back) is returned as it is: closing it would put a lid on it;
+    so are a closed mesh and one that the filling does not close."""
+    if mesh.is_watertight:
+        return mesh
+    filled = mesh.copy()
+    trimesh.repair.fill_holes(filled)
+    if not filled.is_watertight or filled.area - mesh.area > small * mesh.area:
+        return mesh
+    trimesh.repair.fix_normals(filled)
+    return filled if filled.volume > 0 else mesh
 
 
 def voxel_mass_properties(mesh: trimesh.Trimesh, density: float, cells: int = MASS_VOXELS):
@@ -270,6 +311,7 @@ def import_mesh(
     if rest_height is not None and not (np.isfinite(rest_height) and 0.0 <= rest_height <= 1.0):
         raise CatgraspInputError(f"{label}: rest_height must be 0-1 m, got {rest_height}")
     mesh = normalise_mesh(mesh, scale=scale, source=label, up=up)
+    mesh = close_small_holes(mesh)
     watertight = bool(mesh.is_watertight)
     if watertight and mesh.volume <= 0:
         raise CatgraspInputError(f"{label}: the closed mesh encloses no volume (a flat or inside-out sliver)")
@@ -300,6 +342,15 @@ def import_mesh(
         obj = GraspObject(
             label, category, params, tuple(prims), (), closed_mass * ratio, com, inertia * ratio, surface=mesh
         )
+    if mass is None and not watertight:
+        solid = float(mesh.convex_hull.volume) * density
+        if obj.mass < LIGHT_SHARE * solid:
+            warnings.warn(
+                f"{label}: an open surface whose inside could not be told: mass {obj.mass:.3g} kg from its shell "
+                f"one voxel thick, {solid:.3g} kg if it were solid to its hull; give mass= (kg)",
+                CatgraspWarning,
+                stacklevel=2,
+            )
     lo, hi = MASS_RANGES.get(category, MASS_RANGES["imported"])
     if not lo <= obj.mass <= hi:
         warnings.warn(
