@@ -105,6 +105,8 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug(mug_model):
     assert p_box.status == "refused" and p_box.membership < threshold
     assert np.isnan(p_box.expected_success) and p_box.to_json()["expected_success"] is None
     assert p_box.reason.startswith("no model fits") and "not a mug" in p_box.reason
+    # ... naming what failed (on 3ba32b7 every refusal read the same): here the box's size
+    assert "of the cloud lies near the best-fitting model" in p_box.reason and "cm tall" in p_box.reason
     data = p_box.to_json()
     assert data["membership"] == pytest.approx(p_box.membership) and data["membership_threshold"] == threshold
     # A refused plan carries no pose to execute (on 3ba32b7 its JSON had the pose at the top level):
@@ -163,3 +165,20 @@ def test_calibrations_are_stored_and_read(tmp_path):
     (path / "model.json").write_text(json.dumps(meta))
     assert membership_threshold(load_model(path), PlannerConfig()) == DEFAULT_MIN_MEMBERSHIP
     assert success_scale(load_model(path), "use") == 1.0  # not calibrated
+
+
+def test_a_refusal_names_the_share_that_failed_and_the_size():
+    from catgrasp_jax.perception.registration import Fit
+    from catgrasp_jax.planner.choice import membership_evidence
+
+    model = default_model("mug")
+    fit = Fit(np.eye(4), np.zeros(6), 0.0, 0.0, 0.0, 1.0, 0.0)
+    fits = [fit._replace(explained=0.95, coverage=0.4)] + [fit._replace(explained=0.5, coverage=0.3)] * 6
+    small = np.random.default_rng(0).uniform([-0.02, -0.02, 0.0], [0.02, 0.02, 0.03], (300, 3))
+    said = membership_evidence(fits, small, model)
+    assert "only 40% of the surface the camera would see" in said and "3 cm tall" in said and "mug_0" in said
+    large = small * [1.0, 1.0, 10.0]  # 30 cm tall
+    fits = [fit._replace(explained=0.3, coverage=0.9)] * 7
+    said = membership_evidence(fits, large, model)
+    assert "only 30% of the cloud lies near" in said and "30 cm tall" in said
+    assert membership_evidence([fit] * 7, small, model) == ""  # no two-sided scores: nothing to say

@@ -8,8 +8,9 @@ from catgrasp_jax.perception.membership import membership_score
 from catgrasp_jax.perception.registration import Fit
 from catgrasp_jax.planner.candidates import Candidate
 from catgrasp_jax.planner.config import PlannerConfig
+from catgrasp_jax.training.store import CategoryModel
 
-__all__ = ["RULES", "STATUSES", "choose", "membership", "membership_refusal", "verdict"]
+__all__ = ["RULES", "STATUSES", "choose", "membership", "membership_evidence", "membership_refusal", "verdict"]
 
 RULES = (
     "objective among stable",
@@ -59,15 +60,53 @@ def membership(fits: list[Fit]) -> float:
     return membership_score(np.array([f.explained for f in fits]), np.array([f.coverage for f in fits]))[0]
 
 
-def membership_refusal(score: float, threshold: float, category: str, hints: list[str] | None = None) -> str:
+def membership_evidence(fits: list[Fit], cloud: np.ndarray, model: CategoryModel) -> str:
+    """What failed in a low membership score, in words: which of the best model's two shares is the low
+    one (``perception.membership``: the cloud near the model, or the model's visible surface in the
+    cloud), and the cloud's size against the training objects' where it is outside their range."""
+    explained = np.array([f.explained for f in fits], dtype=float)
+    cover = np.array([f.coverage for f in fits], dtype=float)
+    score = np.where(np.isfinite(cover), np.minimum(explained, cover), -np.inf)
+    best = int(np.argmax(score))
+    if not np.isfinite(score[best]):
+        return ""
+    name = model.objects[best].name
+    if explained[best] <= cover[best]:
+        failed = (
+            f"only {explained[best]:.0%} of the cloud lies near the best-fitting model ({name}): the cloud holds "
+            "more than such an object"
+        )
+    else:
+        failed = (
+            f"only {cover[best]:.0%} of the surface the camera would see of the best-fitting model ({name}) is in "
+            "the cloud: the cloud is smaller, or that side of the object is missing"
+        )
+    pts = np.asarray(cloud, dtype=float)
+    size = float(np.ptp(pts[:, 2])), float(np.max(np.ptp(pts[:, :2], axis=0)))
+    heights = [float(o.mesh.extents[2]) for o in model.objects]
+    widths = [float(np.max(o.mesh.extents[:2])) for o in model.objects]
+    for what, got, span in (("tall", size[0], heights), ("wide", size[1], widths)):
+        # wider or taller than every object, or much less tall (a partial view may show less width)
+        if got > 1.25 * max(span) or (what == "tall" and got < 0.6 * min(span)):
+            lo, hi = 100 * min(span), 100 * max(span)
+            failed += f"; it is {100 * got:.0f} cm {what}, the training objects {lo:.0f}-{hi:.0f} cm"
+    return failed
+
+
+def membership_refusal(
+    score: float, threshold: float, category: str, hints: list[str] | None = None, evidence: str = ""
+) -> str:
     """The refusal reason of a cloud whose membership ``score`` is below ``threshold``; "" otherwise
-    (a NaN score, from fits without two-sided scores, never refuses). ``hints``: what the cloud's
-    coordinates say against the table frame (``perception.cloud_io.frame_hints``), named as the
-    likelier causes when there are any."""
+    (a NaN score, from fits without two-sided scores, never refuses). ``evidence``: what failed
+    (``membership_evidence``). ``hints``: what the cloud's coordinates say against the table frame
+    (``perception.cloud_io.frame_hints``), named as the likelier causes when there are any."""
     if not score < threshold:
         return ""
     why = "; ".join(hints) if hints else f"not a {category}, or too partial a view to tell"
+    lead = f"no model fits: membership {score:.2f} < {threshold:.2f}"
+    if evidence:
+        return f"{lead}: {evidence}; {why}"
     return (
-        f"no model fits: membership {score:.2f} < {threshold:.2f} (the shares of the cloud near the "
-        f"best-fitting {category} model and of that model's visible surface near the cloud): {why}"
+        f"{lead} (the shares of the cloud near the best-fitting {category} model and of that model's visible "
+        f"surface near the cloud): {why}"
     )

@@ -17,7 +17,14 @@ from catgrasp_jax.perception.fanout import check_viewpoints, register_chunks
 from catgrasp_jax.perception.registration import Fit
 from catgrasp_jax.planner.baseline import best_singles
 from catgrasp_jax.planner.candidates import check_candidates, validate
-from catgrasp_jax.planner.choice import STATUSES, choose, membership, membership_refusal, verdict
+from catgrasp_jax.planner.choice import (
+    STATUSES,
+    choose,
+    membership,
+    membership_evidence,
+    membership_refusal,
+    verdict,
+)
 from catgrasp_jax.planner.config import (
     PlannerConfig,
     check_task,
@@ -172,7 +179,12 @@ def _plan_chunk(
         status, reason = verdict(cands[chosen], rule, config)
         score = membership(all_fits[s])
         success = float(np.minimum(1.0, scale * cands[chosen].stability))  # NaN stays NaN
-        if refusal := membership_refusal(score, threshold, model.category, frame_hints(clouds[s])):
+        if score < threshold:
+            evidence = membership_evidence(all_fits[s], clouds[s], model)
+            refusal = membership_refusal(score, threshold, model.category, frame_hints(clouds[s]), evidence)
+        else:
+            refusal = ""
+        if refusal:
             status, reason = STATUSES[1], refusal
             success = float("nan")  # the models it was validated on are not this object's kind
         plans.append(
