@@ -200,6 +200,23 @@ def test_render_writes_png(mug_scene, tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_pictures_keep_equal_axes(mug_scene, tmp_path, monkeypatch):
+    """Metres are metres on every axis: on 3ba32b7 the trial picture's z range was cut at the table
+    (shorter than x and y in an equal box), so a level table looked sloped."""
+    from catgrasp_jax.sim import render
+
+    drawn = []
+    monkeypatch.setattr(render, "save_figure", lambda fig, path: drawn.append(fig) or path)
+    render.render_trial(mug_scene, np.array(side_pose(mug_scene.obj)), tmp_path / "g.png", config=TrialConfig.quick())
+    render.render_hand(tmp_path / "h.png")
+    axes = [ax for fig in drawn for ax in fig.axes if hasattr(ax, "get_zlim")]
+    assert len(axes) >= 4
+    for ax in axes:
+        spans = np.array([np.ptp(ax.get_xlim()), np.ptp(ax.get_ylim()), np.ptp(ax.get_zlim())])
+        box = np.asarray(ax.get_box_aspect())
+        np.testing.assert_allclose(spans / spans[0], box / box[0], rtol=1e-6)
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):

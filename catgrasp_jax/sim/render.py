@@ -99,7 +99,8 @@ def draw_state(
     ax.plot_surface(gx, gy, np.zeros_like(gx), color=(0.7, 0.7, 0.7), alpha=0.25)
     ax.set_xlim(center[0] - span, center[0] + span)
     ax.set_ylim(center[1] - span, center[1] + span)
-    ax.set_zlim(max(center[2] - span, -0.01), center[2] + span)
+    z0 = max(center[2] - span, -0.01)  # the table at the bottom, the z range as long as the others
+    ax.set_zlim(z0, z0 + 2 * span)
     ax.set_box_aspect((1, 1, 1))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -170,7 +171,7 @@ def render_hand(path: str | Path, spread: float = 0.0, flexions: tuple[float, ..
         ax.set_xlim(-lim, lim)
         ax.set_ylim(-lim, lim)
         ax.set_zlim(-0.1, 0.2)
-        ax.set_box_aspect((1, 1, 0.8))
+        ax.set_box_aspect((2 * lim, 2 * lim, 0.3))  # the spans' ratio: equal axes
         ax.view_init(22, -55)
         ax.set_title(f"flexion {np.rad2deg(flex):.0f} deg, spread {np.rad2deg(spread):.0f} deg", fontsize=9)
     fig.suptitle("Barrett BH8-282 (collision geometry; red arrow: approach +z)")
