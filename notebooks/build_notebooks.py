@@ -299,7 +299,8 @@ GRADIENT_VS_SIMPLEX = [
         "## What the grasp does\n\n"
         "Same objective, different optimum? Where the two solvers end at different poses, the trial on the\n"
         "true mug decides (`catgrasp experiment solvers` runs this over all 21 leave-one-out cases, with\n"
-        "validation, and writes `benchmarks/results/experiments/solver_comparison.md`)."
+        "validation, and writes `out/experiments/solver_comparison.md`; the committed run is in\n"
+        "`benchmarks/results/experiments/`)."
     ),
     new_code_cell(
         "gap = lb - nm\n"
