@@ -182,3 +182,19 @@ def test_a_refusal_names_the_share_that_failed_and_the_size():
     said = membership_evidence(fits, large, model)
     assert "only 30% of the cloud lies near" in said and "30 cm tall" in said
     assert membership_evidence([fit] * 7, small, model) == ""  # no two-sided scores: nothing to say
+
+
+def test_a_camera_placed_on_the_far_side_is_named_as_the_likelier_cause(mug_model):
+    """On 3ba32b7 a camera position on the far side refused a real mug as "not a mug, or too partial a
+    view to tell"; seen from any side the cloud fits, and the refusal says so."""
+    case = make_case(make_object("mug", 900), seed=0)
+    eye = np.asarray(case.camera_position, dtype=float)
+    centre = case.cloud.mean(axis=0)
+    far = centre + (centre - eye) * [1.0, 1.0, 0.0]
+    far[2] = eye[2]
+    right = plan(case.cloud, mug_model, "top", validate=False, viewpoint=eye)
+    wrong = plan(case.cloud, mug_model, "top", validate=False, viewpoint=far)
+    assert right.status == "ok" and wrong.status == "refused"
+    assert "is the camera position right" in wrong.reason and "not a mug, or too partial" not in wrong.reason
+    blind = [f["blind_coverage"] for f in wrong.to_json()["fits"] if f["blind_coverage"] is not None]
+    assert len(blind) == 1 and blind[0] > wrong.membership

@@ -122,6 +122,9 @@ class Fit(NamedTuple):
       coverage: the share of the registered model's visible surface within that radius of an
         observed point (``perception.membership``). NaN when not computed (``register_all`` skips
         models whose ``explained`` shows they cannot give the cloud's membership score).
+      blind_coverage: with a known camera, the best-explaining model's coverage from the most
+        charitable of ``membership.BLIND_VIEWS`` as well (NaN otherwise): a cloud that fits from
+        another side than the camera's points to a wrong camera position.
     """
 
     transform: np.ndarray
@@ -133,6 +136,7 @@ class Fit(NamedTuple):
     seconds: float
     explained: float = float("nan")
     coverage: float = float("nan")
+    blind_coverage: float = float("nan")
 
 
 def _pcd(points: np.ndarray):
@@ -356,14 +360,19 @@ def fit_coverage(
 def add_coverages(fits, observed: Prepared, models: list[Prepared], voxel, params, viewpoint) -> list[Fit]:
     """The fits with ``coverage`` for the models that can give the cloud's membership score: in order of
     ``explained``, until the next one's ``explained`` is no more than the best min(explained, coverage)
-    so far (its score could not be higher); the others keep NaN."""
+    so far (its score could not be higher); the others keep NaN. With a ``viewpoint``, the
+    best-explaining model gets its ``blind_coverage`` too."""
     out = list(fits)
     best = -1.0
-    for i in np.argsort([-f.explained for f in fits], kind="stable"):
+    order = np.argsort([-f.explained for f in fits], kind="stable")
+    for i in order:
         if fits[i].explained <= best:
             break
         out[i] = fits[i]._replace(coverage=fit_coverage(fits[i], observed, models[i], voxel, params, viewpoint))
         best = max(best, min(out[i].explained, out[i].coverage))
+    if viewpoint is not None and len(order):  # the best-explaining model seen from any side, as well
+        i = order[0]
+        out[i] = out[i]._replace(blind_coverage=fit_coverage(fits[i], observed, models[i], voxel, params, None))
     return out
 
 

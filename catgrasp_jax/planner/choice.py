@@ -10,7 +10,16 @@ from catgrasp_jax.planner.candidates import Candidate
 from catgrasp_jax.planner.config import PlannerConfig
 from catgrasp_jax.training.store import CategoryModel
 
-__all__ = ["RULES", "STATUSES", "choose", "membership", "membership_evidence", "membership_refusal", "verdict"]
+__all__ = [
+    "RULES",
+    "STATUSES",
+    "choose",
+    "membership",
+    "membership_evidence",
+    "membership_refusal",
+    "verdict",
+    "viewpoint_hint",
+]
 
 RULES = (
     "objective among stable",
@@ -91,6 +100,18 @@ def membership_evidence(fits: list[Fit], cloud: np.ndarray, model: CategoryModel
             lo, hi = 100 * min(span), 100 * max(span)
             failed += f"; it is {100 * got:.0f} cm {what}, the training objects {lo:.0f}-{hi:.0f} cm"
     return failed
+
+
+def viewpoint_hint(fits: list[Fit], threshold: float) -> str:
+    """A hint when the cloud fails the membership test from the camera position given but passes it
+    seen from another side (``Fit.blind_coverage``): the position is likelier wrong than the object."""
+    blind = [min(f.explained, f.blind_coverage) for f in fits if np.isfinite(f.blind_coverage)]
+    if not blind or max(blind) < threshold:
+        return ""
+    return (
+        f"seen from another side the cloud fits (membership {max(blind):.2f} without the camera position): is the "
+        "camera position right (the cloud's table frame, metres), or is this another object seen from its best side?"
+    )
 
 
 def membership_refusal(

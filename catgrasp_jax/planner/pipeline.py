@@ -24,6 +24,7 @@ from catgrasp_jax.planner.choice import (
     membership_evidence,
     membership_refusal,
     verdict,
+    viewpoint_hint,
 )
 from catgrasp_jax.planner.config import (
     PlannerConfig,
@@ -181,7 +182,8 @@ def _plan_chunk(
         success = float(np.minimum(1.0, scale * cands[chosen].stability))  # NaN stays NaN
         if score < threshold:
             evidence = membership_evidence(all_fits[s], clouds[s], model)
-            refusal = membership_refusal(score, threshold, model.category, frame_hints(clouds[s]), evidence)
+            hints = [h for h in (viewpoint_hint(all_fits[s], threshold), *frame_hints(clouds[s])) if h]
+            refusal = membership_refusal(score, threshold, model.category, hints, evidence)
         else:
             refusal = ""
         if refusal:

@@ -126,6 +126,7 @@ class Plan:
                     "inlier_fraction": f.inlier_fraction,
                     "explained": None if np.isnan(f.explained) else f.explained,
                     "coverage": None if np.isnan(f.coverage) else f.coverage,
+                    "blind_coverage": None if np.isnan(f.blind_coverage) else f.blind_coverage,
                 }
                 for f in self.fits
             ],
