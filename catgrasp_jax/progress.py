@@ -106,9 +106,11 @@ def notice(message: str) -> None:
 
 
 @contextmanager
-def stage(name: str, timings: dict[str, float] | None = None, notice_after: float = NOTICE_AFTER) -> Iterator[None]:
+def stage(name: str, timings: dict[str, float] | None = None, notice_after: float | None = None) -> Iterator[None]:
     """Time the block as stage ``name`` (see the module): its compile seconds are added to
-    ``timings["compile"]`` and the rest to ``timings[name]`` (``timings`` None: only the notices)."""
+    ``timings["compile"]`` and the rest to ``timings[name]`` (``timings`` None: only the notices).
+    ``notice_after`` [s]: when to say so (None: ``NOTICE_AFTER``)."""
+    notice_after = NOTICE_AFTER if notice_after is None else notice_after
     t0, c0 = time.perf_counter(), compile_seconds()
     said = threading.Event()
 

@@ -62,3 +62,18 @@ def test_a_long_stage_says_so_and_a_short_one_stays_quiet(notices, capsys):
     with progress.stage("silent", notice_after=0.0):
         time.sleep(0.05)
     assert capsys.readouterr().err == ""
+
+
+def test_the_planner_says_what_it_is_doing(notices, capsys, monkeypatch, mug_model):
+    """On 3ba32b7 the first plan() in a process compiled for 18 s without a word."""
+    from catgrasp_jax.experiments.cases import make_case
+    from catgrasp_jax.objects import make_object
+    from catgrasp_jax.planner import plan
+
+    monkeypatch.setattr(progress, "NOTICE_AFTER", 0.0)  # every stage counts as long here
+    case = make_case(make_object("mug", 205), seed=1)
+    p = plan(case.cloud, mug_model, "side", validate=False)
+    err = capsys.readouterr().err
+    for name in ("registration", "optimisation", "checks"):
+        assert f"catgrasp: {name} ..." in err and f"catgrasp: {name} done in" in err
+    assert "compile" in p.timings and p.timings["optimisation"] >= 0.0
