@@ -9,6 +9,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Names of design files outside the repository, which no page or source may point to.
+OUTSIDE = ("DESIGN" + ".md", ".." + "/shared")
 PAGES = [
     ROOT / "README.md",
     ROOT / "benchmarks" / "README.md",
@@ -49,7 +51,7 @@ def test_the_readme_figures_are_the_result_files_figures():
 @pytest.mark.parametrize("page", PAGES, ids=[str(p.relative_to(ROOT)) for p in PAGES])
 def test_every_file_a_page_points_to_exists_and_none_lies_outside(page):
     text = page.read_text()
-    assert "DESIGN.md" not in text and "../shared" not in text
+    assert not any(name in text for name in OUTSIDE)
     for target in re.findall(r"\]\(([^)#\s]+)\)", text):  # markdown links and images
         if target.startswith(("http://", "https://")):
             continue
@@ -63,6 +65,4 @@ def test_no_source_file_points_to_a_design_file_outside_the_repository():
         *(ROOT / "tests").glob("*.py"),
     ]:
         text = path.read_text()
-        if path.name == "test_docs.py":
-            continue
-        assert "DESIGN.md" not in text and "../shared" not in text, path
+        assert not any(name in text for name in OUTSIDE), path

@@ -75,9 +75,8 @@ def membership_evidence(fits: list[Fit], cloud: np.ndarray, model: CategoryModel
     cloud), and the cloud's size against the training objects' where it is outside their range."""
     explained = np.array([f.explained for f in fits], dtype=float)
     cover = np.array([f.coverage for f in fits], dtype=float)
-    score = np.where(np.isfinite(cover), np.minimum(explained, cover), -np.inf)
-    best = int(np.argmax(score))
-    if not np.isfinite(score[best]):
+    _, best = membership_score(explained, cover)
+    if best < 0:
         return ""
     name = model.objects[best].name
     if explained[best] <= cover[best]:
