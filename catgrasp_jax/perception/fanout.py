@@ -24,7 +24,8 @@ import jax
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.perception.cloud_io import table_in_cloud, validate_cloud
+from catgrasp_jax.perception.cloud_io import table_in_cloud, units_that_fit, validate_cloud
+from catgrasp_jax.perception.depth import DEPTH_RANGE_M
 from catgrasp_jax.perception.registration import Fit, RegistrationParams, register_all
 from catgrasp_jax.processes import caller_script_hidden
 
@@ -35,6 +36,7 @@ __all__ = [
     "REGISTRATION_DEVICES",
     "WORKER_ENV",
     "check_cloud",
+    "check_viewpoint",
     "check_viewpoints",
     "object_size_range",
     "register_chunks",
@@ -99,57 +101,50 @@ def check_points(cloud: np.ndarray, source: str, size_range: tuple[float, float]
     return points
 
 
-#: How far [m] a depth camera is from what it sees (``perception.depth.DEPTH_RANGE_M``).
-VIEW_DISTANCE_M = (0.1, 10.0)
-
-
 def check_viewpoints(viewpoints: list | None, clouds: list) -> list[np.ndarray | None]:
-    """One checked camera position (3,) [m, the cloud's table frame] or None per cloud.
-
-    A position must be where a camera could have been: outside the cloud's bounding box (1 cm
-    margin), 0.1-10 m from its centre (one at 100-10 000 "m" is refused as millimetres) and above the
-    table plane (z > 0). A camera inside the object made the coverage's z-buffer ask for petabytes.
-    """
-    count = len(clouds)
+    """One checked camera position (3,) [m, the cloud's table frame] or None per cloud
+    (``check_viewpoint``)."""
     if viewpoints is None:
-        return [None] * count
-    if len(viewpoints) != count:
-        raise CatgraspInputError(f"{len(viewpoints)} viewpoints for {count} clouds")
-    out = []
-    lo, hi = VIEW_DISTANCE_M
-    for v, cloud in zip(viewpoints, clouds, strict=True):
-        if v is not None:
-            v = np.asarray(v, dtype=float)
-            if v.shape != (3,) or not np.all(np.isfinite(v)):
-                raise CatgraspInputError(f"a viewpoint must be 3 finite numbers (the camera's position, m), got {v}")
-            pts = np.asarray(cloud, dtype=float)
-            pts = pts[:, :3] if pts.ndim == 2 and pts.shape[1] >= 3 else np.zeros((0, 3))  # else: check_cloud says
-            pts = pts[np.all(np.isfinite(pts), axis=1)]
-            if len(pts):
-                centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
-                distance = float(np.linalg.norm(v - centre))
-                where = f"the viewpoint {np.round(v, 4).tolist()} (the camera's position)"
-                if np.all(v > pts.min(axis=0) - 0.01) and np.all(v < pts.max(axis=0) + 0.01):
-                    raise CatgraspInputError(
-                        f"{where} lies inside the cloud's bounding box: give where the camera was, in the "
-                        f"cloud's table frame, {lo:g}-{hi:g} m away"
-                    )
-                if distance > hi and lo <= distance / 1000.0 <= hi:
-                    raise CatgraspInputError(
-                        f"{where} is {distance:g} from the cloud: it looks like millimetres; metres are the "
-                        "unit everywhere here"
-                    )
-                if not (lo <= distance <= hi):
-                    raise CatgraspInputError(
-                        f"{where} is {distance:.3g} m from the cloud; a depth camera sees from {lo:g}-{hi:g} m"
-                    )
-                if v[2] <= 0.0:
-                    raise CatgraspInputError(
-                        f"{where} is below the table plane (z = 0): the cloud's frame is the table frame, z up; "
-                        "the camera looks down at the table"
-                    )
-        out.append(v)
-    return out
+        return [None] * len(clouds)
+    if len(viewpoints) != len(clouds):
+        raise CatgraspInputError(f"{len(viewpoints)} viewpoints for {len(clouds)} clouds")
+    return [None if v is None else check_viewpoint(v, c) for v, c in zip(viewpoints, clouds, strict=True)]
+
+
+def check_viewpoint(viewpoint, cloud) -> np.ndarray:
+    """A camera position (3,) [m] checked against its cloud: where a camera could have been, outside the
+    cloud's bounding box (1 cm margin), a depth camera's distance from its centre
+    (``perception.depth.DEPTH_RANGE_M``; one that fits in millimetres is refused as such) and above the
+    table plane (z > 0). A camera inside the object made the coverage's z-buffer ask for petabytes."""
+    v = np.asarray(viewpoint, dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise CatgraspInputError(f"a viewpoint must be 3 finite numbers (the camera's position, m), got {v}")
+    pts = np.asarray(cloud, dtype=float)
+    pts = pts[:, :3] if pts.ndim == 2 and pts.shape[1] >= 3 else np.zeros((0, 3))  # else check_cloud says
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0:
+        return v
+    lo, hi = DEPTH_RANGE_M
+    low, high = pts.min(axis=0), pts.max(axis=0)
+    distance = float(np.linalg.norm(v - 0.5 * (low + high)))
+    where = f"the viewpoint {np.round(v, 4).tolist()} (the camera's position)"
+    if np.all(v > low - 0.01) and np.all(v < high + 0.01):
+        raise CatgraspInputError(
+            f"{where} lies inside the cloud's bounding box: give where the camera was, in the cloud's table "
+            f"frame, {lo:g}-{hi:g} m away"
+        )
+    if not (lo <= distance <= hi):
+        units = [name for name, _ in units_that_fit(distance, lo, hi)]
+        raise CatgraspInputError(
+            f"{where} is {distance:.4g} from the cloud; a depth camera sees from {lo:g}-{hi:g} m"
+            + (f": it looks like {' or '.join(units)} (metres are the unit everywhere here)" if units else "")
+        )
+    if v[2] <= 0.0:
+        raise CatgraspInputError(
+            f"{where} is below the table plane (z = 0): the cloud's frame is the table frame, z up; the camera "
+            "looks down at the table"
+        )
+    return v
 
 
 def _use_pool(workers: int, count: int) -> bool:
