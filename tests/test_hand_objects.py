@@ -113,7 +113,7 @@ def test_default_sets_sizes_topology_and_meshes():
             lo, hi = o.mesh.bounds
             assert lo[2] == pytest.approx(0.0, abs=1e-9), "object frame: resting on z = 0"
             assert abs(lo[0] + hi[0]) < 0.2 and o.max_radius > 0
-    assert DEFAULT_SET_SIZES == {"mug": 7, "bottle": 11, "hammer": 4, "knife": 2}
+    assert DEFAULT_SET_SIZES == {"mug": 12, "bottle": 11, "hammer": 4, "knife": 2}
 
 
 def test_generators_are_deterministic_and_vary():
@@ -121,7 +121,7 @@ def test_generators_are_deterministic_and_vary():
     assert a.params == b.params
     np.testing.assert_array_equal(a.mesh.vertices, b.mesh.vertices)
     radii = {round(m.params["radius"], 4) for m in default_set("mug")}
-    assert len(radii) == 7
+    assert len(radii) == DEFAULT_SET_SIZES["mug"]
     plain = make_mug(3, handle=False)
     assert plain.topology == a.topology  # the handle-less mug still batches with the others
     assert plain.mass < a.mass and len(plain.parts) == 1
@@ -132,3 +132,55 @@ def test_object_errors():
         make_object("teapot")
     with pytest.raises(ValueError, match="unknown mug parameters"):
         make_mug(0, spout=1.0)
+
+
+def test_the_default_mugs_span_the_shape_space_and_the_paper_size_is_a_prefix():
+    from catgrasp_jax.objects.categories import default_seeds, spanning_seeds
+    from catgrasp_jax.objects.mug import ASPECT, MUG_RANGES
+
+    seeds = default_seeds("mug")
+    assert seeds == spanning_seeds(12) and len(set(seeds)) == 12 and max(seeds) < 500  # novel seeds: 500+
+    assert default_seeds("mug", 7) == seeds[:7]  # farthest-point sampling: a smaller set is a prefix
+    mugs = default_set("mug")
+    for key, share in (("radius", 0.25), ("height", 0.25), ("wall", 0.25)):
+        lo, hi = MUG_RANGES[key]
+        values = np.array([m.params[key] for m in mugs])
+        assert values.min() < lo + share * (hi - lo) and values.max() > hi - share * (hi - lo), key
+    for m in mugs:  # the height stays within the aspect range of its diameter
+        ratio = m.params["height"] / (2 * m.params["radius"])
+        assert ASPECT[0] - 1e-9 <= ratio <= ASPECT[1] + 1e-9
+    with pytest.raises(CatgraspInputError):
+        spanning_seeds(0)
+
+
+@pytest.mark.parametrize("overrides", [{}, {"taper": 0.25, "wall": 0.0025}, {"taper": -0.1, "wall": 0.0065}])
+def test_a_mugs_collision_wall_is_as_thick_as_its_visual_wall(overrides):
+    """Rays across the wall at three heights: the collision wall's outer and inner faces lie within 1 mm
+    of the visual wall's (the 16-gon's corners), and the rim is at the visual rim's height."""
+    import mujoco
+
+    from catgrasp_jax.sim.setup import build_setup
+
+    mug = make_mug(11, **overrides)
+    setup = build_setup(mug)
+    model, data = setup.model, mujoco.MjData(setup.model)
+    data.qpos[setup.palm_qpos : setup.palm_qpos + 3] = [3.0, 3.0, 3.0]  # the hand out of the rays' way
+    mujoco.mj_forward(model, data)
+    p, own = mug.params, set(setup.object_geoms.tolist())
+    geom = np.array([-1], dtype=np.int32)
+    for z in (0.012, p["height"] / 2, p["height"] - 0.002):
+        r_out = p["radius"] * (1 + p["taper"] * z / p["height"])
+        for a in np.linspace(0.0, 2 * np.pi, 25)[:-1] + 0.03:
+            if np.cos(a) > 0.8:
+                continue  # the handle side
+            u = np.array([np.cos(a), np.sin(a), 0.0])
+            outer = 0.2 - mujoco.mj_ray(model, data, u * 0.2 + [0, 0, z], -u, None, 1, -1, geom)
+            assert geom[0] in own
+            inner = mujoco.mj_ray(model, data, np.array([0.0, 0.0, z]), u, None, 1, -1, geom)
+            assert geom[0] in own
+            assert -1e-4 < outer - r_out < 1e-3
+            assert -1e-4 < inner - (r_out - p["wall"]) < 1e-3
+    r_top = p["radius"] * (1 + p["taper"])
+    start = np.array([0.0, r_top - p["wall"] / 2, 0.3])
+    rim = 0.3 - mujoco.mj_ray(model, data, start, np.array([0.0, 0.0, -1.0]), None, 1, -1, geom)
+    assert rim == pytest.approx(p["height"], abs=5e-4)

@@ -1,19 +1,34 @@
 """The category registry and the default training sets (mirroring the paper's CGDB sets).
 
-Default sets: 7 mugs, 11 bottles, 4 hammers, 2 knives (paper §4-5), seeds 0..n-1 of each generator.
+Default sets: 12 mugs, 11 bottles, 4 hammers, 2 knives; seeds 0..n-1 of each generator, except the
+mugs: their shape space (``objects.mug``: espresso cups to jumbo and tall mugs) is wider than 7 draws
+cover, so the default mug set is the 12 of seeds 0..``SPAN_POOL``-1 that spread farthest over the
+mug's size and wall parameters (``spanning_seeds``: farthest-point sampling from the seed nearest the
+middle, each parameter scaled to its range). ``default_set("mug", size=7)`` is a 7-mug set like the
+paper's (§4: 7 mugs).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
+
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.objects.bottle import make_bottle
-from catgrasp_jax.objects.mug import make_mug
+from catgrasp_jax.objects.mug import MUG_RANGES, make_mug, mug_params
 from catgrasp_jax.objects.tools import make_hammer, make_knife
 
-__all__ = ["CATEGORIES", "DEFAULT_SET_SIZES", "GENERATORS", "default_set", "make_object"]
+__all__ = [
+    "CATEGORIES",
+    "DEFAULT_SET_SIZES",
+    "GENERATORS",
+    "default_seeds",
+    "default_set",
+    "make_object",
+    "spanning_seeds",
+]
 
 GENERATORS: dict[str, Callable[..., GraspObject]] = {
     "mug": make_mug,
@@ -22,7 +37,27 @@ GENERATORS: dict[str, Callable[..., GraspObject]] = {
     "knife": make_knife,
 }
 CATEGORIES = tuple(GENERATORS)
-DEFAULT_SET_SIZES = {"mug": 7, "bottle": 11, "hammer": 4, "knife": 2}
+DEFAULT_SET_SIZES = {"mug": 12, "bottle": 11, "hammer": 4, "knife": 2}
+SPAN_POOL = 200
+_SPAN_KEYS = ("radius", "height", "taper", "wall", "handle_reach", "handle_radius")
+
+
+def spanning_seeds(size: int, pool: int = SPAN_POOL) -> list[int]:
+    """Mug seeds in ``range(pool)`` that cover the mug's shape space: farthest-point sampling over
+    ``radius, height, taper, wall, handle_reach, handle_radius``, each scaled by its range, from the
+    seed nearest the middle of the space."""
+    if not 0 < size <= pool:
+        raise CatgraspInputError(f"a spanning set takes 1..{pool} objects, not {size}")
+    x = np.array([[mug_params(s)[k] for k in _SPAN_KEYS] for s in range(pool)])
+    lo, hi = np.array([MUG_RANGES[k] for k in _SPAN_KEYS]).T
+    x = (x - lo) / (hi - lo)
+    chosen = [int(np.argmin(np.linalg.norm(x - 0.5, axis=1)))]
+    dist = np.linalg.norm(x - x[chosen[0]], axis=1)
+    while len(chosen) < size:
+        nxt = int(np.argmax(dist))
+        chosen.append(nxt)
+        dist = np.minimum(dist, np.linalg.norm(x - x[nxt], axis=1))
+    return chosen
 
 
 def make_object(category: str, seed: int = 0, **kwargs) -> GraspObject:
@@ -32,8 +67,15 @@ def make_object(category: str, seed: int = 0, **kwargs) -> GraspObject:
     return GENERATORS[category](seed, **kwargs)
 
 
-def default_set(category: str) -> list[GraspObject]:
-    """The embedded default training set of ``category`` (seeds 0 .. size-1)."""
+def default_seeds(category: str, size: int | None = None) -> list[int]:
+    """The generator seeds of ``category``'s default training set (module docstring)."""
     if category not in DEFAULT_SET_SIZES:
         raise CatgraspInputError(f"unknown category {category!r}; choose one of {CATEGORIES}")
-    return [make_object(category, seed) for seed in range(DEFAULT_SET_SIZES[category])]
+    n = DEFAULT_SET_SIZES[category] if size is None else int(size)
+    return spanning_seeds(n) if category == "mug" else list(range(n))
+
+
+def default_set(category: str, size: int | None = None) -> list[GraspObject]:
+    """The embedded default training set of ``category`` (``default_seeds``; ``size`` objects, default
+    ``DEFAULT_SET_SIZES``)."""
+    return [make_object(category, seed) for seed in default_seeds(category, size)]

@@ -1,23 +1,35 @@
 """Procedural mugs.
 
-Parameter ranges (metres), drawn uniformly from a seed, with their real-world basis (common ceramic
-coffee and tea mugs; a standard 11 oz mug is about 82 mm across and 95 mm tall):
+Parameter ranges (metres), drawn uniformly from a seed, with their real-world basis (product
+dimensions of ceramic, porcelain and stoneware cups and mugs: an espresso cup is 55-65 mm tall and
+55-65 mm across (60-90 ml), a standard 11 oz mug about 82 mm across and 95 mm tall, a 15-20 oz jumbo
+mug 90-95 mm across, a tall latte mug 130-140 mm tall; walls 2-3 mm for porcelain, 5-7 mm for
+stoneware):
 
-* ``radius`` (outer, at the bottom) 0.032-0.045: 64-90 mm wide mugs, espresso-cup to jumbo;
-* ``taper`` (top radius / bottom radius - 1) -0.05-0.20: slightly narrowing to flared (V-shaped) mugs;
-* ``height`` 0.080-0.115;
-* ``wall`` (thickness) 0.003-0.006: porcelain to stoneware;
-* ``handle_span`` (the fraction of the height between the handle's attachments) 0.45-0.75;
-* ``handle_reach`` (how far the grip stands off the wall) 0.022-0.038: one- to two-finger handles;
-* ``handle_radius`` (half the handle's thickness) 0.005-0.008;
+* ``radius`` (outer, at the bottom) 0.028-0.048: 56-96 mm wide, espresso cup to jumbo mug;
+* ``taper`` (top radius / bottom radius - 1) -0.10-0.25: barrel-narrowing to flared (V-shaped) mugs;
+* ``height`` 0.055-0.140, drawn within 0.8-1.8 times the bottom diameter (no 14 cm espresso cups, no
+  6 cm jumbo mugs: ``ASPECT``);
+* ``wall`` (thickness) 0.0025-0.0065: porcelain to stoneware;
+* ``handle_span`` (the fraction of the height between the handle's attachments) 0.40-0.75;
+* ``handle_reach`` (how far the grip stands off the wall) 0.016-0.038: one-finger espresso handles to
+  two-finger mug handles;
+* ``handle_radius`` (half the handle's thickness) 0.0035-0.008;
 * ``handle_tilt`` (rad; the upper arm rising, the lower falling: round/C (0) to D/trapezoid) -0.35-0.35.
 
 The handle points along +x of the object frame. ``handle=False`` makes a handle-less mug (a tumbler)
 with the same collision topology: its three handle capsules shrink to 1 mm and hide inside the base,
 where nothing can touch them, so that MJX still batches it with the other mugs.
 
-Collision topology (fixed): 16 wall capsules (radius 5 mm, slanted with the taper), 1 base box,
-3 handle capsules. The visual mesh is the exact revolved wall profile plus capsule meshes for the handle.
+Collision topology (fixed): 16 wall boxes, 1 base box, 3 handle capsules. The collision shape is as
+thick as the visual wall: each wall box is a slab of the wall's thickness, slanted with the taper, its
+outer face on the outer wall and its top at the rim, the 16 of them closing the wall as a 16-gon
+(within 0.8 mm of the round wall at a 45 mm radius); the base box is the floor (1.5 walls thick) and
+carries the mug on the table, the wall boxes starting 1 mm above it; the handle capsules are the
+visual handle. (Until this shape, the wall was 16 capsules of 5 mm radius: a 10 mm wall, round at the
+rim, twice as thick as any real mug's; top grasps that held on it dropped on the same mug imported
+from its visual mesh.) The visual mesh is the exact revolved wall profile plus capsule meshes for the
+handle.
 """
 
 from __future__ import annotations
@@ -26,29 +38,66 @@ import numpy as np
 import trimesh
 
 from catgrasp_jax.errors import CatgraspInputError
+from catgrasp_jax.geometry import matrix_to_quaternion
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object, capsule_between
 
-__all__ = ["MUG_RANGES", "make_mug", "mug_params"]
+__all__ = ["ASPECT", "MUG_RANGES", "make_mug", "mug_params", "wall_boxes"]
 
 MUG_RANGES: dict[str, tuple[float, float]] = {
-    "radius": (0.032, 0.045),
-    "taper": (-0.05, 0.20),
-    "height": (0.080, 0.115),
-    "wall": (0.003, 0.006),
-    "handle_span": (0.45, 0.75),
-    "handle_reach": (0.022, 0.038),
-    "handle_radius": (0.005, 0.008),
+    "radius": (0.028, 0.048),
+    "taper": (-0.10, 0.25),
+    "height": (0.055, 0.140),
+    "wall": (0.0025, 0.0065),
+    "handle_span": (0.40, 0.75),
+    "handle_reach": (0.016, 0.038),
+    "handle_radius": (0.0035, 0.008),
     "handle_tilt": (-0.35, 0.35),
 }
-WALL_CAPSULES = 16
-WALL_CAPSULE_RADIUS = 0.005
+#: The height's range as multiples of the bottom diameter (module docstring).
+ASPECT = (0.8, 1.8)
+WALL_BOXES = 16
+WALL_LIFT = 0.001  # the wall boxes start this far above the table: the base box alone rests on it [m]
 CERAMIC_DENSITY = 2300.0
 
 
 def mug_params(seed: int) -> dict[str, float]:
-    """Parameters of mug ``seed``: each drawn uniformly from ``MUG_RANGES``."""
+    """Parameters of mug ``seed``: each drawn uniformly from ``MUG_RANGES``, the height within the
+    part of its range that ``ASPECT`` allows for the drawn radius."""
     rng = np.random.default_rng([20150, int(seed)])
-    return {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in MUG_RANGES.items()}
+    p = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in MUG_RANGES.items()}
+    lo = max(MUG_RANGES["height"][0], ASPECT[0] * 2.0 * p["radius"])
+    hi = min(MUG_RANGES["height"][1], ASPECT[1] * 2.0 * p["radius"])
+    share = (p["height"] - MUG_RANGES["height"][0]) / (MUG_RANGES["height"][1] - MUG_RANGES["height"][0])
+    p["height"] = float(lo + share * (hi - lo))
+    return p
+
+
+def wall_boxes(r0: float, r1: float, h: float, t: float, count: int = WALL_BOXES) -> list[Primitive]:
+    """The wall as ``count`` slabs (module docstring): outer radius ``r0`` at the table and ``r1`` at
+    the rim [m], height ``h``, thickness ``t``. Box frame: x out of the wall, y along it, z up the slant."""
+    slope = np.array([r1 - r0, h])
+    length = float(np.linalg.norm(slope)) - WALL_LIFT
+    d_rz = slope / np.linalg.norm(slope)  # up the wall in (r, z)
+    n_rz = np.array([d_rz[1], -d_rz[0]])  # out of the wall in (r, z)
+    half_width = 1.03 * max(r0, r1) * np.tan(np.pi / count)
+    prims = []
+    for k in range(count):
+        a = 2.0 * np.pi * (k + 0.5) / count
+        u = np.array([np.cos(a), np.sin(a), 0.0])
+        v = np.array([-np.sin(a), np.cos(a), 0.0])
+        up = d_rz[0] * u + d_rz[1] * np.array([0.0, 0.0, 1.0])
+        out = n_rz[0] * u + n_rz[1] * np.array([0.0, 0.0, 1.0])
+        outer_mid = (r0 + r1) / 2.0 * u + np.array([0.0, 0.0, (h + WALL_LIFT) / 2.0])
+        rot = np.stack([out, v, up], axis=1)
+        prims.append(
+            Primitive(
+                "box",
+                np.array([t / 2.0, half_width, length / 2.0]),
+                outer_mid - out * t / 2.0,
+                np.asarray(matrix_to_quaternion(rot, np, scalar_first=True), dtype=float),
+            )
+        )
+    return prims
 
 
 def make_mug(seed: int = 0, handle: bool = True, name: str | None = None, **overrides: float) -> GraspObject:
@@ -60,16 +109,10 @@ def make_mug(seed: int = 0, handle: bool = True, name: str | None = None, **over
         raise CatgraspInputError(f"unknown mug parameters {sorted(unknown)}; known: {sorted(MUG_RANGES)}")
     r0, h, t = p["radius"], p["height"], p["wall"]
     r1 = r0 * (1.0 + p["taper"])
-    rc = WALL_CAPSULE_RADIUS
-    prims: list[Primitive] = []
-    for k in range(WALL_CAPSULES):
-        a = 2.0 * np.pi * (k + 0.5) / WALL_CAPSULES
-        u = np.array([np.cos(a), np.sin(a), 0.0])
-        bottom = (r0 - rc) * u + np.array([0, 0, rc])
-        top = (r1 - rc) * u + np.array([0, 0, h - rc])
-        prims.append(capsule_between(bottom, top, rc)[0])
-    base_half = 0.72 * (r0 - rc)
-    prims.append(Primitive("box", np.array([base_half, base_half, 0.004]), np.array([0.0, 0.0, 0.004])))
+    prims = wall_boxes(r0, r1, h, t)
+    floor = 1.5 * t
+    base_half = 0.98 * (r0 - t) / np.sqrt(2.0)
+    prims.append(Primitive("box", np.array([base_half, base_half, floor / 2.0]), np.array([0.0, 0.0, floor / 2.0])))
 
     profile = np.array([[0.0, 0.0], [r0, 0.0], [r1, h], [r1 - t, h], [r0 - t, 1.5 * t], [0.0, 1.5 * t]])
     body = trimesh.creation.revolve(profile, sections=48)
