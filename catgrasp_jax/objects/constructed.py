@@ -27,7 +27,7 @@ import trimesh
 
 from catgrasp_jax.errors import CatgraspInputError
 
-__all__ = ["CUPS", "CupSpec", "capacity", "constructed_cup", "revolved_body", "swept_handle"]
+__all__ = ["CUPS", "CupSpec", "capacity", "constructed_cup", "revolved_body", "swept_handle", "tube"]
 
 
 @dataclass(frozen=True)
@@ -73,13 +73,19 @@ def revolved_body(spec: CupSpec, sections: int = 64) -> trimesh.Trimesh:
     return trimesh.creation.revolve(np.asarray(profile), sections=sections)
 
 
-def _tube(path: np.ndarray, radius: float, sides: int = 12, closed: bool = False) -> trimesh.Trimesh:
+def tube(path: np.ndarray, radius: float, sides: int = 12, closed: bool = False) -> trimesh.Trimesh:
     """A watertight tube of ``radius`` around the polyline ``path`` (K, 3): rings of ``sides`` points,
-    end caps as fans (or joined into a loop when ``closed``)."""
+    end caps as fans (or joined into a loop when ``closed``). The rings' frame holds y fixed for a path
+    in the x-z plane (a handle), else the axis least along the path."""
     k = len(path)
     tangents = np.gradient(path, axis=0) if not closed else np.roll(path, -1, axis=0) - np.roll(path, 1, axis=0)
     tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
-    ref = np.array([0.0, 1.0, 0.0])  # the paths lie in the x-z plane: y is normal to every tangent
+    if np.all(np.abs(tangents[:, 1]) < 1e-9):
+        ref = np.array([0.0, 1.0, 0.0])  # a path in the x-z plane: y is normal to every tangent
+    else:
+        ref = np.eye(3)[int(np.argmin(np.max(np.abs(tangents), axis=0)))]
+        ref = ref - tangents.mean(axis=0) * (ref @ tangents.mean(axis=0))
+        ref /= np.linalg.norm(ref)
     normal = np.cross(tangents, ref)
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     a = 2 * np.pi * np.arange(sides) / sides
@@ -125,7 +131,7 @@ def swept_handle(spec: CupSpec, samples: int = 24) -> trimesh.Trimesh | None:
         path = np.stack([x, np.zeros_like(a), centre_z + half * np.sin(a)], axis=1)
         if not closed:
             path[[0, -1], 0] = [wall_x(path[0, 2]), wall_x(path[-1, 2])]
-        return _tube(path, spec.tube, closed=closed)
+        return tube(path, spec.tube, closed=closed)
     if spec.handle == "square":
         corners = np.array(
             [[wall_x(z1), 0, z1], [x0 + spec.reach, 0, z1], [x0 + spec.reach, 0, z0], [wall_x(z0), 0, z0]]
@@ -133,7 +139,7 @@ def swept_handle(spec: CupSpec, samples: int = 24) -> trimesh.Trimesh | None:
         path = np.concatenate(
             [np.linspace(corners[i], corners[i + 1], samples // 3, endpoint=i == 2) for i in range(3)]
         )
-        return _tube(path, spec.tube)
+        return tube(path, spec.tube)
     raise CatgraspInputError(f"handle must be 'c', 'ring', 'square' or 'none', got {spec.handle!r}")
 
 
