@@ -127,6 +127,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     print(f"\nstatus: {p.status}; chosen by: {p.rule}")
     print(f"expected success {p.expected_success:.2f} (expected stability {p.candidate.stability:.2f})")
     print(f"membership in the category {p.membership:.2f} (threshold {p.membership_threshold:.2f})")
+    if p.warning:
+        print(f"catgrasp: warning: {p.warning}", file=sys.stderr)
     what = "pose" if p.status == "ok" else "inspected pose (refused: not for execution)"
     print(f"{what} [m, rad] (table frame): {[round(float(x), 4) for x in p.pose]}, spread {p.spread:.3f} rad")
     if robot and grasp.grasp is not None:

@@ -97,10 +97,18 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug(mug_model):
     p_mug = plan(mug.cloud, model, "top", backend="mujoco", viewpoint=mug.camera_position)
     p_box = plan(box.cloud, model, "top", validate=False, viewpoint=box.camera_position)
     assert p_mug.status == "ok" and p_mug.membership >= threshold
-    # the calibrated chance of success: the expected stability times the task's factor
-    scale = success_scale(model, "top")
-    assert 0.05 <= scale <= 1.0
-    assert p_mug.expected_success == pytest.approx(min(1.0, scale * p_mug.candidate.stability))
+    # the calibrated chance of success: the shipped confidence model of the plan's features, or without
+    # one the expected stability times the task's factor
+    from catgrasp_jax.planner.confidence import model_confidence, plan_features, predict_confidence
+
+    conf = model_confidence(model)
+    if conf is not None:
+        assert p_mug.expected_success == pytest.approx(predict_confidence(conf, plan_features(p_mug), "top"))
+    else:
+        scale = success_scale(model, "top")
+        assert 0.05 <= scale <= 1.0
+        assert p_mug.expected_success == pytest.approx(min(1.0, scale * p_mug.candidate.stability))
+    assert 0.0 < p_mug.expected_success < 1.0
     assert p_mug.to_json()["expected_success"] == pytest.approx(p_mug.expected_success)
     assert p_box.status == "refused" and p_box.membership < threshold
     assert np.isnan(p_box.expected_success) and p_box.to_json()["expected_success"] is None
@@ -125,6 +133,16 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug(mug_model):
     # the same fits, membership test off: the same pose, no refusal for membership
     off = plan(box.cloud, model, "top", validate=False, fits=p_box.fits, min_membership=0.0)
     assert not off.reason.startswith("no model fits") and np.array_equal(off.pose, p_box.pose)
+    # just below the threshold, within the band: returned with a warning naming what failed, not refused
+    near = dict(validate=False, fits=p_box.fits, min_membership=p_box.membership + 0.01)
+    banded = plan(box.cloud, model, "top", membership_band=0.05, **near)
+    assert not banded.reason.startswith("no model fits") and banded.warning.startswith("weak fit, planned anyway")
+    assert "of the cloud lies near the best-fitting model" in banded.warning
+    assert banded.to_json()["warning"] == banded.warning and off.warning == "" and p_mug.warning == ""
+    strict = plan(box.cloud, model, "top", membership_band=0.0, **near)
+    assert strict.status == "refused" and strict.reason.startswith("no model fits") and strict.warning == ""
+    with pytest.raises(CatgraspInputError, match="membership_band"):
+        PlannerConfig(membership_band=1.5)
     with pytest.raises(Exception, match="viewpoint"):
         plan(box.cloud, model, "top", validate=False, viewpoint=[0.0, 1.0])
 
@@ -173,12 +191,14 @@ def test_a_refusal_names_the_share_that_failed_and_the_size():
 
     model = default_model("mug")
     fit = Fit(np.eye(4), np.zeros(6), 0.0, 0.0, 0.0, 1.0, 0.0)
-    fits = [fit._replace(explained=0.95, coverage=0.4)] + [fit._replace(explained=0.5, coverage=0.3)] * 6
+    others = len(model.objects) - 1
+    fits = [fit._replace(explained=0.95, coverage=0.4)] + [fit._replace(explained=0.5, coverage=0.3)] * others
     small = np.random.default_rng(0).uniform([-0.02, -0.02, 0.0], [0.02, 0.02, 0.03], (300, 3))
     said = membership_evidence(fits, small, model)
-    assert "only 40% of the surface the camera would see" in said and "3 cm tall" in said and "mug_0" in said
+    assert "only 40% of the surface the camera would see" in said and "3 cm tall" in said
+    assert model.objects[0].name in said
     large = small * [1.0, 1.0, 10.0]  # 30 cm tall
-    fits = [fit._replace(explained=0.3, coverage=0.9)] * 7
+    fits = [fit._replace(explained=0.3, coverage=0.9)] * len(model.objects)
     said = membership_evidence(fits, large, model)
     assert "only 30% of the cloud lies near" in said and "30 cm tall" in said
     assert membership_evidence([fit] * 7, small, model) == ""  # no two-sided scores: nothing to say

@@ -17,6 +17,7 @@ __all__ = [
     "membership",
     "membership_evidence",
     "membership_refusal",
+    "membership_warning",
     "verdict",
     "viewpoint_hint",
 ]
@@ -129,4 +130,17 @@ def membership_refusal(
     return (
         f"{lead} (the shares of the cloud near the best-fitting {category} model and of that model's visible "
         f"surface near the cloud): {why}"
+    )
+
+
+def membership_warning(
+    score: float, threshold: float, category: str, hints: list[str] | None = None, evidence: str = ""
+) -> str:
+    """The warning of a plan returned although its cloud's membership ``score`` is below ``threshold``
+    (within ``PlannerConfig.membership_band``): what failed and the likelier causes, as a refusal's."""
+    why = "; ".join(hints) if hints else f"a {category} unlike the training objects, or a partial view"
+    detail = f": {evidence}" if evidence else ""
+    return (
+        f"weak fit, planned anyway: membership {score:.2f} is below {threshold:.2f} but within the band; the "
+        f"expected success is lowered for it{detail}; {why}"
     )

@@ -30,7 +30,14 @@ import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 
-__all__ = ["FEATURES", "Confidence", "fit_confidence", "plan_features", "predict_confidence"]
+__all__ = [
+    "FEATURES",
+    "Confidence",
+    "fit_confidence",
+    "model_confidence",
+    "plan_features",
+    "predict_confidence",
+]
 
 FEATURES = ("stability", "membership", "explained", "coverage", "residual_mm", "weight_max", "checks_passed")
 
@@ -144,3 +151,9 @@ def predict_confidence(conf: Confidence, features: np.ndarray, task: str) -> flo
     """P(success) of one plan's ``features`` (F,) for ``task`` (the shared intercept for an unseen task)."""
     z = (np.asarray(features, dtype=float) - conf.mean) / conf.scale
     return float(_sigmoid(conf.task_bias.get(task, conf.bias) + z @ conf.weights))
+
+
+def model_confidence(model) -> Confidence | None:
+    """The confidence model a category model ships (``info["confidence"]``), or None."""
+    data = model.info.get("confidence")
+    return None if data is None else Confidence.from_json(data)

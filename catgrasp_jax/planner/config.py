@@ -13,9 +13,11 @@ from catgrasp_jax.training.store import CategoryModel
 from catgrasp_jax.workspace import Workspace
 
 __all__ = [
+    "DEFAULT_MEMBERSHIP_BAND",
     "DEFAULT_MIN_MEMBERSHIP",
     "PlannerConfig",
     "check_task",
+    "membership_band",
     "membership_threshold",
     "objective_config",
     "success_scale",
@@ -23,6 +25,9 @@ __all__ = [
 
 #: The membership threshold of a model without a calibrated one.
 DEFAULT_MIN_MEMBERSHIP = 0.8
+
+#: The membership band of a model without a calibrated one (``PlannerConfig.membership_band``).
+DEFAULT_MEMBERSHIP_BAND = 0.0
 
 #: The objective weights a trained model carries (``CategoryModel.objective``).
 TRAINED_WEIGHTS = ("lambda_psi", "lambda_eps", "fit_weight")
@@ -80,6 +85,10 @@ class PlannerConfig:
         not refused for; None: the model's calibrated threshold (``info["min_membership"]``, written
         by ``benchmarks/bench_membership.py --write-models``), else ``DEFAULT_MIN_MEMBERSHIP``; 0: never
         refuse for membership.
+      membership_band: below the threshold by less than this, a plan is not refused but returned
+        with a ``warning`` and an expected success lowered for the weak fit (the confidence model's
+        membership term, or halved without one); None: the model's ``info["membership_band"]``
+        (``benchmarks/bench_novel.py --write-models``), else ``DEFAULT_MEMBERSHIP_BAND``.
     """
 
     density: str = "laplace"
@@ -107,6 +116,7 @@ class PlannerConfig:
     approach_distance: float = 0.0
     lazy_validation: bool | None = None
     min_membership: float | None = None
+    membership_band: float | None = None
 
     def __post_init__(self) -> None:
         if self.objective is not None:
@@ -123,6 +133,10 @@ class PlannerConfig:
                 raise CatgraspInputError(f"{name} must be a positive whole number of {unit} or None, got {value!r}")
         if not (self.approach_distance >= 0 and self.approach_distance < float("inf")):
             raise CatgraspInputError(f"approach_distance must be >= 0 m, got {self.approach_distance}")
+        if self.membership_band is not None and not 0.0 <= self.membership_band <= 1.0:
+            raise CatgraspInputError(
+                f"membership_band must be 0-1 (a membership score's share), got {self.membership_band}"
+            )
 
     @property
     def trial_config(self) -> TrialConfig:
@@ -152,6 +166,13 @@ def membership_threshold(model: CategoryModel, config: PlannerConfig) -> float:
     if config.min_membership is not None:
         return float(config.min_membership)
     return float(model.info.get("min_membership", DEFAULT_MIN_MEMBERSHIP))
+
+
+def membership_band(model: CategoryModel, config: PlannerConfig) -> float:
+    """How far below the membership threshold a plan is returned with a warning (``PlannerConfig``)."""
+    if config.membership_band is not None:
+        return float(config.membership_band)
+    return float(model.info.get("membership_band", DEFAULT_MEMBERSHIP_BAND))
 
 
 def success_scale(model: CategoryModel, task: str) -> float:

@@ -23,12 +23,15 @@ from catgrasp_jax.planner.choice import (
     membership,
     membership_evidence,
     membership_refusal,
+    membership_warning,
     verdict,
     viewpoint_hint,
 )
+from catgrasp_jax.planner.confidence import model_confidence, plan_features, predict_confidence
 from catgrasp_jax.planner.config import (
     PlannerConfig,
     check_task,
+    membership_band,
     membership_threshold,
     objective_config,
     success_scale,
@@ -173,19 +176,24 @@ def _plan_chunk(
 
     baselines = best_singles(model, all_fits, task)
     threshold = membership_threshold(model, config)
+    band = membership_band(model, config)
     scale = success_scale(model, task)
+    confidence = model_confidence(model)
     plans = []
     for s, cands in enumerate(candidates):  # stage 5: the choice and the record
         chosen, rule = choose(cands, config)
         status, reason = verdict(cands[chosen], rule, config)
         score = membership(all_fits[s])
         success = float(np.minimum(1.0, scale * cands[chosen].stability))  # NaN stays NaN
+        refusal = warning = ""
         if score < threshold:
             evidence = membership_evidence(all_fits[s], clouds[s], model)
             hints = [h for h in (viewpoint_hint(all_fits[s], threshold), *frame_hints(clouds[s])) if h]
-            refusal = membership_refusal(score, threshold, model.category, hints, evidence)
-        else:
-            refusal = ""
+            if score >= threshold - band:
+                warning = membership_warning(score, threshold, model.category, hints, evidence)
+                success = 0.5 * success if confidence is None else success
+            else:
+                refusal = membership_refusal(score, threshold, model.category, hints, evidence)
         if refusal:
             status, reason = STATUSES[1], refusal
             success = float("nan")  # the models it was validated on are not this object's kind
@@ -209,8 +217,11 @@ def _plan_chunk(
                 membership=score,
                 membership_threshold=threshold,
                 expected_success=success,
+                warning=warning,
             )
         )
+        if confidence is not None and np.isfinite(success):
+            plans[-1].expected_success = predict_confidence(confidence, plan_features(plans[-1]), task)
     return plans
 
 

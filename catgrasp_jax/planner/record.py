@@ -28,12 +28,17 @@ class Plan:
         workspace, expected stability >= the threshold; or, unvalidated, unrejected), else
         ``"refused"``: ``pose`` is then the best of what failed, for inspection, not for a robot.
       reason: why it was refused ("" when ok).
+      warning: "" or, for a plan returned although its cloud's membership is in the band just below
+        the threshold (``PlannerConfig.membership_band``), what failed and that the expected success
+        is lowered for it.
       membership: the cloud's membership score in the category (``perception.membership``; NaN when
         the fits given lack it) and membership_threshold the threshold it was held to.
-      expected_success: the chance that the grasp holds the true object: the chosen candidate's
-        expected stability (which the choice rules use) times the model's calibration factor for the
-        task (``success_scale``; 1 for an uncalibrated model); NaN when not validated or when no
-        model fits the cloud.
+      expected_success: the chance that the grasp holds the true object: the model's confidence
+        model (``planner.confidence``: from the expected stability, the membership, the best fit's
+        shares and residual, the fit weights and the checks; fitted on novel families' plans) where
+        it ships one, else the chosen candidate's expected stability times the model's calibration
+        factor for the task (``success_scale``; 1 for an uncalibrated model); NaN when not validated
+        or when no model fits the cloud.
     """
 
     pose: np.ndarray
@@ -54,6 +59,7 @@ class Plan:
     membership: float = float("nan")
     membership_threshold: float = 0.0
     expected_success: float = float("nan")
+    warning: str = ""
 
     @property
     def candidate(self) -> Candidate:
@@ -93,6 +99,7 @@ class Plan:
         return {
             "status": self.status,
             "reason": self.reason,
+            "warning": self.warning,
             "membership": None if np.isnan(self.membership) else float(self.membership),
             "membership_threshold": float(self.membership_threshold),
             "expected_success": None if np.isnan(self.expected_success) else float(self.expected_success),

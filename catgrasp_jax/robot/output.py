@@ -68,7 +68,8 @@ class RobotGrasp:
     """A plan in the robot's base frame.
 
     Attributes:
-      status: "ok" or "refused" (``planner.Plan.status``); reason: why refused ("" when ok).
+      status: "ok" or "refused" (``planner.Plan.status``); reason: why refused ("" when ok). The
+        plan's ``warning`` (a membership in the band below the threshold) is in ``to_json``.
       grasp, pre_grasp, lift: base-frame palm poses (None when refused).
       spread: finger spread [rad]; close_command: each finger's proximal closing command [rad];
         close_torque: its torque limit [N m]. expected_stability: the chosen candidate's (NaN if not
@@ -98,6 +99,7 @@ class RobotGrasp:
         out = {
             "status": self.status,
             "reason": self.reason,
+            "warning": self.plan.warning,
             "task": self.plan.task,
             "rule": self.plan.rule,
             "expected_stability": None if np.isnan(stability) else float(stability),
