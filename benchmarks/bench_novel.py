@@ -48,6 +48,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 CACHE = Path.home() / ".cache" / "catgrasp-jax" / "novel"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 BINS = (0.0, 0.25, 0.5, 0.75, 1.0 + 1e-9)
+FEATURES_INDEX = {"checks_passed": 6}  # planner.confidence.FEATURES
 IMPORT_CATEGORY = {"mug": "mug", "cup": "cup", "bottle": "bottle", "can": "can", "hammer": "hammer"}
 
 
@@ -219,6 +220,45 @@ def leave_one_family_out(rows: list[dict]) -> np.ndarray:
     return pred
 
 
+BAND_STEPS = (0.0, 0.02, 0.04, 0.06, 0.08, 0.10)
+
+
+def membership_bands(ins: list[dict], outs: list[dict], models: list[str]) -> dict:
+    """Per model, the widest membership band (``PlannerConfig.membership_band``, ``BAND_STEPS``) under
+    which no more than 5 % of the distractor plans would be returned, and the refusal rates under it:
+    in-category plans refused for membership alone, and in all (membership or a failed check)."""
+    from catgrasp_jax.data import default_model
+    from catgrasp_jax.planner import PlannerConfig, membership_threshold
+
+    checks = FEATURES_INDEX["checks_passed"]
+    out = {}
+    for m in models:
+        thr = membership_threshold(default_model(m), PlannerConfig())
+        mine = [r for r in ins if r["model"] == m]
+        theirs = [r for r in outs if r["model"] == m]
+
+        def score(r):
+            return -1.0 if r["membership"] is None else r["membership"]
+
+        table = []
+        for band in BAND_STEPS:
+            returned = [score(r) >= thr - band for r in theirs]
+            table.append(
+                {
+                    "band": band,
+                    "distractors_returned": float(np.mean(returned)) if theirs else None,
+                    "refused_for_membership": float(np.mean([score(r) < thr - band for r in mine])) if mine else None,
+                    "refused": float(np.mean([score(r) < thr - band or r["features"][checks] < 0.5 for r in mine]))
+                    if mine
+                    else None,
+                }
+            )
+        safe = [t for t in table if t["distractors_returned"] is not None and t["distractors_returned"] <= 0.05]
+        chosen = max(safe, key=lambda t: t["band"]) if safe else table[0]
+        out[m] = {"threshold": thr, "band": chosen["band"], "steps": table}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--categories", default="mug,cup,bottle,can,hammer")
@@ -296,6 +336,7 @@ def main(argv: list[str] | None = None) -> int:
                 "accepted_rate": float(np.mean([r["success"] for r in acc])) if acc else None,
                 "accepted_n": len(acc),
             }
+    bands = membership_bands(ins, outs, models)
     ok = np.array([r["success"] for r in ins], dtype=float)
     lofo = leave_one_family_out(ins)
     shipped = np.array([np.nan if r["expected_success"] is None else r["expected_success"] for r in ins])
@@ -320,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
             conf = fit_confidence(
                 np.array([r["features"] for r in sel]), [r["task"] for r in sel], np.array([r["success"] for r in sel])
             )
-            update_info(default_model_path(m), {"confidence": conf.to_json()})
+            update_info(default_model_path(m), {"confidence": conf.to_json(), "membership_band": bands[m]["band"]})
     families = {c: sorted(FAMILIES[c]) for c in cats}
     command = "python benchmarks/bench_novel.py" + ("" if argv is None else " " + " ".join(argv))
     data = {
@@ -331,6 +372,7 @@ def main(argv: list[str] | None = None) -> int:
         "families": families,
         "false_refusal_rate": false_ref,
         "distractor_refusal_rate": dis_ref,
+        "membership_band": bands,
         "success": success,
         "calibration": calibration,
         "rows": rows,
@@ -356,6 +398,17 @@ def main(argv: list[str] | None = None) -> int:
     lines += [
         "",
         "Distractors refused: " + ", ".join(f"{k} {fmt(v)}" for k, v in dis_ref.items()) + ".\n",
+        "| model | membership threshold | band | distractors returned | novel refused for membership "
+        "| refused in all |",
+        "|---|---:|---:|---:|---:|---:|",
+        *[
+            f"| {m} | {b['threshold']:.2f} | {t['band']:.2f} | {fmt(t['distractors_returned'])} | "
+            f"{fmt(t['refused_for_membership'])} | {fmt(t['refused'])} |"
+            for m, b in bands.items()
+            for t in b["steps"]
+            if t["band"] in (0.0, b["band"])
+        ],
+        "",
         "| expected success | category | plans >= 0.5 | mean predicted | observed |",
         "|---|---|---:|---:|---:|",
     ]

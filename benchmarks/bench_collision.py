@@ -1,0 +1,115 @@
+"""Is a generator's collision shape its surface? The same grasps on the generator's shape and on its mesh.
+
+For ``--objects`` novel generator objects per category (seeds 500+, in no training set), samples
+``--poses`` grasps in each task's search region (``TaskRule.sample``, the seed pose and around it)
+and runs each twice with the full trial (C MuJoCo): on the generator's collision primitives and on
+the object's own visual mesh imported as a user's file would be (``objects.import_mesh``: CoACD
+pieces, the same mass). Outcome agreement (success or not) per task region is the figure; the issue
+behind it: with 5 mm wall capsules, mug top grasps held on the generator's shape and dropped on the
+mesh.
+
+    python benchmarks/bench_collision.py                    # mug, bottle, hammer; 4 objects, 16 poses
+    python benchmarks/bench_collision.py --categories mug --objects 2 --poses 8
+
+Writes ``benchmarks/results/collision_agreement.json`` and ``.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--categories", default="mug,bottle,hammer")
+    parser.add_argument("--objects", type=int, default=4)
+    parser.add_argument("--poses", type=int, default=16, help="grasps per object and task")
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+
+    from report import write_report
+    from tqdm.auto import tqdm
+
+    from catgrasp_jax.objects import import_mesh, make_object
+    from catgrasp_jax.sim import run_trials
+    from catgrasp_jax.sim.setup import build_setup
+    from catgrasp_jax.sim.trial import SUCCESS
+    from catgrasp_jax.training.tasks import CATEGORY_TASKS
+
+    t0 = time.perf_counter()
+    rows = []
+    jobs = [(c, 500 + k) for c in args.categories.split(",") for k in range(args.objects)]
+    for category, seed in tqdm(jobs, desc="objects", unit="object"):
+        obj = make_object(category, seed)
+        density = obj.mass / obj.mesh.volume if obj.mesh.is_watertight else 700.0
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            surface = import_mesh(
+                obj.mesh, name=f"{obj.name}_mesh", category=category, mass=obj.mass, density=density, fast=True
+            )
+        setups = [build_setup(obj), build_setup(surface)]
+        rng = np.random.default_rng([42, seed])
+        for task, rule in CATEGORY_TASKS[category].items():
+            poses, spreads = rule.sample(obj, args.poses, rng)
+            res = run_trials(
+                setups,
+                np.concatenate([poses, poses]),
+                spread=np.concatenate([spreads, spreads]),
+                backend="mujoco",
+                object_index=np.repeat([0, 1], len(poses)),
+            )
+            held = res.outcome == SUCCESS
+            for k in range(len(poses)):
+                rows.append(
+                    {
+                        "category": category,
+                        "object": obj.name,
+                        "task": task,
+                        "generator": int(res.outcome[k]),
+                        "mesh": int(res.outcome[len(poses) + k]),
+                        "agree": bool(held[k] == held[len(poses) + k]),
+                    }
+                )
+    seconds = time.perf_counter() - t0
+    summary = {}
+    for key in sorted({(r["category"], r["task"]) for r in rows}):
+        sel = [r for r in rows if (r["category"], r["task"]) == key]
+        summary["/".join(key)] = {
+            "n": len(sel),
+            "agreement": float(np.mean([r["agree"] for r in sel])),
+            "generator_success": float(np.mean([r["generator"] == SUCCESS for r in sel])),
+            "mesh_success": float(np.mean([r["mesh"] == SUCCESS for r in sel])),
+        }
+    lines = [
+        f"{len(rows)} grasps, each on a generator's collision shape and on its imported visual mesh "
+        f"({args.objects} novel objects per category, {args.poses} poses per task), {seconds:.0f} s.\n",
+        "| category / task | grasps | outcome agreement | success on the generator's shape | on the mesh |",
+        "|---|---:|---:|---:|---:|",
+        *[
+            f"| {k} | {v['n']} | {v['agreement']:.2f} | {v['generator_success']:.2f} | {v['mesh_success']:.2f} |"
+            for k, v in summary.items()
+        ],
+    ]
+    command = "python benchmarks/bench_collision.py" + ("" if argv is None else " " + " ".join(argv))
+    write_report(
+        args.out,
+        "collision_agreement",
+        {"command": command, "seconds": round(seconds, 1), "summary": summary, "rows": rows},
+        "Generator collision shapes against their own meshes",
+        command,
+        "\n".join(lines),
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
