@@ -55,7 +55,7 @@ def _kill_one_worker(found: list, stop: threading.Event) -> None:
 @pytest.mark.timeout(900)
 def test_batch_survives_a_killed_worker_records_errors_and_resumes(tmp_path):
     from catgrasp_jax.batch import run_batch
-    from catgrasp_jax.data import default_model_path
+    from catgrasp_jax.data import default_model, default_model_path
     from catgrasp_jax.planner import PlannerConfig
 
     scene_dir = _views(tmp_path, 6)
@@ -82,7 +82,8 @@ def test_batch_survives_a_killed_worker_records_errors_and_resumes(tmp_path):
     assert "at least 50" in results["tiny"]["reason"]
     for k in range(6):
         r = results[f"view_{k:02d}"]
-        assert r["status"] == "ok" and len(r["grasp"]["pose"]) == 6 and len(r["fits"]) == 7 and r["task"] == "top"
+        assert r["status"] == "ok" and len(r["grasp"]["pose"]) == 6 and r["task"] == "top"
+        assert len(r["fits"]) == len(default_model("mug").objects)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == {"ok": 6, "error": 2} and summary["task"] == "top"
     assert "| ok | 6 |" in (out / "summary.md").read_text()

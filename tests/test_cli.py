@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from catgrasp_jax.cli import main
+from catgrasp_jax.objects import DEFAULT_SET_SIZES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -141,7 +142,7 @@ def test_training_benchmark_writes_its_figure_with_or_without_the_exploration_ti
 
 def test_registration_benchmark_quick_writes_its_stable_keys(tmp_path):
     report = _run_benchmark("bench_registration.py", tmp_path / "registration.json", "--quick")
-    assert report["models"] == 7
+    assert report["models"] == DEFAULT_SET_SIZES["mug"]
     assert report["seconds_per_scene"] > 0
     assert 0.0 <= report["self_within_1cm_10deg"] <= 1.0
 

@@ -9,7 +9,13 @@ from catgrasp_jax.planner.confidence import FEATURES, Confidence, fit_confidence
 
 
 def test_every_category_has_eight_families_of_closed_shells_at_product_sizes():
-    sizes = {"mug": (0.05, 0.15), "cup": (0.08, 0.15), "bottle": (0.17, 0.33), "can": (0.06, 0.17), "hammer": (0.2, 0.42)}
+    sizes = {
+        "mug": (0.05, 0.15),
+        "cup": (0.08, 0.15),
+        "bottle": (0.17, 0.33),
+        "can": (0.06, 0.17),
+        "hammer": (0.2, 0.42),
+    }
     for category, families in FAMILIES.items():
         assert category in BENCH_MODELS and len(families) >= 8, category
         for name, fam in families.items():
@@ -83,4 +89,6 @@ def test_the_confidence_model_refuses_bad_input():
     with pytest.raises(CatgraspInputError):
         fit_confidence(np.zeros((0, len(FEATURES))), [], np.zeros(0))
     with pytest.raises(CatgraspInputError, match="features"):
-        Confidence.from_json({"features": ["stability"], "mean": [0], "scale": [1], "weights": [0], "task_bias": {}, "bias": 0, "l2": 1})
+        Confidence.from_json(
+            {"features": ["stability"], "mean": [0], "scale": [1], "weights": [0], "task_bias": {}, "bias": 0, "l2": 1}
+        )

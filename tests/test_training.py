@@ -183,7 +183,7 @@ def test_train_and_inspect_commands(tmp_path, capsys):
         assert res.outcome[0] == SUCCESS
     assert main(["inspect", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "category mug" in text and "mug_0" in text
+    assert "category mug" in text and model.objects[0].name in text
     assert any((out / "pictures").glob("*.png")) or not model.demonstrations
     assert main(["inspect", str(tmp_path / "missing")]) == 2
 
