@@ -31,22 +31,48 @@ settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True
 settings.load_profile("ci")
 
 
+#: Two mugs of fixed shape for the physics tests, whatever the generator's ranges: a flaring 70 mm
+#: mug, 90 mm tall, with a 5.3 mm wall, and a slightly narrowing 85 mm one, 82 mm tall.
+TEST_MUGS = {
+    0: dict(
+        radius=0.0348,
+        taper=0.0926,
+        height=0.09,
+        wall=0.0053,
+        handle_span=0.489,
+        handle_reach=0.0293,
+        handle_radius=0.0058,
+        handle_tilt=-0.2397,
+    ),
+    2: dict(
+        radius=0.0423,
+        taper=-0.0458,
+        height=0.0821,
+        wall=0.0041,
+        handle_span=0.7023,
+        handle_reach=0.0256,
+        handle_radius=0.0072,
+        handle_tilt=-0.1033,
+    ),
+}
+
+
 @pytest.fixture(scope="session")
 def mug_scene():
-    """The trial setup of default mug 0 (one per session: its compiled programs are shared)."""
-    from catgrasp_jax.objects import make_object
+    """The trial setup of test mug 0 (one per session: its compiled programs are shared)."""
+    from catgrasp_jax.objects.mug import make_mug
     from catgrasp_jax.sim.setup import build_setup
 
-    return build_setup(make_object("mug", 0))
+    return build_setup(make_mug(0, **TEST_MUGS[0]))
 
 
 @pytest.fixture(scope="session")
 def mug2_scene():
-    """The trial setup of default mug 2 (slightly narrowing to the top)."""
-    from catgrasp_jax.objects import make_object
+    """The trial setup of test mug 2 (slightly narrowing to the top)."""
+    from catgrasp_jax.objects.mug import make_mug
     from catgrasp_jax.sim.setup import build_setup
 
-    return build_setup(make_object("mug", 2))
+    return build_setup(make_mug(2, **TEST_MUGS[2]))
 
 
 @pytest.fixture(scope="session")

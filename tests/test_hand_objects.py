@@ -113,7 +113,7 @@ def test_default_sets_sizes_topology_and_meshes():
             lo, hi = o.mesh.bounds
             assert lo[2] == pytest.approx(0.0, abs=1e-9), "object frame: resting on z = 0"
             assert abs(lo[0] + hi[0]) < 0.2 and o.max_radius > 0
-    assert DEFAULT_SET_SIZES == {"mug": 12, "bottle": 11, "hammer": 4, "knife": 2}
+    assert DEFAULT_SET_SIZES == {"mug": 12, "bottle": 15, "hammer": 4, "knife": 2}
 
 
 def test_generators_are_deterministic_and_vary():
@@ -156,7 +156,7 @@ def test_the_default_mugs_span_the_shape_space_and_the_paper_size_is_a_prefix():
 @pytest.mark.parametrize("overrides", [{}, {"taper": 0.25, "wall": 0.0025}, {"taper": -0.1, "wall": 0.0065}])
 def test_a_mugs_collision_wall_is_as_thick_as_its_visual_wall(overrides):
     """Rays across the wall at three heights: the collision wall's outer and inner faces lie within 1 mm
-    of the visual wall's (the 16-gon's corners), and the rim is at the visual rim's height."""
+    of the visual wall's (the 32-gon's corners), and the rim is at the visual rim's height."""
     import mujoco
 
     from catgrasp_jax.sim.setup import build_setup
@@ -184,3 +184,21 @@ def test_a_mugs_collision_wall_is_as_thick_as_its_visual_wall(overrides):
     start = np.array([0.0, r_top - p["wall"] / 2, 0.3])
     rim = 0.3 - mujoco.mj_ray(model, data, start, np.array([0.0, 0.0, -1.0]), None, 1, -1, geom)
     assert rim == pytest.approx(p["height"], abs=5e-4)
+
+
+def test_cans_are_bottles_whose_neck_is_the_lid():
+    """``make_can``: a closed can of the bottle's topology (it batches with the bottles), its lid 4 mm
+    inside the body, within the can ranges; the default bottle set ends with four of them."""
+    from catgrasp_jax.objects.bottle import CAN_RANGES, make_bottle, make_can
+
+    for seed in range(4):
+        can = make_can(seed)
+        p = can.params
+        assert can.topology == make_bottle(0).topology and can.category == "bottle"
+        assert CAN_RANGES["radius"][0] <= p["radius"] <= CAN_RANGES["radius"][1]
+        height = can.mesh.bounds[1][2]
+        assert CAN_RANGES["height"][0] <= height <= CAN_RANGES["height"][1] + 1e-9
+        assert p["neck_radius"] == pytest.approx(p["radius"] - 0.004)
+        assert can.mesh.is_watertight and 0.1 < can.mass < 1.5
+    names = [o.name for o in default_set("bottle")]
+    assert names[-4:] == [f"can_{k}" for k in range(4)] and len(names) == DEFAULT_SET_SIZES["bottle"]

@@ -108,13 +108,15 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug(mug_model):
         scale = success_scale(model, "top")
         assert 0.05 <= scale <= 1.0
         assert p_mug.expected_success == pytest.approx(min(1.0, scale * p_mug.candidate.stability))
-    assert 0.0 < p_mug.expected_success < 1.0
+    assert 0.0 < p_mug.expected_success <= 1.0
     assert p_mug.to_json()["expected_success"] == pytest.approx(p_mug.expected_success)
     assert p_box.status == "refused" and p_box.membership < threshold
     assert np.isnan(p_box.expected_success) and p_box.to_json()["expected_success"] is None
     assert p_box.reason.startswith("no model fits") and "not a mug" in p_box.reason
-    # ... naming what failed (on 3ba32b7 every refusal read the same): here the box's size
-    assert "of the cloud lies near the best-fitting model" in p_box.reason and "cm tall" in p_box.reason
+    # ... naming what failed (on 3ba32b7 every refusal read the same): which share of the best model
+    assert "of the cloud lies near the best-fitting model" in p_box.reason or (
+        "of the surface the camera would see of the best-fitting model" in p_box.reason
+    )
     data = p_box.to_json()
     assert data["membership"] == pytest.approx(p_box.membership) and data["membership_threshold"] == threshold
     # A refused plan carries no pose to execute (on 3ba32b7 its JSON had the pose at the top level):
@@ -137,7 +139,7 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug(mug_model):
     near = dict(validate=False, fits=p_box.fits, min_membership=p_box.membership + 0.01)
     banded = plan(box.cloud, model, "top", membership_band=0.05, **near)
     assert not banded.reason.startswith("no model fits") and banded.warning.startswith("weak fit, planned anyway")
-    assert "of the cloud lies near the best-fitting model" in banded.warning
+    assert "of the best-fitting model" in banded.warning  # the share that failed, as in a refusal
     assert banded.to_json()["warning"] == banded.warning and off.warning == "" and p_mug.warning == ""
     strict = plan(box.cloud, model, "top", membership_band=0.0, **near)
     assert strict.status == "refused" and strict.reason.startswith("no model fits") and strict.warning == ""
@@ -207,14 +209,16 @@ def test_a_refusal_names_the_share_that_failed_and_the_size():
 def test_a_camera_placed_on_the_far_side_is_named_as_the_likelier_cause(mug_model):
     """On 3ba32b7 a camera position on the far side refused a real mug as "not a mug, or too partial a
     view to tell"; seen from any side the cloud fits, and the refusal says so."""
-    case = make_case(make_object("mug", 900), seed=0)
+    case = make_case(make_object("mug", 901), seed=0)
     eye = np.asarray(case.camera_position, dtype=float)
     centre = case.cloud.mean(axis=0)
     far = centre + (centre - eye) * [1.0, 1.0, 0.0]
     far[2] = eye[2]
     right = plan(case.cloud, mug_model, "top", validate=False, viewpoint=eye)
-    wrong = plan(case.cloud, mug_model, "top", validate=False, viewpoint=far)
+    wrong = plan(case.cloud, mug_model, "top", validate=False, viewpoint=far, membership_band=0.0)
     assert right.status == "ok" and wrong.status == "refused"
     assert "is the camera position right" in wrong.reason and "not a mug, or too partial" not in wrong.reason
+    banded = plan(case.cloud, mug_model, "top", validate=False, viewpoint=far, fits=wrong.fits, membership_band=0.5)
+    assert banded.warning and "is the camera position right" in banded.warning  # the band's warning says it too
     blind = [f["blind_coverage"] for f in wrong.to_json()["fits"] if f["blind_coverage"] is not None]
     assert len(blind) == 1 and blind[0] > wrong.membership

@@ -108,11 +108,14 @@ def test_other_mugs_register_upright_on_the_table(mug_models):
     target = make_object("mug", 3)
     pose, cam = random_table_view(rng, float(target.mesh.bounds[1][2]))
     seg = segment_object(partial_view(target, pose, cam, seed=5).points)
-    for fit in register_all(seg, mug_models, RegistrationParams(upright=True)):
+    fits = register_all(seg, mug_models, RegistrationParams(upright=True))
+    for fit in fits:
         np.testing.assert_allclose(fit.transform[:3, 2], [0, 0, 1], atol=1e-9)  # axis vertical
         assert abs(fit.transform[2, 3]) < 1e-9  # bottom on the table
         assert np.linalg.norm(fit.transform[:2, 3] - pose[:2]) < 0.02
-        assert 0.0 < fit.epsilon_mean < fit.epsilon and fit.sigma > 0 and 0.5 < fit.inlier_fraction <= 1.0
+        # the training mugs span espresso cups to tall mugs: the far-sized ones explain less of the cloud
+        assert 0.0 < fit.epsilon_mean < fit.epsilon and fit.sigma > 0 and 0.3 < fit.inlier_fraction <= 1.0
+    assert max(f.inlier_fraction for f in fits) > 0.8
 
 
 def _segmented_table_views(rng_seed: int, mug_seeds: tuple[int, ...]) -> list[np.ndarray]:

@@ -83,11 +83,13 @@ def _request(view, **changes) -> dict:
 
 
 def test_health_lists_the_loaded_models(server):
+    from catgrasp_jax.data import default_model
     from catgrasp_jax.robot.client import PlanClient
 
     health = PlanClient(server["url"]).health()
     assert health["status"] == "ok" and health["ready"] is True and health["warmup_s"] > 0
-    assert health["models"]["mug"] == {"category": "mug", "tasks": ["top", "side", "handle"], "objects": 7}
+    mugs = len(default_model("mug").objects)
+    assert health["models"]["mug"] == {"category": "mug", "tasks": ["top", "side", "handle"], "objects": mugs}
 
 
 def test_a_depth_image_gets_the_table_frame_plan_mapped_to_the_base(server, view):

@@ -10,6 +10,12 @@ beverage bottles, glass and PET):
 
 Collision topology (fixed): 12 body capsules (radius 8 mm) in a ring, 6 shoulder capsules from the
 body's top to the neck, 1 neck capsule, 1 base box.
+
+``make_can(seed)`` makes a closed can with the same parameters and topology (a bottle whose neck is
+its lid, 4 mm inside the body's radius, on a 4 mm shoulder), so that the bottle model can be trained
+on cans too and batch them with the bottles. Can ranges (``CAN_RANGES``, beverage and food cans from a
+150 ml slim can to a 10 cm paint tin): ``radius`` 0.026-0.050, ``height`` 0.07-0.17, ``density`` of
+the full can 800-1 100 kg/m^3.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import trimesh
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object, capsule_between
 
-__all__ = ["BOTTLE_RANGES", "make_bottle"]
+__all__ = ["BOTTLE_RANGES", "CAN_RANGES", "make_bottle", "make_can"]
 
 BOTTLE_RANGES: dict[str, tuple[float, float]] = {
     "radius": (0.030, 0.045),
@@ -30,6 +36,12 @@ BOTTLE_RANGES: dict[str, tuple[float, float]] = {
     "neck_height": (0.02, 0.07),
     "density": (300.0, 700.0),
 }
+CAN_RANGES: dict[str, tuple[float, float]] = {
+    "radius": (0.026, 0.050),
+    "height": (0.07, 0.17),
+    "density": (800.0, 1100.0),
+}
+CAN_SHOULDER = 0.004
 RING = 12
 RING_RADIUS = 0.008
 
@@ -59,3 +71,19 @@ def make_bottle(seed: int = 0, name: str | None = None, **overrides: float) -> G
     profile = np.array([[0.0, 0.0], [r, 0.0], [r, hb], [rn, hb + hs], [rn, hb + hs + hn], [0.0, hb + hs + hn]])
     body = trimesh.creation.revolve(profile, sections=40)
     return build_object(name or f"bottle_{seed}", "bottle", p, prims, [Part(body, p["density"])])
+
+
+def make_can(seed: int = 0, name: str | None = None) -> GraspObject:
+    """A closed can from ``seed`` (``CAN_RANGES``): ``make_bottle`` with the neck as the lid."""
+    rng = np.random.default_rng([20154, int(seed)])
+    p = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in CAN_RANGES.items()}
+    r, h = p["radius"], p["height"]
+    return make_bottle(
+        name=name or f"can_{seed}",
+        radius=r,
+        body_height=h - 2 * CAN_SHOULDER,
+        shoulder_height=CAN_SHOULDER,
+        neck_radius=r - 0.004,
+        neck_height=CAN_SHOULDER,
+        density=p["density"],
+    )

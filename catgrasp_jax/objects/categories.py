@@ -1,7 +1,8 @@
 """The category registry and the default training sets (mirroring the paper's CGDB sets).
 
-Default sets: 12 mugs, 11 bottles, 4 hammers, 2 knives; seeds 0..n-1 of each generator, except the
-mugs: their shape space (``objects.mug``: espresso cups to jumbo and tall mugs) is wider than 7 draws
+Default sets: 12 mugs, 15 bottles (11 bottles and 4 cans: ``objects.bottle.make_can``, seeds
+0..3, so that the bottle model knows neckless shapes), 4 hammers, 2 knives; seeds 0..n-1 of each
+generator, except the mugs: their shape space (``objects.mug``: espresso cups to jumbo and tall mugs) is wider than 7 draws
 cover, so the default mug set is the 12 of seeds 0..``SPAN_POOL``-1 that spread farthest over the
 mug's size and wall parameters (``spanning_seeds``: farthest-point sampling from the seed nearest the
 middle, each parameter scaled to its range). ``default_set("mug", size=7)`` is a 7-mug set like the
@@ -16,7 +17,7 @@ import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject
-from catgrasp_jax.objects.bottle import make_bottle
+from catgrasp_jax.objects.bottle import make_bottle, make_can
 from catgrasp_jax.objects.mug import MUG_RANGES, make_mug, mug_params
 from catgrasp_jax.objects.tools import make_hammer, make_knife
 
@@ -37,7 +38,9 @@ GENERATORS: dict[str, Callable[..., GraspObject]] = {
     "knife": make_knife,
 }
 CATEGORIES = tuple(GENERATORS)
-DEFAULT_SET_SIZES = {"mug": 12, "bottle": 11, "hammer": 4, "knife": 2}
+DEFAULT_SET_SIZES = {"mug": 12, "bottle": 15, "hammer": 4, "knife": 2}
+#: How many of the default bottle set are cans (the last ones).
+DEFAULT_CANS = 4
 SPAN_POOL = 200
 _SPAN_KEYS = ("radius", "height", "taper", "wall", "handle_reach", "handle_radius")
 
@@ -72,10 +75,18 @@ def default_seeds(category: str, size: int | None = None) -> list[int]:
     if category not in DEFAULT_SET_SIZES:
         raise CatgraspInputError(f"unknown category {category!r}; choose one of {CATEGORIES}")
     n = DEFAULT_SET_SIZES[category] if size is None else int(size)
-    return spanning_seeds(n) if category == "mug" else list(range(n))
+    if category == "mug":
+        return spanning_seeds(n)
+    if category == "bottle":
+        return list(range(min(n, DEFAULT_SET_SIZES["bottle"] - DEFAULT_CANS)))
+    return list(range(n))
 
 
 def default_set(category: str, size: int | None = None) -> list[GraspObject]:
     """The embedded default training set of ``category`` (``default_seeds``; ``size`` objects, default
-    ``DEFAULT_SET_SIZES``)."""
-    return [make_object(category, seed) for seed in default_seeds(category, size)]
+    ``DEFAULT_SET_SIZES``; the bottle set ends with its cans)."""
+    objects = [make_object(category, seed) for seed in default_seeds(category, size)]
+    if category == "bottle":
+        n = DEFAULT_SET_SIZES["bottle"] if size is None else int(size)
+        objects += [make_can(seed) for seed in range(n - len(objects))]
+    return objects

@@ -21,15 +21,17 @@ The handle points along +x of the object frame. ``handle=False`` makes a handle-
 with the same collision topology: its three handle capsules shrink to 1 mm and hide inside the base,
 where nothing can touch them, so that MJX still batches it with the other mugs.
 
-Collision topology (fixed): 16 wall boxes, 1 base box, 3 handle capsules. The collision shape is as
+Collision topology (fixed): 32 wall boxes, 1 base box, 3 handle capsules. The collision shape is as
 thick as the visual wall: each wall box is a slab of the wall's thickness, slanted with the taper, its
-outer face on the outer wall and its top at the rim, the 16 of them closing the wall as a 16-gon
-(within 0.8 mm of the round wall at a 45 mm radius); the base box is the floor (1.5 walls thick) and
+outer face on the outer wall and its top at the rim, the 32 of them closing the wall as a 32-gon
+(within 0.25 mm of the round wall at a 45 mm radius); the base box is the floor (1.5 walls thick) and
 carries the mug on the table, the wall boxes starting 1 mm above it; the handle capsules are the
-visual handle. (Until this shape, the wall was 16 capsules of 5 mm radius: a 10 mm wall, round at the
-rim, twice as thick as any real mug's; top grasps that held on it dropped on the same mug imported
-from its visual mesh.) The visual mesh is the exact revolved wall profile plus capsule meshes for the
-handle.
+visual handle. Why 32: fingertips nest in the corners of a 16-gon's broad faces, and top grasps that
+held there (0.42-0.83 of sampled top poses on three novel mugs) dropped on the same mugs' imported
+visual meshes (0.08-0.25); on 32 slabs they hold 0.17-0.33, agreeing with the meshes in 0.83-0.92 of
+the poses (``benchmarks/bench_collision.py``). Before these slabs the wall was 16 capsules of 5 mm
+radius: a 10 mm wall, round at the rim, twice as thick as any real mug's. The visual mesh is the
+exact revolved wall profile plus capsule meshes for the handle.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ MUG_RANGES: dict[str, tuple[float, float]] = {
 }
 #: The height's range as multiples of the bottom diameter (module docstring).
 ASPECT = (0.8, 1.8)
-WALL_BOXES = 16
+WALL_BOXES = 32
 WALL_LIFT = 0.001  # the wall boxes start this far above the table: the base box alone rests on it [m]
 CERAMIC_DENSITY = 2300.0
 
