@@ -99,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
             for k, v in summary.items()
         ],
     ]
-    command = "python benchmarks/bench_collision.py" + ("" if argv is None else " " + " ".join(argv))
+    command = "python benchmarks/bench_collision.py" + "".join(
+        f" {a}" for a in (sys.argv[1:] if argv is None else argv)
+    )
     write_report(
         args.out,
         "collision_agreement",

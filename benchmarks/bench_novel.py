@@ -363,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             update_info(default_model_path(m), {"confidence": conf.to_json(), "membership_band": bands[m]["band"]})
     families = {c: sorted(FAMILIES[c]) for c in cats}
-    command = "python benchmarks/bench_novel.py" + ("" if argv is None else " " + " ".join(argv))
+    command = "python benchmarks/bench_novel.py" + "".join(f" {a}" for a in (sys.argv[1:] if argv is None else argv))
     data = {
         "command": command,
         "seconds": round(seconds, 1),

@@ -75,6 +75,22 @@ def _calibration(d: dict) -> str:
     return f"{c['success_rate']:.2f} held at a mean prediction of {c['mean_predicted']:.2f} ({c['confident']} plans)"
 
 
+def _novel_refusals(d: dict) -> str:
+    fr, dr = d["false_refusal_rate"], d["distractor_refusal_rate"]
+    per = ", ".join(f"{c} {fr[c]:.0%}" for c in d["families"])
+    return f"{fr['all']:.0%} of in-category views ({per}); {dr['all']:.0%} of distractors"
+
+
+def _novel_success(d: dict) -> str:
+    s = d["success"]
+    return ", ".join(f"{k} {v['rate']:.2f}" for k, v in s.items())
+
+
+def _novel_calibration(d: dict) -> str:
+    c = d["calibration"]
+    return f"{c['observed']:.2f} held at a mean prediction of {c['predicted_mean']:.2f} ({c['n']} plans)"
+
+
 ROWS = (
     Row(
         "1 000 scenes planned and validated (registration, L-BFGS, full-trial validation)",
@@ -133,17 +149,38 @@ ROWS = (
         lambda d: "2-core CPU",
     ),
     Row(
-        "membership test, mug model, held-out generator views, camera known",
+        "membership test, 7-mug model, held-out generator views, camera known",
         "membership.json",
         _membership,
         "",
         lambda d: "2-core CPU",
     ),
     Row(
-        "calibrated expected success >= 0.5, held-out generator objects",
+        "factor-calibrated expected success >= 0.5, 7-mug model, generator objects",
         "calibration.json",
         _calibration,
         "",
+        lambda d: "2-core CPU",
+    ),
+    Row(
+        "novel families (46, imported as users' meshes): views refused",
+        "novel_objects.json",
+        _novel_refusals,
+        "<= 5 %; >= 95 %",
+        lambda d: "2-core CPU",
+    ),
+    Row(
+        "novel families: success of every plan's pose on the true object",
+        "novel_objects.json",
+        _novel_success,
+        "mug top 0.5, side 0.6, handle 0.3; others 0.6; hammer 0.5",
+        lambda d: "2-core CPU",
+    ),
+    Row(
+        "novel families: expected success >= 0.5, leave one family out",
+        "novel_objects.json",
+        _novel_calibration,
+        "within 0.1",
         lambda d: "2-core CPU",
     ),
     Row(
