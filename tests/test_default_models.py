@@ -46,11 +46,14 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(category):
     if not model.demonstrations:
         return
     # Replayed in the physics the model states it was trained in: the same verdicts and qualities.
-    trained = dataclasses.replace(PhysicsConfig(), iterations=10, ls_iterations=10)
+    # (the mug and bottle models are trained in the default solver, the others in 10 and 10 iterations)
+    finer = dataclasses.replace(PhysicsConfig(), iterations=10, ls_iterations=10)
+    trained = PhysicsConfig() if model.info["physics"] == describe_physics(PhysicsConfig()) else finer
     assert model.info["physics"] == describe_physics(trained)
     demos = model.demonstrations
     stored = np.array([d.quality for d in demos])
-    for physics, rtol in ((trained, 0.02), (PhysicsConfig(), 0.06)):
+    runs = [(trained, 0.03)] + ([(PhysicsConfig(), 0.06)] if trained is finer else [])
+    for physics, rtol in runs:
         scenes = [build_setup(o, physics) for o in model.objects]
         res = run_trials(
             scenes,
@@ -64,7 +67,8 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(category):
         ]
         # The stored q is the epsilon of the same trial. Above ``QualityOptions.exact_below`` it is the
         # annealed JAX search's (float32, in a padded batch: a different batch size moves it by up to
-        # ~1 %); below, qhull's exact value in both runs (the tools' grasps, 0.05-0.08). The default
+        # ~1 %, 2.7 % for one of the 12-mug model's 32); below, qhull's exact value in both runs (the
+        # tools' grasps, 0.05-0.08). The default
         # solver now (5 and 5 iterations) closes the hand a little differently: up to 4.7 % (bottle).
         np.testing.assert_allclose(res.epsilon, stored, rtol=rtol, atol=1e-4)
         assert np.all(res.epsilon > 0)

@@ -44,7 +44,7 @@ def test_imported_mug_decomposes_and_grasps(tmp_path):
     from catgrasp_jax.sim import run_trials
     from catgrasp_jax.sim.setup import build_setup
 
-    mug = make_mug(2)
+    mug = make_mug(2, radius=0.0423, taper=-0.0458, height=0.0821, wall=0.0041, handle_reach=0.0256)
     mesh = mug.mesh.copy()
     mesh.apply_scale(1000.0)  # a CAD export in millimetres
     path = tmp_path / "mug_mm.stl"

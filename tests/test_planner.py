@@ -359,7 +359,7 @@ def test_plan_command_prints_the_table_and_writes_json_and_png(tmp_path, novel_s
         "--cloud",
         str(tmp_path / "cloud.npy"),
         "--task",
-        "top",
+        "side",
         "--backend",
         "mujoco",
         "--json",
@@ -370,9 +370,9 @@ def test_plan_command_prints_the_table_and_writes_json_and_png(tmp_path, novel_s
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "chosen by" in out and "best single" in out
-    assert out.startswith("planning task top with the mug model")  # said before the work (3ba32b7: silent)
+    assert out.startswith("planning task side with the mug model")  # said before the work (3ba32b7: silent)
     data = json.loads((tmp_path / "p.json").read_text())
-    assert len(data["grasp"]["pose"]) == 6 and data["task"] == "top"
+    assert len(data["grasp"]["pose"]) == 6 and data["task"] == "side"
     assert (tmp_path / "p.png").stat().st_size > 20_000
     assert (
         main(["plan", "--model", str(tmp_path / "missing"), "--cloud", str(tmp_path / "cloud.npy"), "--task", "top"])

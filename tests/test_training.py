@@ -216,7 +216,11 @@ def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
     from catgrasp_jax.training import load_model
 
     y_up = np.array([[1.0, 0, 0, 0], [0, 0, 1, 0], [0, -1, 0, 0], [0, 0, 0, 1]])
-    mesh = make_object("mug", 3).mesh.copy()
+    from catgrasp_jax.objects.mug import make_mug
+
+    # two cups of a size (the mug generator spans espresso cups to tall mugs; a one-object model
+    # explains only its own size)
+    mesh = make_mug(3, radius=0.038, height=0.095, taper=0.05, wall=0.004).mesh.copy()
     mesh.apply_transform(y_up)
     mesh.apply_scale(1000.0)
     (tmp_path / "meshes").mkdir()
@@ -238,7 +242,7 @@ def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
     assert model.category == "cup" and model.tasks == ("side",) and len(model.demonstrations) == 1
     lo, hi = model.objects[0].mesh.bounds  # z up, on the table, metres
     assert lo[2] == pytest.approx(0.0, abs=1e-9) and 0.08 < hi[2] < 0.12
-    mug = make_case(make_object("mug", 6), seed=2)
+    mug = make_case(make_mug(6, radius=0.040, height=0.090, taper=0.08, wall=0.0045), seed=2)
     assert plan(mug.cloud, model, "side", viewpoint=mug.camera_position, backend="mujoco").status == "ok"
     box = make_case(make_distractor(2), seed=2)
     refused = plan(box.cloud, model, "side", viewpoint=box.camera_position, validate=False)

@@ -87,7 +87,7 @@ def test_warp_refuses_what_it_does_not_run(setups, monkeypatch):
 @pytest.mark.parametrize(
     ("small", "reruns"),
     [
-        ({"CCD_SLOTS": 1, "CONSTRAINT_ROWS": 128}, False),
+        ({"CONSTRAINT_ROWS": 192}, False),
         ({"CCD_SLOTS": 0}, True),
         ({"CONSTRAINT_ROWS": 8}, True),
         ({"CONTACT_SLOTS": 1}, True),
@@ -96,7 +96,7 @@ def test_warp_refuses_what_it_does_not_run(setups, monkeypatch):
 )
 def test_a_smaller_first_allocation_gives_the_same_trials(setups, mug_trials, monkeypatch, caplog, small, reruns):
     """A first try with fewer CCD slots, constraint rows or contact slots per trial gives the default
-    allocation's results bit for bit: with enough for these probes (one CCD slot and 128 rows, in one
+    allocation's results bit for bit: with enough for these probes (192 rows, in one
     call) nothing runs again; with too few of one of them (no CCD slot, 8 rows, a pool of one contact a
     trial) the trials that overflowed it (MuJoCo Warp's flags) run again with the default."""
     import logging

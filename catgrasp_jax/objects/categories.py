@@ -1,12 +1,12 @@
 """The category registry and the default training sets (mirroring the paper's CGDB sets).
 
-Default sets: 12 mugs, 15 bottles (11 bottles and 4 cans: ``objects.bottle.make_can``, seeds
-0..3, so that the bottle model knows neckless shapes), 4 hammers, 2 knives; seeds 0..n-1 of each
-generator, except the mugs: their shape space (``objects.mug``: espresso cups to jumbo and tall mugs) is wider than 7 draws
-cover, so the default mug set is the 12 of seeds 0..``SPAN_POOL``-1 that spread farthest over the
-mug's size and wall parameters (``spanning_seeds``: farthest-point sampling from the seed nearest the
-middle, each parameter scaled to its range). ``default_set("mug", size=7)`` is a 7-mug set like the
-paper's (§4: 7 mugs).
+Default sets: 12 mugs, 15 bottles (11 bottles and 4 cans: ``objects.bottle.make_can``, seeds 0..3,
+so that the bottle model knows neckless shapes), 4 hammers, 2 knives; seeds 0..n-1 of each
+generator, except the mugs: their shape space (``objects.mug``: espresso cups to jumbo and tall
+mugs) is wider than 7 draws cover, so the default mug set is the 12 of seeds 0..``SPAN_POOL``-1 that
+spread farthest over the mug's size and wall parameters (``spanning_seeds``: farthest-point sampling
+from the seed nearest the middle, each parameter scaled to its range). ``default_set("mug", size=7)``
+is a 7-mug set like the paper's (§4: 7 mugs).
 """
 
 from __future__ import annotations

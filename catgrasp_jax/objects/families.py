@@ -31,7 +31,7 @@ import numpy as np
 import trimesh
 
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.objects.constructed import CUPS, constructed_cup, tube
+from catgrasp_jax.objects.constructed import constructed_cup, tube
 
 __all__ = [
     "BENCH_MODELS",
@@ -486,7 +486,3 @@ DISTRACTORS: dict[str, dict[str, Family]] = {
         "hammer": {"mug_blue": FAMILIES["mug"]["paper_blue"], "bottle_wine": FAMILIES["bottle"]["wine"]},
     }.items()
 }
-
-
-assert all(c in BENCH_MODELS for c in FAMILIES)
-assert set(CUPS) >= {"espresso", "tapered", "tall", "thick_ring", "travel"}

@@ -24,11 +24,15 @@ the true object's chance; a planner that a robot follows needs the latter.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
+
+if TYPE_CHECKING:
+    from catgrasp_jax.planner.record import Plan
+    from catgrasp_jax.training.store import CategoryModel
 
 __all__ = [
     "FEATURES",
@@ -84,7 +88,7 @@ def _nan0(x: float) -> float:
     return 0.0 if not np.isfinite(x) else float(x)
 
 
-def plan_features(plan) -> np.ndarray:
+def plan_features(plan: Plan) -> np.ndarray:
     """(F,) the ``FEATURES`` of one ``Plan`` (module docstring)."""
     fits = plan.fits
     best = int(np.argmin([f.epsilon_mean for f in fits])) if fits else -1
@@ -153,7 +157,7 @@ def predict_confidence(conf: Confidence, features: np.ndarray, task: str) -> flo
     return float(_sigmoid(conf.task_bias.get(task, conf.bias) + z @ conf.weights))
 
 
-def model_confidence(model) -> Confidence | None:
+def model_confidence(model: CategoryModel) -> Confidence | None:
     """The confidence model a category model ships (``info["confidence"]``), or None."""
     data = model.info.get("confidence")
     return None if data is None else Confidence.from_json(data)
