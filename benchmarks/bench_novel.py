@@ -47,7 +47,6 @@ import numpy as np
 RESULTS = Path(__file__).resolve().parent / "results"
 CACHE = Path.home() / ".cache" / "catgrasp-jax" / "novel"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-BINS = (0.0, 0.25, 0.5, 0.75, 1.0 + 1e-9)
 FEATURES_INDEX = {"checks_passed": 6}  # planner.confidence.FEATURES
 IMPORT_CATEGORY = {"mug": "mug", "cup": "cup", "bottle": "bottle", "can": "can", "hammer": "hammer"}
 
@@ -103,20 +102,20 @@ def _import(job: tuple[str, int]):
 
 
 def reliability(p: np.ndarray, ok: np.ndarray) -> list[dict]:
-    """Plans, mean prediction and observed success per ``BINS`` bin of the predictions ``p``."""
-    out = []
-    for lo, hi in zip(BINS[:-1], BINS[1:], strict=True):
-        sel = (p >= lo) & (p < hi)
-        out.append(
-            {
-                "from": lo,
-                "to": min(hi, 1.0),
-                "n": int(sel.sum()),
-                "predicted_mean": float(p[sel].mean()) if sel.any() else None,
-                "observed": float(ok[sel].mean()) if sel.any() else None,
-            }
-        )
-    return out
+    """Plans (``n``), mean prediction and observed success per bin of the predictions ``p``
+    (``bench_calibration.reliability``'s bins, under this file's key names)."""
+    from bench_calibration import reliability as calibration_bins
+
+    return [
+        {
+            "from": b["from"],
+            "to": b["to"],
+            "n": b["plans"],
+            "predicted_mean": b["mean_predicted"],
+            "observed": b["success_rate"],
+        }
+        for b in calibration_bins(p, ok)
+    ]
 
 
 def confident(p: np.ndarray, ok: np.ndarray) -> dict:
