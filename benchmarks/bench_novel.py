@@ -51,10 +51,9 @@ FEATURES_INDEX = {"checks_passed": 6}  # planner.confidence.FEATURES
 IMPORT_CATEGORY = {"mug": "mug", "cup": "cup", "bottle": "bottle", "can": "can", "hammer": "hammer"}
 
 
-def _import_key(label: str, family, variant: int) -> str:
+def _import_key(label: str, family, mesh) -> str:
     import catgrasp_jax.objects.mesh_import as mi
 
-    mesh = family.mesh(variant)
     h = hashlib.sha1()
     h.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
     h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
@@ -80,14 +79,15 @@ def _import(job: tuple[str, int]):
 
     label, variant = job
     family = family_of(label)
-    path = CACHE / f"{label.replace('/', '_')}_{variant}_{_import_key(label, family, variant)}.pkl"
+    mesh = family.mesh(variant)
+    path = CACHE / f"{label.replace('/', '_')}_{variant}_{_import_key(label, family, mesh)}.pkl"
     if path.exists():
         return pickle.loads(path.read_bytes())
     category = IMPORT_CATEGORY.get(family.category, "imported")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         obj = import_mesh(
-            family.mesh(variant),
+            mesh,
             name=f"{label}@{variant}",
             scale=family.scale,
             up=family.up,
