@@ -1,5 +1,7 @@
 """Mesh import: normalisation to the object frame, refusals, convex decomposition, a trial on it."""
 
+import warnings
+
 import numpy as np
 import pytest
 import trimesh
@@ -115,6 +117,43 @@ def test_repairs_never_open_a_closed_mesh_and_small_holes_close_for_the_mass():
     # an open single surface: its one-voxel shell is no mass to trust, and the import says so
     with pytest.warns(CatgraspWarning, match="inside could not be told"):
         import_mesh(open_cup, name="cup", category="cup", fast=True)
+
+
+def test_a_nearly_closed_mesh_weighs_as_solid_by_ray_parity_and_an_open_cup_does_not():
+    """Three missing faces of a can are not one small hole that filling closes: the ray-parity inside
+    test (``inside_mass_properties``) finds the can solid all the same; a cup's open top breaks every
+    vertical line through its cavity, so the cup keeps its one-voxel shell and the warning."""
+    from catgrasp_jax.errors import CatgraspWarning
+    from catgrasp_jax.objects.mesh_import import inside_mass_properties, parity_votes
+
+    box = trimesh.creation.box(extents=[0.06, 0.08, 0.1])
+    centres, inside, cast, broken = parity_votes(box)
+    assert broken == 0.0 and np.all(cast == 3) and np.all((inside == 0) | (inside == 3))
+    in_box = np.all(np.abs(centres) < [0.03, 0.04, 0.05], axis=1)
+    np.testing.assert_array_equal(inside == 3, in_box)  # every cell centre inside the box, none out
+    mass, com, inertia = inside_mass_properties(box, 1000.0)
+    assert mass == pytest.approx(1000.0 * box.volume, rel=0.03)
+    np.testing.assert_allclose(com, 0.0, atol=1e-3)
+    np.testing.assert_allclose(np.diag(inertia), np.diag(box.moment_inertia) * 1000.0, rtol=0.08)
+
+    can = trimesh.creation.cylinder(radius=0.033, height=0.115, sections=48)
+    can.apply_translation([0.0, 0.0, 0.0575])
+    holed = can.copy()
+    keep = np.ones(len(holed.faces), dtype=bool)
+    keep[[5, 70, 150]] = False  # two wall slivers and a lid wedge: three holes, not one
+    holed.update_faces(keep)
+    holed.remove_unreferenced_vertices()
+    assert not holed.is_watertight
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CatgraspWarning)  # no "inside could not be told", no mass range
+        obj = import_mesh(holed, name="can", density=300.0, category="can", fast=True)
+    assert obj.params["open_surface"] == 1.0 and obj.params["nearly_closed"] == 1.0
+    assert obj.mass == pytest.approx(300.0 * can.volume, rel=0.03)
+
+    cup = trimesh.creation.cylinder(radius=0.04, height=0.09, sections=48)
+    cup.apply_translation([0.0, 0.0, 0.045])
+    cup.update_faces(cup.triangles_center[:, 2] < 0.0899)  # no top
+    assert inside_mass_properties(cup, 1000.0) is None and parity_votes(cup)[3] > 0.5
 
 
 def test_decomposition_failures_fall_back_to_the_hull_with_a_warning(monkeypatch):

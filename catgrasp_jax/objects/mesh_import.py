@@ -23,12 +23,14 @@ Steps (metres, kilograms):
    on some downloaded meshes) or a hang cannot take the caller down. On failure it is retried with
    the quick settings, then the collision shape falls back to the convex hull, with a
    ``CatgraspWarning`` saying so (``params["decomposition"]``: 0 CoACD, 1 CoACD quick, 2 hull);
-6. mass: from ``density`` (default 700 kg/m^3) and the watertight mesh, or for an open one its closed
-   version (the surface voxelised at ``MASS_VOXELS`` cells across its largest extent and the enclosed
-   cells filled: an open wall counts one cell thick), unless ``mass`` is given (kg: the density is
-   scaled to match). A mass outside the category's ``MASS_RANGES`` gives a ``CatgraspWarning``, and so
-   does an open mesh whose shell mass is under ``LIGHT_SHARE`` of its hull's solid mass (its inside
-   could not be told: give ``mass``).
+6. mass: from ``density`` (default 700 kg/m^3) and the watertight mesh; for an open one that is
+   nearly closed (grid lines along the three axes pass through its holes only here and there: a few
+   missing faces or open edges; ``inside_mass_properties``, by ray parity), from the cells those lines
+   put inside; else from its closed version (the surface voxelised at ``MASS_VOXELS`` cells across its
+   largest extent and the enclosed cells filled: an open wall, a cup's single surface, counts one cell
+   thick), unless ``mass`` is given (kg: the density is scaled to match). A mass outside the
+   category's ``MASS_RANGES`` gives a ``CatgraspWarning``, and so does an open mesh whose shell mass is
+   under ``LIGHT_SHARE`` of its hull's solid mass (its inside could not be told: give ``mass``).
 
 Imported objects have their own topology (a list of convex mesh pieces): MJX batches each over
 poses, not together with other objects; ``sim.run_trials`` runs one program per topology
@@ -57,6 +59,8 @@ __all__ = [
     "load_mesh",
     "normalise_mesh",
     "voxel_mass_properties",
+    "inside_mass_properties",
+    "parity_votes",
 ]
 
 MAX_EXTENT_M = 2.0
@@ -80,6 +84,14 @@ SMALL_HOLE = 0.02
 LIGHT_SHARE = 0.1
 #: Voxel cells across the largest extent for an open mesh's closed version (``voxel_mass_properties``).
 MASS_VOXELS = 96
+#: Grid cells across the largest extent for the ray-parity inside test (``inside_mass_properties``).
+INSIDE_CELLS = 64
+#: An open mesh counts as nearly closed (``inside_mass_properties``) when on every axis at most this
+#: share of the grid lines that meet it pass through a hole: a few missing faces break a few lines (a
+#: can missing three of its 192 faces: 7 % of one axis's), a cup's open top every vertical line
+#: through its cavity (over half of them); a bottle's open mouth breaks a few per cent and counts
+#: as closed (solid at ``density``: give ``mass`` for an empty one).
+AMBIGUOUS_SHARE = 0.25
 #: Seconds one CoACD run may take before it is stopped.
 DECOMPOSE_TIMEOUT_S = 300.0
 
@@ -251,6 +263,80 @@ def voxel_mass_properties(mesh: trimesh.Trimesh, density: float, cells: int = MA
     return float(mass), com, inertia
 
 
+def parity_votes(mesh: trimesh.Trimesh, cells: int = INSIDE_CELLS) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Ray-parity inside votes on a grid over ``mesh``'s bounding box. For each of the three axes, a
+    line along it through every column of cells; a cell is inside along that axis when the line
+    crosses the surface an odd number of times before the cell's centre. A line that crosses an odd
+    number of times in all has passed through a hole: it is broken and does not vote.
+
+    Returns the cell centres (N, 3), the inside votes (N,) and the votes cast (N,) (0-3 each), and
+    the share of the lines that meet the surface which are broken, on the worst axis. A closed
+    surface breaks no line; a few missing faces break the few lines through them; a cup's open top
+    breaks every vertical line through its cavity."""
+    tri = np.asarray(mesh.triangles, dtype=np.float64)
+    lo, hi = mesh.bounds
+    pitch = float(np.max(hi - lo)) / cells
+    n = np.maximum(1, np.ceil((hi - lo) / pitch - 1e-9).astype(int))
+    # the lines sit at cell centres, nudged off the mesh's own grid (faces of a box meet there)
+    axes = [lo[k] + (np.arange(n[k]) + 0.5) * pitch + 1.3e-4 * pitch * (k + 1) for k in range(3)]
+    inside = np.zeros(tuple(n), dtype=np.int8)
+    cast = np.zeros(tuple(n), dtype=np.int8)
+    broken_share = 0.0
+    for k in range(3):
+        u, v = [j for j in range(3) if j != k]
+        gu, gv = np.meshgrid(axes[u], axes[v], indexing="ij")
+        cu, cv = gu.ravel(), gv.ravel()  # (C,) the columns
+        counts = np.zeros((len(cu), n[k] + 1), dtype=np.int32)
+        step = max(1, 400_000 // len(cu))
+        for f0 in range(0, len(tri), step):
+            t = tri[f0 : f0 + step]
+            p0 = t[:, 0]
+            du1, dv1 = t[:, 1, u] - p0[:, u], t[:, 1, v] - p0[:, v]
+            du2, dv2 = t[:, 2, u] - p0[:, u], t[:, 2, v] - p0[:, v]
+            det = du1 * dv2 - du2 * dv1
+            ok = np.abs(det) > 1e-18  # a face edge-on to the lines is crossed by none of them
+            if not ok.any():
+                continue
+            t, p0, du1, dv1, du2, dv2, det = t[ok], p0[ok], du1[ok], dv1[ok], du2[ok], dv2[ok], det[ok]
+            qu = cu[:, None] - p0[None, :, u]
+            qv = cv[:, None] - p0[None, :, v]
+            b1 = (qu * dv2 - qv * du2) / det
+            b2 = (du1 * qv - dv1 * qu) / det
+            col, face = np.nonzero((b1 >= 0) & (b2 >= 0) & (b1 + b2 <= 1))
+            w1, w2 = b1[col, face], b2[col, face]
+            depth = (1 - w1 - w2) * t[face, 0, k] + w1 * t[face, 1, k] + w2 * t[face, 2, k]
+            first = np.clip(np.ceil((depth - lo[k]) / pitch - 0.5).astype(int), 0, n[k])  # first cell beyond
+            np.add.at(counts, (col, first), 1)
+        total = counts.sum(axis=1)
+        broken = total % 2 == 1
+        if np.any(total > 0):
+            broken_share = max(broken_share, float(np.sum(broken) / np.sum(total > 0)))
+        odd = (np.cumsum(counts[:, :-1], axis=1) % 2).astype(np.int8) * (~broken)[:, None]  # (C, n_k)
+        votes = np.broadcast_to((~broken)[:, None], odd.shape).astype(np.int8)
+        inside += np.moveaxis(odd.reshape(n[u], n[v], n[k]), (0, 1, 2), (u, v, k))
+        cast += np.moveaxis(votes.reshape(n[u], n[v], n[k]), (0, 1, 2), (u, v, k))
+    centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    return centres, inside.ravel(), cast.ravel(), broken_share
+
+
+def inside_mass_properties(mesh: trimesh.Trimesh, density: float, cells: int = INSIDE_CELLS):
+    """Mass [kg], centre of mass (3,) and inertia (3, 3) of an open ``mesh`` taken solid where most of
+    the unbroken lines through a cell say inside (``parity_votes``), or None when the mesh is not
+    nearly closed: more than ``AMBIGUOUS_SHARE`` of some axis's lines pass through its holes (an open
+    cup: every vertical line through its cavity)."""
+    centres, inside, cast, broken = parity_votes(mesh, cells)
+    solid = (cast > 0) & (2 * inside > cast)
+    if broken > AMBIGUOUS_SHARE or not solid.any():
+        return None
+    pitch = float(np.max(mesh.extents)) / cells
+    pts = centres[solid]
+    cell_mass = density * pitch**3
+    com = pts.mean(axis=0)
+    r = pts - com
+    inertia = cell_mass * (np.sum(r * r) * np.eye(3) - r.T @ r) + len(pts) * cell_mass * pitch**2 / 6.0 * np.eye(3)
+    return float(cell_mass * len(pts)), com, inertia
+
+
 def _collision_pieces(mesh, label, threshold, max_pieces, max_vertices, seed, fast) -> tuple[list[np.ndarray], int]:
     """``decompose``, retried quick, then the convex hull (warned): (pieces, params code 0/1/2)."""
     reasons = []
@@ -315,10 +401,13 @@ def import_mesh(
     watertight = bool(mesh.is_watertight)
     if watertight and mesh.volume <= 0:
         raise CatgraspInputError(f"{label}: the closed mesh encloses no volume (a flat or inside-out sliver)")
+    nearly_closed = False
     if watertight:
         closed_mass = float(mesh.volume) * density
     else:
-        closed_mass, com, inertia = voxel_mass_properties(mesh, density)
+        solid = inside_mass_properties(mesh, density)
+        nearly_closed = solid is not None
+        closed_mass, com, inertia = solid if nearly_closed else voxel_mass_properties(mesh, density)
     if not closed_mass > 0:
         raise CatgraspInputError(f"{label}: the mesh encloses no volume to take a mass from; give mass=")
     ratio = 1.0 if mass is None else mass / closed_mass  # a stated mass: the density scaled to it
@@ -331,6 +420,7 @@ def import_mesh(
         "density": float(density),
         "pieces": float(len(pieces)),
         "open_surface": float(not watertight),
+        "nearly_closed": float(nearly_closed),
         "decomposition": float(method),
     }
     if rest_height is not None:
@@ -342,7 +432,7 @@ def import_mesh(
         obj = GraspObject(
             label, category, params, tuple(prims), (), closed_mass * ratio, com, inertia * ratio, surface=mesh
         )
-    if mass is None and not watertight:
+    if mass is None and not watertight and not nearly_closed:
         solid = float(mesh.convex_hull.volume) * density
         if obj.mass < LIGHT_SHARE * solid:
             warnings.warn(
