@@ -1,7 +1,6 @@
 """The four shipped default models: they load, match the current schema, and every stored
 demonstration is stable again in the C MuJoCo reference trial."""
 
-import dataclasses
 import json
 
 import numpy as np
@@ -45,33 +44,28 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(category):
                 assert f"{obj.name} / {task}" in model.info["skipped"]
     if not model.demonstrations:
         return
-    # Replayed in the physics the model states it was trained in: the same verdicts and qualities.
-    # (the mug and bottle models are trained in the default solver, the others in 10 and 10 iterations)
-    finer = dataclasses.replace(PhysicsConfig(), iterations=10, ls_iterations=10)
-    trained = PhysicsConfig() if model.info["physics"] == describe_physics(PhysicsConfig()) else finer
-    assert model.info["physics"] == describe_physics(trained)
+    # Replayed in the physics the model states it was trained in (every shipped model: the default):
+    # the same verdicts and qualities.
+    assert model.info["physics"] == describe_physics(PhysicsConfig())
     demos = model.demonstrations
     stored = np.array([d.quality for d in demos])
-    runs = [(trained, 0.03)] + ([(PhysicsConfig(), 0.06)] if trained is finer else [])
-    for physics, rtol in runs:
-        scenes = [build_setup(o, physics) for o in model.objects]
-        res = run_trials(
-            scenes,
-            np.stack([d.theta for d in demos]),
-            spread=np.array([d.spread for d in demos]),
-            backend="mujoco",
-            object_index=np.array([d.object_index for d in demos]),
-        )
-        assert np.all(res.outcome == SUCCESS), [
-            (d.object_index, d.task) for d, o in zip(demos, res.outcome, strict=True) if o
-        ]
-        # The stored q is the epsilon of the same trial. Above ``QualityOptions.exact_below`` it is the
-        # annealed JAX search's (float32, in a padded batch: a different batch size moves it by up to
-        # ~1 %, 2.7 % for one of the 12-mug model's 32); below, qhull's exact value in both runs (the
-        # tools' grasps, 0.05-0.08). The default
-        # solver now (5 and 5 iterations) closes the hand a little differently: up to 4.7 % (bottle).
-        np.testing.assert_allclose(res.epsilon, stored, rtol=rtol, atol=1e-4)
-        assert np.all(res.epsilon > 0)
+    scenes = [build_setup(o, PhysicsConfig()) for o in model.objects]
+    res = run_trials(
+        scenes,
+        np.stack([d.theta for d in demos]),
+        spread=np.array([d.spread for d in demos]),
+        backend="mujoco",
+        object_index=np.array([d.object_index for d in demos]),
+    )
+    assert np.all(res.outcome == SUCCESS), [
+        (d.object_index, d.task) for d, o in zip(demos, res.outcome, strict=True) if o
+    ]
+    # The stored q is the epsilon of the same trial. Above ``QualityOptions.exact_below`` it is the
+    # annealed JAX search's (float32, in a padded batch: a different batch size moves it by up to
+    # ~1 %, 2.7 % once among the 12-mug model's demonstrations); below, qhull's exact value in both
+    # runs (the tools' grasps, 0.05-0.08).
+    np.testing.assert_allclose(res.epsilon, stored, rtol=0.03, atol=1e-4)
+    assert np.all(res.epsilon > 0)
 
 
 def test_unknown_default_model_fails_clearly():

@@ -4,13 +4,26 @@ Physics settings and why (tuned on the default mugs' top and side grasps; the fe
 prototype of docs/design.md found the same):
 
 * ``timestep`` 2 ms, ``implicitfast`` integrator: stable with stiff position servos and the 10 ms weld.
-* Newton solver, 5 iterations, 5 line-search iterations: the verdicts of 10 and 10 within the judge's
-  own noise (MJX runs every line-search iteration of every trial of a batch, so they cost it in
-  proportion); coarser timesteps soften the stiff hand contacts below (their 5 ms time constant is
-  clamped to two timesteps) and change verdicts, so 2 ms stays. ``benchmarks/bench_trial_variants.py``
-  measures both (``benchmarks/README.md``).
-* pyramidal friction cones, condim 3, impratio 1: elliptic cones with impratio 10 gave NaN
-  accelerations in MJX and cost 4.5x per step.
+* friction as stiff as contact: pyramidal cones, condim 3, ``impratio`` 10. MuJoCo's friction is a
+  soft constraint whose impedance equals the normal one's at ``impratio`` 1, and a soft friction row
+  gives way in proportion to the load it carries: a grasp well inside its friction cone creeps. At 1,
+  mugs held from the top slid 1-2 cm down through a 30-50 N squeeze under their own weight and dropped
+  at the doubled load of the -z disturbance (a real rubber pad does not creep so). Measured on four
+  novel mugs, three bottles and three hammers, 12 sampled poses per task, each on the generator's
+  shape and on its own imported mesh (C MuJoCo, Newton 5 and 5): mug top success 0.27 / 0.15 (generator / mesh) at
+  1, 0.42 / 0.25 at 3, 0.62 / 0.58 at 10; handle 0.15 / 0.04 -> 0.33 / 0.31; side 0.52 / 0.48 ->
+  0.65 / 0.71; bottles 0.86 / 0.92 -> 0.89 / 0.94; hammers 0.86 / 0.89 -> 0.86 / 0.83; the two
+  shapes' outcome agreement rose from 0.88-0.96 to 0.94-0.96 on the mug tasks. Elliptic cones with
+  ``impratio`` 10 gave NaN accelerations in MJX and cost 4.5x per step, so the cones stay pyramidal
+  (MJX and MJX-Warp scale a pyramid's friction rows by ``1 / impratio`` as C MuJoCo does).
+* Newton solver, 10 iterations, 10 line-search iterations. The stiffer friction needs them: on the 32
+  probe poses of two test mugs the C verdicts at 5 and 5 iterations matched those at 10 and 10 on 0.94
+  (1.00 at ``impratio`` 1), 10 and 20 matched on 1.00, and MJX (float32) matched C on 0.84 at 5 and 5
+  but 1.00 at 10 and 10. MJX runs every iteration of every trial, so a trial costs it about twice the
+  5-iteration one; C MuJoCo's Newton stops once converged. Coarser timesteps soften the stiff hand
+  contacts below (their 5 ms time constant is clamped to two timesteps) and change verdicts, so 2 ms
+  stays. ``benchmarks/bench_trial_variants.py`` measures such variants (``benchmarks/README.md``; its
+  figures were taken at ``impratio`` 1).
 * hand-object contacts: ``solref`` (0.005 s, 1.0), four times stiffer than MuJoCo's default (0.02 s;
   timeconst 2.5 timesteps, inside MuJoCo's rule of at least two). With the default the fingers sank
   5-8 mm into the 5 mm wall capsules under their squeeze and the soft friction let a mug creep out of a
@@ -59,10 +72,11 @@ class PhysicsConfig:
     """Solver and contact settings of the grasp setup (see the module docstring for the reasons)."""
 
     timestep: float = 0.002
-    iterations: int = 5
-    ls_iterations: int = 5
+    iterations: int = 10
+    ls_iterations: int = 10
     hand_friction: float = 1.0
     table_friction: float = 0.5
+    impratio: float = 10.0
     hand_condim: int = 3  # condim 4 (torsional friction) measured: no gain (module docstring)
     torsional_friction: float = 0.005
     hand_solref: tuple[float, float] = (0.005, 1.0)
@@ -77,7 +91,8 @@ def describe_physics(physics: PhysicsConfig = PhysicsConfig()) -> str:
     """The settings that move a trial's verdict, in one line (a category model states the physics its
     demonstrations were found stable in: ``info["physics"]``)."""
     return (
-        f"timestep {physics.timestep:g} s, Newton {physics.iterations} iterations, {physics.ls_iterations} line-search"
+        f"timestep {physics.timestep:g} s, Newton {physics.iterations} iterations, "
+        f"{physics.ls_iterations} line-search, impratio {physics.impratio:g}"
     )
 
 
@@ -183,7 +198,7 @@ def setup_spec(
     opt.iterations = physics.iterations
     opt.ls_iterations = physics.ls_iterations
     opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
-    opt.impratio = 1.0
+    opt.impratio = physics.impratio
     opt.gravity = [0.0, 0.0, -9.81]
     spec.add_numeric(name="max_geom_pairs", data=[float(physics.max_geom_pairs)])
     spec.add_numeric(name="max_contact_points", data=[float(physics.max_contact_points)])
