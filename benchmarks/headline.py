@@ -93,19 +93,31 @@ def _novel_calibration(d: dict) -> str:
 
 ROWS = (
     Row(
-        "1 000 scenes planned and validated (registration, L-BFGS, full-trial validation)",
+        "1 000 scenes planned and validated (registration, L-BFGS, full-trial validation), 12-mug model",
+        "pipeline_nvidia_h100_80gb_hbm3_full_warp_impratio10.json",
+        lambda d: f"{d['batch_seconds']:.2f} s = {d['scenes_per_s']:.0f} scenes/s",
+        "<= 10 s",
+    ),
+    Row(
+        "the same with the 7-mug model, friction at impratio 1, Newton 5 / 5",
         "pipeline_nvidia_h100_80gb_hbm3_full.json",
         lambda d: f"{d['batch_seconds']:.2f} s = {d['scenes_per_s']:.0f} scenes/s",
         "<= 10 s",
     ),
     Row(
-        "one scene end to end (registration in JAX, trials in C MuJoCo on the host)",
+        "one scene end to end (registration in JAX, trials in C MuJoCo on the host), 7-mug model, impratio 1",
         "pipeline_nvidia_h100_80gb_hbm3_full_mujoco_single_jax.json",
         lambda d: f"{d['single_scene_seconds_median']:.3f} s (median of {len(d['single_scene_first_pass_seconds'])})",
         "<= 0.3 s",
     ),
     Row(
         "grasp trials/s, MJX's Warp back end (3 800-step trial)",
+        "validation_nvidia_h100_80gb_hbm3_impratio10.json",
+        lambda d: f"{_best_run(d, 'warp')['trials_per_s']:.0f} in calls of {_best_run(d, 'warp')['batch']}",
+        ">= 2 000",
+    ),
+    Row(
+        "the same with friction at impratio 1, Newton 5 / 5",
         "validation_nvidia_h100_80gb_hbm3.json",
         lambda d: (
             f"{_best_run(d, 'warp')['trials_per_s']:.0f} in calls of {_best_run(d, 'warp')['batch']}"
@@ -120,7 +132,7 @@ ROWS = (
         ">= 1 000",
     ),
     Row(
-        "train the default mug model (7 mugs x 3 tasks, Eq. 6), Warp",
+        "train the 7-mug model (7 mugs x 3 tasks, Eq. 6), Warp, impratio 1, Newton 5 / 5",
         "training_nvidia_h100_80gb_hbm3.json",
         lambda d: f"{d['seconds']:.1f} s, {d['demonstrations']} demonstrations",
         "<= 60 s",
@@ -132,7 +144,7 @@ ROWS = (
         "<= 1 s",
     ),
     Row(
-        "1 000 scenes planned and validated",
+        "1 000 scenes planned and validated, 7-mug model, impratio 1, Newton 5 / 5",
         "pipeline_cpu_x86_64_2_cores_full.json",
         lambda d: f"{d['batch_seconds']:.0f} s = {d['scenes_per_s']:.2f} scenes/s",
         "",

@@ -234,7 +234,9 @@ def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
         }
     }
     (tmp_path / "tasks.json").write_text(json.dumps({"tasks": tasks}))
-    base = ["train", "--category", "cup", "--quick", "--no-progress", "--backend", "mujoco", "--samples", "8"]
+    # 16 samples: with 8 the quick search's best side grasp was marginal in the full trial (the plan on
+    # the novel cup then failed its validation on the one model)
+    base = ["train", "--category", "cup", "--quick", "--no-progress", "--backend", "mujoco", "--samples", "16"]
     files = ["--meshes", str(tmp_path / "meshes" / "*.obj"), "--scale", "0.001", "--up", "y"]
     out = tmp_path / "cup"
     assert main([*base, *files, "--tasks", str(tmp_path / "tasks.json"), "--out", str(out)]) == 0
@@ -243,7 +245,8 @@ def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
     lo, hi = model.objects[0].mesh.bounds  # z up, on the table, metres
     assert lo[2] == pytest.approx(0.0, abs=1e-9) and 0.08 < hi[2] < 0.12
     mug = make_case(make_mug(6, radius=0.040, height=0.090, taper=0.08, wall=0.0045), seed=2)
-    assert plan(mug.cloud, model, "side", viewpoint=mug.camera_position, backend="mujoco").status == "ok"
+    planned = plan(mug.cloud, model, "side", viewpoint=mug.camera_position, backend="mujoco")
+    assert planned.status == "ok", planned.reason
     box = make_case(make_distractor(2), seed=2)
     refused = plan(box.cloud, model, "side", viewpoint=box.camera_position, validate=False)
     assert refused.status == "refused" and refused.reason.startswith("no model fits")
