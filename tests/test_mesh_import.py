@@ -127,7 +127,7 @@ def test_a_nearly_closed_mesh_weighs_as_solid_by_ray_parity_and_an_open_cup_does
     from catgrasp_jax.objects.mesh_import import inside_mass_properties, parity_votes
 
     box = trimesh.creation.box(extents=[0.06, 0.08, 0.1])
-    centres, inside, cast, broken = parity_votes(box)
+    centres, inside, cast, broken, _ = parity_votes(box)
     assert broken == 0.0 and np.all(cast == 3) and np.all((inside == 0) | (inside == 3))
     in_box = np.all(np.abs(centres) < [0.03, 0.04, 0.05], axis=1)
     np.testing.assert_array_equal(inside == 3, in_box)  # every cell centre inside the box, none out

@@ -59,6 +59,7 @@ __all__ = [
     "load_mesh",
     "normalise_mesh",
     "voxel_mass_properties",
+    "cell_mass_properties",
     "inside_mass_properties",
     "parity_votes",
 ]
@@ -255,22 +256,29 @@ def voxel_mass_properties(mesh: trimesh.Trimesh, density: float, cells: int = MA
     pitch = float(np.max(mesh.extents)) / cells
     grid = mesh.voxelized(pitch).fill()
     centres = np.asarray(grid.points)
+    return cell_mass_properties(centres, pitch, density)
+
+
+def cell_mass_properties(centres: np.ndarray, pitch: float, density: float):
+    """Mass [kg], centre of mass (3,) and inertia (3, 3) about it of cubes of side ``pitch`` [m] and
+    ``density`` centred at ``centres`` (N, 3)."""
     cell_mass = density * pitch**3
-    mass = cell_mass * len(centres)
     com = centres.mean(axis=0)
     r = centres - com
     inertia = cell_mass * (np.sum(r * r) * np.eye(3) - r.T @ r) + len(centres) * cell_mass * pitch**2 / 6.0 * np.eye(3)
-    return float(mass), com, inertia
+    return float(cell_mass * len(centres)), com, inertia
 
 
-def parity_votes(mesh: trimesh.Trimesh, cells: int = INSIDE_CELLS) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def parity_votes(
+    mesh: trimesh.Trimesh, cells: int = INSIDE_CELLS
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Ray-parity inside votes on a grid over ``mesh``'s bounding box. For each of the three axes, a
     line along it through every column of cells; a cell is inside along that axis when the line
     crosses the surface an odd number of times before the cell's centre. A line that crosses an odd
     number of times in all has passed through a hole: it is broken and does not vote.
 
-    Returns the cell centres (N, 3), the inside votes (N,) and the votes cast (N,) (0-3 each), and
-    the share of the lines that meet the surface which are broken, on the worst axis. A closed
+    Returns the cell centres (N, 3), the inside votes (N,) and the votes cast (N,) (0-3 each), the
+    share of the lines that meet the surface which are broken, on the worst axis, and the pitch [m]. A closed
     surface breaks no line; a few missing faces break the few lines through them; a cup's open top
     breaks every vertical line through its cavity."""
     tri = np.asarray(mesh.triangles, dtype=np.float64)
@@ -316,7 +324,7 @@ def parity_votes(mesh: trimesh.Trimesh, cells: int = INSIDE_CELLS) -> tuple[np.n
         inside += np.moveaxis(odd.reshape(n[u], n[v], n[k]), (0, 1, 2), (u, v, k))
         cast += np.moveaxis(votes.reshape(n[u], n[v], n[k]), (0, 1, 2), (u, v, k))
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    return centres, inside.ravel(), cast.ravel(), broken_share
+    return centres, inside.ravel(), cast.ravel(), broken_share, pitch
 
 
 def inside_mass_properties(mesh: trimesh.Trimesh, density: float, cells: int = INSIDE_CELLS):
@@ -324,17 +332,11 @@ def inside_mass_properties(mesh: trimesh.Trimesh, density: float, cells: int = I
     the unbroken lines through a cell say inside (``parity_votes``), or None when the mesh is not
     nearly closed: more than ``AMBIGUOUS_SHARE`` of some axis's lines pass through its holes (an open
     cup: every vertical line through its cavity)."""
-    centres, inside, cast, broken = parity_votes(mesh, cells)
+    centres, inside, cast, broken, pitch = parity_votes(mesh, cells)
     solid = (cast > 0) & (2 * inside > cast)
     if broken > AMBIGUOUS_SHARE or not solid.any():
         return None
-    pitch = float(np.max(mesh.extents)) / cells
-    pts = centres[solid]
-    cell_mass = density * pitch**3
-    com = pts.mean(axis=0)
-    r = pts - com
-    inertia = cell_mass * (np.sum(r * r) * np.eye(3) - r.T @ r) + len(pts) * cell_mass * pitch**2 / 6.0 * np.eye(3)
-    return float(cell_mass * len(pts)), com, inertia
+    return cell_mass_properties(centres[solid], pitch, density)
 
 
 def _collision_pieces(mesh, label, threshold, max_pieces, max_vertices, seed, fast) -> tuple[list[np.ndarray], int]:
@@ -405,9 +407,9 @@ def import_mesh(
     if watertight:
         closed_mass = float(mesh.volume) * density
     else:
-        solid = inside_mass_properties(mesh, density)
-        nearly_closed = solid is not None
-        closed_mass, com, inertia = solid if nearly_closed else voxel_mass_properties(mesh, density)
+        inside = inside_mass_properties(mesh, density)
+        nearly_closed = inside is not None
+        closed_mass, com, inertia = inside if nearly_closed else voxel_mass_properties(mesh, density)
     if not closed_mass > 0:
         raise CatgraspInputError(f"{label}: the mesh encloses no volume to take a mass from; give mass=")
     ratio = 1.0 if mass is None else mass / closed_mass  # a stated mass: the density scaled to it
