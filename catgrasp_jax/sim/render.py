@@ -64,9 +64,10 @@ def draw_state(
     # Object mesh, moved to the object's pose.
     mesh = setup.obj.mesh
     if len(mesh.faces) > 3000:
-        mesh = (
-            mesh.simplify_quadric_decimation(face_count=3000) if hasattr(mesh, "simplify_quadric_decimation") else mesh
-        )
+        try:  # trimesh's decimation needs the optional fast_simplification package
+            mesh = mesh.simplify_quadric_decimation(face_count=3000)
+        except (ImportError, AttributeError):
+            pass  # drawn whole: slower, same picture
     rot = d.xmat[setup.object_body].reshape(3, 3)
     pos = d.xpos[setup.object_body]
     verts = mesh.vertices @ rot.T + pos
