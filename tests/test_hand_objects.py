@@ -113,7 +113,7 @@ def test_default_sets_sizes_topology_and_meshes():
             lo, hi = o.mesh.bounds
             assert lo[2] == pytest.approx(0.0, abs=1e-9), "object frame: resting on z = 0"
             assert abs(lo[0] + hi[0]) < 0.2 and o.max_radius > 0
-    assert DEFAULT_SET_SIZES == {"mug": 12, "bottle": 15, "hammer": 4, "knife": 2}
+    assert DEFAULT_SET_SIZES == {"mug": 12, "bottle": 15, "hammer": 6, "knife": 2}
 
 
 def test_generators_are_deterministic_and_vary():
@@ -184,6 +184,26 @@ def test_a_mugs_collision_wall_is_as_thick_as_its_visual_wall(overrides):
     start = np.array([0.0, r_top - p["wall"] / 2, 0.3])
     rim = 0.3 - mujoco.mj_ray(model, data, start, np.array([0.0, 0.0, -1.0]), None, 1, -1, geom)
     assert rim == pytest.approx(p["height"], abs=5e-4)
+
+
+def test_mallets_are_hammers_with_a_square_head_at_the_handles_height():
+    """``make_mallet``: the hammer's topology (it batches with the hammers), a square-section head
+    within the mallet ranges, the handle's axis at the head's mid height; the default hammer set ends
+    with two of them."""
+    from catgrasp_jax.objects.tools import MALLET_RANGES, make_hammer, make_mallet
+
+    for seed in range(3):
+        mallet = make_mallet(seed)
+        p = mallet.params
+        assert mallet.topology == make_hammer(0).topology and mallet.category == "hammer"
+        handle, grip, head = mallet.primitives
+        assert head.size[0] == pytest.approx(head.size[2]) == pytest.approx(p["head_size"] / 2)
+        assert MALLET_RANGES["head_size"][0] <= p["head_size"] <= MALLET_RANGES["head_size"][1]
+        assert grip.pos[2] == pytest.approx(head.pos[2]) == pytest.approx(p["head_size"] / 2)
+        assert mallet.mesh.bounds[0][2] == pytest.approx(0.0, abs=1e-9)
+        assert mallet.mesh.is_watertight and 0.2 < mallet.mass < 1.2
+    names = [o.name for o in default_set("hammer")]
+    assert names[-2:] == ["mallet_0", "mallet_1"] and len(names) == DEFAULT_SET_SIZES["hammer"]
 
 
 def test_cans_are_bottles_whose_neck_is_the_lid():

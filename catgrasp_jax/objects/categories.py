@@ -1,7 +1,9 @@
 """The category registry and the default training sets (mirroring the paper's CGDB sets).
 
 Default sets: 12 mugs, 15 bottles (11 bottles and 4 cans: ``objects.bottle.make_can``, seeds 0..3,
-so that the bottle model knows neckless shapes), 4 hammers, 2 knives; seeds 0..n-1 of each
+so that the bottle model knows neckless shapes), 6 hammers (4 hammers and 2 mallets:
+``objects.tools.make_mallet``, seeds 0..1, so that the hammer model knows heads larger than its
+grip), 2 knives; seeds 0..n-1 of each
 generator, except the mugs: their shape space (``objects.mug``: espresso cups to jumbo and tall
 mugs) is wider than 7 draws cover, so the default mug set is the 12 of seeds 0..``SPAN_POOL``-1 that
 spread farthest over the mug's size and wall parameters (``spanning_seeds``: farthest-point sampling
@@ -19,7 +21,7 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.objects.bottle import make_bottle, make_can
 from catgrasp_jax.objects.mug import MUG_RANGES, make_mug, mug_params
-from catgrasp_jax.objects.tools import make_hammer, make_knife
+from catgrasp_jax.objects.tools import make_hammer, make_knife, make_mallet
 
 __all__ = [
     "CATEGORIES",
@@ -38,9 +40,10 @@ GENERATORS: dict[str, Callable[..., GraspObject]] = {
     "knife": make_knife,
 }
 CATEGORIES = tuple(GENERATORS)
-DEFAULT_SET_SIZES = {"mug": 12, "bottle": 15, "hammer": 4, "knife": 2}
-#: How many of the default bottle set are cans (the last ones).
+DEFAULT_SET_SIZES = {"mug": 12, "bottle": 15, "hammer": 6, "knife": 2}
+#: How many of the default bottle set are cans, and of the hammer set mallets (the last ones).
 DEFAULT_CANS = 4
+DEFAULT_MALLETS = 2
 SPAN_POOL = 200
 _SPAN_KEYS = ("radius", "height", "taper", "wall", "handle_reach", "handle_radius")
 
@@ -79,14 +82,17 @@ def default_seeds(category: str, size: int | None = None) -> list[int]:
         return spanning_seeds(n)
     if category == "bottle":
         return list(range(min(n, DEFAULT_SET_SIZES["bottle"] - DEFAULT_CANS)))
+    if category == "hammer":
+        return list(range(min(n, DEFAULT_SET_SIZES["hammer"] - DEFAULT_MALLETS)))
     return list(range(n))
 
 
 def default_set(category: str, size: int | None = None) -> list[GraspObject]:
     """The embedded default training set of ``category`` (``default_seeds``; ``size`` objects, default
-    ``DEFAULT_SET_SIZES``; the bottle set ends with its cans)."""
+    ``DEFAULT_SET_SIZES``; the bottle set ends with its cans, the hammer set with its mallets)."""
     objects = [make_object(category, seed) for seed in default_seeds(category, size)]
-    if category == "bottle":
-        n = DEFAULT_SET_SIZES["bottle"] if size is None else int(size)
-        objects += [make_can(seed) for seed in range(n - len(objects))]
+    extra = {"bottle": make_can, "hammer": make_mallet}.get(category)
+    if extra is not None:
+        n = DEFAULT_SET_SIZES[category] if size is None else int(size)
+        objects += [extra(seed) for seed in range(n - len(objects))]
     return objects
