@@ -79,6 +79,68 @@ def test_segmentation_recovers_the_object():
     assert np.min(seg[:, 2]) > 0.004 and np.max(seg[:, 2]) < 0.12
 
 
+def test_segmentation_joins_a_cloud_split_by_its_own_shadow():
+    """A table with two patches 3 cm apart (one object whose middle is hidden) comes back whole; with
+    ``merge_gap=0`` only the larger patch; two objects 12 cm apart stay apart."""
+    from catgrasp_jax.perception.segment import object_mask
+
+    rng = np.random.default_rng(0)
+    table = np.c_[rng.uniform(-0.3, 0.3, (4000, 2)), np.zeros(4000)]
+
+    def patch(x0, x1, n):
+        return np.c_[rng.uniform(x0, x1, n), rng.uniform(-0.02, 0.02, n), rng.uniform(0.02, 0.05, n)]
+
+    head, handle, other = patch(0.0, 0.06, 1500), patch(0.09, 0.25, 700), patch(-0.24, -0.18, 600)
+    points = np.vstack([table, head, handle, other])
+    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    whole = object_mask(points, plane)
+    assert whole[4000:6200].all() and not whole[6200:].any() and not whole[:4000].any()
+    alone = object_mask(points, plane, merge_gap=0.0)
+    assert alone[4000:5500].all() and not alone[5500:].any()
+    seg = segment_object(points, seed=0)
+    assert len(seg) == 2200
+
+
+def test_second_look_turns_a_quarter_turned_fit_back():
+    """A mallet seen mostly at its head (the handle's far end hidden): a fit turned away from the
+    truth explains nearly every point but leaves much of the model's visible side unseen; the second
+    look from every yaw and start returns the true pose, with a higher two-sided score, and keeps it."""
+    import catgrasp_jax.perception.registration as reg
+    from catgrasp_jax.geometry import pose_to_matrix
+    from catgrasp_jax.objects.tools import make_mallet
+    from catgrasp_jax.perception.membership import visible_mask
+
+    mallet = make_mallet(0)
+    model = mallet.sample_surface(3000, seed=0)
+    params = RegistrationParams()
+    voxel = reg.model_voxel([model], params)
+    truth = np.array([0.05, -0.02, 0.0, 0.0, 0.0, 0.7])
+    t = np.asarray(pose_to_matrix(truth), dtype=float)
+    world = model @ t[:3, :3].T + t[:3, 3]
+    eye = truth[:3] + 0.8 * np.array([np.cos(0.7), np.sin(0.7), 0.8])  # beyond the head, above it
+    seen = world[visible_mask(world, 2 * voxel, eye=eye)]
+    head = mallet.primitives[2].pos @ t[:3, :3].T + t[:3, 3]
+    seen = seen[(seen[:, 2] > 0.012) & (np.linalg.norm(seen[:, :2] - head[:2], axis=1) < 0.12)]
+    observed, prepared = reg.prepare(seen, voxel, params), reg.prepare(model, voxel, params)
+    centre = seen[:, :2].mean(axis=0)
+    for turn in (np.pi / 2, -np.pi / 2, np.pi):
+        yaw = truth[5] + turn
+        rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        start = reg._yaw_matrix(yaw, np.r_[centre - rot @ model[:, :2].mean(axis=0), 0.0])
+        wrong = reg._upright_icp(
+            observed.points, prepared.points, prepared.tree, np.array([yaw]), 1.5 * voxel, 30, [start]
+        )
+        fit = reg._fit_at(wrong[0], observed, prepared, voxel, params, 0.0)
+        fit = fit._replace(coverage=reg.fit_coverage(fit, observed, prepared, voxel, params, eye))
+        assert fit.coverage < fit.explained - reg.SECOND_LOOK_GAP  # the case the look is for
+        again = reg.second_look(fit, observed, prepared, voxel, params, eye)
+        np.testing.assert_allclose(again.pose[:2], truth[:2], atol=0.005)
+        assert abs(np.angle(np.exp(1j * (again.pose[5] - truth[5])))) < 0.03
+        assert min(again.explained, again.coverage) > min(fit.explained, fit.coverage) + 0.05
+    kept = reg.second_look(again, observed, prepared, voxel, params, eye)
+    np.testing.assert_allclose(kept.pose, again.pose, atol=1e-3)  # nothing better than the truth
+
+
 @pytest.fixture(scope="module")
 def mug_models():
     return [m.sample_surface(3000, seed=0) for m in default_set("mug")]

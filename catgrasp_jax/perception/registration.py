@@ -52,6 +52,7 @@ __all__ = [
     "register",
     "register_all",
     "register_prepared",
+    "second_look",
 ]
 
 
@@ -82,6 +83,11 @@ def voxel_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:
     sums = np.stack([np.bincount(inverse, weights=points[:, j]) for j in range(3)], axis=1)
     order = np.argsort(first)
     return (sums / counts[:, None])[order]
+
+
+#: ``second_look``: a fit whose coverage is below its explained share by more than this is looked at
+#: again from every yaw.
+SECOND_LOOK_GAP = 0.2
 
 
 @dataclass(frozen=True)
@@ -339,10 +345,7 @@ def register_prepared(
         scores = _scores(observed.points, model.tree, transform, d_max)
         if best_scores is None or scores[0] < best_scores[0]:
             best, best_scores = transform, scores
-    eps, eps_mean, sigma, inliers = best_scores
-    pose = np.asarray(matrix_to_pose(best, np), dtype=float)  # NumPy: no device dispatch per fit
-    explained = _scores(observed.points, model.tree, best, params.coverage_factor * voxel)[3]
-    fit = Fit(best, pose, eps, eps_mean, sigma, inliers, time.perf_counter() - t0, explained)
+    fit = _fit_at(best, observed, model, voxel, params, time.perf_counter() - t0)
     if with_coverage:
         fit = fit._replace(coverage=fit_coverage(fit, observed, model, voxel, params, viewpoint))
     return fit
@@ -357,18 +360,83 @@ def fit_coverage(
     return coverage(observed.tree, moved, 2.0 * voxel, radius, params.coverage_floor + voxel, viewpoint)
 
 
+def _fit_at(transform: np.ndarray, observed: Prepared, model: Prepared, voxel: float, params, seconds: float) -> Fit:
+    """The ``Fit`` (coverage NaN) of ``model`` placed by ``transform`` against ``observed``."""
+    eps, eps_mean, sigma, inliers = _scores(observed.points, model.tree, transform, params.icp_factor * voxel)
+    pose = np.asarray(matrix_to_pose(transform, np), dtype=float)  # NumPy: no device dispatch per fit
+    explained = _scores(observed.points, model.tree, transform, params.coverage_factor * voxel)[3]
+    return Fit(transform, pose, eps, eps_mean, sigma, inliers, seconds, explained)
+
+
+def second_look(fit: Fit, observed: Prepared, model: Prepared, voxel: float, params, viewpoint) -> Fit:
+    """The fit again from every yaw hypothesis, chosen by the two-sided score, where its two sides
+    disagree (upright mode).
+
+    The registration ranks its hypotheses by the one-sided truncated error, which a model turned a
+    quarter round can win (a mallet's head seen end-on lies on a hammer model's handle and head
+    alike): every observed point is near the model, but much of the model's visible side is unseen.
+    When ``fit.coverage`` is below ``fit.explained`` by more than ``SECOND_LOOK_GAP``, the
+    ``yaw_hypotheses`` yaws, each from five starts along the model's long axis (a cloud seen mostly
+    at one end of a long object puts its centroid far from the model's centre), go through the coarse
+    ICP on every observed point; the two best by ``min(explained, coverage)`` are refined to
+    convergence, and the best of them and ``fit`` by that score is returned (with its coverage;
+    ``seconds`` includes the look).
+    """
+    if not params.upright or not fit.coverage < fit.explained - SECOND_LOOK_GAP:
+        return fit
+    t0 = time.perf_counter()
+    if model.tree is None:  # the device path's coverages get the models as bare points
+        model = model._replace(tree=cKDTree(model.points))
+    d_max = params.icp_factor * voxel
+    yaws = 2.0 * np.pi * np.arange(params.yaw_hypotheses) / params.yaw_hypotheses
+    pts = observed.points
+
+    def scored(transforms):
+        out = []
+        for tr in transforms:
+            f = _fit_at(tr, observed, model, voxel, params, fit.seconds)
+            f = f._replace(coverage=fit_coverage(f, observed, model, voxel, params, viewpoint))
+            out.append((min(f.explained, f.coverage), f))
+        return sorted(out, key=lambda sf: -sf[0])
+
+    # Starts: every yaw, the model's centre on the cloud's and moved a quarter and a half of the
+    # model's length either way along its long axis (a cloud seen mostly at one end of a long object).
+    centre = pts[:, :2].mean(axis=0)
+    flat = model.points[:, :2] - model.points[:, :2].mean(axis=0)
+    axis = np.linalg.eigh(flat.T @ flat)[1][:, -1]
+    length = float(np.ptp(flat @ axis))
+    starts, start_yaws = [], []
+    for yaw in yaws:
+        rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        for shift in length * np.array([-0.5, -0.25, 0.0, 0.25, 0.5]):
+            t = centre - rot @ (model.points[:, :2].mean(axis=0) + shift * axis)
+            starts.append(_yaw_matrix(float(yaw), np.array([t[0], t[1], 0.0])))
+            start_yaws.append(yaw)
+    coarse = scored(_upright_icp(pts, model.points, model.tree, np.array(start_yaws), d_max, 6, starts))[:2]
+    refine = [f.transform for _, f in coarse]
+    refine_yaws = np.array([np.arctan2(tr[1, 0], tr[0, 0]) for tr in refine])
+    fine = scored(_upright_icp(pts, model.points, model.tree, refine_yaws, d_max, params.icp_iterations, refine))
+    score, best = fine[0]
+    seconds = fit.seconds + time.perf_counter() - t0
+    if score > min(fit.explained, fit.coverage):
+        return best._replace(seconds=seconds)
+    return fit._replace(seconds=seconds)
+
+
 def add_coverages(fits, observed: Prepared, models: list[Prepared], voxel, params, viewpoint) -> list[Fit]:
     """The fits with ``coverage`` for the models that can give the cloud's membership score: in order of
     ``explained``, until the next one's ``explained`` is no more than the best min(explained, coverage)
-    so far (its score could not be higher); the others keep NaN. With a ``viewpoint``, the
-    best-explaining model gets its ``blind_coverage`` too."""
+    so far (its score could not be higher); the others keep NaN. A fit whose coverage falls well
+    short of its ``explained`` gets a ``second_look``. With a ``viewpoint``, the best-explaining
+    model gets its ``blind_coverage`` too."""
     out = list(fits)
     best = -1.0
     order = np.argsort([-f.explained for f in fits], kind="stable")
     for i in order:
         if fits[i].explained <= best:
             break
-        out[i] = fits[i]._replace(coverage=fit_coverage(fits[i], observed, models[i], voxel, params, viewpoint))
+        covered = fits[i]._replace(coverage=fit_coverage(fits[i], observed, models[i], voxel, params, viewpoint))
+        out[i] = second_look(covered, observed, models[i], voxel, params, viewpoint)
         best = max(best, min(out[i].explained, out[i].coverage))
     if viewpoint is not None and len(order):  # the best-explaining model seen from any side, as well
         i = order[0]

@@ -4,17 +4,25 @@
    before, runs its hypotheses on threads and returned another plane for the same points now and then:
    the placement study then differed between two runs on one seed), orient its normal up;
 2. keep the points more than ``min_height`` above it (and below ``max_height``);
-3. cluster them (DBSCAN) and keep the largest cluster, or the one nearest ``near`` if given.
+3. cluster them (DBSCAN) and keep the largest cluster, or the one nearest ``near`` if given,
+   with every cluster less than ``merge_gap`` from what is kept (in turn): an object's own occlusion
+   shadow splits its cloud (a mallet's head hides 2-4 cm of the handle behind it, a mug's body the
+   handle's root), and the planner needs the whole of what was seen. Objects nearer each other than
+   ``merge_gap`` (default 5 cm) come as one; ``merge_gap=0`` keeps one cluster.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import open3d as o3d
+from scipy.spatial import cKDTree
 
 from catgrasp_jax.errors import CatgraspInputError
 
-__all__ = ["fit_table_plane", "object_mask", "segment_object"]
+__all__ = ["MERGE_GAP", "fit_table_plane", "object_mask", "segment_object"]
+
+#: Clusters nearer than this to the kept one join it [m] (module docstring, step 3).
+MERGE_GAP = 0.05
 
 
 def fit_table_plane(
@@ -76,6 +84,7 @@ def object_mask(
     cluster_eps: float = 0.015,
     min_points: int = 30,
     near: np.ndarray | None = None,
+    merge_gap: float = MERGE_GAP,
 ) -> np.ndarray:
     """Which of ``points`` (N, 3) [m] belong to the object standing on ``plane`` (a, b, c, d; unit
     normal toward the object's side): (N,) bool, steps 2-3 of the module docstring."""
@@ -96,7 +105,19 @@ def object_mask(
         pick = ids[int(np.argmin(np.linalg.norm(centres[:, :2] - np.asarray(near)[:2], axis=1)))]
     else:
         pick = ids[int(np.argmax(counts))]
-    chosen = band[labels == pick]
+    keep = labels == pick
+    rest = [i for i in ids if i != pick]
+    while merge_gap > 0 and rest:
+        tree = cKDTree(above[keep])
+        near_ones = [
+            i for i in rest if tree.query(above[labels == i], distance_upper_bound=merge_gap)[0].min() < merge_gap
+        ]
+        if not near_ones:
+            break
+        for i in near_ones:
+            keep |= labels == i
+            rest.remove(i)
+    chosen = band[keep]
     if len(chosen) < min_points:
         raise CatgraspInputError(f"the object cluster has only {len(chosen)} points")
     mask = np.zeros(len(points), dtype=bool)
@@ -112,10 +133,11 @@ def segment_object(
     min_points: int = 30,
     near: np.ndarray | None = None,
     seed: int = 0,
+    merge_gap: float = MERGE_GAP,
 ) -> np.ndarray:
     """The object's points (M, 3) [m] from a table-top cloud (N, 3) [m] in a z-up frame."""
     points = np.asarray(points, dtype=float)
     if len(points) < 3 * min_points:
         raise CatgraspInputError(f"too few points ({len(points)}) to segment a table and an object")
     plane, _ = fit_table_plane(points, seed=seed)
-    return points[object_mask(points, plane, min_height, max_height, cluster_eps, min_points, near)]
+    return points[object_mask(points, plane, min_height, max_height, cluster_eps, min_points, near, merge_gap)]
