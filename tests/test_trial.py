@@ -190,6 +190,31 @@ def test_auto_backend_weighs_the_batch_beside_a_gpu(monkeypatch):
     assert resolve_backend("auto", 10_000) == "mujoco"
 
 
+def test_render_draws_a_large_mesh_without_the_optional_decimation(mug_scene, monkeypatch):
+    """An object mesh over 3 000 faces is decimated for the picture where trimesh can (its optional
+    fast_simplification package), else drawn whole, never an ImportError."""
+    import dataclasses
+    import types
+
+    import trimesh
+    from matplotlib.figure import Figure
+
+    from catgrasp_jax.sim.render import draw_state
+
+    big = mug_scene.obj.mesh.subdivide_to_size(0.01)
+    assert 3000 < len(big.faces) < 30_000
+
+    def missing(*args, **kwargs):
+        raise ImportError("No module named 'fast_simplification'")
+
+    monkeypatch.setattr(trimesh.Trimesh, "simplify_quadric_decimation", missing)
+    setup = dataclasses.replace(mug_scene, obj=types.SimpleNamespace(mesh=big))
+    ax = Figure().add_subplot(projection="3d")
+    draw_state(ax, setup, mug_scene.model.qpos0.copy())
+    faces = np.asarray(ax.collections[0]._faces)  # matplotlib's (F, 3, 3) polygons
+    assert faces.shape == (len(big.faces), 3, 3)
+
+
 def test_render_writes_png(mug_scene, tmp_path):
     from catgrasp_jax.sim.render import render_trial
 
