@@ -113,7 +113,7 @@ def test_default_sets_sizes_topology_and_meshes():
             lo, hi = o.mesh.bounds
             assert lo[2] == pytest.approx(0.0, abs=1e-9), "object frame: resting on z = 0"
             assert abs(lo[0] + hi[0]) < 0.2 and o.max_radius > 0
-    assert DEFAULT_SET_SIZES == {"mug": 12, "bottle": 15, "hammer": 6, "knife": 2}
+    assert DEFAULT_SET_SIZES == {"mug": 14, "bottle": 15, "hammer": 6, "knife": 2}
 
 
 def test_generators_are_deterministic_and_vary():
@@ -141,7 +141,7 @@ def test_the_default_mugs_span_the_shape_space_and_the_paper_size_is_a_prefix():
     seeds = default_seeds("mug")
     assert seeds == spanning_seeds(12) and len(set(seeds)) == 12 and max(seeds) < 500  # novel seeds: 500+
     assert default_seeds("mug", 7) == seeds[:7]  # farthest-point sampling: a smaller set is a prefix
-    mugs = default_set("mug")
+    mugs = default_set("mug")[:12]  # the drawn mugs (the tall ones after them are drawn apart)
     for key, share in (("radius", 0.25), ("height", 0.25), ("wall", 0.25)):
         lo, hi = MUG_RANGES[key]
         values = np.array([m.params[key] for m in mugs])
@@ -184,6 +184,22 @@ def test_a_mugs_collision_wall_is_as_thick_as_its_visual_wall(overrides):
     start = np.array([0.0, r_top - p["wall"] / 2, 0.3])
     rim = 0.3 - mujoco.mj_ray(model, data, start, np.array([0.0, 0.0, -1.0]), None, 1, -1, geom)
     assert rim == pytest.approx(p["height"], abs=5e-4)
+
+
+def test_tall_mugs_are_mugs_over_twice_as_tall_as_wide():
+    """``make_tall_mug``: the mug's topology, within ``TALL_RANGES`` (beyond ``ASPECT``); the default
+    mug set ends with two of them, the 7-mug set has none."""
+    from catgrasp_jax.objects.mug import ASPECT, TALL_RANGES, make_tall_mug
+
+    for seed in range(3):
+        mug = make_tall_mug(seed)
+        p = mug.params
+        assert mug.topology == make_mug(0).topology and mug.category == "mug"
+        assert TALL_RANGES["height"][0] <= mug.mesh.bounds[1][2] <= TALL_RANGES["height"][1] + 1e-9
+        assert p["height"] / (2 * p["radius"]) > ASPECT[1]
+    names = [o.name for o in default_set("mug")]
+    assert names[-2:] == ["tall_mug_0", "tall_mug_1"] and len(names) == DEFAULT_SET_SIZES["mug"]
+    assert not any(o.name.startswith("tall") for o in default_set("mug", size=7))
 
 
 def test_mallets_are_hammers_with_a_square_head_at_the_handles_height():

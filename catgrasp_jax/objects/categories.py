@@ -1,14 +1,15 @@
 """The category registry and the default training sets (mirroring the paper's CGDB sets).
 
-Default sets: 12 mugs, 15 bottles (11 bottles and 4 cans: ``objects.bottle.make_can``, seeds 0..3,
+Default sets: 14 mugs (12 drawn mugs and 2 tall latte / travel mugs: ``objects.mug.make_tall_mug``,
+seeds 0..1), 15 bottles (11 bottles and 4 cans: ``objects.bottle.make_can``, seeds 0..3,
 so that the bottle model knows neckless shapes), 6 hammers (4 hammers and 2 mallets:
 ``objects.tools.make_mallet``, seeds 0..1, so that the hammer model knows heads larger than its
 grip), 2 knives; seeds 0..n-1 of each
 generator, except the mugs: their shape space (``objects.mug``: espresso cups to jumbo and tall
-mugs) is wider than 7 draws cover, so the default mug set is the 12 of seeds 0..``SPAN_POOL``-1 that
+mugs) is wider than 7 draws cover, so the default mug set's drawn mugs are the 12 of seeds 0..``SPAN_POOL``-1 that
 spread farthest over the mug's size and wall parameters (``spanning_seeds``: farthest-point sampling
 from the seed nearest the middle, each parameter scaled to its range). ``default_set("mug", size=7)``
-is a 7-mug set like the paper's (§4: 7 mugs).
+is a 7-mug set like the paper's (§4: 7 mugs; no tall mugs).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.objects.bottle import make_bottle, make_can
-from catgrasp_jax.objects.mug import MUG_RANGES, make_mug, mug_params
+from catgrasp_jax.objects.mug import MUG_RANGES, make_mug, make_tall_mug, mug_params
 from catgrasp_jax.objects.tools import make_hammer, make_knife, make_mallet
 
 __all__ = [
@@ -40,10 +41,13 @@ GENERATORS: dict[str, Callable[..., GraspObject]] = {
     "knife": make_knife,
 }
 CATEGORIES = tuple(GENERATORS)
-DEFAULT_SET_SIZES = {"mug": 12, "bottle": 15, "hammer": 6, "knife": 2}
-#: How many of the default bottle set are cans, and of the hammer set mallets (the last ones).
+DEFAULT_SET_SIZES = {"mug": 14, "bottle": 15, "hammer": 6, "knife": 2}
+#: How many of the default mug set are tall mugs, of the bottle set cans, and of the hammer set
+#: mallets (the last ones of each).
+DEFAULT_TALL_MUGS = 2
 DEFAULT_CANS = 4
 DEFAULT_MALLETS = 2
+_EXTRA = {"mug": DEFAULT_TALL_MUGS, "bottle": DEFAULT_CANS, "hammer": DEFAULT_MALLETS}
 SPAN_POOL = 200
 _SPAN_KEYS = ("radius", "height", "taper", "wall", "handle_reach", "handle_radius")
 
@@ -78,20 +82,18 @@ def default_seeds(category: str, size: int | None = None) -> list[int]:
     if category not in DEFAULT_SET_SIZES:
         raise CatgraspInputError(f"unknown category {category!r}; choose one of {CATEGORIES}")
     n = DEFAULT_SET_SIZES[category] if size is None else int(size)
+    drawn = min(n, DEFAULT_SET_SIZES[category] - _EXTRA.get(category, 0))
     if category == "mug":
-        return spanning_seeds(n)
-    if category == "bottle":
-        return list(range(min(n, DEFAULT_SET_SIZES["bottle"] - DEFAULT_CANS)))
-    if category == "hammer":
-        return list(range(min(n, DEFAULT_SET_SIZES["hammer"] - DEFAULT_MALLETS)))
-    return list(range(n))
+        return spanning_seeds(drawn)
+    return list(range(drawn))
 
 
 def default_set(category: str, size: int | None = None) -> list[GraspObject]:
     """The embedded default training set of ``category`` (``default_seeds``; ``size`` objects, default
-    ``DEFAULT_SET_SIZES``; the bottle set ends with its cans, the hammer set with its mallets)."""
+    ``DEFAULT_SET_SIZES``; the mug set ends with its tall mugs, the bottle set with its cans, the
+    hammer set with its mallets)."""
     objects = [make_object(category, seed) for seed in default_seeds(category, size)]
-    extra = {"bottle": make_can, "hammer": make_mallet}.get(category)
+    extra = {"mug": make_tall_mug, "bottle": make_can, "hammer": make_mallet}.get(category)
     if extra is not None:
         n = DEFAULT_SET_SIZES[category] if size is None else int(size)
         objects += [extra(seed) for seed in range(n - len(objects))]

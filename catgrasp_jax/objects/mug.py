@@ -17,6 +17,11 @@ stoneware):
 * ``handle_radius`` (half the handle's thickness) 0.0035-0.008;
 * ``handle_tilt`` (rad; the upper arm rising, the lower falling: round/C (0) to D/trapezoid) -0.35-0.35.
 
+``make_tall_mug(seed)`` makes a latte or travel mug, taller than ``ASPECT`` allows the drawn mugs
+(a 400-500 ml latte mug or travel mug is 130-155 mm tall and 60-72 mm across: 2.0-2.4 times its
+diameter), from ``TALL_RANGES`` (``radius`` 0.030-0.036, ``height`` 0.130-0.155, ``taper`` 0-0.2, the
+other parameters as ``MUG_RANGES``); the default mug set ends with two of them.
+
 The handle points along +x of the object frame. ``handle=False`` makes a handle-less mug (a tumbler)
 with the same collision topology: its three handle capsules shrink to 1 mm and hide inside the base,
 where nothing can touch them, so that MJX still batches it with the other mugs.
@@ -43,7 +48,7 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import matrix_to_quaternion
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object, capsule_between
 
-__all__ = ["ASPECT", "MUG_RANGES", "make_mug", "mug_params", "wall_boxes"]
+__all__ = ["ASPECT", "MUG_RANGES", "TALL_RANGES", "make_mug", "make_tall_mug", "mug_params", "wall_boxes"]
 
 MUG_RANGES: dict[str, tuple[float, float]] = {
     "radius": (0.028, 0.048),
@@ -55,6 +60,7 @@ MUG_RANGES: dict[str, tuple[float, float]] = {
     "handle_radius": (0.0035, 0.008),
     "handle_tilt": (-0.35, 0.35),
 }
+TALL_RANGES: dict[str, tuple[float, float]] = {"radius": (0.030, 0.036), "height": (0.130, 0.155), "taper": (0.0, 0.2)}
 #: The height's range as multiples of the bottom diameter (module docstring).
 ASPECT = (0.8, 1.8)
 WALL_BOXES = 32
@@ -139,3 +145,10 @@ def make_mug(seed: int = 0, handle: bool = True, name: str | None = None, **over
             prims.append(capsule_between(hidden + [dx, 0, 0], hidden + [dx + 0.001, 0, 0], 0.001)[0])
     params = dict(p, handle=float(handle))
     return build_object(name or f"mug_{seed}{'' if handle else '_nohandle'}", "mug", params, prims, parts)
+
+
+def make_tall_mug(seed: int = 0, name: str | None = None) -> GraspObject:
+    """A tall latte or travel mug from ``seed`` (module docstring): ``make_mug`` with ``TALL_RANGES``."""
+    rng = np.random.default_rng([20156, int(seed)])
+    tall = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in TALL_RANGES.items()}
+    return make_mug(seed, name=name or f"tall_mug_{seed}", **tall)
