@@ -139,7 +139,7 @@ def test_the_planner_refuses_a_box_and_plans_a_novel_mug(mug_model):
     near = dict(validate=False, fits=p_box.fits, min_membership=p_box.membership + 0.01)
     banded = plan(box.cloud, model, "top", membership_band=0.05, **near)
     assert not banded.reason.startswith("no model fits") and banded.warning.startswith("weak fit, planned anyway")
-    assert "of the best-fitting model" in banded.warning  # the share that failed, as in a refusal
+    assert "the best-fitting model" in banded.warning  # the share that failed, as in a refusal
     assert banded.to_json()["warning"] == banded.warning and off.warning == "" and p_mug.warning == ""
     strict = plan(box.cloud, model, "top", membership_band=0.0, **near)
     assert strict.status == "refused" and strict.reason.startswith("no model fits") and strict.warning == ""

@@ -86,8 +86,9 @@ def voxel_down_sample(points: np.ndarray, voxel: float) -> np.ndarray:
 
 
 #: ``second_look``: a fit whose coverage is below its explained share by more than this is looked at
-#: again from every yaw.
+#: again from every yaw; a pose it finds must explain no less than this below the fit's share.
 SECOND_LOOK_GAP = 0.2
+SECOND_LOOK_KEEP = 0.05
 
 
 @dataclass(frozen=True)
@@ -378,9 +379,11 @@ def second_look(fit: Fit, observed: Prepared, model: Prepared, voxel: float, par
     When ``fit.coverage`` is below ``fit.explained`` by more than ``SECOND_LOOK_GAP``, the
     ``yaw_hypotheses`` yaws, each from five starts along the model's long axis (a cloud seen mostly
     at one end of a long object puts its centroid far from the model's centre), go through the coarse
-    ICP on every observed point; the two best by ``min(explained, coverage)`` are refined to
-    convergence, and the best of them and ``fit`` by that score is returned (with its coverage;
-    ``seconds`` includes the look).
+    ICP on every observed point; the two best by ``min(explained, coverage)`` among the poses that
+    explain the cloud nearly as well as ``fit`` (``SECOND_LOOK_KEEP``: a wrong camera position makes
+    a turned pose that leaves part of the cloud look better seen) are refined to convergence, and the
+    best of them and ``fit`` by that score is returned (with its coverage; ``seconds`` includes the
+    look).
     """
     if not params.upright or not fit.coverage < fit.explained - SECOND_LOOK_GAP:
         return fit
@@ -396,7 +399,8 @@ def second_look(fit: Fit, observed: Prepared, model: Prepared, voxel: float, par
         for tr in transforms:
             f = _fit_at(tr, observed, model, voxel, params, fit.seconds)
             f = f._replace(coverage=fit_coverage(f, observed, model, voxel, params, viewpoint))
-            out.append((min(f.explained, f.coverage), f))
+            keeps = f.explained >= fit.explained - SECOND_LOOK_KEEP  # a look that loses the cloud is no fit
+            out.append((min(f.explained, f.coverage) if keeps else -1.0, f))
         return sorted(out, key=lambda sf: -sf[0])
 
     # Starts: every yaw, the model's centre on the cloud's and moved a quarter and a half of the
@@ -439,8 +443,10 @@ def add_coverages(fits, observed: Prepared, models: list[Prepared], voxel, param
         out[i] = second_look(covered, observed, models[i], voxel, params, viewpoint)
         best = max(best, min(out[i].explained, out[i].coverage))
     if viewpoint is not None and len(order):  # the best-explaining model seen from any side, as well
-        i = order[0]
-        out[i] = out[i]._replace(blind_coverage=fit_coverage(fits[i], observed, models[i], voxel, params, None))
+        i = order[0]  # (at the registered pose or the second look's, whichever fits better from there:
+        poses = {id(f): f for f in (fits[i], out[i])}.values()  # a wrong camera misleads the look)
+        blind = max(fit_coverage(f, observed, models[i], voxel, params, None) for f in poses)
+        out[i] = out[i]._replace(blind_coverage=blind)
     return out
 
 
