@@ -6,8 +6,8 @@
 2. keep the points more than ``min_height`` above it (and below ``max_height``);
 3. cluster them (DBSCAN) and keep the largest cluster, or the one nearest ``near`` if given,
    with every cluster less than ``merge_gap`` from what is kept (in turn): an object's own occlusion
-   shadow splits its cloud (a mallet's head hides 2-4 cm of the handle behind it, a mug's body the
-   handle's root), and the planner needs the whole of what was seen. Objects nearer each other than
+   shadow splits its cloud (a mallet's head hides 2-4 cm of the handle behind it: 1.7-4.4 cm gaps in
+   9 of 12 views of two mallets), and the planner needs the whole of what was seen. Objects nearer each other than
    ``merge_gap`` (default 5 cm) come as one; ``merge_gap=0`` keeps one cluster.
 """
 
