@@ -300,7 +300,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from .errors import CatgraspInputError
     from .objects import CATEGORIES
     from .sim.trial import TrialConfig
-    from .training.store import save_model
+    from .training.store import check_store_target, save_model
     from .training.tasks import load_tasks
     from .training.train import train_category
 
@@ -315,6 +315,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     config = TrialConfig.quick() if args.quick else TrialConfig()
     tasks = load_tasks(args.tasks, args.category) if args.tasks else None  # a bad file fails before the imports
     objects = _mesh_objects(args) if args.meshes else None
+    for category in categories:  # a wrong --out fails now, not after the training
+        check_store_target(out if args.category else out / category)
     for category in categories:
         report: list[str] = []
         model = train_category(

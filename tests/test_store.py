@@ -104,6 +104,19 @@ def test_never_replaces_what_is_not_a_store(tmp_path):
     assert load_model(save_model(model, tmp_path / "empty")).category == "mug"  # an empty folder is fine
 
 
+def test_train_refuses_a_wrong_out_before_it_trains(tmp_path, monkeypatch, capsys):
+    """``catgrasp train --category bottle --out models`` once trained for five minutes, then refused to
+    replace the folder of models; it refuses before the training now."""
+    import catgrasp_jax.training.train as train
+    from catgrasp_jax.cli import main
+
+    save_model(_model(), tmp_path / "models" / "mug")
+    trained = []
+    monkeypatch.setattr(train, "train_category", lambda *a, **k: trained.append(a))
+    assert main(["train", "--category", "knife", "--out", str(tmp_path / "models"), "--no-progress"]) == 2
+    assert "not a model store" in capsys.readouterr().err and trained == []
+
+
 @pytest.mark.slow
 def test_round_trip_of_an_imported_mesh_object(tmp_path):
     mesh = make_object("mug", 2).mesh

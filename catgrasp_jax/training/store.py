@@ -32,7 +32,15 @@ from catgrasp_jax.compiled import Compiled
 from catgrasp_jax.errors import CatgraspFileNotFoundError, CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive
 
-__all__ = ["SCHEMA_VERSION", "CategoryModel", "Demonstration", "load_model", "save_model", "update_info"]
+__all__ = [
+    "SCHEMA_VERSION",
+    "CategoryModel",
+    "Demonstration",
+    "check_store_target",
+    "load_model",
+    "save_model",
+    "update_info",
+]
 
 SCHEMA_VERSION = 1
 
@@ -158,13 +166,12 @@ def _object_json(obj: GraspObject, k: int, arrays: dict[str, np.ndarray]) -> dic
 _STORE_FILES = {"model.json", "arrays.npz", "pictures"}  # what a store holds (``catgrasp inspect`` adds pictures)
 
 
-def save_model(model: CategoryModel, path: str | Path) -> Path:
-    """Write ``model`` to the directory ``path`` atomically (replacing an older store there).
+def check_store_target(path: str | Path) -> Path:
+    """``path`` as a ``Path`` if ``save_model`` may write a store there: it does not exist, or it is an
+    empty directory or a store's own directory (``catgrasp train`` checks before it trains).
 
     Raises:
-      CatgraspInputError: ``path`` exists and is not a store (a file, or a directory with anything
-        but a store's files in it): it is never replaced, so that a mistyped ``--out`` cannot delete
-        a folder of other models.
+      CatgraspInputError: ``path`` is a file, or a directory with anything but a store's files in it.
     """
     path = Path(path)
     if path.exists():
@@ -175,6 +182,18 @@ def save_model(model: CategoryModel, path: str | Path) -> Path:
                 f"{path} is {what}, not a model store: refusing to replace it (give a new or empty directory, "
                 "or a store's own directory)"
             )
+    return path
+
+
+def save_model(model: CategoryModel, path: str | Path) -> Path:
+    """Write ``model`` to the directory ``path`` atomically (replacing an older store there).
+
+    Raises:
+      CatgraspInputError: ``path`` exists and is not a store (a file, or a directory with anything
+        but a store's files in it): it is never replaced, so that a mistyped ``--out`` cannot delete
+        a folder of other models.
+    """
+    path = check_store_target(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays: dict[str, np.ndarray] = {}
     objects = [_object_json(o, k, arrays) for k, o in enumerate(model.objects)]
