@@ -8,6 +8,7 @@ with status 2; no traceback. ``catgrasp plan`` exits with 3 when it refuses
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from collections.abc import Sequence
@@ -73,9 +74,13 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from .errors import CatgraspInputError
     from .training.store import load_model
 
+    if args.bag is not None:
+        return _plan_bag(args)
+    if args.bag_out or args.grasp_yaml:
+        raise CatgraspInputError("--bag-out and --grasp-yaml are for a plan from a --bag")
     robot = args.camera_to_base is not None
     if (args.cloud is None) == (args.depth is None):
-        raise CatgraspInputError("give --cloud or --depth (with --intrinsics and --camera-to-base)")
+        raise CatgraspInputError("give --cloud or --depth (with --intrinsics and --camera-to-base), or --bag")
     if args.depth is not None and not (robot and args.intrinsics):
         raise CatgraspInputError("--depth needs --intrinsics JSON and --camera-to-base FILE")
     model = load_model(args.model)
@@ -168,6 +173,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
 def _cmd_batch(args: argparse.Namespace) -> int:
     from .batch import run_batch
+    from .errors import CatgraspInputError
     from .planner import PlannerConfig
     from .sim.trial import TrialConfig
 
@@ -178,7 +184,40 @@ def _cmd_batch(args: argparse.Namespace) -> int:
         backend=args.backend,
         trial=TrialConfig.quick() if args.quick_trials else None,
     )
-    s = run_batch(
+    if (args.scenes is None) == (args.bag is None):
+        raise CatgraspInputError("give --scenes (a directory or glob of clouds) or --bag, not both")
+    if args.bag is not None:
+        from .robot.bag_batch import run_bag_batch
+
+        s = run_bag_batch(
+            args.model,
+            args.bag,
+            args.task,
+            args.out,
+            cloud_topic=args.cloud_topic,
+            depth_topic=args.depth_topic,
+            camera_info_topic=args.camera_info_topic,
+            base_frame=args.base_frame,
+            start=args.time,
+            every=args.every,
+            config=dataclasses.replace(config, lazy_validation=True),
+            retry_failed=args.retry_failed,
+            progress=not args.no_progress,
+        )
+    else:
+        s = _run_scenes(args, config, run_batch)
+    print(
+        f"{s.total} scenes: {s.planned} planned, {s.failed} failed, {s.skipped} already done "
+        f"({s.seconds:.1f} s, {s.scenes_per_s:.2f} scenes/s)"
+    )
+    for name, reason in sorted(s.errors.items()):
+        print(f"  {name}: {reason}")
+    print(f"wrote {args.out}/scenes/*.json and {args.out}/summary.json")
+    return 0
+
+
+def _run_scenes(args: argparse.Namespace, config, run_batch):
+    return run_batch(
         args.model,
         args.scenes,
         args.task,
@@ -191,14 +230,6 @@ def _cmd_batch(args: argparse.Namespace) -> int:
         retry_failed=args.retry_failed,
         progress=not args.no_progress,
     )
-    print(
-        f"{s.total} scenes: {s.planned} planned, {s.failed} failed, {s.skipped} already done "
-        f"({s.seconds:.1f} s, {s.scenes_per_s:.2f} scenes/s)"
-    )
-    for name, reason in sorted(s.errors.items()):
-        print(f"  {name}: {reason}")
-    print(f"wrote {args.out}/scenes/*.json and {args.out}/summary.json")
-    return 0
 
 
 def _cmd_experiment(args: argparse.Namespace) -> int:
@@ -434,6 +465,73 @@ def _landscape_parser(sub) -> None:
     land.set_defaults(func=_cmd_landscape)
 
 
+def _plan_bag(args: argparse.Namespace) -> int:
+    """``catgrasp plan --bag``: the view of a bag's topic planned by ``plan_robot``, the answer printed
+    and written as JSON, a bag of ROS messages and a MoveIt grasp record where asked."""
+    import json
+    from pathlib import Path
+
+    from .errors import CatgraspInputError
+    from .robot.bags import from_bag, write_grasp_bag, write_grasp_yaml
+    from .robot.planning import plan_robot
+    from .training.store import load_model
+
+    if args.cloud or args.depth or args.camera_to_base:
+        raise CatgraspInputError(
+            "--bag carries the view and its transforms: leave out --cloud, --depth, --camera-to-base"
+        )
+    if args.bag_out and Path(args.bag_out).exists():  # before the planning, not after
+        raise CatgraspInputError(f"{args.bag_out} exists: the output bag is written new (give another path)")
+    obs = from_bag(
+        args.bag,
+        cloud_topic=args.cloud_topic,
+        depth_topic=args.depth_topic,
+        camera_info_topic=args.camera_info_topic,
+        base_frame=args.base_frame,
+        time=args.time,
+    )
+    model = load_model(args.model)
+    print(
+        f"planning task {args.task} with the {model.category} model for {obs.topic} at {obs.stamp * 1e-9:.3f} s "
+        f"(frame {obs.frame_id} -> {obs.base_frame}) ...",
+        flush=True,
+    )
+    grasp = plan_robot(
+        model,
+        args.task,
+        workspace=_workspace_from_args(args),
+        approach_distance=args.approach_distance,
+        near=args.near,
+        density=args.density,
+        solver=args.solver,
+        validate=not args.no_validate,
+        backend=args.backend,
+        **obs.plan_inputs(),
+    )
+    p = grasp.plan
+    print(p.table())
+    print(f"\nstatus: {p.status}; chosen by: {p.rule}; expected success {p.expected_success:.2f}")
+    if grasp.grasp is not None:
+        pos, quat = grasp.grasp.position, grasp.grasp.quaternion
+        print(
+            f"grasp in {obs.base_frame}: position {pos.round(4).tolist()} m, quaternion xyzw {quat.round(4).tolist()}"
+        )
+    answer = grasp.to_json()
+    answer["stamp"] = {"sec": obs.stamp // 1_000_000_000, "nanosec": obs.stamp % 1_000_000_000}
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(answer, indent=1))
+        print(f"wrote {args.json}")
+    if args.bag_out:
+        print(f"wrote {write_grasp_bag(args.bag_out, grasp, obs.stamp, obs.base_frame, args.bag_storage)}")
+    if args.grasp_yaml and grasp.grasp is not None:
+        print(f"wrote {write_grasp_yaml(args.grasp_yaml, grasp, obs.stamp)}")
+    if p.status != "ok":
+        print(f"catgrasp: refused: {p.reason}", file=sys.stderr)
+        return EXIT_REFUSED
+    return 0
+
+
 def _plan_parser(sub) -> None:
     plan = sub.add_parser(
         "plan",
@@ -469,10 +567,30 @@ def _plan_parser(sub) -> None:
         metavar=("X", "Y", "Z"),
         help="where the camera was, in the --cloud's table frame, m (sharpens the category-membership check)",
     )
+    _add_bag_arguments(plan)
+    plan.add_argument(
+        "--bag-out",
+        help="write the grasp, pre-grasp, lift and candidates here as ROS messages (.bag: ROS 1; else ROS 2)",
+    )
+    plan.add_argument(
+        "--bag-storage", default="sqlite3", choices=("sqlite3", "mcap"), help="a ROS 2 --bag-out's storage"
+    )
+    plan.add_argument("--grasp-yaml", help="write the grasp as a moveit_msgs/Grasp record (YAML) here")
     _add_planner_arguments(plan)
     plan.add_argument("--json", help="write the plan as JSON here")
     plan.add_argument("--png", help="write a picture of the plan here")
     plan.set_defaults(func=_cmd_plan)
+
+
+def _add_bag_arguments(parser) -> None:
+    parser.add_argument("--bag", help="a ROS 1 .bag or ROS 2 bag directory: the view and its /tf, /tf_static")
+    parser.add_argument("--cloud-topic", help="the bag's sensor_msgs/PointCloud2 topic (camera frame, with the table)")
+    parser.add_argument("--depth-topic", help="the bag's depth sensor_msgs/Image topic (16UC1 mm or 32FC1 m)")
+    parser.add_argument("--camera-info-topic", help="the bag's sensor_msgs/CameraInfo topic of the depth images")
+    parser.add_argument("--base-frame", help="the robot's base frame in the bag's TF (default: the TF tree's root)")
+    parser.add_argument(
+        "--time", type=float, default=0.0, help="seconds into the bag: the first message from then with a TF (0)"
+    )
 
 
 def _serve_parser(sub) -> None:
@@ -500,7 +618,9 @@ def _batch_parser(sub) -> None:
         "OUT/scenes (errors recorded with their reason) and OUT/summary.json; a rerun skips the scenes "
         "planned with the same task, model, settings and version from the same file.",
     )
-    batch.add_argument("--scenes", required=True, help="a directory of clouds (.npy/.ply/.pcd/.xyz) or a glob")
+    batch.add_argument("--scenes", help="a directory of clouds (.npy/.ply/.pcd/.xyz) or a glob (or --bag)")
+    _add_bag_arguments(batch)
+    batch.add_argument("--every", type=int, default=1, help="with --bag: plan one view in every N (default 1)")
     _add_common_options(batch, (None, "results directory"))
     _add_planner_arguments(batch)
     batch.add_argument("--batch-size", type=int, default=256, help="scenes per planner call (default 256)")
