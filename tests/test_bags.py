@@ -81,7 +81,7 @@ def _tf_messages(store, view, ros1: bool):
     return out, header
 
 
-def _camera_messages(store, view, header, kind: str, stamp: int = T0 + DT):
+def _camera_messages(store, view, header, kind: str, stamp: int = T0 + DT, encoding: str = "16UC1"):
     types = store.types
     if kind == "cloud":
         pts = view["cloud"]
@@ -106,7 +106,7 @@ def _camera_messages(store, view, header, kind: str, stamp: int = T0 + DT):
         header=header(stamp, "camera_optical"),
         height=depth.shape[0],
         width=depth.shape[1],
-        encoding="16UC1",
+        encoding=encoding,
         is_bigendian=0,
         step=2 * depth.shape[1],
         data=np.frombuffer(depth.astype("<u2").tobytes(), np.uint8),
@@ -134,7 +134,7 @@ def _camera_messages(store, view, header, kind: str, stamp: int = T0 + DT):
     return [("/camera/depth", stamp, image), ("/camera/info", stamp, info)]
 
 
-def _write_bag(path, view, kind: str, version: str, views: int = 1):
+def _write_bag(path, view, kind: str, version: str, views: int = 1, tf: bool = True, encoding: str = "16UC1"):
     from rosbags.typesys import Stores, get_typestore
 
     ros1 = version == "ros1"
@@ -152,9 +152,11 @@ def _write_bag(path, view, kind: str, version: str, views: int = 1):
 
         plugin = StoragePlugin.MCAP if version == "ros2-mcap" else StoragePlugin.SQLITE3
         writer, serialize = Writer(path, version=9, storage_plugin=plugin), store.serialize_cdr
-    tf, header = _tf_messages(store, view, ros1)
-    camera = [m for k in range(views) for m in _camera_messages(store, view, header, kind, T0 + DT + k * DT // 2)]
-    messages = sorted(tf + camera, key=lambda m: m[1])
+    transforms, header = _tf_messages(store, view, ros1)
+    camera = [
+        m for k in range(views) for m in _camera_messages(store, view, header, kind, T0 + DT + k * DT // 2, encoding)
+    ]
+    messages = sorted((transforms if tf else []) + camera, key=lambda m: m[1])
     with writer:
         conns = {}
         for topic, stamp, msg in messages:
@@ -249,28 +251,42 @@ def test_bag_errors_name_what_the_bag_has(tmp_path, view):
 # --------------------------------------------------------------------------- plans and bags out
 
 
-def test_a_plan_from_a_bag_is_the_plan_of_its_arrays_and_its_messages_read_back(tmp_path, view, mug_model):
+def test_a_plan_from_a_bag_is_the_plan_of_its_files_and_its_messages_read_back(tmp_path, view, mug_model):
+    """The same view from a ROS 2 bag, a ROS 1 bag and PNG + JSON files: the same grasp to 1e-9; the
+    output bags (ROS 1, ROS 2 SQLite 3 and MCAP) read back to the grasp's poses."""
+    import json
+
+    from PIL import Image
     from rosbags.highlevel import AnyReader
 
+    from catgrasp_jax.perception.depth import load_depth, load_intrinsics
     from catgrasp_jax.robot.bags import GRASP_TOPICS, candidate_matrices, from_bag, moveit_grasp, write_grasp_bag
+    from catgrasp_jax.robot.frames import load_transform
     from catgrasp_jax.robot.planning import plan_robot
 
-    path = _write_bag(tmp_path / "in", view, "depth", "ros2")
-    obs = from_bag(path, depth_topic="/camera/depth", camera_info_topic="/camera/info")
+    topics = dict(depth_topic="/camera/depth", camera_info_topic="/camera/info")
+    obs = from_bag(_write_bag(tmp_path / "in", view, "depth", "ros2"), **topics)
+    ros1 = from_bag(_write_bag(tmp_path / "in.bag", view, "depth", "ros1"), **topics)
+    Image.fromarray(view["depth_mm"]).save(tmp_path / "depth.png")  # the same view as files
+    intr = view["intrinsics"]
+    (tmp_path / "camera.json").write_text(json.dumps({"fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy}))
+    (tmp_path / "camera_to_base.json").write_text(json.dumps(view["camera_to_base"].tolist()))
     options = dict(backend="mujoco", validate=False)
-    from_arrays = plan_robot(
+    from_files = plan_robot(
         mug_model,
         "side",
-        view["camera_to_base"],
-        depth=view["depth_mm"],
-        intrinsics=view["intrinsics"],
+        load_transform(tmp_path / "camera_to_base.json"),
+        depth=load_depth(tmp_path / "depth.png"),
+        intrinsics=load_intrinsics(tmp_path / "camera.json"),
         frame_id="base_link",
         **options,
     )
     grasp = plan_robot(mug_model, "side", **obs.plan_inputs(), **options)
-    assert grasp.status == from_arrays.status == "ok"
+    from_ros1 = plan_robot(mug_model, "side", **ros1.plan_inputs(), **options)
+    assert grasp.status == from_files.status == from_ros1.status == "ok"
     for name in ("grasp", "pre_grasp", "lift"):
-        np.testing.assert_allclose(getattr(grasp, name).matrix, getattr(from_arrays, name).matrix, atol=1e-9)
+        np.testing.assert_allclose(getattr(grasp, name).matrix, getattr(from_files, name).matrix, atol=1e-9)
+        np.testing.assert_allclose(getattr(from_ros1, name).matrix, getattr(from_files, name).matrix, atol=1e-9)
     for out in (tmp_path / "out.bag", tmp_path / "out_sqlite", tmp_path / "out_mcap"):
         write_grasp_bag(out, grasp, obs.stamp, obs.base_frame, storage="mcap" if out.name == "out_mcap" else "sqlite3")
         with AnyReader([out]) as reader:
@@ -380,3 +396,32 @@ def test_batch_plans_every_view_of_a_bag_and_resumes(tmp_path, view):
     assert result["status"] == "ok" and result["grasp"]["header"]["frame_id"] == "base_link"
     sparse = run_bag_batch(default_model_path("mug"), path, "side", tmp_path / "sparse", every=2, **args)
     assert sparse.total == 2 and json.loads((tmp_path / "sparse" / "summary.json").read_text())["planned"] == 2
+
+
+def test_every_malformed_bag_is_one_line_and_exit_2(tmp_path, view, capsys):
+    from catgrasp_jax.cli import main
+    from catgrasp_jax.data import default_model_path
+
+    good = _write_bag(tmp_path / "good.bag", view, "depth", "ros1")
+    truncated = tmp_path / "truncated.bag"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    empty = _write_bag(tmp_path / "empty.bag", view, "depth", "ros1", views=0, tf=False)
+    depth = ["--depth-topic", "/camera/depth", "--camera-info-topic", "/camera/info"]
+    cases = {
+        "missing topic": ([good, "--cloud-topic", "/points"], "its topics: /camera/depth (sensor_msgs/msg/Image)"),
+        "wrong encoding": (
+            [_write_bag(tmp_path / "rgb.bag", view, "depth", "ros1", encoding="rgb8"), *depth],
+            "'rgb8'",
+        ),
+        "no TF": ([_write_bag(tmp_path / "notf.bag", view, "depth", "ros1", tf=False), *depth], "no /tf or /tf_static"),
+        "no TF path": ([good, *depth, "--base-frame", "map"], "frame 'map' is not in the TF data; its frames are"),
+        "empty bag": ([empty, *depth], "its topics: none"),
+        "truncated file": ([truncated, *depth], "not a readable ROS 1 or ROS 2 bag"),
+        "not a bag": ([tmp_path / "notes.bag", *depth], "not a readable ROS 1 or ROS 2 bag"),
+    }
+    (tmp_path / "notes.bag").write_text("not a bag")
+    for name, (args, words) in cases.items():
+        rc = main(["plan", "--model", str(default_model_path("mug")), "--task", "side", "--bag", *map(str, args)])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2, (name, err)
+        assert err.startswith("catgrasp: error: ") and "\n" not in err and words in err, (name, err)

@@ -21,6 +21,7 @@ pose, post-grasp retreat, the hand's open and closed joint states) that ``write_
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import NamedTuple
 
@@ -105,15 +106,42 @@ def _rosbags():
     return AnyReader, Stores, get_typestore
 
 
-def _reader(path: str | Path):
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
+@contextmanager
+def _reader(path: str | Path) -> Iterator[object]:
+    """An open ``rosbags`` reader of the ROS 1 or ROS 2 bag at ``path`` (closed on exit); a file that
+    is not one raises ``CatgraspInputError`` in one line."""
     path = Path(path)
     if not path.exists():
         raise CatgraspFileNotFoundError(f"bag {path} does not exist")
     any_reader, stores, get_typestore = _rosbags()
     try:
-        return any_reader([path], default_typestore=get_typestore(stores.ROS2_HUMBLE))
+        reader = any_reader([path], default_typestore=get_typestore(stores.ROS2_HUMBLE))
+        reader.open()
     except Exception as exc:
-        raise CatgraspInputError(f"{path}: not a readable ROS 1 or ROS 2 bag ({type(exc).__name__}: {exc})") from exc
+        raise CatgraspInputError(f"{path}: not a readable ROS 1 or ROS 2 bag ({_one_line(exc)})") from exc
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def _messages(reader, connections, start: int | None = None) -> Iterator[tuple[object, object]]:
+    """(connection, deserialized message) of ``connections`` in time order; a damaged bag (truncated,
+    a message that does not deserialize) raises ``CatgraspInputError`` in one line. No connections:
+    no messages (``rosbags`` reads every topic for an empty list)."""
+    if not connections:
+        return
+    try:
+        for conn, _, raw in reader.messages(connections=connections, start=start):
+            yield conn, reader.deserialize(raw, conn.msgtype)
+    except CatgraspInputError:
+        raise
+    except Exception as exc:
+        raise CatgraspInputError(f"the bag is damaged or truncated ({_one_line(exc)})") from exc
 
 
 def _stamp(msg) -> int:
@@ -136,8 +164,7 @@ def read_transforms(reader) -> TransformTree:
     """Every ``/tf`` and ``/tf_static`` transform of an open bag reader in one ``TransformTree``."""
     tree = TransformTree()
     conns = [c for c in reader.connections if c.topic in ("/tf", "/tf_static") and c.msgtype == _TF]
-    for conn, _, raw in reader.messages(connections=conns):
-        msg = reader.deserialize(raw, conn.msgtype)
+    for conn, msg in _messages(reader, conns):
         for tf in msg.transforms:
             t, q = tf.transform.translation, tf.transform.rotation
             tree.add(
@@ -247,7 +274,7 @@ def bag_observations(
         infos = []
         if depth_topic is not None:
             info_conns = _topic(reader, camera_info_topic, _INFO, "camera info")
-            infos = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=info_conns)]
+            infos = [msg for _, msg in _messages(reader, info_conns)]
             if not infos:
                 raise CatgraspInputError(f"the camera info topic {camera_info_topic!r} has no message")
         tree = read_transforms(reader)
@@ -256,8 +283,7 @@ def bag_observations(
         begin = int(reader.start_time) + int(round(start * 1e9))
         seen = found = 0
         last = None
-        for conn, _, raw in reader.messages(connections=conns, start=begin):
-            msg = reader.deserialize(raw, conn.msgtype)
+        for _, msg in _messages(reader, conns, begin):
             frame = str(msg.header.frame_id).lstrip("/")
             base = base_frame.lstrip("/") if base_frame else tree.root(frame)
             stamp = _stamp(msg)
