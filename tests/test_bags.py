@@ -425,3 +425,18 @@ def test_every_malformed_bag_is_one_line_and_exit_2(tmp_path, view, capsys):
         err = capsys.readouterr().err.strip()
         assert rc == 2, (name, err)
         assert err.startswith("catgrasp: error: ") and "\n" not in err and words in err, (name, err)
+
+
+@pytest.mark.parametrize("name", ["frames.bag", "frames"])
+def test_the_depth_bag_of_the_benchmarks_reads_back(tmp_path, view, name):
+    from catgrasp_jax.robot.bags import bag_observations
+    from catgrasp_jax.testing.bags import write_depth_bag
+
+    depths = [view["depth_mm"], view["depth_mm"][::-1].copy()]
+    path = write_depth_bag(tmp_path / name, depths, view["intrinsics"], view["camera_to_base"], start_ns=T0, period=0.5)
+    got = list(bag_observations(path, depth_topic="/camera/depth", camera_info_topic="/camera/info"))
+    assert [o.stamp for o in got] == [T0, T0 + 500_000_000] and got[0].base_frame == "base_link"
+    for obs, depth in zip(got, depths, strict=True):
+        np.testing.assert_array_equal(obs.depth, depth)
+        np.testing.assert_allclose(obs.camera_to_base, view["camera_to_base"], atol=1e-12)
+        assert obs.intrinsics == view["intrinsics"]

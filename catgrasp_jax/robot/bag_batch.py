@@ -16,7 +16,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from catgrasp_jax.batch import BatchSummary, _result_done, _summarise, _summary_md, _write_json, plan_key
+from catgrasp_jax.batch import BatchSummary, _model, _result_done, _summarise, _summary_md, _write_json, plan_key
 from catgrasp_jax.errors import CatgraspInputError
 
 __all__ = ["run_bag_batch"]
@@ -52,14 +52,13 @@ def run_bag_batch(
     from catgrasp_jax.planner import PlannerConfig
     from catgrasp_jax.robot.bags import bag_observations
     from catgrasp_jax.robot.planning import plan_robot
-    from catgrasp_jax.training.store import load_model
 
     t0 = time.perf_counter()
     bag, out = Path(bag), Path(out)
     if not bag.exists():
         raise CatgraspInputError(f"bag {bag} does not exist")
     config = config or PlannerConfig()
-    model = load_model(model_dir)
+    model = _model(str(model_dir))  # loaded once per process: a second run reuses its compiled programs
     key = plan_key(model_dir, task, config, False, 0.0)
     stamp = _bag_stamp(bag)
     result_dir = out / "scenes"
