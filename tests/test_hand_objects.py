@@ -224,7 +224,8 @@ def test_mallets_are_hammers_with_a_square_head_at_the_handles_height():
 
 def test_cans_are_bottles_whose_neck_is_the_lid():
     """``make_can``: a closed can of the bottle's topology (it batches with the bottles), its lid 4 mm
-    inside the body, within the can ranges; the default bottle set ends with four of them."""
+    inside the body, within the can ranges; the default bottle set ends with eight of them, spread over
+    the can's radius and height (its corners and the middles of its edges)."""
     from catgrasp_jax.objects.bottle import CAN_RANGES, make_bottle, make_can
 
     for seed in range(4):
@@ -236,5 +237,16 @@ def test_cans_are_bottles_whose_neck_is_the_lid():
         assert CAN_RANGES["height"][0] <= height <= CAN_RANGES["height"][1] + 1e-9
         assert p["neck_radius"] == pytest.approx(p["radius"] - 0.004)
         assert can.mesh.is_watertight and 0.1 < can.mass < 1.5
+    from catgrasp_jax.objects.categories import DEFAULT_CANS, spanning_seeds
+
+    seeds = spanning_seeds(DEFAULT_CANS, kind="can")
     names = [o.name for o in default_set("bottle")]
-    assert names[-4:] == [f"can_{k}" for k in range(4)] and len(names) == DEFAULT_SET_SIZES["bottle"]
+    assert names[-DEFAULT_CANS:] == [f"can_{k}" for k in seeds] and len(names) == DEFAULT_SET_SIZES["bottle"]
+    sizes = np.array([[2 * make_can(k).params["radius"], make_can(k).mesh.bounds[1][2]] for k in seeds])
+    lo = np.array([2 * CAN_RANGES["radius"][0], CAN_RANGES["height"][0]])
+    span = np.array([2 * CAN_RANGES["radius"][1], CAN_RANGES["height"][1]]) - lo
+    corners = (sizes - lo) / span
+    for corner in ([0, 0], [0, 1], [1, 0], [1, 1]):  # every corner of the can space has a can near it
+        assert np.min(np.linalg.norm(corners - corner, axis=1)) < 0.15
+    with pytest.raises(CatgraspInputError, match="spanning set"):
+        spanning_seeds(3, kind="bowl")

@@ -17,6 +17,7 @@ from catgrasp_jax.perception.membership import (
     blind_visible_masks,
     coverage,
     membership_score,
+    see_through,
     visible_mask,
 )
 from catgrasp_jax.planner import DEFAULT_MIN_MEMBERSHIP, PlannerConfig, membership_threshold, plan, success_scale
@@ -86,6 +87,62 @@ def test_coverage_counts_the_seen_surface_the_cloud_explains():
     assert membership_score(np.array([0.9, 0.99]), np.array([np.nan, 0.5])) == (pytest.approx(0.5), 1)
     score, best = membership_score(np.array([0.9]), np.array([np.nan]))
     assert np.isnan(score) and best == -1
+
+
+def _cylinder(lid: bool, eye: np.ndarray | None = None, h: float = 0.1) -> np.ndarray:
+    """Points on a cylinder 8 cm across and ``h`` tall on the table, with a lid or open at the top (a
+    3 mm wall); with ``eye``, only those a camera there sees (the first hit of the ray to each)."""
+    import trimesh
+
+    profile = [[0.0, 0.0], [0.04, 0.0], [0.04, h]] + ([[0.0, h]] if lid else [[0.037, h], [0.037, 0.003], [0.0, 0.003]])
+    mesh = trimesh.creation.revolve(np.array(profile), sections=48)
+    pts, faces = mesh.sample(6000, return_index=True, seed=2)
+    if eye is None:
+        return np.asarray(pts, dtype=float)
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32))
+    )
+    rays = (pts - eye) / np.linalg.norm(pts - eye, axis=1)[:, None]
+    hit = scene.cast_rays(o3d.core.Tensor(np.c_[np.repeat(eye[None], len(pts), axis=0), rays].astype(np.float32)))
+    return np.asarray(pts[hit["primitive_ids"].numpy() == faces], dtype=float)
+
+
+def test_a_closed_model_is_not_seen_through_but_an_open_object_is():
+    """What a camera sees of a closed can lies on the can model's front (share 0); what it sees of a
+    pencil cup of the same size (its inside wall through the open top) lies behind the model's lid,
+    where nothing can be seen through it; the membership score takes it off. A shorter can's lid,
+    seen through the taller model's top, does not count (a horizontal surface)."""
+    eye = np.array([0.45, 0.1, 0.35])
+    cell, radius = 0.008, 0.024
+    from catgrasp_jax.perception.registration import voxel_down_sample
+
+    model = voxel_down_sample(_cylinder(lid=True), cell)  # as the registration holds a model's points
+    closed, opened = _cylinder(lid=True, eye=eye), _cylinder(lid=False, eye=eye)
+    assert see_through(closed, model, cell, eye, radius) < 0.01
+    inside = np.linalg.norm(opened[:, :2], axis=1) < 0.0385  # the inside wall and floor
+    share = see_through(opened, model, cell, eye, radius)
+    assert 0.1 < share <= np.mean(inside) + 0.01
+    assert see_through(opened[~inside], model, cell, eye, radius) < 0.02  # its outside is like the can's
+    shorter = _cylinder(lid=True, eye=eye, h=0.07)  # its lid 3 cm below the model's: a height, not an opening
+    assert see_through(shorter, model, cell, eye, radius) < 0.02
+    assert see_through(np.empty((0, 3)), model, cell, eye, radius) == 0.0
+    score, best = membership_score(np.array([1.0, 0.9]), np.array([0.95, 0.9]), np.array([share, np.nan]))
+    assert best == 1 and score == pytest.approx(0.9)  # a NaN see-through share (not computed) counts 0
+    assert membership_score(np.array([1.0]), np.array([0.95]), np.array([share]))[0] == pytest.approx(1.0 - share)
+
+
+def test_a_cloud_larger_than_every_training_object_is_refused(mug_model):
+    """A mug's view twice the size (a jar, a pot) is refused as larger than every model, whatever its
+    fit, with the sizes in the reason; the view at its size is planned."""
+    case = make_case(make_object("mug", 900), seed=5)
+    big = case.cloud * 2.0
+    p = plan(big, mug_model, "top", validate=False, viewpoint=case.camera_position * 2.0)
+    assert p.status == "refused" and p.reason.startswith("larger than every model: it is ")
+    assert "cm wide, the training objects" in p.reason and "not a mug" in p.reason
+    assert plan(case.cloud, mug_model, "top", validate=False, viewpoint=case.camera_position).status == "ok"
 
 
 def test_the_planner_refuses_a_box_and_plans_a_novel_mug(mug_model):
@@ -202,7 +259,7 @@ def test_a_refusal_names_the_share_that_failed_and_the_size():
     large = small * [1.0, 1.0, 10.0]  # 30 cm tall
     fits = [fit._replace(explained=0.3, coverage=0.9)] * len(model.objects)
     said = membership_evidence(fits, large, model)
-    assert "only 30% of the cloud lies near" in said and "30 cm tall" in said
+    assert "only 30% of the cloud lies near" in said and "29 cm tall" in said  # 1st-99th percentile
     assert membership_evidence([fit] * 7, small, model) == ""  # no two-sided scores: nothing to say
 
 

@@ -26,7 +26,7 @@ import trimesh
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive, build_object, capsule_between
 
-__all__ = ["BOTTLE_RANGES", "CAN_RANGES", "make_bottle", "make_can"]
+__all__ = ["BOTTLE_RANGES", "CAN_RANGES", "can_params", "make_bottle", "make_can"]
 
 BOTTLE_RANGES: dict[str, tuple[float, float]] = {
     "radius": (0.030, 0.045),
@@ -73,10 +73,15 @@ def make_bottle(seed: int = 0, name: str | None = None, **overrides: float) -> G
     return build_object(name or f"bottle_{seed}", "bottle", p, prims, [Part(body, p["density"])])
 
 
+def can_params(seed: int = 0) -> dict[str, float]:
+    """The parameters (``CAN_RANGES``) of can ``seed``."""
+    rng = np.random.default_rng([20154, int(seed)])
+    return {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in CAN_RANGES.items()}
+
+
 def make_can(seed: int = 0, name: str | None = None) -> GraspObject:
     """A closed can from ``seed`` (``CAN_RANGES``): ``make_bottle`` with the neck as the lid."""
-    rng = np.random.default_rng([20154, int(seed)])
-    p = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in CAN_RANGES.items()}
+    p = can_params(seed)
     r, h = p["radius"], p["height"]
     return make_bottle(
         name=name or f"can_{seed}",

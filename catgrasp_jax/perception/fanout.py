@@ -11,6 +11,7 @@ the same way, one cloud per task.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from collections.abc import Iterator
@@ -40,6 +41,7 @@ __all__ = [
     "check_viewpoints",
     "object_size_range",
     "register_chunks",
+    "model_params",
     "register_many",
     "registration_pool",
     "resolve_device",
@@ -184,6 +186,14 @@ def registration_pool(model: CategoryModel, workers: int = 0) -> Iterator[Proces
                 os.environ[k] = v
 
 
+def model_params(params: RegistrationParams, model: CategoryModel) -> RegistrationParams:
+    """``params`` with what it leaves to the model filled in: ``see_through`` from the model's
+    ``info["see_through"]`` (False where the model says nothing)."""
+    if params.see_through is None:
+        return dataclasses.replace(params, see_through=bool(model.info.get("see_through", False)))
+    return params
+
+
 def register_many(
     clouds: list[np.ndarray],
     model: CategoryModel,
@@ -203,6 +213,7 @@ def register_many(
     of starting one (the NumPy registration of many clouds, or the JAX path's host work)."""
     if device not in REGISTRATION_DEVICES:
         raise CatgraspInputError(f"registration device must be auto, jax or numpy, got {device!r}")
+    params = model_params(params, model)
     viewpoints = check_viewpoints(viewpoints, clouds)
     device = resolve_device(device, params)
     workers = _workers(workers)

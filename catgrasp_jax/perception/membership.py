@@ -16,8 +16,14 @@ first side; this is an addition, and the planner's refusal rests on it):
   model points lower than ``floor`` above the support plane are left out, as the table segmentation
   removes the observed ones there.
 
-The score of one model is ``min(inlier_fraction, coverage)`` and a cloud's membership is the best
-model's score; ``PlannerConfig.min_membership`` is the refusal threshold, calibrated by
+* ``see_through`` (a model of closed objects only, ``RegistrationParams.see_through``: bottles and
+  cans): the share of observed points the camera saw *through* the registered model, more than
+  ``SEE_THROUGH_DEPTH`` cells behind its front-most surface along their viewing ray, on a steep
+  surface. A closed model hides what lies behind its front; the inside wall of an open object (a
+  pencil cup, a mug) lies there.
+
+The score of one model is ``min(inlier_fraction, coverage, 1 - see_through)`` and a cloud's
+membership is the best model's score; ``PlannerConfig.min_membership`` is the refusal threshold, calibrated by
 ``benchmarks/bench_membership.py`` on novel objects of the category against boxes and cylinders of
 household sizes.
 
@@ -33,7 +39,24 @@ from scipy.spatial import cKDTree
 
 from catgrasp_jax.errors import CatgraspInputError
 
-__all__ = ["BLIND_VIEWS", "blind_visible_masks", "coverage", "membership_score", "visible_mask"]
+__all__ = [
+    "BLIND_VIEWS",
+    "SEE_THROUGH_DEPTH",
+    "SEE_THROUGH_MAX_NZ",
+    "blind_visible_masks",
+    "coverage",
+    "membership_score",
+    "see_through",
+    "visible_mask",
+]
+
+#: ``see_through``: how far [image cells of one voxel] behind the model's front surface an observed
+#: point lies when the camera saw through the model (1.6 cm on the bottle model: more than a narrower
+#: bottle's front lies behind a wider model's).
+SEE_THROUGH_DEPTH = 2.0
+#: ``see_through``: only surfaces steeper than 45 deg count (the normal's vertical part below this): a
+#: lid or a floor seen below a taller model's top tells of the object's height, not of an open object.
+SEE_THROUGH_MAX_NZ = 0.7
 
 
 def _blind_views() -> np.ndarray:
@@ -135,11 +158,67 @@ def coverage(
     return float(np.max((seen & explained[:, None]).sum(axis=0) / seen.sum(axis=0)))
 
 
-def membership_score(explained: np.ndarray, coverages: np.ndarray) -> tuple[float, int]:
-    """The cloud's membership (the best model's ``min(explained, coverage)``) and that model; models
-    with a NaN coverage (not computed) are left out; (NaN, -1) when none has one."""
+def see_through(observed: np.ndarray, model_points: np.ndarray, cell: float, eye: np.ndarray, radius: float) -> float:
+    """The share of ``observed`` (N, 3) points [m] that the camera at ``eye`` (3,) saw through the
+    registered model's ``model_points`` (M, 3) [m] (module docstring).
+
+    A point counts when it lies within ``radius`` of a model point (the explained share counted it)
+    and more than ``SEE_THROUGH_DEPTH`` cells behind the model's front-most point in its image cell
+    (a z-buffer of the model's points, cells ``cell`` [m] wide at the model's mean depth: one voxel),
+    where that cell and the 8 around it all hold model points: at the model's silhouette the front's
+    depth changes by centimetres over a cell (a wall seen edge-on) and a cell the down-sampled points
+    leave empty has no front, so neither counts. Of those, only points on a surface steeper than
+    45 deg count (``SEE_THROUGH_MAX_NZ``; the normal from the 8 nearest observed points): the inside
+    of an open object's far wall does, the lid of a closed can shorter than the model does not (seen
+    through the taller model's top, it tells of a height between the models', which the coverage
+    judges). 0.0 for an empty cloud.
+    """
+    obs = np.asarray(observed, dtype=np.float64)
+    pts = np.asarray(model_points, dtype=np.float64)
+    if len(obs) == 0 or len(pts) == 0:
+        return 0.0
+    eye = np.asarray(eye, dtype=np.float64)
+    rel_m, rel_o = pts - eye, obs - eye
+    axis, side, up = _image_frame(-rel_m.mean(axis=0))
+    depth_m, depth_o = np.maximum(-(rel_m @ axis), 1e-9), np.maximum(-(rel_o @ axis), 1e-9)
+    mean_depth = float(depth_m.mean())
+
+    def cells(rel, depth):
+        scale = mean_depth / depth
+        return np.floor(np.stack([rel @ side * scale, rel @ up * scale], axis=1) / cell).astype(np.int64)
+
+    cm, co = cells(rel_m, depth_m), cells(rel_o, depth_o)
+    lo = cm.min(axis=0) - 1
+    shape = cm.max(axis=0) - lo + 2
+    front = np.full(tuple(shape), np.inf)
+    np.minimum.at(front, tuple((cm - lo).T), depth_m)
+    inside = np.all((co - lo >= 1) & (co - lo <= shape - 2), axis=1)
+    ij = np.where(inside[:, None], co - lo, 1)
+    ring = np.array([front[ij[:, 0] + du, ij[:, 1] + dv] for du in (-1, 0, 1) for dv in (-1, 0, 1)])
+    around = np.where(np.all(np.isfinite(ring), axis=0), ring[4], np.inf)  # at the silhouette: never
+    behind = inside & (depth_o - around > SEE_THROUGH_DEPTH * cell)
+    near = cKDTree(pts).query(obs[behind], distance_upper_bound=radius)[0] < radius
+    seen = obs[behind][near]
+    if len(seen) == 0:
+        return 0.0
+    # The surface's normal at each such point: the least principal axis of its 8 nearest observed points.
+    nearest = obs[cKDTree(obs).query(seen, k=min(8, len(obs)))[1]]
+    nearest = nearest - nearest.mean(axis=1, keepdims=True)
+    normals = np.linalg.eigh(np.einsum("nki,nkj->nij", nearest, nearest))[1][:, :, 0]
+    return float(np.sum(np.abs(normals[:, 2]) < SEE_THROUGH_MAX_NZ) / len(obs))
+
+
+def membership_score(
+    explained: np.ndarray, coverages: np.ndarray, through: np.ndarray | None = None
+) -> tuple[float, int]:
+    """The cloud's membership (the best model's ``min(explained, coverage, 1 - through)``; a NaN
+    ``through``, not computed, counts as 0) and that model; models with a NaN coverage (not computed)
+    are left out; (NaN, -1) when none has one."""
     cover = np.asarray(coverages, dtype=float)
-    score = np.where(np.isfinite(cover), np.minimum(np.asarray(explained, dtype=float), cover), -np.inf)
+    seen = np.asarray(explained, dtype=float)
+    if through is not None:
+        seen = np.minimum(seen, 1.0 - np.nan_to_num(np.asarray(through, dtype=float), nan=0.0))
+    score = np.where(np.isfinite(cover), np.minimum(seen, cover), -np.inf)
     best = int(np.argmax(score))
     if not np.isfinite(score[best]):
         return float("nan"), -1

@@ -37,13 +37,14 @@ from scipy.spatial import cKDTree
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import matrix_to_pose
 from catgrasp_jax.perception.cloud_io import validate_cloud
-from catgrasp_jax.perception.membership import coverage
+from catgrasp_jax.perception.membership import coverage, see_through
 
 __all__ = [
     "Fit",
     "Prepared",
     "add_coverages",
     "fit_coverage",
+    "fit_see_through",
     "voxel_down_sample",
     "RegistrationParams",
     "model_voxel",
@@ -97,7 +98,10 @@ class RegistrationParams:
 
     ``coverage_factor`` (voxels) is the membership radius of ``Fit.explained`` / ``Fit.coverage``;
     ``coverage_floor`` [m] (plus one voxel) the height below which model points are not expected in
-    the segmented cloud (``perception.segment.segment_object``'s ``min_height``).
+    the segmented cloud (``perception.segment.segment_object``'s ``min_height``). ``see_through``:
+    score the share of the cloud seen through each fit (``perception.membership.see_through``, with a
+    known camera) into the membership, for models of closed objects; None: the category model's
+    ``info["see_through"]`` (``perception.fanout.model_params``; False where nothing says).
     """
 
     voxel_fraction: float = 0.035
@@ -114,6 +118,7 @@ class RegistrationParams:
     deterministic: bool = True
     coverage_factor: float = 3.0
     coverage_floor: float = 0.006
+    see_through: bool | None = None
 
 
 class Fit(NamedTuple):
@@ -132,6 +137,9 @@ class Fit(NamedTuple):
       blind_coverage: with a known camera, the best-explaining model's coverage from the most
         charitable of ``membership.BLIND_VIEWS`` as well (NaN otherwise): a cloud that fits from
         another side than the camera's points to a wrong camera position.
+      see_through: the share of observed points the camera saw through the registered model
+        (``perception.membership.see_through``); NaN when not computed (no camera, a model of open
+        objects, or a fit whose coverage was not computed).
     """
 
     transform: np.ndarray
@@ -144,6 +152,7 @@ class Fit(NamedTuple):
     explained: float = float("nan")
     coverage: float = float("nan")
     blind_coverage: float = float("nan")
+    see_through: float = float("nan")
 
 
 def _pcd(points: np.ndarray):
@@ -361,6 +370,20 @@ def fit_coverage(
     return coverage(observed.tree, moved, 2.0 * voxel, radius, params.coverage_floor + voxel, viewpoint)
 
 
+def fit_see_through(
+    fit: Fit, observed: Prepared, model: Prepared, voxel: float, params: RegistrationParams, eye
+) -> float:
+    """``Fit.see_through`` of ``model`` registered by ``fit``, seen from ``eye`` (3,) [m]."""
+    moved = model.points @ fit.transform[:3, :3].T + fit.transform[:3, 3]
+    return see_through(observed.points, moved, voxel, eye, params.coverage_factor * voxel)
+
+
+def _score(fit: Fit) -> float:
+    """A fit's membership score: ``min(explained, coverage, 1 - see_through)`` (a NaN see-through: 0)."""
+    through = 0.0 if np.isnan(fit.see_through) else fit.see_through
+    return min(fit.explained, fit.coverage, 1.0 - through)
+
+
 def _fit_at(transform: np.ndarray, observed: Prepared, model: Prepared, voxel: float, params, seconds: float) -> Fit:
     """The ``Fit`` (coverage NaN) of ``model`` placed by ``transform`` against ``observed``."""
     eps, eps_mean, sigma, inliers = _scores(observed.points, model.tree, transform, params.icp_factor * voxel)
@@ -431,8 +454,9 @@ def add_coverages(fits, observed: Prepared, models: list[Prepared], voxel, param
     """The fits with ``coverage`` for the models that can give the cloud's membership score: in order of
     ``explained``, until the next one's ``explained`` is no more than the best min(explained, coverage)
     so far (its score could not be higher); the others keep NaN. A fit whose coverage falls well
-    short of its ``explained`` gets a ``second_look``. With a ``viewpoint``, the best-explaining
-    model gets its ``blind_coverage`` too."""
+    short of its ``explained`` gets a ``second_look``; with ``params.see_through`` and a
+    ``viewpoint``, each covered fit gets its ``see_through`` share. With a ``viewpoint``, the
+    best-explaining model gets its ``blind_coverage`` too."""
     out = list(fits)
     best = -1.0
     order = np.argsort([-f.explained for f in fits], kind="stable")
@@ -441,7 +465,9 @@ def add_coverages(fits, observed: Prepared, models: list[Prepared], voxel, param
             break
         covered = fits[i]._replace(coverage=fit_coverage(fits[i], observed, models[i], voxel, params, viewpoint))
         out[i] = second_look(covered, observed, models[i], voxel, params, viewpoint)
-        best = max(best, min(out[i].explained, out[i].coverage))
+        if params.see_through and viewpoint is not None:
+            out[i] = out[i]._replace(see_through=fit_see_through(out[i], observed, models[i], voxel, params, viewpoint))
+        best = max(best, _score(out[i]))
     if viewpoint is not None and len(order):  # the best-explaining model seen from any side, as well
         i = order[0]  # (at the registered pose or the second look's, whichever fits better from there:
         poses = {id(f): f for f in (fits[i], out[i])}.values()  # a wrong camera misleads the look)

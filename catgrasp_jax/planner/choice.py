@@ -18,6 +18,8 @@ __all__ = [
     "membership_evidence",
     "membership_refusal",
     "membership_warning",
+    "size_evidence",
+    "size_refusal",
     "verdict",
     "viewpoint_hint",
 ]
@@ -67,20 +69,31 @@ def verdict(chosen: Candidate, rule: str, config: PlannerConfig) -> tuple[str, s
 def membership(fits: list[Fit]) -> float:
     """A cloud's membership score from its fits (``perception.membership.membership_score``; NaN when
     the fits lack the two-sided scores, e.g. fits made before they existed)."""
-    return membership_score(np.array([f.explained for f in fits]), np.array([f.coverage for f in fits]))[0]
+    return membership_score(*_shares(fits))[0]
+
+
+def _shares(fits: list[Fit]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The fits' explained shares, coverages and see-through shares (K,) each."""
+    return tuple(np.array([getattr(f, k) for f in fits], dtype=float) for k in ("explained", "coverage", "see_through"))
 
 
 def membership_evidence(fits: list[Fit], cloud: np.ndarray, model: CategoryModel) -> str:
-    """What failed in a low membership score, in words: which of the best model's two shares is the low
-    one (``perception.membership``: the cloud near the model, or the model's visible surface in the
-    cloud), and the cloud's size against the training objects' where it is outside their range."""
-    explained = np.array([f.explained for f in fits], dtype=float)
-    cover = np.array([f.coverage for f in fits], dtype=float)
-    _, best = membership_score(explained, cover)
+    """What failed in a low membership score, in words: which of the best model's shares is the low
+    one (``perception.membership``: the cloud near the model, the model's visible surface in the
+    cloud, or the cloud seen through the model), and the cloud's size against the training objects'
+    where it is outside their range (``size_evidence``)."""
+    explained, cover, through = _shares(fits)
+    _, best = membership_score(explained, cover, through)
     if best < 0:
         return ""
     name = model.objects[best].name
-    if explained[best] <= cover[best]:
+    seen = 1.0 - (0.0 if np.isnan(through[best]) else through[best])
+    if seen < min(explained[best], cover[best]):
+        failed = (
+            f"{1.0 - seen:.0%} of the cloud lies behind the surface of the best-fitting model ({name}), where the "
+            "camera cannot see through such an object: the object is open or hollow there, or another shape"
+        )
+    elif explained[best] <= cover[best]:
         failed = (
             f"only {explained[best]:.0%} of the cloud lies near the best-fitting model ({name}): the cloud holds "
             "more than such an object"
@@ -90,16 +103,45 @@ def membership_evidence(fits: list[Fit], cloud: np.ndarray, model: CategoryModel
             f"only {cover[best]:.0%} of the surface the camera would see of the best-fitting model ({name}) is in "
             "the cloud: the cloud is smaller, or that side of the object is missing"
         )
+    size = size_evidence(cloud, model, short=True)
+    return f"{failed}; {size}" if size else failed
+
+
+#: ``size_evidence``: a cloud this many times taller or wider than every training object is larger
+#: than the category's objects and refused (a partial view shows at most an object's extent, plus
+#: noise). On ``bench_novel.py``'s families the largest in-category views are 1.15 (a wine bottle's
+#: height) and 1.16 (a framing hammer's length) times the models' largest; a 13 cm jar is 1.24 times
+#: the widest can.
+OVERSIZE = 1.2
+
+
+def size_evidence(cloud: np.ndarray, model: CategoryModel, short: bool = False) -> str:
+    """The cloud's size against the training objects', in words, where it is larger than every one of
+    them (``OVERSIZE`` times the tallest's height or the widest's width; extents between the 1st and
+    99th percentile along the cloud's horizontal principal axes and the vertical, so that a few stray
+    points do not count), or with ``short`` much less tall than the shortest (0.6 of its height: a
+    hint, as a partial view may hide a part); "" otherwise."""
     pts = np.asarray(cloud, dtype=float)
-    size = float(np.ptp(pts[:, 2])), float(np.max(np.ptp(pts[:, :2], axis=0)))
+    if len(pts) < 3:
+        return ""
+    flat = pts[:, :2] - pts[:, :2].mean(axis=0)
+    axes = np.linalg.eigh(flat.T @ flat)[1]
+    spans = np.percentile(np.c_[flat @ axes, pts[:, 2]], [1.0, 99.0], axis=0)
+    spans = spans[1] - spans[0]
+    size = float(spans[2]), float(np.max(spans[:2]))
     heights = [float(o.mesh.extents[2]) for o in model.objects]
     widths = [float(np.max(o.mesh.extents[:2])) for o in model.objects]
+    out = []
     for what, got, span in (("tall", size[0], heights), ("wide", size[1], widths)):
-        # wider or taller than every object, or much less tall (a partial view may show less width)
-        if got > 1.25 * max(span) or (what == "tall" and got < 0.6 * min(span)):
+        if got > OVERSIZE * max(span) or (short and what == "tall" and got < 0.6 * min(span)):
             lo, hi = 100 * min(span), 100 * max(span)
-            failed += f"; it is {100 * got:.0f} cm {what}, the training objects {lo:.0f}-{hi:.0f} cm"
-    return failed
+            out.append(f"it is {100 * got:.0f} cm {what}, the training objects {lo:.0f}-{hi:.0f} cm")
+    return "; ".join(out)
+
+
+def size_refusal(evidence: str, category: str) -> str:
+    """The refusal reason of a cloud larger than every training object (``size_evidence``'s words)."""
+    return f"larger than every model: {evidence}; not a {category}, or the cloud holds more than the object"
 
 
 def viewpoint_hint(fits: list[Fit], threshold: float) -> str:

@@ -24,6 +24,8 @@ from catgrasp_jax.planner.choice import (
     membership_evidence,
     membership_refusal,
     membership_warning,
+    size_evidence,
+    size_refusal,
     verdict,
     viewpoint_hint,
 )
@@ -186,7 +188,10 @@ def _plan_chunk(
         score = membership(all_fits[s])
         success = float(np.minimum(1.0, scale * cands[chosen].stability))  # NaN stays NaN
         refusal = warning = ""
-        if score < threshold:
+        oversize = size_evidence(clouds[s], model)
+        if oversize:
+            refusal = size_refusal(oversize, model.category)
+        elif score < threshold:
             evidence = membership_evidence(all_fits[s], clouds[s], model)
             hints = [h for h in (viewpoint_hint(all_fits[s], threshold), *frame_hints(clouds[s])) if h]
             if score >= threshold - band:

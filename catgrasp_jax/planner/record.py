@@ -134,6 +134,7 @@ class Plan:
                     "explained": None if np.isnan(f.explained) else f.explained,
                     "coverage": None if np.isnan(f.coverage) else f.coverage,
                     "blind_coverage": None if np.isnan(f.blind_coverage) else f.blind_coverage,
+                    "see_through": None if np.isnan(f.see_through) else f.see_through,
                 }
                 for f in self.fits
             ],

@@ -21,6 +21,7 @@ from catgrasp_jax.json_file import read_json
 from catgrasp_jax.objective import ObjectiveConfig
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.objects.base import GraspObject
+from catgrasp_jax.objects.categories import CLOSED_CATEGORIES
 from catgrasp_jax.sim.setup import build_setup, describe_physics
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.demonstrations import (
@@ -177,5 +178,6 @@ def train_category(
         "refine": refine,
         "skipped": " | ".join(report),
         "physics": describe_physics(),
+        "see_through": category in CLOSED_CATEGORIES,
     }
     return CategoryModel(category, tuple(objects), clouds, tuple(demos), objective, tasks=tuple(tasks), info=info)
