@@ -181,6 +181,11 @@ def test_bad_stores_fail_clearly(tmp_path):
     with zipfile.ZipFile(path / "arrays.npz", "w") as z:
         for n, b in keep.items():
             z.writestr(n, b)
+    with pytest.raises(CatgraspInputError, match="does not belong to"):  # the digest tells first
+        load_model(path)
+    meta = json.loads((path / "model.json").read_text())
+    del meta["arrays_sha256"]  # a store written before the digest: the missing array is named
+    (path / "model.json").write_text(json.dumps(meta))
     with pytest.raises(CatgraspInputError, match="cloud1"):
         load_model(path)
 

@@ -127,13 +127,19 @@ def normalise_mesh(
 ) -> trimesh.Trimesh:
     """Check, repair, scale and move ``mesh`` into the object frame (see the module docstring); an open
     mesh stays open."""
-    mesh = mesh.copy()
-    if len(mesh.faces) == 0:
+    faces, count = np.asarray(mesh.faces), len(mesh.vertices)
+    if len(faces) == 0:
         raise CatgraspInputError(f"{source}: empty mesh")
+    if faces.min() < 0 or faces.max() >= count:
+        raise CatgraspInputError(
+            f"{source}: faces refer to vertex {int(faces.max()) if faces.max() >= count else int(faces.min())}, "
+            f"and the mesh has vertices 0-{count - 1} (a truncated or damaged file)"
+        )
     if up not in UP_AXES:
         raise CatgraspInputError(f"{source}: up must be one of {sorted(UP_AXES)}, got {up!r}")
     if not np.all(np.isfinite(mesh.vertices)):
         raise CatgraspInputError(f"{source}: vertices contain NaN or inf")
+    mesh = mesh.copy()
     extent = float(np.max(mesh.extents))
     if scale is None:
         if extent > MAX_EXTENT_M:

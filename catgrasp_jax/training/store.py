@@ -6,7 +6,8 @@ demonstrated task grasps (theta_ik in the object frame, quality q_ik, per-DOF si
 plus the psi/phi parameters used. On disk it is one directory:
 
 * ``model.json``: schema version, category, hand, objective parameters, objects (names, params,
-  primitives, mass properties), demonstrations;
+  primitives, mass properties), demonstrations, and ``arrays_sha256``, the digest of the arrays it
+  goes with (another store's ``arrays.npz`` copied beside it loaded as a wrong model before);
 * ``arrays.npz``: the registration clouds, mesh vertices and faces, mesh-primitive vertices.
 
 Both are written to a temporary directory next to the target and renamed into place (atomic on one
@@ -16,6 +17,7 @@ future-version store raises ``CatgraspInputError`` that says which file and what
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -211,8 +213,9 @@ def save_model(model: CategoryModel, path: str | Path) -> Path:
     }
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:
-        (tmp / "model.json").write_text(json.dumps(meta, indent=1))
         np.savez_compressed(tmp / "arrays.npz", **arrays)
+        meta["arrays_sha256"] = _digest(tmp / "arrays.npz")  # the arrays belong to this model.json
+        (tmp / "model.json").write_text(json.dumps(meta, indent=1))
         if path.exists():
             old = path.with_name(f".{path.name}.old")
             shutil.rmtree(old, ignore_errors=True)
@@ -236,6 +239,11 @@ def update_info(path: str | Path, items: dict[str, str | float]) -> None:
     tmp = meta_path.with_name(".model.json.tmp")
     tmp.write_text(json.dumps(meta, indent=1))
     os.replace(tmp, meta_path)
+
+
+def _digest(path: Path) -> str:
+    """The SHA-256 of a file, hex."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _need(d: dict, key: str, where: str):
@@ -270,6 +278,12 @@ def load_model(path: str | Path) -> CategoryModel:
         )
     if version < 1:
         raise CatgraspInputError(f"{meta_path}: schema version {version} is not a catgrasp-jax store")
+    digest = meta.get("arrays_sha256")
+    if digest is not None and digest != _digest(arr_path):
+        raise CatgraspInputError(
+            f"{arr_path} does not belong to {meta_path} (its SHA-256 differs from the one recorded: another "
+            "store's arrays, or a changed file); the store is corrupted"
+        )
     try:
         with np.load(arr_path, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
