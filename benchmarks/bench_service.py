@@ -6,7 +6,10 @@ start it records the seconds from launch until ``GET /health`` answers (loading 
 which compile), the first ``POST /plan`` after it, and then ``--requests`` more requests, each a depth
 image (16-bit PNG) of a novel mug (generator seeds 200+, in no training set) from a Kinect-like camera
 at a random pose, with a camera-to-base transform; the latency measured by the client (encode, HTTP,
-decode, segment, register, solve, validate, answer) and the server's own ``total``.
+decode, segment, register, solve, validate, answer) and the server's own ``total``. On the warm
+server, then: a burst of ``--burst`` requests from 10 clients (``--max-queue 8``: the overflow is
+answered 503), two clients that leave mid-request (half a body; a whole body, gone before the
+answer), and a soak of ``--soak`` requests from 4 clients (codes, latency, the server's memory).
 
     python benchmarks/bench_service.py                 # CPU (the 2-core figure of the README)
     python benchmarks/bench_service.py --requests 20 --task side
@@ -92,12 +95,107 @@ def _start(cache: Path, port: int, task_timeout: float) -> tuple[subprocess.Pope
         time.sleep(0.2)
 
 
+def _post(url: str, body: bytes, timeout: float = 300.0) -> tuple[int, float]:
+    """(HTTP code, seconds) of one ``POST /plan``."""
+    import urllib.error
+    import urllib.request
+
+    t0 = time.perf_counter()
+    request = urllib.request.Request(url + "/plan", data=body, method="POST")
+    try:
+        with urllib.request.urlopen(request, timeout=timeout) as response:
+            response.read()
+            code = response.status
+    except urllib.error.HTTPError as exc:
+        exc.read()
+        code = exc.code
+    return code, time.perf_counter() - t0
+
+
+def _bodies(views: list[dict], task: str) -> list[bytes]:
+    from catgrasp_jax.robot.client import encode_depth_png
+
+    return [
+        json.dumps(
+            {
+                "model": "mug",
+                "task": task,
+                "camera_to_base": v["camera_to_base"].tolist(),
+                "depth_png": encode_depth_png(v["depth"]),
+                "intrinsics": v["intrinsics"],
+            }
+        ).encode()
+        for v in views
+    ]
+
+
+def _disconnects(port: int, body: bytes) -> None:
+    """A client that sends half its body and goes, and one that sends all of it and goes before the answer."""
+    for part in (body[: len(body) // 2], body):
+        with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+            head = (
+                "POST /plan HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+                f"Content-Length: {len(body)}\r\n\r\n"
+            )
+            sock.sendall(head.encode() + part)
+        time.sleep(0.5)
+
+
+def _load(url: str, port: int, pid: int, bodies: list[bytes], burst: int, soak: int) -> dict:
+    """The burst (``burst`` requests from 10 clients), the disconnecting clients and the soak (``soak``
+    requests from 4 clients) against the warm server: codes, latencies, the server's memory."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import psutil
+
+    from catgrasp_jax.robot.client import PlanClient
+
+    server = psutil.Process(pid)
+    out: dict = {}
+    if burst:
+        with ThreadPoolExecutor(10) as pool:
+            answers = list(pool.map(lambda k: _post(url, bodies[k % len(bodies)]), range(burst)))
+        codes = [c for c, _ in answers]
+        out["burst"] = {
+            "requests": burst,
+            "clients": 10,
+            "codes": {str(c): codes.count(c) for c in sorted(set(codes))},
+            "answered_s": _summary([t for c, t in answers if c == 200]) if 200 in codes else None,
+            "server_up": bool(PlanClient(url, timeout=10).health()["ready"]),
+        }
+        print("burst", out["burst"])
+    _disconnects(port, bodies[0])
+    health = PlanClient(url, timeout=30).health()
+    out["disconnects"] = {"server_up": bool(health["ready"]), "next_answer": _post(url, bodies[0])[0]}
+    print("disconnects", out["disconnects"])
+    if soak:
+        rss0 = server.memory_info().rss
+        t0 = time.perf_counter()
+        with ThreadPoolExecutor(4) as pool:
+            answers = list(pool.map(lambda k: _post(url, bodies[k % len(bodies)]), range(soak)))
+        codes = [c for c, _ in answers]
+        out["soak"] = {
+            "requests": soak,
+            "clients": 4,
+            "seconds": round(time.perf_counter() - t0, 1),
+            "codes": {str(c): codes.count(c) for c in sorted(set(codes))},
+            "unexpected_5xx": sum(c >= 500 for c in codes),
+            "latency_s": _summary([t for _, t in answers]),
+            "rss_mb_before": round(rss0 / 2**20, 1),
+            "rss_mb_after": round(server.memory_info().rss / 2**20, 1),
+        }
+        print("soak", out["soak"])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--requests", type=int, default=12, help="requests after the first (default 12)")
     parser.add_argument("--task", default="top")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--burst", type=int, default=50, help="burst requests from 10 clients (0: none)")
+    parser.add_argument("--soak", type=int, default=500, help="soak requests from 4 clients (0: none)")
     args = parser.parse_args(argv)
 
     from machine import device_name, device_slug
@@ -129,6 +227,11 @@ def main(argv: list[str] | None = None) -> int:
                     row["latency_s"] = _summary(latencies[1:])
                     row["server_total_s"] = _summary(totals[1:])
                     row["statuses"] = {s: statuses[1:].count(s) for s in sorted(set(statuses[1:]))}
+                if label == "warm" and (args.burst or args.soak):
+                    load = _load(
+                        f"http://127.0.0.1:{port}", port, proc.pid, _bodies(views, args.task), args.burst, args.soak
+                    )
+                    row.update(load)
                 starts.append(row)
                 print(row)
             finally:
@@ -160,6 +263,27 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(
             f"| {r['cache']} | {r['startup_s']} | {r['first_answer_s']} | {lat_s} | {tot['median'] if tot else '-'} |"
         )
+    for r in starts:
+        if "burst" in r:
+            b = r["burst"]
+            lines.append(
+                f"\nBurst of {b['requests']} requests from {b['clients']} clients (`--max-queue 8`): "
+                f"codes {b['codes']}, server up after: {b['server_up']}."
+            )
+        if "disconnects" in r:
+            d = r["disconnects"]
+            lines.append(
+                f"Clients that left mid-request: server up {d['server_up']}, the next answer {d['next_answer']}."
+            )
+        if "soak" in r:
+            k = r["soak"]
+            lines.append(
+                f"Soak of {k['requests']} requests from {k['clients']} clients in {k['seconds']} s: "
+                f"codes {k['codes']}, unexpected 5xx {k['unexpected_5xx']}, latency median / p90 / max "
+                f"{k['latency_s']['median']} / "
+                f"{k['latency_s']['p90']} / {k['latency_s']['max']} s, server memory {k['rss_mb_before']} -> "
+                f"{k['rss_mb_after']} MB."
+            )
     path.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print(f"wrote {path} and {path.with_suffix('.md')}")
     return 0

@@ -167,7 +167,17 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     from .planner import PlannerConfig
     from .robot.service import serve
 
-    serve(args.model, args.host, args.port, PlannerConfig(backend=args.backend), warm_up=not args.no_warmup)
+    serve(
+        args.model,
+        args.host,
+        args.port,
+        PlannerConfig(backend=args.backend),
+        warm_up=not args.no_warmup,
+        max_queue=args.max_queue,
+        timeout=args.timeout,
+        token=args.token,
+        insecure=args.insecure,
+    )
     return 0
 
 
@@ -606,6 +616,10 @@ def _serve_parser(sub) -> None:
     srv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     srv.add_argument("--backend", default="auto", choices=BACKENDS, help="trial back end")
     srv.add_argument("--no-warmup", action="store_true", help="skip the start-up plans (the first answer compiles)")
+    srv.add_argument("--max-queue", type=int, default=8, help="requests that may wait; beyond, 503 + Retry-After (8)")
+    srv.add_argument("--timeout", type=float, default=60.0, help="seconds a request may take; beyond, 504 (60)")
+    srv.add_argument("--token", help="bearer token every request but GET /health must carry (needed off localhost)")
+    srv.add_argument("--insecure", action="store_true", help="serve a non-loopback --host without a --token")
     srv.set_defaults(func=_cmd_serve)
 
 

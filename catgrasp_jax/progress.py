@@ -30,7 +30,7 @@ from contextlib import contextmanager
 
 import jax
 
-__all__ = ["NOTICE_AFTER", "compile_seconds", "compiling", "notice", "set_notices", "stage"]
+__all__ = ["NOTICE_AFTER", "compile_seconds", "compiling", "current_stage", "notice", "set_notices", "stage"]
 
 #: Seconds a stage runs before it says so.
 NOTICE_AFTER = 2.0
@@ -50,6 +50,8 @@ _state = {"seconds": 0.0, "open": 0, "notices": os.environ.get("CATGRASP_QUIET",
 #: Each thread's depth of open compile phases: a jit traced inside another's trace is nested in it,
 #: so only the outermost phase's duration is counted.
 _depth = threading.local()
+#: Each thread's open stages, outermost first (``current_stage``).
+_open_stages: dict[int, list[str]] = {}
 
 
 def _on_start(event: str, value: float, **_) -> None:
@@ -92,6 +94,14 @@ def compiling() -> bool:
         return _state["open"] > 0
 
 
+def current_stage(thread: int) -> str | None:
+    """The innermost ``stage`` open now on the thread of ident ``thread`` (``threading.get_ident()``),
+    or None: what a plan running there is doing (the service's deadline answer names it)."""
+    with _lock:
+        names = _open_stages.get(thread)
+        return names[-1] if names else None
+
+
 def set_notices(enabled: bool) -> bool:
     """Turn the stage notices on or off; returns the previous setting."""
     with _lock:
@@ -122,10 +132,19 @@ def stage(name: str, timings: dict[str, float] | None = None, notice_after: floa
     timer = threading.Timer(notice_after, say)
     timer.daemon = True
     timer.start()
+    me = threading.get_ident()
+    with _lock:
+        _open_stages.setdefault(me, []).append(name)
     try:
         yield
     finally:
         timer.cancel()
+        with _lock:
+            names = _open_stages.get(me, [])
+            if names:
+                names.pop()
+            if not names:
+                _open_stages.pop(me, None)
         wall, comp = time.perf_counter() - t0, compile_seconds() - c0
         comp = min(comp, wall)
         if timings is not None:

@@ -180,7 +180,8 @@ def test_malformed_requests_get_a_4xx_one_line_and_the_server_stays_up(server, v
     for name, (data, expected) in cases.items():
         status, answer = _post(server["url"], data, {"Content-Type": "application/json"})
         assert status == expected, (name, status, answer)
-        assert set(answer) == {"error"} and "\n" not in answer["error"] and "Traceback" not in answer["error"], name
+        assert set(answer) == {"error", "request_id"}, name
+        assert "\n" not in answer["error"] and "Traceback" not in answer["error"], name
     # a body over the limit: refused from its Content-Length before it is read (a raw socket, since the
     # server closes the connection while a client would still be sending)
     host, port = server["url"].removeprefix("http://").split(":")
@@ -203,7 +204,8 @@ def test_malformed_requests_get_a_4xx_one_line_and_the_server_stays_up(server, v
         with pytest.raises(urllib.error.HTTPError) as info:
             urllib.request.urlopen(request, timeout=30)
         answer = json.loads(info.value.read())
-        assert info.value.code == expected and set(answer) == {"error"} and path in answer["error"], answer
+        assert info.value.code == expected and set(answer) == {"error", "request_id"}, answer
+        assert path in answer["error"], answer
     assert "POST" in info.value.headers.get("allow", "") or "GET" in info.value.headers.get("allow", "")
     status, answer = _post(server["url"], json.dumps(good).encode())
     assert status == 200 and answer["status"] == "ok"
@@ -287,8 +289,8 @@ def test_serve_command_starts_answers_health_and_stops(tmp_path):
                 time.sleep(0.2)
         assert health["ready"] and list(health["models"]) == ["bottle"]
     finally:
-        proc.terminate()  # uvicorn shuts down, then ends by the signal it caught (SIGTERM)
-        assert proc.wait(timeout=60) in (0, -15)
+        proc.terminate()  # SIGTERM: the service drains and exits
+        assert proc.wait(timeout=60) == 0  # drained on SIGTERM, it exits 0
     bad = subprocess.run(cmd[:5] + [str(tmp_path / "missing"), "--port", str(port)], env=env, capture_output=True,
                          text=True, timeout=120)  # fmt: skip
     assert bad.returncode == 2 and "catgrasp: error:" in bad.stderr
