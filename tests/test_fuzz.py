@@ -12,7 +12,10 @@ from hypothesis import strategies as st
 
 from catgrasp_jax.errors import CatgraspError, CatgraspInputError
 
-FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+#: Cases per parser (the issue's bar: 2 000 in CI's run); the full mesh import, which decomposes
+#: what it accepts, runs fewer (its parser, ``normalise_mesh``, the 2 000).
+CASES = 2000
+FUZZ = settings(max_examples=CASES, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 #: JSON values: numbers (huge, non-finite written as the strings JSON parsers also read), strings,
 #: lists, objects, nested.
@@ -111,6 +114,36 @@ def test_truncated_cloud_files_are_refused_in_one_line(tmp_path, suffix):
             _one_line(exc)
 
 
+@pytest.fixture(scope="module")
+def knife_store(tmp_path_factory):
+    import shutil
+
+    from catgrasp_jax.data import default_model_path
+
+    path = tmp_path_factory.mktemp("store") / "knife"
+    shutil.copytree(default_model_path("knife"), path)
+    return path  # (not the files' bytes: hypothesis prints a failing case's arguments)
+
+
+@FUZZ
+@given(which=st.sampled_from(["model.json", "arrays.npz"]), cut=st.floats(0.0, 1.0), junk=st.binary(max_size=16))
+def test_truncated_model_stores_are_refused_in_one_line(knife_store, which, cut, junk):
+    from catgrasp_jax.training.store import load_model
+
+    from catgrasp_jax.data import default_model_path
+
+    path = knife_store
+    whole = (default_model_path("knife") / which).read_bytes()
+    try:
+        (path / which).write_bytes(whole[: int(cut * (len(whole) - 1))] + junk)
+        try:  # junk may close what the cut opened: then a smaller store loads, or the digest refuses it
+            load_model(path)
+        except Exception as exc:  # noqa: BLE001
+            _one_line(exc)
+    finally:
+        (path / which).write_bytes(whole)
+
+
 def test_damaged_model_directories_are_refused_in_one_line(tmp_path):
     import shutil
 
@@ -140,21 +173,44 @@ def test_damaged_model_directories_are_refused_in_one_line(tmp_path):
         assert name and str(path) in str(info.value) or "model" in str(info.value)
 
 
-@FUZZ
-@given(
-    vertices=st.lists(st.tuples(numbers, numbers, numbers), min_size=0, max_size=12),
-    faces=st.lists(st.tuples(st.integers(-2, 14), st.integers(-2, 14), st.integers(-2, 14)), max_size=12),
+MESHES = st.tuples(
+    st.lists(st.tuples(numbers, numbers, numbers), min_size=0, max_size=12),
+    st.lists(st.tuples(st.integers(-2, 14), st.integers(-2, 14), st.integers(-2, 14)), max_size=12),
 )
-def test_degenerate_and_non_finite_meshes_are_refused_in_one_line(vertices, faces):
-    import trimesh
 
-    from catgrasp_jax.objects import import_mesh
+
+def _mesh(vertices, faces):
+    import trimesh
 
     v = np.array(vertices, dtype=float).reshape(-1, 3)
     f = np.array(faces, dtype=np.int64).reshape(-1, 3)
     try:
-        mesh = trimesh.Trimesh(v, f, process=False, validate=False)
+        return trimesh.Trimesh(v, f, process=False, validate=False)
     except Exception:  # noqa: BLE001 - trimesh itself refuses to build it: nothing of ours to test
+        return None
+
+
+@FUZZ
+@given(MESHES, st.sampled_from(["z", "y", "-x", "w"]), st.sampled_from([None, 0.001, 1.0, -1.0, float("nan")]))
+def test_degenerate_and_non_finite_meshes_are_checked_or_refused_in_one_line(mesh, up, scale):
+    from catgrasp_jax.objects.mesh_import import normalise_mesh
+
+    mesh = _mesh(*mesh)
+    if mesh is None:
+        return
+    try:
+        normalise_mesh(mesh, scale=scale, up=up)
+    except Exception as exc:  # noqa: BLE001
+        _one_line(exc)
+
+
+@settings(FUZZ, max_examples=100)
+@given(MESHES)
+def test_degenerate_and_non_finite_meshes_import_or_are_refused_in_one_line(mesh):
+    from catgrasp_jax.objects import import_mesh
+
+    mesh = _mesh(*mesh)
+    if mesh is None:
         return
     try:
         import_mesh(mesh, name="fuzz", fast=True)

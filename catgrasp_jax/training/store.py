@@ -270,6 +270,8 @@ def load_model(path: str | Path) -> CategoryModel:
         meta = json.loads(meta_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise CatgraspInputError(f"{meta_path}: not valid JSON ({exc}); the store is corrupted") from exc
+    if not isinstance(meta, dict):
+        raise CatgraspInputError(f"{meta_path}: holds a JSON {type(meta).__name__}, not a model's object; corrupted")
     version = _need(meta, "schema_version", str(meta_path))
     if not isinstance(version, int) or version > SCHEMA_VERSION:
         raise CatgraspInputError(
