@@ -79,11 +79,15 @@ def _start(cache: Path, port: int, task_timeout: float) -> tuple[subprocess.Pope
     cmd = [sys.executable, "-m", "catgrasp_jax", "serve", "--model", str(default_model_path("mug")),
            "--port", str(port), "--backend", "mujoco"]  # fmt: skip
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # The server's log (a JSON line per request) goes to a file: a pipe nobody reads fills after a few
+    # hundred lines and then blocks the server's writes (a soak of 500 requests hung on it).
+    log = (cache / f"serve_{port}_{time.time_ns()}.log").open("w")
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=log, text=True)
     client = PlanClient(f"http://127.0.0.1:{port}", timeout=10)
     while True:
         if proc.poll() is not None:
-            raise RuntimeError(f"the service exited: {proc.stderr.read()[-2000:]}")
+            log.close()
+            raise RuntimeError(f"the service exited: {Path(log.name).read_text()[-2000:]}")
         try:
             if client.health()["ready"]:
                 return proc, time.perf_counter() - t0
@@ -161,6 +165,10 @@ def _load(url: str, port: int, pid: int, bodies: list[bytes], burst: int, soak: 
             "clients": 10,
             "codes": {str(c): codes.count(c) for c in sorted(set(codes))},
             "answered_s": _summary([t for c, t in answers if c == 200]) if 200 in codes else None,
+            "p99_accepted_s": round(float(np.percentile([t for c, t in answers if c == 200], 99)), 3)
+            if 200 in codes
+            else None,
+            "max_s": round(max(t for _, t in answers), 3),
             "server_up": bool(PlanClient(url, timeout=10).health()["ready"]),
         }
         print("burst", out["burst"])
@@ -169,20 +177,35 @@ def _load(url: str, port: int, pid: int, bodies: list[bytes], burst: int, soak: 
     out["disconnects"] = {"server_up": bool(health["ready"]), "next_answer": _post(url, bodies[0])[0]}
     print("disconnects", out["disconnects"])
     if soak:
-        rss0 = server.memory_info().rss
+        # RSS at the 50th answer and at the last: the growth once the caches are built (the target's)
+        done, rss = [0], {}
+        lock = __import__("threading").Lock()
+
+        def one(k):
+            answer = _post(url, bodies[k % len(bodies)])
+            with lock:
+                done[0] += 1
+                if done[0] in (50, soak):
+                    rss[done[0]] = server.memory_info().rss
+            return answer
+
         t0 = time.perf_counter()
         with ThreadPoolExecutor(4) as pool:
-            answers = list(pool.map(lambda k: _post(url, bodies[k % len(bodies)]), range(soak)))
+            answers = list(pool.map(one, range(soak)))
         codes = [c for c, _ in answers]
+        times = [t for _, t in answers]
+        first = rss.get(50, rss.get(soak))
         out["soak"] = {
             "requests": soak,
             "clients": 4,
             "seconds": round(time.perf_counter() - t0, 1),
             "codes": {str(c): codes.count(c) for c in sorted(set(codes))},
-            "unexpected_5xx": sum(c >= 500 for c in codes),
-            "latency_s": _summary([t for _, t in answers]),
-            "rss_mb_before": round(rss0 / 2**20, 1),
-            "rss_mb_after": round(server.memory_info().rss / 2**20, 1),
+            "errors_5xx": sum(c >= 500 for c in codes),
+            "p50_s": round(float(np.percentile(times, 50)), 3),
+            "p99_s": round(float(np.percentile(times, 99)), 3),
+            "rss_mb_at_50": round(first / 2**20, 1),
+            "rss_mb_at_end": round(rss[soak] / 2**20, 1),
+            "rss_growth": round(rss[soak] / first - 1.0, 4),
         }
         print("soak", out["soak"])
     return out
@@ -238,7 +261,13 @@ def main(argv: list[str] | None = None) -> int:
                 proc.terminate()
                 proc.wait(timeout=60)
     device = device_name()
+    warm_total = [r["server_total_s"]["median"] for r in starts if "server_total_s" in r]
+    load = next((r for r in starts if "burst" in r or "soak" in r), {})
     out = {
+        "single": {"median_s": warm_total[0] if warm_total else None},
+        "burst": load.get("burst"),
+        "disconnects": load.get("disconnects"),
+        "soak": load.get("soak"),
         "device": device,
         "task": args.task,
         "requests": args.requests,
@@ -268,7 +297,8 @@ def main(argv: list[str] | None = None) -> int:
             b = r["burst"]
             lines.append(
                 f"\nBurst of {b['requests']} requests from {b['clients']} clients (`--max-queue 8`): "
-                f"codes {b['codes']}, server up after: {b['server_up']}."
+                f"codes {b['codes']}, p99 of the accepted {b['p99_accepted_s']} s, slowest answer {b['max_s']} s, "
+                f"server up after: {b['server_up']}."
             )
         if "disconnects" in r:
             d = r["disconnects"]
@@ -279,10 +309,9 @@ def main(argv: list[str] | None = None) -> int:
             k = r["soak"]
             lines.append(
                 f"Soak of {k['requests']} requests from {k['clients']} clients in {k['seconds']} s: "
-                f"codes {k['codes']}, unexpected 5xx {k['unexpected_5xx']}, latency median / p90 / max "
-                f"{k['latency_s']['median']} / "
-                f"{k['latency_s']['p90']} / {k['latency_s']['max']} s, server memory {k['rss_mb_before']} -> "
-                f"{k['rss_mb_after']} MB."
+                f"codes {k['codes']}, 5xx {k['errors_5xx']}, latency p50 / p99 {k['p50_s']} / {k['p99_s']} s, "
+                f"server memory {k['rss_mb_at_50']} MB at the 50th answer -> {k['rss_mb_at_end']} MB at the last "
+                f"({100 * k['rss_growth']:+.1f} %)."
             )
     path.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print(f"wrote {path} and {path.with_suffix('.md')}")

@@ -177,6 +177,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         timeout=args.timeout,
         token=args.token,
         insecure=args.insecure,
+        workers=args.workers,
     )
     return 0
 
@@ -620,6 +621,7 @@ def _serve_parser(sub) -> None:
     srv.add_argument("--timeout", type=float, default=60.0, help="seconds a request may take; beyond, 504 (60)")
     srv.add_argument("--token", help="bearer token every request but GET /health must carry (needed off localhost)")
     srv.add_argument("--insecure", action="store_true", help="serve a non-loopback --host without a --token")
+    srv.add_argument("--workers", type=int, default=1, help="planner processes, each warm before ready (default 1)")
     srv.set_defaults(func=_cmd_serve)
 
 

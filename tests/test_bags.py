@@ -396,6 +396,14 @@ def test_batch_plans_every_view_of_a_bag_and_resumes(tmp_path, view):
     assert result["status"] == "ok" and result["grasp"]["header"]["frame_id"] == "base_link"
     sparse = run_bag_batch(default_model_path("mug"), path, "side", tmp_path / "sparse", every=2, **args)
     assert sparse.total == 2 and json.loads((tmp_path / "sparse" / "summary.json").read_text())["planned"] == 2
+    from catgrasp_jax.cli import main
+
+    command = ["batch", "--model", str(default_model_path("mug")), "--task", "side", "--bag", str(path),
+               "--cloud-topic", "/camera/points", "--every", "3", "--out", str(tmp_path / "cli"), "--no-validate",
+               "--backend", "mujoco", "--no-progress"]  # fmt: skip
+    assert main(command) == 0
+    assert json.loads((tmp_path / "cli" / "summary.json").read_text())["total"] == 1
+    assert main([*command, "--scenes", str(tmp_path)]) == 2  # --scenes and --bag: one of them
 
 
 def test_every_malformed_bag_is_one_line_and_exit_2(tmp_path, view, capsys):

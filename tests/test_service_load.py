@@ -191,3 +191,55 @@ def test_clients_that_leave_mid_request_leave_the_service_as_it_was(slow_planner
         assert health["queue"] == 0 and health["in_flight"] == 0
         for _ in range(3):  # the queue's places all came back: more requests than max_queue, one by one
             assert _call(url, body={"model": "mug"})[0] == 200
+
+
+def test_planner_processes_plan_what_the_service_plans_in_process():
+    """``--workers 2``: two spawned planner processes, each warm before the service is ready, plan two
+    requests at once; each answer is the in-process plan of the same request."""
+    from catgrasp_jax.data import default_model, default_model_path
+    from catgrasp_jax.planner import PlannerConfig
+    from catgrasp_jax.robot.service import PlanService, warmup_view
+    from catgrasp_jax.robot.workers import PlannerWorkers
+
+    config = PlannerConfig(backend="mujoco")
+    model = default_model("knife")
+    cloud, camera_to_base = warmup_view(model)
+    body = {"model": "knife", "task": "use", "camera_to_base": camera_to_base.tolist(), "cloud": cloud.tolist()}
+    local = PlanService({"knife": model}, config).plan(body)
+    pool = PlannerWorkers({"knife": default_model_path("knife")}, config, 2)
+    try:
+        service = PlanService({"knife": model}, config, workers=pool)
+        assert service.warm_up() > 0 and service.health()["ready"] and service.health()["workers"] == 2
+        with ThreadPoolExecutor(2) as threads:
+            answers = list(threads.map(service.plan, [body, body]))
+    finally:
+        pool.close()
+    for answer in answers:
+        assert answer["status"] == local["status"] and answer.get("grasp") == local.get("grasp")
+    with pytest.raises(CatgraspInputError, match="--workers"):
+        PlannerWorkers({"knife": default_model_path("knife")}, config, 0)
+
+
+def test_a_soak_of_500_requests_keeps_memory_flat_and_answers_every_one(slow_planner):
+    """500 requests from 4 clients (a planner of 5 ms): no 5xx, every answer 200, the process's
+    resident memory from the 50th answer to the last within 10 %."""
+    import psutil
+
+    slow_planner["s"] = 0.005
+    me = psutil.Process()
+    rss, done, lock = {}, [0], threading.Lock()
+    with _server(max_queue=8, timeout=30) as (url, service):
+
+        def one(k):
+            code = _call(url, body={"model": "mug"})[0]
+            with lock:
+                done[0] += 1
+                if done[0] in (50, 500):
+                    rss[done[0]] = me.memory_info().rss
+            return code
+
+        with ThreadPoolExecutor(4) as pool:
+            codes = list(pool.map(one, range(500)))
+        assert codes.count(200) == 500, {c: codes.count(c) for c in set(codes)}
+        assert rss[500] <= 1.10 * rss[50], (rss[50] / 2**20, rss[500] / 2**20)
+        assert service.queue_length == 0 and len(service._seconds) <= 32

@@ -155,7 +155,8 @@ def warmup_view(model: CategoryModel) -> tuple[np.ndarray, np.ndarray]:
 
 
 class PlanService:
-    """The loaded models and the lock that queues the plans; framework-free (``create_app`` wraps it)."""
+    """The loaded models and the planner slots the plans queue for (one, or one per planner process of
+    ``workers``: ``robot.workers.PlannerWorkers``); framework-free (``create_app`` wraps it)."""
 
     def __init__(
         self,
@@ -163,6 +164,7 @@ class PlanService:
         config: PlannerConfig | None = None,
         max_queue: int = DEFAULT_MAX_QUEUE,
         timeout: float = DEFAULT_TIMEOUT,
+        workers=None,
     ) -> None:
         if not models:
             raise CatgraspError("the service needs at least one model")
@@ -174,7 +176,9 @@ class PlanService:
         self.config = config or PlannerConfig()
         self.max_queue = max_queue
         self.timeout = float(timeout)
-        self.lock = threading.Lock()
+        self.workers = workers
+        self.slots = 1 if workers is None else workers.count
+        self.lock = threading.Semaphore(self.slots)  # a plan holds one slot while it runs
         self.ready = False
         self.draining = False
         self.warmup_s = 0.0
@@ -205,7 +209,7 @@ class PlanService:
         """Seconds after which a shed request may come back: the queue ahead of it times the recent
         median plan time (at least 1 s)."""
         median = float(np.median(self._seconds)) if self._seconds else 1.0
-        return max(1.0, (self._waiting + self._running) * median)
+        return max(1.0, (self._waiting + self._running) * median / self.slots)
 
     def admit(self) -> None:
         """Take a place in the queue, or raise ``Overloaded`` (full, or draining)."""
@@ -221,8 +225,15 @@ class PlanService:
             self.metrics.queue.set(self._waiting)
 
     def warm_up(self) -> float:
-        """Plan once per model and task (compiles; builds the trial scenes). Returns seconds."""
+        """Plan once per model and task (compiles; builds the trial scenes), in every planner process
+        when there are ``workers``. Returns seconds."""
         t0 = time.perf_counter()
+        if self.workers is not None:
+            self.workers.warm_up()
+            self.warmup_s = time.perf_counter() - t0
+            self.ready = True
+            log.info("warmed up %d planner processes in %.1f s", self.slots, self.warmup_s)
+            return self.warmup_s
         for name, model in self.models.items():
             cloud, camera_to_base = warmup_view(model)
             for task in model.tasks:
@@ -240,6 +251,7 @@ class PlanService:
             "queue": self._waiting,
             "in_flight": self._running,
             "max_queue": self.max_queue,
+            "workers": self.slots,
             "warmup_s": round(self.warmup_s, 3),
             "models": {
                 name: {"category": m.category, "tasks": list(m.tasks), "objects": len(m.objects)}
@@ -288,26 +300,28 @@ class PlanService:
                 self.metrics.in_flight.set(self._running)
             waited = time.perf_counter() - t0 - parsed
             started = time.perf_counter()
-            grasp = plan_robot(
-                model,
-                request.task,
-                request.camera_to_base,
-                depth=request.depth,
-                intrinsics=request.intrinsics,
-                cloud=request.cloud,
-                workspace=request.workspace,
-                approach_distance=request.approach_distance,
-                near=request.near,
-                frame_id=request.frame_id,
-                config=self.config,
-            )
+            if self.workers is not None:  # on a planner process (its stages are not seen from here)
+                answer = self.workers.plan(request)
+            else:
+                answer = plan_robot(
+                    model,
+                    request.task,
+                    request.camera_to_base,
+                    depth=request.depth,
+                    intrinsics=request.intrinsics,
+                    cloud=request.cloud,
+                    workspace=request.workspace,
+                    approach_distance=request.approach_distance,
+                    near=request.near,
+                    frame_id=request.frame_id,
+                    config=self.config,
+                ).to_json()
             self._seconds.append(time.perf_counter() - started)
         finally:
             with self._admission:
                 self._running -= 1
                 self.metrics.in_flight.set(self._running)
             self.lock.release()
-        answer = grasp.to_json()
         answer["model"] = request.model
         answer["timings"] = {"parse": round(parsed, 4), "queue": round(waited, 4), **answer["timings"]}
         return answer
@@ -458,13 +472,15 @@ def serve(
     timeout: float = DEFAULT_TIMEOUT,
     token: str | None = None,
     insecure: bool = False,
+    workers: int = 1,
 ) -> None:
     """Load the models and serve until SIGTERM or Ctrl-C (``catgrasp serve``; module docstring).
 
     The port is taken first, before the models are loaded and warmed up: a port in use fails at once
     with ``CatgraspInputError`` (the command's bad-input exit, 2), not after a minute of warm-up; so
     does a non-loopback ``host`` without a ``token`` (unless ``insecure``). On SIGTERM the service
-    drains: new requests get 503, the plans in flight get ``timeout`` seconds to finish.
+    drains: new requests get 503, the plans in flight get ``timeout`` seconds to finish. ``workers``
+    > 1: that many planner processes (``robot.workers``), each warm before the service says ready.
     """
     import uvicorn  # the service's optional dependency
 
@@ -477,7 +493,12 @@ def serve(
         raise CatgraspInputError("--token must be at least 8 characters")
     sock = listen_socket(host, port)
     try:
-        service = PlanService.from_dirs(model_dirs, config, max_queue=max_queue, timeout=timeout)
+        pool = None
+        if workers != 1:
+            from catgrasp_jax.robot.workers import PlannerWorkers
+
+            pool = PlannerWorkers({Path(d).resolve().name: d for d in model_dirs}, config or PlannerConfig(), workers)
+        service = PlanService.from_dirs(model_dirs, config, max_queue=max_queue, timeout=timeout, workers=pool)
         logging.basicConfig(level=logging.INFO, format="%(message)s")
 
         class DrainingServer(uvicorn.Server):
@@ -492,7 +513,11 @@ def serve(
         server = DrainingServer(
             uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=int(np.ceil(timeout)))
         )
-        server.run(sockets=[sock])
+        try:
+            server.run(sockets=[sock])
+        finally:
+            if pool is not None:
+                pool.close()
         _log("stopped", queue=service.queue_length)
     finally:
         sock.close()
