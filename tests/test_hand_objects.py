@@ -113,7 +113,7 @@ def test_default_sets_sizes_topology_and_meshes():
             lo, hi = o.mesh.bounds
             assert lo[2] == pytest.approx(0.0, abs=1e-9), "object frame: resting on z = 0"
             assert abs(lo[0] + hi[0]) < 0.2 and o.max_radius > 0
-    assert DEFAULT_SET_SIZES == {"mug": 14, "bottle": 15, "hammer": 6, "knife": 2}
+    assert DEFAULT_SET_SIZES == {"mug": 14, "bottle": 19, "hammer": 6, "knife": 2}
 
 
 def test_generators_are_deterministic_and_vary():

@@ -249,7 +249,8 @@ def test_train_a_category_of_your_own_meshes(tmp_path, capsys):
     assert planned.status == "ok", planned.reason
     box = make_case(make_distractor(2), seed=2)
     refused = plan(box.cloud, model, "side", viewpoint=box.camera_position, validate=False)
-    assert refused.status == "refused" and refused.reason.startswith("no model fits")
+    assert refused.status == "refused"  # a box of household size: not a cup, or larger than every cup
+    assert refused.reason.startswith(("no model fits", "larger than every model")), refused.reason
     # a category without built-in rules needs its tasks; bad task files say what is wrong
     assert main([*base, *files, "--out", str(tmp_path / "x")]) == 2
     (tmp_path / "bad.json").write_text(json.dumps({"tasks": {"side": {"box": [0, 0], "half_width": [0] * 6}}}))
