@@ -128,9 +128,8 @@ def knife_store(tmp_path_factory):
 @FUZZ
 @given(which=st.sampled_from(["model.json", "arrays.npz"]), cut=st.floats(0.0, 1.0), junk=st.binary(max_size=16))
 def test_truncated_model_stores_are_refused_in_one_line(knife_store, which, cut, junk):
-    from catgrasp_jax.training.store import load_model
-
     from catgrasp_jax.data import default_model_path
+    from catgrasp_jax.training.store import load_model
 
     path = knife_store
     whole = (default_model_path("knife") / which).read_bytes()

@@ -154,6 +154,24 @@ def warmup_view(model: CategoryModel) -> tuple[np.ndarray, np.ndarray]:
     return transform_points(inverse(camera.pose, np), world, np), camera.pose
 
 
+def plan_request(model: CategoryModel, request, config: PlannerConfig):
+    """``plan_robot`` of a parsed ``robot.request.PlanRequest`` with ``model`` (here and in a planner
+    process of ``robot.workers``)."""
+    return plan_robot(
+        model,
+        request.task,
+        request.camera_to_base,
+        depth=request.depth,
+        intrinsics=request.intrinsics,
+        cloud=request.cloud,
+        workspace=request.workspace,
+        approach_distance=request.approach_distance,
+        near=request.near,
+        frame_id=request.frame_id,
+        config=config,
+    )
+
+
 class PlanService:
     """The loaded models and the planner slots the plans queue for (one, or one per planner process of
     ``workers``: ``robot.workers.PlannerWorkers``); framework-free (``create_app`` wraps it)."""
@@ -303,19 +321,7 @@ class PlanService:
             if self.workers is not None:  # on a planner process (its stages are not seen from here)
                 answer = self.workers.plan(request)
             else:
-                answer = plan_robot(
-                    model,
-                    request.task,
-                    request.camera_to_base,
-                    depth=request.depth,
-                    intrinsics=request.intrinsics,
-                    cloud=request.cloud,
-                    workspace=request.workspace,
-                    approach_distance=request.approach_distance,
-                    near=request.near,
-                    frame_id=request.frame_id,
-                    config=self.config,
-                ).to_json()
+                answer = plan_request(model, request, self.config).to_json()
             self._seconds.append(time.perf_counter() - started)
         finally:
             with self._admission:

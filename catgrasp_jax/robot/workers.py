@@ -46,22 +46,9 @@ def _warm() -> float:
 
 
 def _plan(request) -> dict:
-    from catgrasp_jax.robot.planning import plan_robot
+    from catgrasp_jax.robot.service import plan_request
 
-    grasp = plan_robot(
-        _MODELS[request.model],
-        request.task,
-        request.camera_to_base,
-        depth=request.depth,
-        intrinsics=request.intrinsics,
-        cloud=request.cloud,
-        workspace=request.workspace,
-        approach_distance=request.approach_distance,
-        near=request.near,
-        frame_id=request.frame_id,
-        config=_CONFIG[0],
-    )
-    return grasp.to_json()
+    return plan_request(_MODELS[request.model], request, _CONFIG[0]).to_json()
 
 
 class PlannerWorkers:
