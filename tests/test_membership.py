@@ -18,9 +18,11 @@ from catgrasp_jax.perception.membership import (
     coverage,
     membership_score,
     see_through,
+    side_roundness,
     visible_mask,
 )
 from catgrasp_jax.planner import DEFAULT_MIN_MEMBERSHIP, PlannerConfig, membership_threshold, plan, success_scale
+from catgrasp_jax.planner.choice import ROUND_NOISE_FLOOR, ROUND_RATIO, round_model, shape_evidence
 from catgrasp_jax.training.store import load_model, save_model, update_info
 
 
@@ -279,3 +281,52 @@ def test_a_camera_placed_on_the_far_side_is_named_as_the_likelier_cause(mug_mode
     assert banded.warning and "is the camera position right" in banded.warning  # the band's warning says it too
     blind = [f["blind_coverage"] for f in wrong.to_json()["fits"] if f["blind_coverage"] is not None]
     assert len(blind) == 1 and blind[0] > wrong.membership
+
+
+def _surface(mesh, n: int = 6000):
+    import trimesh
+
+    points, faces = trimesh.sample.sample_surface(mesh, n, seed=0)
+    return points, mesh.face_normals[faces]
+
+
+def test_side_roundness_tells_a_cylinder_from_a_box():
+    """Circles fit a cylinder's horizontal slices to its facets (a 48-gon of 4 cm: 0.09 mm at most) and
+    miss a box's by centimetres; turning the object about the vertical changes neither; a cloud with
+    too few side points (a plate seen from above) has nothing to judge."""
+    import trimesh
+    from scipy.spatial.transform import Rotation
+
+    cylinder = trimesh.creation.cylinder(radius=0.04, height=0.12, sections=48)
+    box = trimesh.creation.box(extents=[0.08, 0.08, 0.13])
+    for mesh, lo, hi in ((cylinder, 0.0, 1e-4), (box, 5e-3, 3e-2)):
+        points, normals = _surface(mesh)
+        residual, noise = side_roundness(points, normals)
+        assert lo <= residual <= hi and noise == 0.0
+        turn = Rotation.from_euler("z", 0.7)
+        turned = side_roundness(turn.apply(points), turn.apply(normals))[0]
+        assert turned == pytest.approx(residual, rel=1e-6, abs=1e-9)
+    flat = np.c_[np.random.default_rng(0).uniform(-0.1, 0.1, (500, 2)), np.zeros(500)]
+    assert np.isnan(side_roundness(flat)[0]) and np.isnan(side_roundness(flat[:10])[0])
+
+
+def test_a_cloud_with_flat_sides_is_refused_by_a_model_of_round_objects():
+    """The bottle model's objects are all round, the mug model's are not (a handle, an inner wall); a
+    view of a box is refused by the bottle model as unlike every model (on 5d0837e a tea box passed
+    its membership test at 0.96), a view of a cylinder and of a novel bottle are judged round."""
+    bottle, mug = default_model("bottle"), default_model("mug")
+    assert bottle.info["round"] is True and mug.info["round"] is False
+    fresh = default_model("bottle")
+    del fresh.info["round"]
+    assert round_model(fresh) is True and fresh.info["round"] is True  # from the objects, then cached
+    for seed, round_ in ((0, False), (2, False), (1, True), (3, True)):  # boxes even, cylinders odd
+        cloud = make_case(make_distractor(seed), seed=5).cloud
+        residual, noise = side_roundness(cloud)
+        assert (residual > ROUND_RATIO * max(noise, ROUND_NOISE_FLOOR)) is not round_
+        assert bool(shape_evidence(cloud, bottle)) is not round_ and shape_evidence(cloud, mug) == ""
+    box = make_case(make_distractor(0), seed=5)
+    p = plan(box.cloud, bottle, "side", validate=False, viewpoint=box.camera_position)
+    assert p.status == "refused" and p.reason.startswith("unlike every model: its sides are not round")
+    assert "not a bottle" in p.reason and np.isnan(p.expected_success)
+    novel = make_case(make_object("bottle", 900), seed=5)
+    assert shape_evidence(novel.cloud, bottle) == ""

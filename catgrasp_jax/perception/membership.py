@@ -27,6 +27,13 @@ membership is the best model's score; ``PlannerConfig.min_membership`` is the re
 ``benchmarks/bench_membership.py`` on novel objects of the category against boxes and cylinders of
 household sizes.
 
+* ``side_roundness`` (a model whose every training object is round in every horizontal slice, as
+  bottles and cans are; ``planner.choice.shape_evidence``): how far the cloud's side points lie from
+  circles fitted to each horizontal slice of them, against the cloud's own noise. A box's flat faces
+  leave centimetres where a bottle's side leaves its noise; the registration's shares cannot tell,
+  as a round model fitted to a box lies within the membership radius of its faces (a tea box of
+  8 x 8 x 13 cm passed the bottle model's test at 0.96). A refusal of its own, not a share.
+
 Without a viewpoint (a bare cloud), the coverage is the largest over ``BLIND_VIEWS``, a fixed set of
 orthographic viewing directions around the object (every 20 deg of azimuth at 20, 40 and 60 deg of
 elevation): the most charitable camera, so a blind test refuses less than one that knows the camera.
@@ -47,6 +54,7 @@ __all__ = [
     "coverage",
     "membership_score",
     "see_through",
+    "side_roundness",
     "visible_mask",
 ]
 
@@ -57,6 +65,55 @@ SEE_THROUGH_DEPTH = 2.0
 #: ``see_through``: only surfaces steeper than 45 deg count (the normal's vertical part below this): a
 #: lid or a floor seen below a taller model's top tells of the object's height, not of an open object.
 SEE_THROUGH_MAX_NZ = 0.7
+
+
+#: ``side_roundness``: slices this tall [m], each with at least ``ROUND_MIN_POINTS`` side points
+#: (points whose surface normal is within 30 deg of horizontal) to be fitted.
+ROUND_SLICE = 0.01
+ROUND_MIN_POINTS = 30
+
+
+def side_roundness(points: np.ndarray, normals: np.ndarray | None = None) -> tuple[float, float]:
+    """How round the sides of ``points`` (N, 3) [m, z up] are: (residual, noise) [m].
+
+    ``residual``: the median over the ``ROUND_SLICE``-tall slices of the side points (normal within
+    30 deg of horizontal; slices with ``ROUND_MIN_POINTS`` or more) of their RMS distance from a circle
+    fitted to the slice (Kasa's algebraic fit, in x-y): the median, so that a lid's lip, a shoulder or
+    a table leftover in one slice does not decide; ``noise``: the median RMS distance of each side point's 12
+    nearest neighbours from their own plane (the sensor's noise plus the surface's curvature at that
+    scale). ``normals`` (N, 3): given (a mesh's samples: the noise is then 0), else estimated from the 12
+    nearest points. (NaN, NaN) when no slice has enough side points: nothing to judge.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) < ROUND_MIN_POINTS:
+        return float("nan"), float("nan")
+    if normals is None:
+        near = pts[cKDTree(pts).query(pts, k=min(12, len(pts)))[1]]
+        near = near - near.mean(axis=1, keepdims=True)
+        values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", near, near))
+        normals = vectors[:, :, 0]
+        spread = np.sqrt(np.maximum(values[:, 0], 0.0) / near.shape[1])
+    else:
+        normals = np.asarray(normals, dtype=np.float64)
+        spread = np.zeros(len(pts))
+    side = np.abs(normals[:, 2]) < 0.5
+    s = pts[side]
+    if len(s) < ROUND_MIN_POINTS:
+        return float("nan"), float("nan")
+    bins = np.floor((s[:, 2] - s[:, 2].min()) / ROUND_SLICE).astype(np.int64)
+    rms = []
+    for b in np.unique(bins):
+        xy = s[bins == b, :2]
+        if len(xy) < ROUND_MIN_POINTS:
+            continue
+        centre = xy.mean(axis=0)
+        q = xy - centre  # centred for conditioning: |p|^2 = 2 c.p + (r^2 - |c|^2)
+        sol = np.linalg.lstsq(np.c_[2.0 * q, np.ones(len(q))], np.sum(q**2, axis=1), rcond=None)[0]
+        radius = np.sqrt(max(sol[2] + sol[0] ** 2 + sol[1] ** 2, 0.0))
+        rms.append(float(np.sqrt(np.mean((np.linalg.norm(q - sol[:2], axis=1) - radius) ** 2))))
+    if not rms:
+        return float("nan"), float("nan")
+    return float(np.median(rms)), float(np.median(spread[side]))
 
 
 def _blind_views() -> np.ndarray:

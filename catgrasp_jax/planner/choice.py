@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import trimesh
 
-from catgrasp_jax.perception.membership import membership_score
+from catgrasp_jax.perception.membership import membership_score, side_roundness
 from catgrasp_jax.perception.registration import Fit
 from catgrasp_jax.planner.candidates import Candidate
 from catgrasp_jax.planner.config import PlannerConfig
@@ -18,6 +19,9 @@ __all__ = [
     "membership_evidence",
     "membership_refusal",
     "membership_warning",
+    "round_model",
+    "shape_evidence",
+    "shape_refusal",
     "size_evidence",
     "size_refusal",
     "verdict",
@@ -137,6 +141,51 @@ def size_evidence(cloud: np.ndarray, model: CategoryModel, short: bool = False) 
             lo, hi = 100 * min(span), 100 * max(span)
             out.append(f"it is {100 * got:.0f} cm {what}, the training objects {lo:.0f}-{hi:.0f} cm")
     return "; ".join(out)
+
+
+#: ``round_model``: a training object is round when circles fit its horizontal slices within this [m]
+#: (``perception.membership.side_roundness`` of its surface; bottles and cans 0.02-0.05 mm, mugs
+#: 2-6 mm: the handle and the inner wall, hammers 9-35 mm).
+ROUND_OBJECT = 0.001
+#: ``shape_evidence``: a cloud whose slices leave more than this many times its noise (at least
+#: ``ROUND_NOISE_FLOOR``) off their circles is not round. On ``bench_novel.py``'s views the bottle and
+#: can families leave 1.5-1.9 times, a tea box 5.3-13 times, other boxes and books 10-39.
+ROUND_RATIO = 3.5
+#: The least noise [m] the ratio divides by: a noise-free cloud sampled from a faceted mesh is still round.
+ROUND_NOISE_FLOOR = 0.0005
+
+
+def round_model(model: CategoryModel) -> bool:
+    """Whether every training object of ``model`` is round in its horizontal slices (``ROUND_OBJECT``),
+    as bottles and cans are: then ``shape_evidence`` judges a cloud's roundness. Cached in
+    ``model.info["round"]`` (a model trained since the flag existed carries it)."""
+    if "round" not in model.info:
+        rounds = []
+        for obj in model.objects:
+            points, faces = trimesh.sample.sample_surface(obj.mesh, 3000, seed=0)
+            rounds.append(side_roundness(points, obj.mesh.face_normals[faces])[0])
+        model.info["round"] = bool(rounds) and all(np.isfinite(r) and r < ROUND_OBJECT for r in rounds)
+    return bool(model.info["round"])
+
+
+def shape_evidence(cloud: np.ndarray, model: CategoryModel) -> str:
+    """Where ``model``'s training objects are all round (``round_model``) and the cloud's sides are not
+    (``perception.membership.side_roundness`` above ``ROUND_RATIO`` times its noise): that, in words;
+    "" otherwise, and for a cloud with too few side points to judge."""
+    if not round_model(model):
+        return ""
+    residual, noise = side_roundness(cloud)
+    if not residual > ROUND_RATIO * max(noise, ROUND_NOISE_FLOOR):
+        return ""
+    return (
+        f"its sides are not round as every training object's are: circles fitted to its horizontal slices leave "
+        f"{1000 * residual:.1f} mm (the cloud's noise {1000 * noise:.1f} mm), flat faces or corners"
+    )
+
+
+def shape_refusal(evidence: str, category: str) -> str:
+    """The refusal reason of a cloud whose shape no training object has (``shape_evidence``'s words)."""
+    return f"unlike every model: {evidence}; not a {category} (a box?)"
 
 
 def size_refusal(evidence: str, category: str) -> str:

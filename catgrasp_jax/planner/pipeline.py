@@ -24,6 +24,8 @@ from catgrasp_jax.planner.choice import (
     membership_evidence,
     membership_refusal,
     membership_warning,
+    shape_evidence,
+    shape_refusal,
     size_evidence,
     size_refusal,
     verdict,
@@ -189,8 +191,11 @@ def _plan_chunk(
         success = float(np.minimum(1.0, scale * cands[chosen].stability))  # NaN stays NaN
         refusal = warning = ""
         oversize = size_evidence(clouds[s], model)
+        unlike = "" if oversize else shape_evidence(clouds[s], model)
         if oversize:
             refusal = size_refusal(oversize, model.category)
+        elif unlike:
+            refusal = shape_refusal(unlike, model.category)
         elif score < threshold:
             evidence = membership_evidence(all_fits[s], clouds[s], model)
             hints = [h for h in (viewpoint_hint(all_fits[s], threshold), *frame_hints(clouds[s])) if h]

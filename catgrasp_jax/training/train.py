@@ -180,4 +180,8 @@ def train_category(
         "physics": describe_physics(),
         "see_through": category in CLOSED_CATEGORIES,
     }
-    return CategoryModel(category, tuple(objects), clouds, tuple(demos), objective, tasks=tuple(tasks), info=info)
+    model = CategoryModel(category, tuple(objects), clouds, tuple(demos), objective, tasks=tuple(tasks), info=info)
+    from catgrasp_jax.planner.choice import round_model  # the planner's rule; imported here: planner imports training
+
+    round_model(model)  # info["round"]: whether the planner judges a cloud's roundness against this model
+    return model
