@@ -48,8 +48,8 @@ def _nudge(rng: np.random.Generator, size: float) -> np.ndarray:
 def _as_meshes(obj):
     """``obj`` with each collision primitive replaced by its convex mesh piece (object frame)."""
     import trimesh
-    from scipy.spatial.transform import Rotation
 
+    from catgrasp_jax.geometry import quaternion_to_matrix
     from catgrasp_jax.objects.base import Primitive, build_object
 
     pieces = []
@@ -60,8 +60,8 @@ def _as_meshes(obj):
             corners = trimesh.creation.capsule(height=2 * p.size[1], radius=p.size[0], count=[8, 8]).vertices
         else:
             corners = p.vertices
-        turn = Rotation.from_quat(np.r_[p.quat[1:], p.quat[0]])  # MuJoCo's quaternions are w first
-        pieces.append(Primitive("mesh", np.zeros(3), np.zeros(3), vertices=turn.apply(corners) + p.pos))
+        turn = np.asarray(quaternion_to_matrix(p.quat, xp=np, scalar_first=True))
+        pieces.append(Primitive("mesh", np.zeros(3), np.zeros(3), vertices=corners @ turn.T + p.pos))
     return build_object(f"{obj.name}_as_meshes", obj.category, obj.params, pieces, list(obj.parts))
 
 

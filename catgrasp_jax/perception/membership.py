@@ -73,6 +73,14 @@ ROUND_SLICE = 0.01
 ROUND_MIN_POINTS = 30
 
 
+def _local_planes(neighbourhoods: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The plane through each of ``neighbourhoods`` (N, K, 3) points [m]: its unit normal (N, 3), the
+    least principal axis, and the points' RMS distance from it (N,) [m]."""
+    centred = neighbourhoods - neighbourhoods.mean(axis=1, keepdims=True)
+    values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", centred, centred))
+    return vectors[:, :, 0], np.sqrt(np.maximum(values[:, 0], 0.0) / neighbourhoods.shape[1])
+
+
 def side_roundness(points: np.ndarray, normals: np.ndarray | None = None) -> tuple[float, float]:
     """How round the sides of ``points`` (N, 3) [m, z up] are: (residual, noise) [m].
 
@@ -88,11 +96,7 @@ def side_roundness(points: np.ndarray, normals: np.ndarray | None = None) -> tup
     if len(pts) < ROUND_MIN_POINTS:
         return float("nan"), float("nan")
     if normals is None:
-        near = pts[cKDTree(pts).query(pts, k=min(12, len(pts)))[1]]
-        near = near - near.mean(axis=1, keepdims=True)
-        values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", near, near))
-        normals = vectors[:, :, 0]
-        spread = np.sqrt(np.maximum(values[:, 0], 0.0) / near.shape[1])
+        normals, spread = _local_planes(pts[cKDTree(pts).query(pts, k=min(12, len(pts)))[1]])
     else:
         normals = np.asarray(normals, dtype=np.float64)
         spread = np.zeros(len(pts))
@@ -259,9 +263,7 @@ def see_through(observed: np.ndarray, model_points: np.ndarray, cell: float, eye
     if len(seen) == 0:
         return 0.0
     # The surface's normal at each such point: the least principal axis of its 8 nearest observed points.
-    nearest = obs[cKDTree(obs).query(seen, k=min(8, len(obs)))[1]]
-    nearest = nearest - nearest.mean(axis=1, keepdims=True)
-    normals = np.linalg.eigh(np.einsum("nki,nkj->nij", nearest, nearest))[1][:, :, 0]
+    normals = _local_planes(obs[cKDTree(obs).query(seen, k=min(8, len(obs)))[1]])[0]
     return float(np.sum(np.abs(normals[:, 2]) < SEE_THROUGH_MAX_NZ) / len(obs))
 
 

@@ -190,11 +190,9 @@ def _plan_chunk(
         score = membership(all_fits[s])
         success = float(np.minimum(1.0, scale * cands[chosen].stability))  # NaN stays NaN
         refusal = warning = ""
-        oversize = size_evidence(clouds[s], model)
-        unlike = "" if oversize else shape_evidence(clouds[s], model)
-        if oversize:
+        if oversize := size_evidence(clouds[s], model):
             refusal = size_refusal(oversize, model.category)
-        elif unlike:
+        elif unlike := shape_evidence(clouds[s], model):
             refusal = shape_refusal(unlike, model.category)
         elif score < threshold:
             evidence = membership_evidence(all_fits[s], clouds[s], model)
