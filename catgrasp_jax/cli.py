@@ -256,8 +256,11 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
             "catgrasp experiment paper"
             + (" --quick" if args.quick else "")
             + (f" --seed {args.seed}" if args.seed else "")
+            + (f" --arm {args.arm}" if args.arm else "")
         )
-        paths = write_paper(args.out, seed=args.seed, quick=args.quick, progress=not args.no_progress, command=command)
+        paths = write_paper(
+            args.out, seed=args.seed, quick=args.quick, progress=not args.no_progress, command=command, arm=args.arm
+        )
         print("paper: " + ", ".join(str(p) for p in paths))
         return 0
     names = list(EXPERIMENTS) if args.name == "all" else [args.name]
@@ -679,6 +682,12 @@ def _experiment_parser(sub) -> None:
         "The committed results are benchmarks/results/experiments (`--out` there to replace them).",
     )
     exp.add_argument("name", choices=[*EXPERIMENT_NAMES, "all", "paper"])
+    exp.add_argument(
+        "--arm",
+        choices=("panda", "lbr4"),
+        help="paper only: the arm behind the table in the placement studies (Table 2's reachability, the reach "
+        "term in the objective; default: none)",
+    )
     _add_common_options(
         exp,
         (EXPERIMENT_OUT, "output folder"),

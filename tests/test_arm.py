@@ -204,3 +204,17 @@ def test_the_refusal_names_a_palm_pose_the_arm_reaches_toward_the_object():
     assert solve(LBR4, flange_targets(mount, palm[None])).solved[0]
     far = np.random.default_rng(0).normal([2.0, 0.3, 0.1], 0.02, size=(200, 3))
     assert "a palm pose the arm reaches there" in reach_refusal(mount, far)
+
+
+def test_the_panda_refusal_falls_back_to_a_reached_pose_of_the_seed_table():
+    from catgrasp_jax.arm.reach import nearest_reachable_palm
+
+    mount = Mount.make(PANDA)  # its joint 6 cannot point the hand straight out along the line
+    direction = np.array([1.0, 0.0, 0.0])
+    palm = nearest_reachable_palm(mount, direction)
+    assert palm is not None
+    assert palm[:3, 2] @ direction >= 0.5  # approaching within 60 deg of the line
+    assert palm[0, 3] > 0.6  # well out toward the object, not a pose near the shoulder
+    assert solve(PANDA, flange_targets(mount, palm[None])).solved[0]
+    far = np.random.default_rng(0).normal([2.0, 0.0, 0.3], 0.02, size=(200, 3))
+    assert "a palm pose the arm reaches there" in reach_refusal(mount, far)

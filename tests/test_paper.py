@@ -248,6 +248,12 @@ def test_paper_files_hold_the_documented_keys_and_pictures(tmp_path):
     text = paths[1].read_text()
     assert "not modelled" in text and "3 / 0 / 1, p = 0.25" in text and "validation_jitter 4 mm" in text
     assert paths[2].stat().st_size > 20_000
+    # with an arm the page names it and whether the objective had the reach term
+    from catgrasp_jax.experiments.paper_report import paper_markdown
+
+    armed = {**run, "conditions": {**run["conditions"], "arm": {"name": "lbr4", "offset_m": 0.7, "reach_term": True}}}
+    page = paper_markdown({"upright": armed}, distances, "x")
+    assert "the lbr4 arm 0.70 m behind the table" in page and "with the reach term" in page
     level = {
         "position": 0.0,
         "rotation": 0.0,

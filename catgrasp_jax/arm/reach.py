@@ -26,8 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from catgrasp_jax.arm.ik import IKOptions, IKResult, solve
-from catgrasp_jax.arm.kinematics import Arm, hinge_frames
+from catgrasp_jax.arm.ik import IKOptions, IKResult, seed_table, solve
+from catgrasp_jax.arm.kinematics import Arm, flange_pose, hinge_frames
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import inverse, pose_to_matrix
 
@@ -359,8 +359,10 @@ def reach_refusal(mount: Mount, cloud_base: np.ndarray) -> str:
 
 def nearest_reachable_palm(mount: Mount, direction: np.ndarray) -> np.ndarray | None:
     """A palm pose ``(4, 4)`` (robot base) as far out along ``direction`` from the shoulder as the arm
-    reaches, approaching along ``direction`` (four turns about it tried), checked by the IK; None when
-    none of the tried distances (97 % of the shell's outer radius down to 50 %) is reached."""
+    reaches, approaching along ``direction`` (four turns about it tried), checked by the IK; when
+    none of the tried distances (97 % of the shell's outer radius down to 50 %) is reached, the seed
+    table's reached pose nearest the line's far end (``_table_palm``); None only when no table pose
+    approaches within 60 deg of ``direction``."""
     sphere = reach_sphere(mount)
     direction = np.asarray(direction, float) / np.linalg.norm(direction)
     helper = np.array([0.0, 0.0, 1.0]) if abs(direction[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
@@ -378,4 +380,23 @@ def nearest_reachable_palm(mount: Mount, direction: np.ndarray) -> np.ndarray | 
             palms.append(palm)
     result = solve(mount.arm, flange_targets(mount, np.stack(palms)))
     hits = np.flatnonzero(result.solved)
-    return palms[int(hits[0])] if hits.size else None
+    if hits.size:
+        return palms[int(hits[0])]
+    return _table_palm(mount, direction)
+
+
+def _table_palm(mount: Mount, direction: np.ndarray) -> np.ndarray | None:
+    """The IK seed table's palm pose (forward kinematics of a configuration within the limits, so
+    reached by construction) nearest the far point along ``direction``, among those approaching
+    within 60 deg of it; None when none does. The fallback of ``nearest_reachable_palm`` for arms
+    whose wrist cannot point along the line itself (the Panda's joint 6 cannot bend the hand back
+    past its fifth link)."""
+    sphere = reach_sphere(mount)
+    q, _ = seed_table(mount.arm)
+    palms = mount.base_matrix @ flange_pose(mount.arm, q.astype(float), np) @ mount.palm_matrix
+    far = sphere.centre + direction * (sphere.r_max + float(np.linalg.norm(sphere.offset)))
+    aligned = palms[:, :3, 2] @ direction >= 0.5
+    if not aligned.any():
+        return None
+    gaps = np.where(aligned, np.linalg.norm(palms[:, :3, 3] - far, axis=1), np.inf)
+    return palms[int(np.argmin(gaps))]

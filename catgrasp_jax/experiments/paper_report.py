@@ -81,6 +81,17 @@ def _table2(summary: dict) -> list[str]:
     return lines
 
 
+def _reach_text(arm: dict | None) -> str:
+    """The reachability row's rule for the page: no arm, or which arm where, with or without the term."""
+    if arm is None:
+        return "Reachability: no arm is modelled (`--arm lbr4` or `--arm panda` models one)."
+    term = "with" if arm["reach_term"] else "without"
+    return (
+        f"Reachability (checked first): the {arm['name']} arm {arm['offset_m']:.2f} m behind the table frame's "
+        f"origin, each chosen grasp IK-checked before it runs, planned {term} the reach term."
+    )
+
+
 def paper_markdown(
     placements: dict[str, dict], distances: dict[str, float], command: str, variants: dict[str, dict] | None = None
 ) -> str:
@@ -102,7 +113,7 @@ def paper_markdown(
         "Causes as shares of all grasps (the paper's Table 2 measure), first that applies: registration "
         "(the fits carrying over half the weight off by > 15 mm or tilted > 20 deg), robot error (holds "
         "with a perfect calibration and arm), shape dissimilarity (holds on the registered models, not on "
-        "the object), other. Reachability: no arm is modelled. Sign test: outcomes coded 1 / 0 / -1, "
+        "the object), other. " + _reach_text(cond.get("arm")) + " Sign test: outcomes coded 1 / 0 / -1, "
         "two-sided, against best single on the same scenes (the paper's footnote 1).",
         "",
     ]
@@ -288,9 +299,16 @@ def write_placements(
 
 
 def write_paper(
-    out: str | Path, seed: int = 0, quick: bool = False, progress: bool = True, command: str = ""
+    out: str | Path,
+    seed: int = 0,
+    quick: bool = False,
+    progress: bool = True,
+    command: str = "",
+    arm: str | None = None,
 ) -> list[Path]:
-    """Run every study of the module docstring into ``out``; return the files written."""
+    """Run every study of the module docstring into ``out``; return the files written. ``arm`` (a
+    registered arm's name) stands the arm behind the table in the placement studies: Table 2's
+    reachability row counted, the reach term in the objective."""
     from catgrasp_jax.data import default_model
     from catgrasp_jax.experiments import run_experiment
     from catgrasp_jax.experiments.paper import paper_mugs, paper_placements, shape_distance
@@ -303,11 +321,12 @@ def write_paper(
     training = default_model("mug").objects
     distances = {m.name: shape_distance(m, training) for m in mugs}
     placements = {
-        reg: paper_placements(reg, seed=seed, quick=quick, progress=progress, mugs=mugs) for reg in ("upright", "6dof")
+        reg: paper_placements(reg, seed=seed, quick=quick, progress=progress, mugs=mugs, arm=arm)
+        for reg in ("upright", "6dof")
     }
     robust = PlannerConfig(z_min=Z_MIN, validation_jitter=JITTER_STUDY)
     jittered = {
-        reg: paper_placements(reg, seed=seed, quick=quick, progress=progress, mugs=mugs, config=robust)
+        reg: paper_placements(reg, seed=seed, quick=quick, progress=progress, mugs=mugs, config=robust, arm=arm)
         for reg in ("upright", "6dof")
     }
     paths = write_placements(out, placements, jittered, distances, command, quick)
