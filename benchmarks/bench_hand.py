@@ -1,9 +1,11 @@
-"""How well the simulated Barrett holds the default objects: task-region success and negative controls.
+"""How well a simulated hand holds the default objects: task-region success and negative controls.
 
     python benchmarks/bench_hand.py                      # every default category and task (C MuJoCo)
     python benchmarks/bench_hand.py --per-object 8 --categories mug --json out.json   # a quick look
+    python benchmarks/bench_hand.py --hand franka        # another registered hand, its own task rules
 
-For every (category, task) of ``training.tasks.CATEGORY_TASKS`` it draws poses uniformly in the task's
+For every (category, task) of the hand's rules (``training.tasks.hand_tasks``: the Barrett's
+``CATEGORY_TASKS``, a gripper's ``GRIPPER_TASKS``) it draws poses uniformly in the task's
 search region around its seed (``TaskRule.sample``, the first pose of each object is the seed) on every
 object of the default set, runs the full grasp trial (``TrialConfig()``) and counts the outcomes; then
 the same in a region three times as wide (``"<category>/<task>/wide"``). The negative controls are
@@ -11,9 +13,10 @@ trials that must never succeed (``testing.probes.negative_controls``): an open h
 the hand 5 cm back from the seed, fingers closing on air far from the object, and one finger touching
 the object.
 
-Writes ``benchmarks/results/hand_<device>.json`` + ``.md`` (e.g. ``hand_cpu_x86_64_2_cores``) (and ``--json PATH``):
-``{"regions": {"mug/top": {"n", "success", "partial", "failure", "collision", "epsilon_pos"}, ...},
-"negative_controls": {"n", "success", "cases": [...]}, "seconds", "command"}``.
+Writes ``benchmarks/results/hand_<device>.json`` + ``.md`` (e.g. ``hand_cpu_x86_64_2_cores``; another hand
+than the Barrett: ``hand_<name>_<device>``) (and ``--json PATH``): ``{"hand", "regions": {"mug/top": {"n",
+"success", "partial", "failure", "collision", "epsilon_pos"}, ...}, "negative_controls": {"n", "success",
+"cases": [...]}, "seconds", "command"}``.
 """
 
 from __future__ import annotations
@@ -32,12 +35,13 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from machine import device_name, device_slug  # noqa: E402
 
+from catgrasp_jax.hand import HANDS  # noqa: E402
 from catgrasp_jax.objects import DEFAULT_SET_SIZES, default_set  # noqa: E402
 from catgrasp_jax.sim import run_trials  # noqa: E402
 from catgrasp_jax.sim.setup import build_setup  # noqa: E402
 from catgrasp_jax.sim.trial import COLLISION, FAILURE, PARTIAL, SUCCESS, TrialConfig  # noqa: E402
 from catgrasp_jax.testing.probes import negative_controls  # noqa: E402
-from catgrasp_jax.training.tasks import CATEGORY_TASKS, TaskRule  # noqa: E402
+from catgrasp_jax.training.tasks import TaskRule, hand_tasks  # noqa: E402
 
 #: Poses per object and task: 32 on the small sets (mug top, knives), else chosen so that every task
 #: gets about 160-220 trials.
@@ -52,7 +56,7 @@ PER_OBJECT = {
 def widened(rule: TaskRule, factor: float) -> TaskRule:
     """The same rule with every half-width times ``factor`` (yaw capped at pi)."""
     hw = tuple(min(w * factor, np.pi) for w in rule.half_width)
-    return TaskRule(rule.category, rule.task, hw, rule.spreads)  # type: ignore[arg-type]
+    return TaskRule(rule.category, rule.task, hw, rule.spreads, rule.box_seed, rule.hand)  # type: ignore[arg-type]
 
 
 def rates(outcome: np.ndarray, epsilon: np.ndarray) -> dict:
@@ -65,12 +69,12 @@ def rates(outcome: np.ndarray, epsilon: np.ndarray) -> dict:
 
 
 def region_trials(category: str, rule: TaskRule, per_object: int, seed: int, config: TrialConfig):
-    task_index = list(CATEGORY_TASKS[category]).index(rule.task)  # stable across processes (not hash())
+    task_index = list(hand_tasks(rule.hand)[category]).index(rule.task)  # stable across processes (not hash())
     outcomes, eps = [], []
     for k, obj in enumerate(default_set(category)):
         rng = np.random.default_rng([seed, k, task_index])
         poses, spreads = rule.sample(obj, per_object, rng)
-        res = run_trials(build_setup(obj), poses, spread=spreads, config=config, backend="mujoco")
+        res = run_trials(build_setup(obj, hand=rule.hand), poses, spread=spreads, config=config, backend="mujoco")
         outcomes.append(res.outcome)
         eps.append(res.epsilon)
     return np.concatenate(outcomes), np.concatenate(eps)
@@ -78,7 +82,7 @@ def region_trials(category: str, rule: TaskRule, per_object: int, seed: int, con
 
 def markdown(report: dict) -> str:
     lines = [
-        f"# The simulated Barrett on the default sets ({report['device']})",
+        f"# The simulated {report['hand']} hand on the default sets ({report['device']})",
         "",
         f"Command: `{report['command']}` ({report['seconds']:.0f} s).",
         "",
@@ -104,6 +108,7 @@ def main(argv=None) -> int:
     ap.add_argument("--per-object", type=int, default=None, help="poses per object and task (default: PER_OBJECT)")
     ap.add_argument("--wide", type=float, default=3.0, help="the wide regions' factor (0: skip them)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--hand", default="barrett", choices=sorted(HANDS), help="a registered hand (default: barrett)")
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--no-save", action="store_true", help="do not write benchmarks/results/")
     args = ap.parse_args(argv)
@@ -111,7 +116,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     regions: dict[str, dict] = {}
     for category in args.categories:
-        for task, rule in CATEGORY_TASKS[category].items():
+        for task, rule in hand_tasks(args.hand)[category].items():
             n = args.per_object or PER_OBJECT[category][task]
             out, eps = region_trials(category, rule, n, args.seed, config)
             regions[f"{category}/{task}"] = rates(out, eps)
@@ -122,7 +127,7 @@ def main(argv=None) -> int:
                 print(f"{category}/{task}/wide: {regions[f'{category}/{task}/wide']}", flush=True)
     cases = []
     for category in args.categories:
-        for case in negative_controls(category):
+        for case in negative_controls(category, build_setup(default_set(category)[0], hand=args.hand)):
             res = run_trials(
                 case.setup, case.poses, spread=case.spreads, config=config, fingers=case.fingers, backend="mujoco"
             )
@@ -130,6 +135,7 @@ def main(argv=None) -> int:
             cases.append({"name": case.name, "n": len(case.poses), "success": counts[0], "counts": counts})
             print(f"negative control {case.name}: {counts}", flush=True)
     report = {
+        "hand": args.hand,
         "device": device_name(),
         "command": "python benchmarks/bench_hand.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "trial": "TrialConfig() (full schedule), C MuJoCo",
@@ -145,7 +151,8 @@ def main(argv=None) -> int:
     print(text)
     if not args.no_save:
         tag = device_slug(report["device"])
-        base = ROOT / "benchmarks" / "results" / f"hand_{tag}"
+        stem = f"hand_{tag}" if args.hand == "barrett" else f"hand_{args.hand}_{tag}"
+        base = ROOT / "benchmarks" / "results" / stem
         base.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
         base.with_suffix(".md").write_text(text)
     if args.json:

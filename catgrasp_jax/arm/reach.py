@@ -47,12 +47,9 @@ __all__ = [
 
 
 def _palm_on_flange() -> tuple[tuple[float, ...], ...]:
-    from catgrasp_jax.hand.barrett import BarrettDims
+    from catgrasp_jax.hand.barrett import BarrettHand
 
-    dims = BarrettDims()
-    out = np.eye(4)
-    out[2, 3] = dims.palm_gap + 2.0 * dims.palm_half[2]  # the palm plate's back face on the flange
-    return tuple(map(tuple, out))
+    return tuple(map(tuple, BarrettHand().palm_in_flange))  # the palm plate's back face on the flange
 
 
 #: The BH8-282's palm frame in the flange frame: 72 mm along the flange's z (palm gap 2 mm + the

@@ -440,8 +440,10 @@ def moveit_grasp(grasp: RobotGrasp, stamp: int, grasp_id: str = "catgrasp") -> d
     post-grasp retreat (grasp -> ``lift`` along the base frame's direction of the table normal), the
     hand's open and closed joint states (the Barrett's spread and three proximal joints), the expected
     success as ``grasp_quality``."""
-    from catgrasp_jax.hand.barrett import BARRETT
-
+    if grasp.hand.name != "barrett":
+        raise CatgraspInputError(
+            f"the MoveIt grasp message names the Barrett's joints; a {grasp.hand.name} hand's is not written yet"
+        )
     if grasp.grasp is None:
         raise CatgraspInputError(f"a refused plan has no grasp to give MoveIt ({grasp.reason})")
     frame = grasp.grasp.frame_id
@@ -468,7 +470,7 @@ def moveit_grasp(grasp: RobotGrasp, stamp: int, grasp_id: str = "catgrasp") -> d
             "points": [
                 {
                     "positions": [float(grasp.spread)] + [float(grasp.close_command)] * 3,
-                    "effort": [0.0] + [float(BARRETT.flex_force)] * 3,
+                    "effort": [0.0] + [float(grasp.close_torque)] * 3,
                 }
             ],
         },
@@ -476,7 +478,7 @@ def moveit_grasp(grasp: RobotGrasp, stamp: int, grasp_id: str = "catgrasp") -> d
         "grasp_quality": None if not np.isfinite(quality) else float(quality),
         "pre_grasp_approach": direction(approach),
         "post_grasp_retreat": direction(retreat),
-        "max_contact_force": float(BARRETT.flex_force),
+        "max_contact_force": float(grasp.close_torque),
         "allowed_touch_objects": ["object"],
     }
 

@@ -8,9 +8,9 @@ From a table-frame ``planner.Plan`` and the ``Observation`` that made its cloud:
   direction), the same orientation: move there first, then straight in;
 * ``lift``: the grasp raised ``lift_height`` (default the validation trial's 0.10 m) along the
   table's normal: where the trial carried the object;
-* the Barrett BH8-282's command: the spread [rad] before the approach, then each finger's closing
-  command (``BARRETT.flex_max``, 144 deg on the proximal joint; the fingers stop where they meet the
-  object, as the breakaway does) with its torque limit.
+* the hand's command (``Hand.command``; the model's hand): the pre-shape before the approach (the
+  Barrett BH8-282's spread [rad]), then the closing command (the Barrett: 144 deg on each proximal
+  joint; the fingers stop where they meet the object, as the breakaway does) with its force limit.
 
 The JSON mirrors ``PoseStamped`` field names (``header.frame_id``, ``pose.position.{x,y,z}``,
 ``pose.orientation.{x,y,z,w}``) with no dependency on ROS; every pose also carries its 4x4 matrix.
@@ -24,7 +24,8 @@ import numpy as np
 
 from catgrasp_jax.arm.reach import ArmPath, Mount, arm_path
 from catgrasp_jax.geometry import matrix_to_quaternion, pose_to_matrix
-from catgrasp_jax.hand.barrett import BARRETT
+from catgrasp_jax.hand.base import Hand
+from catgrasp_jax.hand.registry import get_hand
 from catgrasp_jax.planner import Plan
 from catgrasp_jax.robot.observation import Observation
 from catgrasp_jax.sim.trial import TrialConfig
@@ -72,9 +73,11 @@ class RobotGrasp:
       status: "ok" or "refused" (``planner.Plan.status``); reason: why refused ("" when ok). The
         plan's ``warning`` (a membership in the band below the threshold) is in ``to_json``.
       grasp, pre_grasp, lift: base-frame palm poses (None when refused).
-      spread: finger spread [rad]; close_command: each finger's proximal closing command [rad];
-        close_torque: its torque limit [N m]. expected_stability: the chosen candidate's (NaN if not
-        validated); expected_success: the calibrated chance that it holds (``planner.Plan``).
+      spread: the pre-shape (the Barrett's finger spread [rad]; 0 for a gripper); close_command: the
+        hand's closing command (the Barrett: each finger's proximal target [rad]); close_torque: its
+        force limit (``hand.force_unit``). hand: the hand (``hand.base.Hand``). expected_stability:
+        the chosen candidate's (NaN if not validated); expected_success: the calibrated chance that it
+        holds (``planner.Plan``).
         table_to_base: (4, 4). plan: the table-frame ``Plan``. timings: seconds per stage.
       observation: the view it was planned from (``robot.observation.Observation``).
       mount: the arm and hand mounting (``arm.reach.Mount``) or None; arm: the arm's joint
@@ -97,6 +100,7 @@ class RobotGrasp:
     observation: Observation | None = None
     mount: Mount | None = None
     arm: ArmPath | None = None
+    hand: Hand = field(default_factory=lambda: get_hand(None))
 
     def to_json(self) -> dict:
         """The answer of ``POST /plan`` and ``catgrasp plan --json`` on robot inputs."""
@@ -110,12 +114,7 @@ class RobotGrasp:
             "expected_stability": None if np.isnan(stability) else float(stability),
             "expected_success": None if np.isnan(self.expected_success) else float(self.expected_success),
             "spread": float(self.spread),
-            "hand": {
-                "spread": float(self.spread),
-                "close_command": float(self.close_command),
-                "close_torque": float(self.close_torque),
-                "fingers": 3,
-            },
+            "hand": self.hand.command(np.array([self.spread])),
             "table_to_base": [[float(v) for v in row] for row in self.table_to_base],
             "table_frame_pose": [float(x) for x in self.plan.pose],
             "timings": {k: round(float(v), 4) for k, v in self.timings.items()},
@@ -139,10 +138,13 @@ def robot_grasp(
     timings: dict[str, float] | None = None,
     mount: Mount | None = None,
     cloud_base: np.ndarray | None = None,
+    hand: Hand | str | None = None,
 ) -> RobotGrasp:
     """The base-frame ``RobotGrasp`` of a table-frame ``plan`` of ``observation``'s cloud; with a
     ``mount``, the arm's configurations (``arm.reach.arm_path``: the links checked against the table
-    and ``cloud_base``, the object's points in the base frame), and a refusal when they are blocked."""
+    and ``cloud_base``, the object's points in the base frame), and a refusal when they are blocked;
+    ``hand``: the model's hand (default the Barrett), whose command the answer carries."""
+    hand = get_hand(hand)
     lift_height = TrialConfig().lift_height if lift_height is None else float(lift_height)
     table_to_base = np.asarray(observation.table_to_base, dtype=np.float64)
     grasp = table_to_base @ pose_to_matrix(np.asarray(plan.pose, dtype=np.float64), np)
@@ -165,8 +167,8 @@ def robot_grasp(
         pre_grasp=poses[1],
         lift=poses[2],
         spread=float(plan.spread),
-        close_command=float(BARRETT.flex_max),
-        close_torque=float(BARRETT.flex_force),
+        close_command=float(hand.close_max),
+        close_torque=float(hand.force_limit),
         expected_stability=float(plan.candidate.stability),
         expected_success=float(plan.expected_success),
         table_to_base=table_to_base,
@@ -175,4 +177,5 @@ def robot_grasp(
         observation=observation,
         mount=mount,
         arm=path if ok else None,
+        hand=hand,
     )

@@ -17,6 +17,7 @@ from catgrasp_jax.arm import get_arm
 from catgrasp_jax.arm.reach import ArmLimits, Mount, reach_refusal
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import inverse
+from catgrasp_jax.hand.registry import get_hand
 from catgrasp_jax.perception.depth import Intrinsics
 from catgrasp_jax.planner import PlannerConfig, plan
 from catgrasp_jax.robot.observation import Observation, observe_cloud, observe_depth
@@ -93,7 +94,10 @@ def plan_robot(
     if not (np.isfinite(approach_distance) and 0.0 <= approach_distance <= MAX_APPROACH_DISTANCE):
         raise CatgraspInputError(f"approach_distance must be 0-{MAX_APPROACH_DISTANCE:g} m, got {approach_distance}")
     changes.setdefault("lazy_validation", True)
-    mount = Mount.make(get_arm(arm)) if isinstance(arm, str) else arm
+    if isinstance(arm, str):
+        mount = Mount.make(get_arm(arm), palm_in_flange=get_hand(model.hand).palm_in_flange)
+    else:
+        mount = arm
     obs = observe(np.asarray(camera_to_base, dtype=float), depth, intrinsics, cloud, near, seed)
     base_to_table = np.asarray(inverse(obs.table_to_base, np))
     cloud_base = obs.cloud @ obs.table_to_base[:3, :3].T + obs.table_to_base[:3, 3]
@@ -115,6 +119,8 @@ def plan_robot(
         approach_distance=float(approach_distance),
         **changes,
     )
-    grasp = robot_grasp(p, obs, approach_distance, frame_id=frame_id, mount=mount, cloud_base=cloud_base)
+    grasp = robot_grasp(
+        p, obs, approach_distance, frame_id=frame_id, mount=mount, cloud_base=cloud_base, hand=model.hand
+    )
     grasp.timings["total"] = time.perf_counter() - t0
     return grasp

@@ -61,7 +61,8 @@ class SimulatedCategory:
 
 
 def simulated(model: CategoryModel) -> SimulatedCategory:
-    """``model``'s ``SimulatedCategory``, built on first use and kept in ``model.compiled``."""
+    """``model``'s ``SimulatedCategory`` (its objects with the model's hand), built on first use and
+    kept in ``model.compiled``."""
     return model.compiled.get_or_build(
-        "simulated", lambda: SimulatedCategory(tuple(build_setup(o) for o in model.objects))
+        "simulated", lambda: SimulatedCategory(tuple(build_setup(o, hand=model.hand) for o in model.objects))
     )

@@ -29,7 +29,6 @@ import numpy as np
 with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back end prints when absent
     from mujoco import mjx
 
-from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
@@ -47,6 +46,7 @@ from catgrasp_jax.sim.trial import (
     lock_targets,
     make_schedule,
     merge_results,
+    open_controls,
     step_controls,
     worst_of_worlds,
 )
@@ -149,7 +149,7 @@ def _build_trial_function(setup: TrialSetup, config: TrialConfig, quality: Quali
         com = d.xipos[setup.object_body]
         eps = epsilon_quality(pos, inward, mask, com, fields["max_radius"], options=quality)
         finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
-        lock = lock_targets(setup, d.qpos, xp=jnp)
+        lock = lock_targets(setup, d.qpos, fingers, xp=jnp)
         d = rollout(m, d, jax.tree_util.tree_map(lambda x: x[close:carried], inputs), *args, lock)
         # The closed grasp's contacts go back too, for the host's exact small epsilons.
         return d, (qpos, d.qpos, depth0, eps, count, finite, lock), (pos, inward, mask, com)
@@ -194,10 +194,10 @@ def _placed(setup: TrialSetup, model, hand7, obj7, spread, fields):
 def open_hand_data(setup: TrialSetup, d, hand7: jax.Array, obj7: jax.Array, spread: jax.Array):
     """Step 1 of the trial on fresh MJX data ``d`` (either implementation): the palm (7,) and the
     object (7,) placed, their mocap targets (the palm's and the object anchor's) set, the fingers open
-    at ``spread`` [rad] and their servos commanded there (distal at its coupling offset)."""
+    at ``spread`` [rad] and their servos commanded there (``trial.open_controls``)."""
     mocap_pos = d.mocap_pos.at[setup.mocap].set(hand7[:3]).at[setup.anchor_mocap].set(obj7[:3])
     mocap_quat = d.mocap_quat.at[setup.mocap].set(hand7[3:]).at[setup.anchor_mocap].set(obj7[3:])
-    ctrl0 = jnp.zeros(setup.model.nu).at[0].set(spread).at[4:7].set(BARRETT.distal_offset)
+    ctrl0 = jnp.zeros(setup.model.nu).at[:].set(open_controls(setup, spread, jnp))
     qpos = initial_qpos(setup, hand7, obj7, spread)
     return d.replace(qpos=qpos, mocap_pos=mocap_pos, mocap_quat=mocap_quat, ctrl=ctrl0)
 

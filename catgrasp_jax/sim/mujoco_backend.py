@@ -24,7 +24,6 @@ import numpy as np
 from mujoco import rollout
 from tqdm.auto import tqdm
 
-from catgrasp_jax.hand.barrett import BARRETT
 from catgrasp_jax.sim.quality import QualityOptions, exact_small_epsilon
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
@@ -42,6 +41,7 @@ from catgrasp_jax.sim.trial import (
     lock_targets,
     make_schedule,
     merge_results,
+    open_controls,
     padded_batch_size,
     step_controls,
     worst_of_worlds,
@@ -120,9 +120,7 @@ def _set_initial(
     data.mocap_pos[setup.anchor_mocap] = obj7[:3]
     data.mocap_quat[setup.anchor_mocap] = obj7[3:]
     data.eq_active[:] = 1
-    data.ctrl[:] = 0.0
-    data.ctrl[0] = spread
-    data.ctrl[4:7] = BARRETT.distal_offset
+    data.ctrl[:] = open_controls(setup, np.float64(spread))
     mujoco.mj_forward(setup.model, data)
 
 
@@ -359,7 +357,7 @@ def _run_setup(
                 warm[i] = probe.qacc
                 com[i] = probe.xipos[setup.object_body]
             carried = sched.close_steps + sched.lift_steps
-            lock = lock_targets(setup, state_grasp[:, 1 : 1 + m.nq])
+            lock = lock_targets(setup, state_grasp[:, 1 : 1 + m.nq], fg)
             ctrl_b = _controls(setup, sched, h7, o7, sp, sched.close_steps, carried, lock)
             states_b, _ = runner.rollout(
                 m, datas, state_grasp, ctrl_b, control_spec=_CONTROL_SPEC, initial_warmstart=warm
@@ -447,7 +445,7 @@ def run_trial_steps(
                 mujoco.mj_forward(m, d)
                 state["grasp"] = read_contacts(d, _slots(setup))
                 state["com"] = d.xipos[setup.object_body].copy()
-                state["lock"] = lock_targets(setup, d.qpos.copy())
+                state["lock"] = lock_targets(setup, d.qpos.copy(), fg)
             rows = (sched.flex[t], sched.lift[t], sched.accel[t] + extra, sched.hold[t])
             c = step_controls(setup, *rows, h7, o7, sp, setup.obj.mass, fingers=fg, lock=state["lock"])
             d.ctrl[:] = c.ctrl

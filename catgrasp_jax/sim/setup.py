@@ -1,4 +1,4 @@
-"""Grasp setup assembly: table plane, one object resting on it, the Barrett hand, explicit contact pairs.
+"""Grasp setup assembly: table plane, one object resting on it, a hand (default the Barrett), contact pairs.
 
 Physics settings and why (tuned on the default mugs' top and side grasps; the feasibility
 prototype of docs/design.md found the same):
@@ -53,7 +53,8 @@ import numpy as np
 
 from catgrasp_jax.compiled import Compiled
 from catgrasp_jax.errors import CatgraspInputError
-from catgrasp_jax.hand.barrett import BARRETT, BarrettDims, HandNames, add_barrett
+from catgrasp_jax.hand.base import Hand, HandNames
+from catgrasp_jax.hand.registry import get_hand
 from catgrasp_jax.objects.base import GraspObject
 
 __all__ = [
@@ -103,12 +104,13 @@ class TrialSetup:
     Attributes:
       model: the C MuJoCo model (``mjx.put_model`` makes the MJX one).
       obj: the object in the setup.
-      hand: names of the hand's elements.
+      hand: the hand's description (``hand.base.Hand``): the trial reads its closing program, open
+        pose, pre-shape and limits from it. names: its elements' names in the model.
       palm_qpos, object_qpos: first qpos address of the palm's and the object's free joints.
       object_body, palm_body, mocap: ids. anchor_mocap: mocap id of the object's anchor; hold_eq: the
         weld that holds the object at its anchor while the fingers close (GraspIt's static object).
       hand_geoms, object_geoms: geom ids. table_geom: id.
-      finger_qpos: qpos addresses of (spread1, spread2, prox1, prox2, prox3, dist1, dist2, dist3).
+      finger_qpos: qpos addresses of the hand's finger joints (``names.joints``, the description's order).
       max_radius: the object's largest centre-of-mass-to-surface distance [m] (epsilon's torque scale).
       compiled: what the back ends compiled for this setup (jitted trials, open-hand shapes), built on
         first use and kept with it (``catgrasp_jax.compiled``).
@@ -116,7 +118,8 @@ class TrialSetup:
 
     model: mujoco.MjModel
     obj: GraspObject
-    hand: HandNames
+    hand: Hand
+    names: HandNames
     physics: PhysicsConfig
     palm_qpos: int
     object_qpos: int
@@ -185,9 +188,10 @@ def _add_object(spec: mujoco.MjSpec, obj: GraspObject) -> list[str]:
 
 
 def setup_spec(
-    obj: GraspObject, physics: PhysicsConfig = PhysicsConfig(), dims: BarrettDims = BARRETT
+    obj: GraspObject, physics: PhysicsConfig = PhysicsConfig(), hand: Hand | str | None = None
 ) -> tuple[mujoco.MjSpec, HandNames, list[str]]:
-    """The setup as an editable ``MjSpec`` (hand, object, table, pairs, options)."""
+    """The setup as an editable ``MjSpec`` (hand, object, table, pairs, options); ``hand``: a
+    ``Hand`` or a registered hand's name (default: the Barrett)."""
     spec = mujoco.MjSpec()
     spec.modelname = f"grasp_{obj.name}"
     spec.compiler.degree = False
@@ -213,7 +217,7 @@ def setup_spec(
         rgba=[0.6, 0.6, 0.6, 1],
     )
     spec.worldbody.add_light(name="light", pos=[0, 0, 1.5], dir=[0, 0, -1])
-    hand = add_barrett(spec, dims=dims)
+    hand = get_hand(hand).add_to(spec)
     object_geoms = _add_object(spec, obj)
     mu_h, mu_t, tors = physics.hand_friction, physics.table_friction, physics.torsional_friction
     for g in hand.collision_geoms:
@@ -233,19 +237,24 @@ def setup_spec(
     return spec, hand, object_geoms
 
 
-def build_setup(obj: GraspObject, physics: PhysicsConfig = PhysicsConfig(), dims: BarrettDims = BARRETT) -> TrialSetup:
-    """Compile the grasp setup for ``obj`` (resting at the world origin, upright)."""
-    spec, hand, object_geoms = setup_spec(obj, physics, dims)
+def build_setup(
+    obj: GraspObject, physics: PhysicsConfig = PhysicsConfig(), hand: Hand | str | None = None
+) -> TrialSetup:
+    """Compile the grasp setup for ``obj`` (resting at the world origin, upright) with ``hand`` (a
+    ``Hand`` or a registered hand's name; default: the Barrett)."""
+    description = get_hand(hand)
+    spec, hand, object_geoms = setup_spec(obj, physics, description)
     model = spec.compile()
 
     def jadr(name: str) -> int:
         return int(model.jnt_qposadr[model.joint(name).id])
 
-    fingers = [*hand.spread_joints, *hand.proximal_joints, *hand.distal_joints]
+    fingers = list(hand.joints)
     return TrialSetup(
         model=model,
         obj=obj,
-        hand=hand,
+        hand=description,
+        names=hand,
         physics=physics,
         palm_qpos=jadr(hand.free_joint),
         object_qpos=jadr("object_root"),

@@ -68,7 +68,6 @@ from catgrasp_jax.geometry import (
     quaternion_multiply,
     quaternion_rotate,
 )
-from catgrasp_jax.hand.barrett import BARRETT, coupled_distal, servo_table
 from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
 from catgrasp_jax.sim.setup import TrialSetup
 
@@ -98,6 +97,7 @@ __all__ = [
     "hand_penetration",
     "initial_qpos",
     "lock_targets",
+    "open_controls",
     "split_by_topology",
     "step_controls",
     "make_schedule",
@@ -145,8 +145,9 @@ class Schedule(NamedTuple):
     """Per-step inputs shared by both back ends (T = steps of one world's trial, W = its worlds).
 
     Attributes:
-      flex: (T,) motor command [rad] of a closing finger (GraspIt!'s DOF value: the proximal target,
-        the distal target is ``coupled_distal`` of it; each trial scales it by its finger shares,
+      flex: (T,) the motor command of a closing finger (GraspIt!'s DOF value), 0 to the hand's
+        ``close_max``; the driven targets are the hand's ``drive`` of it (the Barrett: the proximal
+        target, and the distal ``coupled_distal`` of it); each trial scales it by its finger shares,
         ``step_controls``). lift: (T,) mocap height offset [m].
       accel: (T, 3) the disturbance per unit of the object's mass [m/s^2] shared by every world (world
         frame; the force on its centre of mass is ``accel x mass``, ``step_controls``): the six pulses
@@ -191,7 +192,7 @@ def make_schedule(setup: TrialSetup, config: TrialConfig = TrialConfig()) -> Sch
     def n(t: float) -> int:
         return int(round(t / dt))
 
-    fmax = BARRETT.flex_max
+    fmax = setup.hand.close_max
     parallel = config.disturbances == "parallel"
     disturb = n(config.disturb_time) * (1 if parallel else 6)
     flex = [np.linspace(0.0, fmax, n(config.close_time)), np.full(n(config.settle_time), fmax)]
@@ -240,15 +241,24 @@ class StepControls(NamedTuple):
     eq_active: np.ndarray
 
 
-def lock_targets(setup: TrialSetup, qpos, xp=np):
-    """The finger servos' targets once the hand has closed (the worm drives hold), (..., 6) [rad]:
-    each proximal and distal joint where it is in ``qpos`` (..., nq) plus its servo's torque limit over
-    its gain, so that the servo keeps squeezing at its limit where the joint stalled and resists any
-    further closing with its full stiffness (``hand.barrett``); clipped to the targets' range.
+def lock_targets(setup: TrialSetup, qpos, fingers=None, xp=np):
+    """The driven servos' targets once the hand has closed (its drives hold), (..., D): the hand's
+    ``lock`` of its finger joints in ``qpos`` (..., nq) (the Barrett: each proximal and distal joint
+    where it stalled plus its servo's torque limit over its gain, so that it keeps squeezing at its
+    limit and resists further closing with its full stiffness; ``hand.barrett``); a finger whose
+    share ``fingers`` (..., F) is 0 never closed and keeps its open target.
     ``xp``: ``numpy`` or ``jax.numpy``."""
-    table = servo_table(BARRETT)[1:]
-    q = qpos[..., setup.finger_qpos[2:8]]
-    return xp.clip(q + table[:, 1] / table[:, 0], table[:, 2], table[:, 3]).astype(qpos.dtype)
+    return setup.hand.lock(qpos[..., setup.finger_qpos], None if fingers is None else xp.asarray(fingers), xp)
+
+
+def open_controls(setup: TrialSetup, spread, xp=np):
+    """The servo targets at placement (..., nu): the pre-shape at ``spread`` (...) and the driven
+    servos at the motor command 0 (the open hand; the Barrett's distal servos at their coupling
+    offset). ``xp``: ``numpy`` or ``jax.numpy``."""
+    hand = setup.hand
+    spread = xp.asarray(spread)
+    preshape = spread[..., None][..., : len(hand.preshape_names)]
+    return xp.concatenate([hand.preshape_controls(preshape, xp), hand.drive(xp.zeros_like(spread), None, xp)], axis=-1)
 
 
 def step_controls(
@@ -269,11 +279,12 @@ def step_controls(
 
     Args:
       flex (...), lift (...), accel (..., 3) [m/s^2], hold (...): ``Schedule`` rows.
-      hand7 (..., 7), obj7 (..., 7): the palm's and the object's placements; spread (...) [rad]; mass
-        [kg] of the object (scalar or (...)); fingers (..., 3): the share of the motor command each
-        finger gets (None: all close; 0: the finger stays open, for the negative controls).
-      lock: None while the hand closes (the servos follow the motor commands ``flex``), else the
-        finger targets (..., 6) of ``lock_targets``.
+      hand7 (..., 7), obj7 (..., 7): the palm's and the object's placements; spread (...) [rad]: the
+        pre-shape (ignored by a hand without one); mass [kg] of the object (scalar or (...));
+        fingers (..., F): the share of the motor command each finger gets (None: all close; 0: the
+        finger stays open, for the negative controls).
+      lock: None while the hand closes (the driven servos follow the hand's ``drive`` of the motor
+        command ``flex``), else the driven targets (..., D) of ``lock_targets``.
     Leading axes broadcast (the C path passes (N, 1, ...) inputs against (T, ...) rows).
     """
     m = setup.model
@@ -281,13 +292,15 @@ def step_controls(
     hand7, obj7, spread = xp.asarray(hand7), xp.asarray(obj7), xp.asarray(spread)
     batch = xp.broadcast_shapes(lift.shape, hand7.shape[:-1], spread.shape)
     dtype = hand7.dtype
+    hand = setup.hand
+    pre = len(hand.preshape_names)
     if lock is None:
-        motor = flex[..., None] * (1.0 if fingers is None else xp.asarray(fingers, dtype))
-        targets = xp.concatenate([motor, coupled_distal(motor)], axis=-1)
+        targets = hand.drive(flex, None if fingers is None else xp.asarray(fingers, dtype), xp)
     else:
         targets = xp.asarray(lock)
-    targets = xp.broadcast_to(targets, batch + (6,)).astype(dtype)
-    ctrl = xp.concatenate([xp.broadcast_to(spread, batch)[..., None].astype(dtype), targets], axis=-1)
+    targets = xp.broadcast_to(targets, batch + (m.nu - pre,)).astype(dtype)
+    preshape = xp.broadcast_to(spread, batch)[..., None].astype(dtype)[..., :pre]
+    ctrl = xp.concatenate([hand.preshape_controls(preshape, xp), targets], axis=-1)
     up = xp.stack([xp.zeros_like(lift), xp.zeros_like(lift), lift], axis=-1)
     palm, anchor = (
         (xp.arange(m.nmocap) == k).astype(dtype)[:, None] for k in (setup.mocap, setup.anchor_mocap)
@@ -321,14 +334,13 @@ def pose_to_qpos7_numpy(pose: np.ndarray) -> np.ndarray:
 
 
 def initial_qpos(setup: TrialSetup, hand7: jax.Array, object7: jax.Array, spread: jax.Array) -> jax.Array:
-    """Full qpos (nq,) for one trial: palm free joint, open fingers at ``spread`` [rad], object."""
+    """Full qpos (nq,) for one trial: palm free joint, the hand's open pose at its pre-shape ``spread``
+    [rad] (``Hand.open_joints``), object."""
     qpos = jnp.asarray(setup.model.qpos0, dtype=hand7.dtype)
     qpos = qpos.at[setup.palm_qpos : setup.palm_qpos + 7].set(hand7)
     qpos = qpos.at[setup.object_qpos : setup.object_qpos + 7].set(object7)
-    f = setup.finger_qpos
-    qpos = qpos.at[f[0]].set(spread).at[f[1]].set(spread)
-    qpos = qpos.at[f[2:5]].set(0.0).at[f[5:8]].set(BARRETT.distal_offset)
-    return qpos
+    preshape = jnp.reshape(jnp.asarray(spread, qpos.dtype), (1,))[: len(setup.hand.preshape_names)]
+    return qpos.at[setup.finger_qpos].set(setup.hand.open_joints(preshape, jnp).astype(qpos.dtype))
 
 
 class TrialResult(NamedTuple):
@@ -658,8 +670,9 @@ def batch_inputs(
     config: TrialConfig,
     fingers: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Validate and broadcast trial inputs: hand qpos7 (N, 7), object qpos7 (N, 7), spread (N,) and
-    finger shares (N, 3) in [0, 1] (default: every finger closes; ``step_controls``)."""
+    """Validate and broadcast trial inputs: hand qpos7 (N, 7), object qpos7 (N, 7), spread (N,) (the
+    hand's pre-shape, within its range; 0 for a hand without one) and finger shares (N, F) in [0, 1]
+    (default: every finger closes; ``step_controls``)."""
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim == 1:
         poses = poses[None]
@@ -674,12 +687,15 @@ def batch_inputs(
     else:
         obj7 = pose_to_qpos7_numpy(np.broadcast_to(np.asarray(object_poses, dtype=np.float64), (n, 6)))
     spread = np.broadcast_to(np.asarray(0.0 if spread is None else spread, dtype=np.float64), (n,))
-    if np.any((spread < 0) | (spread > BARRETT.spread_max)):
-        raise CatgraspInputError(f"spread must lie in [0, pi] rad; got {spread.min()}..{spread.max()}")
-    shares = np.ones((n, 3)) if fingers is None else np.asarray(fingers, dtype=np.float64)
-    if shares.shape not in ((3,), (n, 3)) or not np.all((shares >= 0.0) & (shares <= 1.0)):
-        raise CatgraspInputError(f"fingers must be (3,) or (N, 3) shares in [0, 1]; got shape {shares.shape}")
-    return hand7, obj7, np.array(spread), np.array(np.broadcast_to(shares, (n, 3)))
+    setup.hand.check_preshape(spread)
+    count = setup.hand.fingers
+    shares = np.ones((n, count)) if fingers is None else np.asarray(fingers, dtype=np.float64)
+    if shares.shape not in ((count,), (n, count)) or not np.all((shares >= 0.0) & (shares <= 1.0)):
+        raise CatgraspInputError(
+            f"fingers must be ({count},) or (N, {count}) shares in [0, 1] (the {setup.hand.name} hand); "
+            f"got shape {shares.shape}"
+        )
+    return hand7, obj7, np.array(spread), np.array(np.broadcast_to(shares, (n, count)))
 
 
 @functools.partial(jax.jit, static_argnames=("options",))

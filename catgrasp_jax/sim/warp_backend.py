@@ -275,7 +275,7 @@ def _build_functions(setup: TrialSetup, config: TrialConfig, quality: QualityOpt
             batch_size=min(n, EPSILON_CHUNK),
         )
         finite = jnp.all(jnp.isfinite(d.qpos), axis=1) & jnp.all(jnp.isfinite(d.qvel), axis=1)
-        lock = lock_targets(setup, d.qpos, xp=jnp)
+        lock = lock_targets(setup, d.qpos, fingers, xp=jnp)
         d = rollout(mx, fields, d, slice(close, carried), *args, lock)
         qpos_carried = d.qpos
         end = rollout(mx, fields, d, slice(carried, None), *args, lock)

@@ -18,12 +18,9 @@ from catgrasp_jax.geometry import euler_to_matrix
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.sim.setup import TrialSetup, build_setup
-from catgrasp_jax.training.tasks import CATEGORY_TASKS
+from catgrasp_jax.training.tasks import hand_tasks
 
 __all__ = ["NegativeControl", "negative_controls", "probe_poses"]
-
-#: How far the open hand reaches from its palm: fingers (0.125 m) and their knuckles' offset (0.05 m).
-HAND_REACH = 0.175
 
 
 def probe_poses(obj: GraspObject, n: int = 32, seed: int = 0) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -95,17 +92,20 @@ def negative_controls(category: str, setup: TrialSetup | None = None, seed: int 
 
     * ``open``: the hand at the task's seed and at 7 poses drawn in its region, the fingers never close;
     * ``5cm``: the seed and 3 region poses moved straight back along the approach until the open hand's
-      reach (``HAND_REACH``) ends 5 cm short of the object, fingers closing;
+      reach (``Hand.reach``) ends 5 cm short of the object, fingers closing;
     * ``air``: the hand closing on air, 0.4 m beside the object, at the seed's height and orientation;
     * ``one_finger``: the seed and 3 region poses moved back 5 cm along the approach, so that only
-      fingertips reach the object, and only finger 3 closes.
+      fingertips reach the object, and only the last finger closes (the Barrett's thumb).
+
+    The tasks and the hand are the setup's hand's (``training.tasks.hand_tasks``; default the Barrett).
     """
     setup = setup or build_setup(default_set(category)[0])
+    hand = setup.hand
     obj = setup.obj
     lo, hi = obj.mesh.bounds
     extent = float(np.max(np.abs(np.concatenate([lo[:2], hi[:2]]))))
     out = []
-    for task, rule in CATEGORY_TASKS[category].items():
+    for task, rule in hand_tasks(hand.name)[category].items():
         rng = np.random.default_rng([seed, 4242, len(out)])
         poses, spreads = rule.sample(obj, 8, rng)
         approach = euler_to_matrix(poses[:, 3:], np)[:, :, 2]  # the palm's +z, world (8, 3)
@@ -115,23 +115,25 @@ def negative_controls(category: str, setup: TrialSetup | None = None, seed: int 
 
         # Back along the approach: its component toward the object's axis shrinks the gap by |a_h|.
         gap = np.linalg.norm(poses[:, :2], axis=1) - extent  # palm-to-footprint distance, horizontally
-        far = extent + HAND_REACH + 0.05
+        far = extent + hand.reach + 0.05
         off = np.where(np.abs(approach[:, 2]) > 0.7, 0.0, np.maximum(far - extent - gap, 0.0))
         five = back(poses, approach, off[:, None])
         top = np.abs(approach[:, 2]) > 0.7  # approaching from above: move sideways instead
-        five[top, 0] += extent + 0.07 + 0.05  # the open hand's half span 0.07 m, then 5 cm
+        five[top, 0] += extent + hand.half_span + 0.05  # the open hand's half span, then 5 cm
         air = poses[:2].copy()
         air[:, 0] += 0.4
         one = back(poses[:4], approach[:4], 0.05)
         base = f"{category}/{task}"
 
-        def shares(n, closing=(1.0, 1.0, 1.0)):
-            return np.tile(closing, (n, 1))
+        def shares(n, closing=None):
+            return np.tile(np.ones(hand.fingers) if closing is None else closing, (n, 1))
+
+        last = np.eye(hand.fingers)[-1]
 
         out += [
-            NegativeControl(f"{base}/open", setup, poses, spreads, shares(8, (0.0, 0.0, 0.0))),
+            NegativeControl(f"{base}/open", setup, poses, spreads, shares(8, np.zeros(hand.fingers))),
             NegativeControl(f"{base}/5cm", setup, five[:4], spreads[:4], shares(4)),
             NegativeControl(f"{base}/air", setup, air, spreads[:2], shares(2)),
-            NegativeControl(f"{base}/one_finger", setup, one, spreads[:4], shares(4, (0.0, 0.0, 1.0))),
+            NegativeControl(f"{base}/one_finger", setup, one, spreads[:4], shares(4, last)),
         ]
     return out

@@ -246,6 +246,17 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _known_hand(name: str, where: str) -> str:
+    """``name`` if it is a registered hand (or an alias of one), else a one-line input error."""
+    from catgrasp_jax.hand.registry import get_hand
+
+    try:
+        get_hand(name)
+    except CatgraspInputError as err:
+        raise CatgraspInputError(f"{where}: {err}") from None
+    return name
+
+
 def _need(d: dict, key: str, where: str):
     if key not in d:
         raise CatgraspInputError(f"{where}: missing field {key!r} (a truncated or hand-edited store?)")
@@ -343,7 +354,7 @@ def load_model(path: str | Path) -> CategoryModel:
         clouds=clouds,
         demonstrations=demos,
         objective=dict(_need(meta, "objective", str(meta_path))),
-        hand=meta.get("hand", "barrett_bh8_282"),
+        hand=_known_hand(meta.get("hand", "barrett_bh8_282"), str(meta_path)),
         tasks=tuple(meta.get("tasks", [])),
         info=dict(meta.get("info", {})),
     )

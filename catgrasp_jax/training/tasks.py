@@ -15,6 +15,19 @@ R = Rz Ry Rx); the palm approaches along its +z.
   the palm 4 cm above the grip's top, the region 2-6 cm above it and from the grip's centre 7 cm
   toward the head.
 
+A parallel-jaw gripper (``hand.registry``: the Franka Hand) has rules of its own (``hand_tasks``),
+its pads' centre ``Hand.tcp`` ahead of the palm, closing along the palm's y axis:
+
+* mug / top: pinch the rim wall opposite the handle from above (R = Rz(pi/2) Rx(pi): the fingers
+  close radially), the pads' lower 2 cm over the rim;
+* mug / side: around the body from the side opposite the handle, the pads' centre on the axis, at
+  55 % of the height (where the body fits the stroke; wider mugs fail, as they would);
+* mug / handle: pinch the handle from its side (approach -x), the pads' centre 1 cm inside its
+  outer edge, at its mid height;
+* bottle / side: around the body, the pads' centre on the axis, at 40 % of the body height;
+* hammer / use, knife / use: from above across the grip, the pads' centre at the grip's axis, 3 cm
+  from its centre toward the head.
+
 ``TaskRule.sample`` draws candidate poses uniformly in the search region around the seed.
 
 A category of the user's own (``catgrasp train --meshes ... --tasks tasks.json``) states its seeds the
@@ -38,7 +51,7 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.json_file import read_json
 from catgrasp_jax.objects.base import GraspObject
 
-__all__ = ["CATEGORY_TASKS", "BoxSeed", "TaskRule", "load_tasks", "task_rule"]
+__all__ = ["CATEGORY_TASKS", "GRIPPER_TASKS", "BoxSeed", "TaskRule", "hand_tasks", "load_tasks", "task_rule"]
 
 TOP_CLEARANCE = 0.117
 TOOL_PALM_GAP = 0.04  # the tools' seed: palm this far above the grip's top [m]
@@ -69,7 +82,8 @@ class BoxSeed:
 class TaskRule:
     """A task's seed pose and search region (half-widths per DOF: m, m, m, rad, rad, rad).
 
-    ``box_seed`` (a user's category) replaces the built-in seed rules of the default categories.
+    ``box_seed`` (a user's category) replaces the built-in seed rules of the default categories;
+    ``hand``: the registered hand the seed is for (the Barrett's rules, or a gripper's).
     """
 
     category: str
@@ -77,11 +91,14 @@ class TaskRule:
     half_width: tuple[float, float, float, float, float, float]
     spreads: tuple[float, ...] = (0.0,)
     box_seed: BoxSeed | None = None
+    hand: str = "barrett"
 
     def seed(self, obj: GraspObject) -> np.ndarray:
         """The seed pose (6,) for ``obj`` in its object frame."""
         if self.box_seed is not None:
             return self.box_seed.pose(obj)
+        if self.hand != "barrett":
+            return self._gripper_seed(obj)
         lo, hi = obj.mesh.bounds
         h = float(hi[2])
         r = 0.5 * float(min(hi[0] - lo[0], hi[1] - lo[1]))
@@ -105,12 +122,34 @@ class TaskRule:
             return np.array([float(grip.pos[0]) + 0.03, 0.0, top + TOOL_PALM_GAP, np.pi, 0.0, 0.0])
         raise CatgraspInputError(f"no seed rule for task {self.task!r} of {self.category!r}")
 
+    def _gripper_seed(self, obj: GraspObject) -> np.ndarray:
+        """A parallel-jaw gripper's seed (module docstring): its pads' centre ``tcp`` ahead of the palm."""
+        from catgrasp_jax.hand.registry import get_hand
+
+        depth = float(get_hand(self.hand).tcp[2])
+        lo, hi = obj.mesh.bounds
+        h = float(hi[2])
+        r = float(obj.params.get("radius", 0.5 * min(hi[0] - lo[0], hi[1] - lo[1])))
+        key = (self.category, self.task)
+        if key == ("mug", "top"):
+            wall = float(obj.params.get("wall", 0.006))
+            return np.array([-(r - 0.5 * wall), 0.0, h + depth - 0.01, np.pi, 0.0, 0.5 * np.pi])
+        if key in (("mug", "side"), ("bottle", "side")):
+            height = 0.55 * h if self.category == "mug" else 0.4 * obj.params.get("body_height", h)
+            return np.array([-depth, 0.0, height, 0.0, np.pi / 2, 0.0])
+        if key == ("mug", "handle"):
+            return np.array([float(hi[0]) - 0.01 + depth, 0.0, 0.5 * h, 0.0, np.pi / 2, np.pi])
+        if self.category in ("hammer", "knife") and self.task == "use":
+            grip = obj.primitives[1]
+            return np.array([float(grip.pos[0]) + 0.03, 0.0, float(grip.pos[2]) + depth, np.pi, 0.0, 0.0])
+        raise CatgraspInputError(f"no seed rule for task {self.task!r} of {self.category!r} with the {self.hand} hand")
+
     def sample(self, obj: GraspObject, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """``n`` candidate poses (n, 6) around the seed (the first is the seed) and spreads (n,)."""
         seed = self.seed(obj)
         poses = seed + rng.uniform(-1.0, 1.0, size=(n, 6)) * np.asarray(self.half_width)
         poses[0] = seed
-        if self.task == "top" and self.box_seed is None:
+        if self.task == "top" and self.box_seed is None and self.hand == "barrett":
             poses[:, 2] = np.maximum(poses[:, 2], TOP_CLEARANCE - 0.002)
         spreads = rng.choice(np.asarray(self.spreads), size=n)
         spreads[0] = self.spreads[0]
@@ -129,11 +168,39 @@ CATEGORY_TASKS: dict[str, dict[str, TaskRule]] = {
 }
 
 
-def task_rule(category: str, task: str) -> TaskRule:
-    """The rule of ``task`` for ``category`` (clear error for unknown ones)."""
-    if category not in CATEGORY_TASKS:
-        raise CatgraspInputError(f"no tasks for category {category!r}; known: {sorted(CATEGORY_TASKS)}")
-    tasks = CATEGORY_TASKS[category]
+#: A parallel-jaw gripper's rules (module docstring): the regions of the Barrett's, the spread 0.
+GRIPPER_TASKS: dict[str, dict[str, tuple[float, ...]]] = {
+    "mug": {
+        "top": (0.004, 0.01, 0.01, 0.12, 0.12, 0.3),
+        "side": (0.01, 0.008, 0.015, 0.1, 0.1, 0.25),
+        "handle": (0.008, 0.006, 0.012, 0.1, 0.1, 0.25),
+    },
+    "bottle": {"side": (0.01, 0.008, 0.02, 0.1, 0.1, 0.25)},
+    "hammer": {"use": (0.04, 0.006, 0.01, 0.1, 0.1, 0.3)},
+    "knife": {"use": (0.04, 0.005, 0.01, 0.1, 0.1, 0.3)},
+}
+
+
+def hand_tasks(hand: str | None = None) -> dict[str, dict[str, TaskRule]]:
+    """Every default category's task rules for ``hand`` (a registered hand's name; None or an alias
+    of the Barrett: ``CATEGORY_TASKS``)."""
+    from catgrasp_jax.hand.registry import get_hand
+
+    name = get_hand(hand).name
+    if name == "barrett":
+        return CATEGORY_TASKS
+    return {
+        category: {task: TaskRule(category, task, half, (0.0,), None, name) for task, half in tasks.items()}
+        for category, tasks in GRIPPER_TASKS.items()
+    }
+
+
+def task_rule(category: str, task: str, hand: str | None = None) -> TaskRule:
+    """The rule of ``task`` for ``category`` with ``hand`` (default the Barrett; clear error for unknown ones)."""
+    rules = hand_tasks(hand)
+    if category not in rules:
+        raise CatgraspInputError(f"no tasks for category {category!r}; known: {sorted(rules)}")
+    tasks = rules[category]
     if task not in tasks:
         raise CatgraspInputError(f"unknown task {task!r} for {category!r}; choose one of {sorted(tasks)}")
     return tasks[task]
