@@ -389,6 +389,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             report=report,
             tasks=tasks,
+            hand=args.hand,
         )
         if not model.demonstrations:
             raise CatgraspInputError(
@@ -737,6 +738,12 @@ def _train_parser(sub) -> None:
     train.add_argument("--demos", help="JSON file of demonstrations to use instead of the search")
     train.add_argument("--samples", type=int, default=32, help="trials per task in the search (default: 32)")
     train.add_argument("--backend", default="auto", choices=BACKENDS, help="trial back end")
+    train.add_argument(
+        "--hand",
+        default="barrett",
+        choices=("barrett", "franka"),
+        help="the hand whose grasps are demonstrated and planned (default: barrett, the paper's BH8-282)",
+    )
     _add_common_options(
         train,
         (None, "output directory"),

@@ -67,6 +67,10 @@ def test_every_registered_hand_is_described_consistently(hand_setup):
     driven = model.actuator_ctrlrange[pre:]
     assert np.all(locked >= driven[:, 0] - 1e-6) and np.all(locked <= driven[:, 1] + 1e-6)
     assert np.allclose(hand.palm_in_flange[3], [0, 0, 0, 1]) and hand.tcp.shape == (3,)
+    command = hand.command(np.zeros(max(pre, 1)))  # the robot answer's hand command
+    assert command["name"] == hand.name and command["fingers"] == hand.fingers
+    assert command["close_command"] == hand.close_max and command["force_limit"] == hand.force_limit
+    assert set(hand.preshape_names) <= set(command)
 
 
 def test_every_hand_closes_on_a_box_and_holds_it_and_its_negative_controls_fail(hand_setup):
@@ -112,3 +116,22 @@ def test_the_default_hand_is_the_barrett_and_unknown_or_bad_inputs_are_refused(b
         run_trials(gripper, _side("franka"), fingers=np.ones(3), backend="mujoco")
     with pytest.raises(CatgraspInputError, match="spread must lie in"):
         run_trials(build_setup(box), _side("barrett"), spread=4.0, backend="mujoco")
+
+
+def test_a_model_names_its_hand_and_an_unknown_one_is_refused_on_load(tmp_path):
+    import json
+
+    from catgrasp_jax.data import default_model
+    from catgrasp_jax.sim.category import simulated
+    from catgrasp_jax.training.store import load_model, save_model
+
+    model = default_model("bottle")
+    assert get_hand(model.hand) is DEFAULT_HAND  # the shipped models name the Barrett as before the registry
+    assert simulated(model).setups[0].hand is DEFAULT_HAND
+    path = tmp_path / "bottle"
+    save_model(model, path)
+    meta = json.loads((path / "model.json").read_text())
+    meta["hand"] = "shadow_hand"
+    (path / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(CatgraspInputError, match="unknown hand 'shadow_hand'"):
+        load_model(path)

@@ -32,6 +32,31 @@ def test_task_rules_cover_the_papers_tasks():
         task_rule("teapot", "top")
 
 
+def test_a_grippers_task_rules_pinch_the_rim_and_straddle_what_fits_its_stroke():
+    from catgrasp_jax.geometry import euler_to_matrix
+    from catgrasp_jax.hand import get_hand
+    from catgrasp_jax.training.tasks import hand_tasks
+
+    franka = get_hand("franka")
+    rules = hand_tasks("franka")
+    assert {c: set(t) for c, t in rules.items()} == {c: set(t) for c, t in CATEGORY_TASKS.items()}
+    assert hand_tasks("barrett_bh8_282") is CATEGORY_TASKS  # the Barrett's rules under its old name too
+    mug = make_object("mug", 0)
+    top = task_rule("mug", "top", "franka").seed(mug)
+    rot = euler_to_matrix(top[3:], np)
+    np.testing.assert_allclose(rot[:, 2], [0, 0, -1], atol=1e-12)  # approaching straight down
+    np.testing.assert_allclose(np.abs(rot[:, 1]), [1, 0, 0], atol=1e-12)  # the fingers close radially
+    lo, hi = mug.mesh.bounds
+    assert top[0] < 0 and abs(-top[0] - mug.params["radius"]) < 0.005  # over the wall opposite the handle
+    assert top[2] - franka.tcp[2] < hi[2] < top[2] - franka.tcp[2] + franka.finger_length  # the pads over the rim
+    poses, spreads = rules["mug"]["side"].sample(mug, 10, np.random.default_rng(0))
+    assert np.all(spreads == 0.0)  # no pre-shape
+    narrow = make_object("bottle", 0)
+    side = task_rule("bottle", "side", "franka").seed(narrow)
+    if max(-narrow.mesh.bounds[0][1], narrow.mesh.bounds[1][1]) <= franka.half_stroke - 0.003:
+        assert side[0] == pytest.approx(-franka.tcp[2])  # the pads' centre on the axis
+
+
 def test_found_demonstration_is_stable_in_the_reference(mug_scene):
     (demo,) = find_demonstrations(
         [mug_scene], [(0, task_rule("mug", "side"))], samples=12, refine=4, config=QUICK, backend="mujoco"

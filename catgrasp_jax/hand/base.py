@@ -146,9 +146,27 @@ class Hand(abc.ABC):
         stand the hand this much plus 5 cm off the object)."""
 
     @property
+    def finger_length(self) -> float:
+        """How far a parallel gripper's fingertips stand ahead of its palm frame [m] (0 for other hands)."""
+        return 0.0
+
+    @property
+    def half_stroke(self) -> float:
+        """A parallel gripper's open pads' distance from its centre line [m] (0 for other hands)."""
+        return 0.0
+
+    @property
     @abc.abstractmethod
     def half_span(self) -> float:
         """The open hand's half width across the approach [m]."""
+
+    @property
+    def soft_pads(self) -> tuple[int, float] | None:
+        """``(condim, torsional friction [m])`` of its pads' contacts with the object, or None: the
+        physics' (``PhysicsConfig.hand_condim``, ``torsional_friction``). A parallel gripper's flat
+        pads resist a turn about the line between them only by torsional friction (a soft-finger
+        contact), which condim 3 leaves out."""
+        return None
 
     @property
     def force_unit(self) -> str:

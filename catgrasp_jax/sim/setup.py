@@ -217,15 +217,17 @@ def setup_spec(
         rgba=[0.6, 0.6, 0.6, 1],
     )
     spec.worldbody.add_light(name="light", pos=[0, 0, 1.5], dir=[0, 0, -1])
-    hand = get_hand(hand).add_to(spec)
+    description = get_hand(hand)
+    hand = description.add_to(spec)
     object_geoms = _add_object(spec, obj)
-    mu_h, mu_t, tors = physics.hand_friction, physics.table_friction, physics.torsional_friction
+    mu_h, mu_t = physics.hand_friction, physics.table_friction
+    condim, tors = description.soft_pads or (physics.hand_condim, physics.torsional_friction)
     for g in hand.collision_geoms:
         for o in object_geoms:
             spec.add_pair(
                 geomname1=g,
                 geomname2=o,
-                condim=physics.hand_condim,
+                condim=condim,
                 friction=[mu_h, mu_h, tors, 0.0001, 0.0001],
                 solref=list(physics.hand_solref),
                 solimp=list(physics.hand_solimp),

@@ -20,11 +20,12 @@ its pads' centre ``Hand.tcp`` ahead of the palm, closing along the palm's y axis
 
 * mug / top: pinch the rim wall opposite the handle from above (R = Rz(pi/2) Rx(pi): the fingers
   close radially), the pads' lower 2 cm over the rim;
-* mug / side: around the body from the side opposite the handle, the pads' centre on the axis, at
-  55 % of the height (where the body fits the stroke; wider mugs fail, as they would);
+* mug / side: around the body from the side opposite the handle at 55 % of the height, the pads'
+  centre on the axis, or, on a body too wide for the open pads to clear by 3 mm, the fingertips as
+  deep into its front as its chord (the body taken as a circle of its half width) fits between them;
 * mug / handle: pinch the handle from its side (approach -x), the pads' centre 1 cm inside its
   outer edge, at its mid height;
-* bottle / side: around the body, the pads' centre on the axis, at 40 % of the body height;
+* bottle / side: the same at 40 % of the body height;
 * hammer / use, knife / use: from above across the grip, the pads' centre at the grip's axis, 3 cm
   from its centre toward the head.
 
@@ -126,7 +127,8 @@ class TaskRule:
         """A parallel-jaw gripper's seed (module docstring): its pads' centre ``tcp`` ahead of the palm."""
         from catgrasp_jax.hand.registry import get_hand
 
-        depth = float(get_hand(self.hand).tcp[2])
+        gripper = get_hand(self.hand)
+        depth = float(gripper.tcp[2])
         lo, hi = obj.mesh.bounds
         h = float(hi[2])
         r = float(obj.params.get("radius", 0.5 * min(hi[0] - lo[0], hi[1] - lo[1])))
@@ -136,7 +138,13 @@ class TaskRule:
             return np.array([-(r - 0.5 * wall), 0.0, h + depth - 0.01, np.pi, 0.0, 0.5 * np.pi])
         if key in (("mug", "side"), ("bottle", "side")):
             height = 0.55 * h if self.category == "mug" else 0.4 * obj.params.get("body_height", h)
-            return np.array([-depth, 0.0, height, 0.0, np.pi / 2, 0.0])
+            # the body as a circle of its half width: the open pads (3 mm clear) straddle its axis, or
+            # the fingertips go as deep into its front as its chord fits between them
+            radius, front, clear = max(-float(lo[1]), float(hi[1])), -float(lo[0]), gripper.half_stroke - 0.003
+            if radius <= clear:
+                return np.array([-depth, 0.0, height, 0.0, np.pi / 2, 0.0])
+            deep = radius - np.sqrt(radius**2 - clear**2)
+            return np.array([-(front + gripper.finger_length - deep), 0.0, height, 0.0, np.pi / 2, 0.0])
         if key == ("mug", "handle"):
             return np.array([float(hi[0]) - 0.01 + depth, 0.0, 0.5 * h, 0.0, np.pi / 2, np.pi])
         if self.category in ("hammer", "knife") and self.task == "use":
@@ -172,10 +180,10 @@ CATEGORY_TASKS: dict[str, dict[str, TaskRule]] = {
 GRIPPER_TASKS: dict[str, dict[str, tuple[float, ...]]] = {
     "mug": {
         "top": (0.004, 0.01, 0.01, 0.12, 0.12, 0.3),
-        "side": (0.01, 0.008, 0.015, 0.1, 0.1, 0.25),
+        "side": (0.005, 0.003, 0.015, 0.1, 0.1, 0.15),
         "handle": (0.008, 0.006, 0.012, 0.1, 0.1, 0.25),
     },
-    "bottle": {"side": (0.01, 0.008, 0.02, 0.1, 0.1, 0.25)},
+    "bottle": {"side": (0.005, 0.003, 0.02, 0.1, 0.1, 0.15)},
     "hammer": {"use": (0.04, 0.006, 0.01, 0.1, 0.1, 0.3)},
     "knife": {"use": (0.04, 0.005, 0.01, 0.1, 0.1, 0.3)},
 }

@@ -31,7 +31,7 @@ from catgrasp_jax.training.demonstrations import (
     find_demonstrations,
 )
 from catgrasp_jax.training.store import CategoryModel, Demonstration
-from catgrasp_jax.training.tasks import CATEGORY_TASKS, TaskRule
+from catgrasp_jax.training.tasks import CATEGORY_TASKS, TaskRule, hand_tasks
 
 __all__ = ["CLOUD_POINTS", "load_demonstrations", "train_category"]
 
@@ -81,6 +81,7 @@ def train_category(
     progress: bool = True,
     report: list[str] | None = None,
     tasks: dict[str, TaskRule] | None = None,
+    hand: str | None = None,
 ) -> CategoryModel:
     """The category model of ``category`` trained on ``objects`` (default: its embedded default set).
 
@@ -91,15 +92,20 @@ def train_category(
       samples, refine: trials per task in the search and its refinement. exploration: Eq. 6 grids.
       report: a list that receives one line per (object, task) with no stable demonstration.
       tasks: the task rules of a category of the user's own (``tasks.load_tasks``), with its
-        ``objects`` (e.g. ``objects.import_mesh`` of each mesh); default: the built-in rules.
+        ``objects`` (e.g. ``objects.import_mesh`` of each mesh); default: the built-in rules of ``hand``.
+      hand: a registered hand's name (default the Barrett): the demonstrations are its grasps, the
+        model names it (``CategoryModel.hand``) and plans with it.
     """
+    from catgrasp_jax.hand.registry import get_hand
+
+    hand_name = get_hand(hand).name
     if tasks is None:
         if category not in CATEGORY_TASKS:
             raise CatgraspInputError(
                 f"no built-in tasks for category {category!r} (known: {sorted(CATEGORY_TASKS)}); give its tasks "
                 "(a tasks JSON: training.tasks.load_tasks)"
             )
-        tasks = CATEGORY_TASKS[category]
+        tasks = hand_tasks(hand_name)[category]
     if objects is None and category not in CATEGORY_TASKS:
         raise CatgraspInputError(f"category {category!r} has no default set: give its objects (meshes)")
     objects = list(objects) if objects is not None else default_set(category)
@@ -115,7 +121,7 @@ def train_category(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=4, desc=f"training {category}", unit="phase")
-    setups = [build_setup(obj) for obj in objects]
+    setups = [build_setup(obj, hand=hand_name) for obj in objects]
     pairs = [(k, task) for k in range(len(objects)) for task in tasks]
     found: dict[tuple[int, str], Demonstration] = {}
     # 1. User demonstrations: replayed all at once, kept only if stable.
@@ -180,7 +186,10 @@ def train_category(
         "physics": describe_physics(),
         "see_through": category in CLOSED_CATEGORIES,
     }
-    model = CategoryModel(category, tuple(objects), clouds, tuple(demos), objective, tasks=tuple(tasks), info=info)
+    stored = "barrett_bh8_282" if hand_name == "barrett" else hand_name  # the Barrett's name in the files before
+    model = CategoryModel(
+        category, tuple(objects), clouds, tuple(demos), objective, hand=stored, tasks=tuple(tasks), info=info
+    )
     from catgrasp_jax.planner.choice import round_model  # the planner's rule; imported here: planner imports training
 
     round_model(model)  # info["round"]: whether the planner judges a cloud's roundness against this model
