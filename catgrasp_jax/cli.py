@@ -741,7 +741,7 @@ def _train_parser(sub) -> None:
     train.add_argument(
         "--hand",
         default="barrett",
-        choices=("barrett", "franka"),
+        choices=("barrett", "franka", "robotiq_2f85"),
         help="the hand whose grasps are demonstrated and planned (default: barrett, the paper's BH8-282)",
     )
     _add_common_options(

@@ -16,8 +16,8 @@ from catgrasp_jax.sim.trial import COLLISION, FAILURE, SUCCESS, TrialConfig, ini
 
 #: How far each hand's palm stands from the box's face in a side grasp [m] (a new hand adds its line):
 #: the Barrett's fingers wrap the box from a palm 25 mm off it; the Franka Hand's pads (45 mm out)
-#: straddle its centre from a palm 20 mm off the face.
-SIDE_STANDOFF = {"barrett": 0.025, "franka": 0.020}
+#: straddle its centre from a palm 20 mm off the face; the 2F-85's pads meet a 5 cm box 90 mm out.
+SIDE_STANDOFF = {"barrett": 0.025, "franka": 0.020, "robotiq_2f85": 0.065}
 HALF = np.array([0.025, 0.025, 0.05])  # a 5 x 5 x 10 cm box, 0.175 kg
 
 
@@ -135,3 +135,18 @@ def test_a_model_names_its_hand_and_an_unknown_one_is_refused_on_load(tmp_path):
     (path / "model.json").write_text(json.dumps(meta))
     with pytest.raises(CatgraspInputError, match="unknown hand 'shadow_hand'"):
         load_model(path)
+    from catgrasp_jax.data import SHIPPED_HANDS, default_model_path
+
+    assert default_model_path("mug", "barrett_bh8_282") == default_model_path("mug")
+    for name in set(HANDS) - set(SHIPPED_HANDS):  # a hand without shipped models says how to train them
+        with pytest.raises(CatgraspInputError, match=f"catgrasp train --hand {name}"):
+            default_model("mug", name)
+
+
+def test_the_command_line_offers_every_registered_hand():
+    from catgrasp_jax.cli import build_parser
+
+    args = build_parser().parse_args(["train", "--out", "x", "--hand", "robotiq_2f85"])
+    assert args.hand == "robotiq_2f85"
+    train = next(a for a in build_parser()._subparsers._group_actions[0].choices["train"]._actions if a.dest == "hand")
+    assert sorted(train.choices) == sorted(HANDS)

@@ -164,8 +164,10 @@ class Hand(abc.ABC):
     def soft_pads(self) -> tuple[int, float] | None:
         """``(condim, torsional friction [m])`` of its pads' contacts with the object, or None: the
         physics' (``PhysicsConfig.hand_condim``, ``torsional_friction``). A parallel gripper's flat
-        pads resist a turn about the line between them only by torsional friction (a soft-finger
-        contact), which condim 3 leaves out."""
+        pads resist a turn about the line between them by torsional friction (a soft-finger
+        contact), which condim 3 leaves out. The registered grippers keep condim 3: with condim 4
+        (torsional friction 0.01 m) MJX and C MuJoCo agreed on 9 of 12 Franka Hand box probes (12 of
+        12 at condim 3), MJX dropping grasps that C held."""
         return None
 
     @property

@@ -12,11 +12,12 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.hand.barrett import BarrettHand
 from catgrasp_jax.hand.base import Hand
 from catgrasp_jax.hand.franka import FrankaHand
+from catgrasp_jax.hand.robotiq_2f85 import Robotiq2F85
 
 __all__ = ["ALIASES", "DEFAULT_HAND", "HANDS", "get_hand"]
 
 #: Every registered hand by its name.
-HANDS: dict[str, Hand] = {hand.name: hand for hand in (BarrettHand(), FrankaHand())}
+HANDS: dict[str, Hand] = {hand.name: hand for hand in (BarrettHand(), FrankaHand(), Robotiq2F85())}
 
 #: The paper's hand: what a setup, a model and a plan use unless told.
 DEFAULT_HAND = HANDS["barrett"]

@@ -32,7 +32,6 @@ class FrankaDims:
     armature: float = 0.05  # kg
     weld_solref: tuple[float, float] = (0.01, 1.0)
     friction: float = 1.0
-    pad_torsion: float = 0.01  # m: torsional friction, a pad patch about 1 cm in radius at friction 1
 
 
 FRANKA = FrankaDims()
@@ -172,11 +171,6 @@ class FrankaHand(Hand):
     def half_span(self) -> float:
         """The housing's half width along the fingers' travel (100 mm)."""
         return float(self.dims.housing_half[1])
-
-    @property
-    def soft_pads(self) -> tuple[int, float] | None:
-        """condim 4 with ``pad_torsion``: a rubber pad's patch resists a turn about the pinch axis."""
-        return 4, float(self.dims.pad_torsion)
 
     def command(self, preshape: np.ndarray) -> dict:
         """``franka_gripper``'s grasp action: open to ``open_width`` before the approach, then close to
