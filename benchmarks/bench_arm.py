@@ -4,7 +4,8 @@
   chain (``arm.mjcf``) on ``--configs`` random configurations within the limits: the largest
   position and rotation differences of the flange and of every hinge frame.
 * IK: ``arm.ik.solve`` on ``--poses`` flange poses sampled from FK (random configurations), after a
-  compiling call of the same size: the share solved within 1 mm / 0.01 rad and poses/s.
+  compiling call of the same size: the share solved within 1 mm / 0.01 rad and poses/s (the median of
+  three timed calls).
 * §6 with the arm (``--placements``): ``experiments.paper.paper_placements`` (upright registration, the
   robot's default errors) with the arm standing ``ARM_OFFSET`` behind the table, without and with the
   reach term in the mixtures' planning: reachability failures and successes per method.
@@ -65,14 +66,18 @@ def _ik(arm, poses: int) -> dict:
     q = np.random.default_rng(2).uniform(arm.lower_array, arm.upper_array, size=(poses, arm.dof))
     targets = flange_pose(arm, q, np)
     solve(arm, targets)  # compile every round's shapes
-    start = time.perf_counter()
-    result = solve(arm, targets)
-    seconds = time.perf_counter() - start
+    times = []
+    for _ in range(3):  # the median of three calls: this machine's run-to-run spread is about 30 %
+        start = time.perf_counter()
+        result = solve(arm, targets)
+        times.append(time.perf_counter() - start)
+    seconds = float(np.median(times))
     options = IKOptions()
     return {
         "ik_poses": poses,
         "ik_success_rate": float(result.solved.mean()),
         "ik_seconds": seconds,
+        "ik_seconds_each": times,
         "ik_poses_per_s": poses / seconds,
         "ik_position_error_p99_m": float(np.percentile(result.position_error, 99)),
         "ik_options": options._asdict(),
