@@ -37,7 +37,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-__all__ = ["Hand", "HandNames"]
+__all__ = ["Hand", "HandNames", "add_welded_palm", "weld_palm"]
 
 
 @dataclass(frozen=True)
@@ -214,3 +214,33 @@ class Hand(abc.ABC):
                     f"{self.preshape_names[k]} must lie in [{lo:g}, {hi:g}]; got {np.min(v)}..{np.max(v)}"
                 )
         return values
+
+
+def add_welded_palm(spec: mujoco.MjSpec, prefix: str, mass: float, inertia: list[float]) -> mujoco.MjsBody:
+    """The mocap target and the free palm body (gravity-compensated, ``mass`` [kg], diagonal
+    ``inertia`` [kg m^2]) every hand starts from; ``weld_palm`` ties them once the hand is built."""
+    target = spec.worldbody.add_body(name=f"{prefix}target", mocap=True)
+    target.add_site(name=f"{prefix}target_site", size=[0.004, 0, 0], rgba=[1, 0, 0, 0.5], group=4)
+    palm = spec.worldbody.add_body(name=f"{prefix}palm", gravcomp=1.0, mass=mass)
+    palm.inertia = inertia
+    palm.explicitinertial = True
+    palm.add_freejoint(name=f"{prefix}root")
+    return palm
+
+
+def weld_palm(spec: mujoco.MjSpec, prefix: str, solref: tuple[float, float]) -> None:
+    """Finish a hand: its geoms out of MuJoCo's default collision (``contype = conaffinity = 0``: the
+    scene pairs them) and the palm welded to its mocap target (time constant, damping ratio)."""
+    for geom in spec.geoms:
+        if geom.name.startswith(prefix):
+            geom.contype = 0
+            geom.conaffinity = 0
+    weld = spec.add_equality(
+        name=f"{prefix}weld",
+        type=mujoco.mjtEq.mjEQ_WELD,
+        objtype=mujoco.mjtObj.mjOBJ_BODY,
+        name1=f"{prefix}palm",
+        name2=f"{prefix}target",
+        solref=list(solref),
+    )
+    weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)  # anchor, relpose (identity), torquescale

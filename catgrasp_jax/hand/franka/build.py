@@ -8,7 +8,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from catgrasp_jax.hand.base import Hand, HandNames
+from catgrasp_jax.hand.base import Hand, HandNames, add_welded_palm, weld_palm
 
 __all__ = ["FRANKA", "FrankaDims", "FrankaHand", "add_franka"]
 
@@ -41,12 +41,7 @@ def add_franka(spec: mujoco.MjSpec, prefix: str = "hand/", dims: FrankaDims = FR
     """Add the hand (mocap target + welded free palm + two fingers) to ``spec``'s world body; collision
     geoms have ``contype = conaffinity = 0`` (the scene pairs them)."""
     grey, dark = [0.9, 0.92, 0.93, 1.0], [0.25, 0.25, 0.25, 1.0]
-    target = spec.worldbody.add_body(name=f"{prefix}target", mocap=True)
-    target.add_site(name=f"{prefix}target_site", size=[0.004, 0, 0], rgba=[1, 0, 0, 0.5], group=4)
-    palm = spec.worldbody.add_body(name=f"{prefix}palm", gravcomp=1.0, mass=dims.hand_mass)
-    palm.inertia = [2.5e-3, 1.0e-3, 1.7e-3]
-    palm.explicitinertial = True
-    palm.add_freejoint(name=f"{prefix}root")
+    palm = add_welded_palm(spec, prefix, dims.hand_mass, [2.5e-3, 1.0e-3, 1.7e-3])
     hx, hy, hz = dims.housing_half
     geoms = [f"{prefix}housing"]
     palm.add_geom(
@@ -86,19 +81,7 @@ def add_franka(spec: mujoco.MjSpec, prefix: str = "hand/", dims: FrankaDims = FR
         joints.append(joint)
         geoms.append(f"{joint}_geom")
         bodies.append(f"{prefix}finger{index}")
-    for geom in spec.geoms:
-        if geom.name.startswith(prefix):
-            geom.contype = 0
-            geom.conaffinity = 0
-    weld = spec.add_equality(
-        name=f"{prefix}weld",
-        type=mujoco.mjtEq.mjEQ_WELD,
-        objtype=mujoco.mjtObj.mjOBJ_BODY,
-        name1=f"{prefix}palm",
-        name2=f"{prefix}target",
-        solref=list(dims.weld_solref),
-    )
-    weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
+    weld_palm(spec, prefix, dims.weld_solref)
     actuators = []
     for index, joint in enumerate(joints, start=1):
         name = f"{prefix}finger{index}_servo"

@@ -8,7 +8,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from catgrasp_jax.hand.base import Hand, HandNames
+from catgrasp_jax.hand.base import Hand, HandNames, add_welded_palm, weld_palm
 
 __all__ = ["ROBOTIQ_2F85", "Robotiq2F85", "Robotiq2F85Dims", "add_robotiq_2f85"]
 
@@ -57,12 +57,7 @@ def add_robotiq_2f85(spec: mujoco.MjSpec, prefix: str = "hand/", dims: Robotiq2F
     a tendon servo each) to ``spec``'s world body; collision geoms with ``contype = conaffinity = 0``."""
     dark, grey = [0.15, 0.15, 0.15, 1.0], [0.46, 0.46, 0.46, 1.0]
     unit = float(np.rad2deg(1.0)) if spec.compiler.degree else 1.0  # MJCF reads joint ranges in degrees by default
-    target = spec.worldbody.add_body(name=f"{prefix}target", mocap=True)
-    target.add_site(name=f"{prefix}target_site", size=[0.004, 0, 0], rgba=[1, 0, 0, 0.5], group=4)
-    palm = spec.worldbody.add_body(name=f"{prefix}palm", gravcomp=1.0, mass=dims.housing_mass)
-    palm.inertia = [2.6e-4, 2.3e-4, 1.5e-4]
-    palm.explicitinertial = True
-    palm.add_freejoint(name=f"{prefix}root")
+    palm = add_welded_palm(spec, prefix, dims.housing_mass, [2.6e-4, 2.3e-4, 1.5e-4])
     hx, hy, hz = dims.housing_half
     geoms = [f"{prefix}housing"]
     palm.add_geom(
@@ -134,19 +129,7 @@ def add_robotiq_2f85(spec: mujoco.MjSpec, prefix: str = "hand/", dims: Robotiq2F
         distal.append(pad_joint)
         geoms += [f"{joint}_geom", f"{pad_joint}_geom"]
         bodies += [f"{prefix}proximal{index}", f"{prefix}pad{index}"]
-    for geom in spec.geoms:
-        if geom.name.startswith(prefix):
-            geom.contype = 0
-            geom.conaffinity = 0
-    weld = spec.add_equality(
-        name=f"{prefix}weld",
-        type=mujoco.mjtEq.mjEQ_WELD,
-        objtype=mujoco.mjtObj.mjOBJ_BODY,
-        name1=f"{prefix}palm",
-        name2=f"{prefix}target",
-        solref=list(dims.weld_solref),
-    )
-    weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
+    weld_palm(spec, prefix, dims.weld_solref)
     top = dims.close_range + dims.overclose
     actuators = []
     for index, joint in enumerate(proximal, start=1):
