@@ -9,7 +9,7 @@ import numpy as np
 
 from catgrasp_jax.geometry import axis_angle_to_quaternion
 from catgrasp_jax.hand.barrett.dims import BARRETT, BarrettDims, coupled_distal, servo_table
-from catgrasp_jax.hand.base import HandNames
+from catgrasp_jax.hand.base import HandNames, add_welded_palm, weld_palm
 
 __all__ = ["BarrettNames", "add_barrett", "barrett_spec"]
 
@@ -141,12 +141,7 @@ def add_barrett(spec: mujoco.MjSpec, prefix: str = "hand/", dims: BarrettDims = 
       The names of the joints, actuators, geoms and bodies it created.
     """
     grey, dark = [0.75, 0.75, 0.78, 1.0], [0.25, 0.25, 0.28, 1.0]
-    target = spec.worldbody.add_body(name=f"{prefix}target", mocap=True)
-    target.add_site(name=f"{prefix}target_site", size=[0.004, 0, 0], rgba=[1, 0, 0, 0.5], group=4)
-    palm = spec.worldbody.add_body(name=f"{prefix}palm", gravcomp=1.0, mass=dims.palm_mass)
-    palm.inertia = [2.5e-3, 2.5e-3, 2.0e-3]
-    palm.explicitinertial = True
-    palm.add_freejoint(name=f"{prefix}root")
+    palm = add_welded_palm(spec, prefix, dims.palm_mass, [2.5e-3, 2.5e-3, 2.0e-3])
     hx, hy, hz = dims.palm_half
     palm.add_geom(
         name=f"{prefix}palm_geom",
@@ -200,20 +195,7 @@ def add_barrett(spec: mujoco.MjSpec, prefix: str = "hand/", dims: BarrettDims = 
     dist_names.append(d)
     geoms += g
     bodies += b
-    for geom in spec.geoms:
-        if geom.name.startswith(prefix):
-            geom.contype = 0
-            geom.conaffinity = 0
-
-    weld = spec.add_equality(
-        name=f"{prefix}weld",
-        type=mujoco.mjtEq.mjEQ_WELD,
-        objtype=mujoco.mjtObj.mjOBJ_BODY,
-        name1=f"{prefix}palm",
-        name2=f"{prefix}target",
-        solref=list(dims.weld_solref),
-    )
-    weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)  # anchor, relpose (identity), torquescale
+    weld_palm(spec, prefix, dims.weld_solref)
     spec.add_equality(
         name=f"{prefix}spread_coupling",
         type=mujoco.mjtEq.mjEQ_JOINT,
