@@ -37,7 +37,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-__all__ = ["Hand", "HandNames", "add_welded_palm", "weld_palm"]
+__all__ = ["Hand", "HandNames", "ParallelGripper", "add_welded_palm", "weld_palm"]
 
 
 @dataclass(frozen=True)
@@ -214,6 +214,22 @@ class Hand(abc.ABC):
                     f"{self.preshape_names[k]} must lie in [{lo:g}, {hi:g}]; got {np.min(v)}..{np.max(v)}"
                 )
         return values
+
+
+class ParallelGripper(Hand):
+    """What every two-finger gripper shares: two fingers, no pre-shape DOF."""
+
+    @property
+    def fingers(self) -> int:
+        return 2
+
+    @property
+    def preshape_names(self) -> tuple[str, ...]:
+        return ()
+
+    @property
+    def preshape_range(self) -> tuple[tuple[float, float], ...]:
+        return ()
 
 
 def add_welded_palm(spec: mujoco.MjSpec, prefix: str, mass: float, inertia: list[float]) -> mujoco.MjsBody:

@@ -8,7 +8,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from catgrasp_jax.hand.base import Hand, HandNames, add_welded_palm, weld_palm
+from catgrasp_jax.hand.base import HandNames, ParallelGripper, add_welded_palm, weld_palm
 
 __all__ = ["FRANKA", "FrankaDims", "FrankaHand", "add_franka"]
 
@@ -105,24 +105,12 @@ def add_franka(spec: mujoco.MjSpec, prefix: str = "hand/", dims: FrankaDims = FR
 
 
 @dataclass(frozen=True)
-class FrankaHand(Hand):
+class FrankaHand(ParallelGripper):
     """The Franka Hand of ``dims``: finger joints (openings) 1 (+y) and 2 (-y); their two servos."""
 
     name: str = "franka"
     title: str = "Franka Hand: two parallel fingers, 0-80 mm, 70 N continuous"
     dims: FrankaDims = FRANKA
-
-    @property
-    def fingers(self) -> int:
-        return 2
-
-    @property
-    def preshape_names(self) -> tuple[str, ...]:
-        return ()
-
-    @property
-    def preshape_range(self) -> tuple[tuple[float, float], ...]:
-        return ()
 
     @property
     def close_max(self) -> float:

@@ -8,7 +8,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from catgrasp_jax.hand.base import Hand, HandNames, add_welded_palm, weld_palm
+from catgrasp_jax.hand.base import HandNames, ParallelGripper, add_welded_palm, weld_palm
 
 __all__ = ["ROBOTIQ_2F85", "Robotiq2F85", "Robotiq2F85Dims", "add_robotiq_2f85"]
 
@@ -162,24 +162,12 @@ def add_robotiq_2f85(spec: mujoco.MjSpec, prefix: str = "hand/", dims: Robotiq2F
 
 
 @dataclass(frozen=True)
-class Robotiq2F85(Hand):
+class Robotiq2F85(ParallelGripper):
     """The 2F-85 of ``dims``: finger joints proximal 1-2, pad 1-2; servos proximal 1-2, curl 1-2."""
 
     name: str = "robotiq_2f85"
     title: str = "Robotiq 2F-85: two underactuated fingers, 0-85 mm, parallel and encompassing"
     dims: Robotiq2F85Dims = ROBOTIQ_2F85
-
-    @property
-    def fingers(self) -> int:
-        return 2
-
-    @property
-    def preshape_names(self) -> tuple[str, ...]:
-        return ()
-
-    @property
-    def preshape_range(self) -> tuple[tuple[float, float], ...]:
-        return ()
 
     @property
     def close_max(self) -> float:
