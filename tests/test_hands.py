@@ -12,7 +12,7 @@ from catgrasp_jax.hand import DEFAULT_HAND, HANDS, Hand, get_hand
 from catgrasp_jax.objects.base import Part, Primitive, build_object
 from catgrasp_jax.sim.api import run_trials
 from catgrasp_jax.sim.setup import build_setup
-from catgrasp_jax.sim.trial import COLLISION, FAILURE, SUCCESS, TrialConfig, initial_qpos, open_controls
+from catgrasp_jax.sim.trial import COLLISION, FAILURE, SUCCESS, TrialConfig, initial_qpos, initial_qpos_rows, open_controls
 
 #: How far each hand's palm stands from the box's face in a side grasp [m] (a new hand adds its line):
 #: the Barrett's fingers wrap the box from a palm 25 mm off it; the Franka Hand's pads (45 mm out)
@@ -48,6 +48,14 @@ def test_every_registered_hand_is_described_consistently(hand_setup):
     # the open pose lies within the joints' ranges, the open controls within the actuators' ranges
     palm7, object7 = (np.array(q, np.float32) for q in ([0, 0, 0.3, 1, 0, 0, 0], [0, 0, 0, 1, 0, 0, 0]))
     q0 = np.asarray(initial_qpos(hand_setup, palm7, object7, 0.0))
+    # the C back end's NumPy rows are the JAX program's bits (every trial starts from the same state)
+    rng = np.random.default_rng(3)
+    h7, o7 = rng.normal(size=(5, 7)), rng.normal(size=(5, 7))
+    spreads = rng.uniform(*(hand.preshape_range[0] if pre else (0.0, 0.0)), 5)
+    rows = initial_qpos_rows(hand_setup, h7, o7, spreads)
+    for k in range(5):
+        jax_row = initial_qpos(hand_setup, *(np.asarray(a, np.float32) for a in (h7[k], o7[k], spreads[k])))
+        assert rows.dtype == np.float64 and np.array_equal(rows[k], np.asarray(jax_row, np.float64))
     for name, adr in zip(names.joints, hand_setup.finger_qpos, strict=True):
         lo, hi = model.joint(name).range
         assert lo - 1e-6 <= q0[adr] <= hi + 1e-6

@@ -6,6 +6,7 @@ object's footprint on the table (the table top is z = 0 when the object rests up
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass, field
 from typing import Literal
@@ -115,6 +116,14 @@ class GraspObject:
         if self.surface is not None:
             return self.surface
         return trimesh.util.concatenate([p.mesh for p in self.parts])
+
+    @functools.cached_property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) the visual surface's lower and upper corners [m], object frame (kept: the planner's
+        size checks read every training object's on every scene)."""
+        bounds = np.array(self.mesh.bounds, dtype=float)
+        bounds.setflags(write=False)
+        return bounds
 
     @property
     def max_radius(self) -> float:

@@ -78,7 +78,7 @@ def _register_one(args: tuple[np.ndarray, RegistrationParams, int, np.ndarray | 
 def object_size_range(model: CategoryModel) -> tuple[float, float]:
     """The largest extents [m] a view of one of ``model``'s objects can plausibly span: a third of its
     smallest object's largest extent (a partial view) to three times its largest object's."""
-    extents = [float(np.max(np.ptp(np.asarray(o.mesh.vertices), axis=0))) for o in model.objects]
+    extents = [float(np.max(np.ptp(o.bounds, axis=0))) for o in model.objects]
     return min(extents) / 3.0, 3.0 * max(extents)
 
 

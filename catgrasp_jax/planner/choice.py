@@ -133,8 +133,9 @@ def size_evidence(cloud: np.ndarray, model: CategoryModel, short: bool = False) 
     spans = np.percentile(np.c_[flat @ axes, pts[:, 2]], [1.0, 99.0], axis=0)
     spans = spans[1] - spans[0]
     size = float(spans[2]), float(np.max(spans[:2]))
-    heights = [float(o.mesh.extents[2]) for o in model.objects]
-    widths = [float(np.max(o.mesh.extents[:2])) for o in model.objects]
+    extents = [np.ptp(o.bounds, axis=0) for o in model.objects]
+    heights = [float(e[2]) for e in extents]
+    widths = [float(np.max(e[:2])) for e in extents]
     out = []
     for what, got, span in (("tall", size[0], heights), ("wide", size[1], widths)):
         if got > OVERSIZE * max(span) or (short and what == "tall" and got < 0.6 * min(span)):

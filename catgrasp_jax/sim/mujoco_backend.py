@@ -37,7 +37,7 @@ from catgrasp_jax.sim.trial import (
     collision_result,
     grasp_metrics,
     hand_penetration,
-    initial_qpos,
+    initial_qpos_rows,
     lock_targets,
     make_schedule,
     merge_results,
@@ -236,19 +236,6 @@ def _classify(setup, config, *arrays) -> TrialResult:
     return jax.tree_util.tree_map(np.asarray, res)
 
 
-def _initial_qpos_batch(setup: TrialSetup, h7: np.ndarray, o7: np.ndarray, sp: np.ndarray, size: int) -> np.ndarray:
-    """(n, nq) ``trial.initial_qpos`` rows by one jitted vmap over ``size`` (padded) rows: it compiles
-    once per setup model instead of once per primitive and batch size in eager mode."""
-    fn = setup.compiled.get_or_build(
-        "initial_qpos", lambda: jax.jit(jax.vmap(lambda a, b, c: initial_qpos(setup, a, b, c)))
-    )
-    n = len(h7)
-    pad = list(range(n)) + [0] * (size - n)
-    with jax.default_device(jax.devices("cpu")[0]):
-        q0 = fn(jnp.asarray(h7[pad]), jnp.asarray(o7[pad]), jnp.asarray(sp[pad]))
-    return np.asarray(q0, dtype=np.float64)[:n]
-
-
 def default_threads() -> int:
     """The rollout threads of a call without ``nthread``: the CPUs this process may use."""
     return len(os.sched_getaffinity(0))
@@ -323,7 +310,7 @@ def _run_setup(
     depth0 = np.empty(total)
     for lo in range(0, total, chunk):
         hi = min(lo + chunk, total)
-        q0[lo:hi] = _initial_qpos_batch(setup, hand7[lo:hi], obj7[lo:hi], spread[lo:hi], chunk)
+        q0[lo:hi] = initial_qpos_rows(setup, hand7[lo:hi], obj7[lo:hi], spread[lo:hi])
         start_contacts = []
         for i in range(lo, hi):
             _set_initial(setup, probe, q0[i], hand7[i], obj7[i], spread[i])
@@ -431,8 +418,7 @@ def run_trial_steps(
     sched = make_schedule(setup, config)
     m = setup.model
     data = mujoco.MjData(m)
-    with jax.default_device(jax.devices("cpu")[0]):
-        q0 = np.asarray(initial_qpos(setup, jnp.asarray(h7), jnp.asarray(o7), jnp.asarray(sp)), dtype=np.float64)
+    q0 = initial_qpos_rows(setup, h7, o7, np.array([sp]))[0]
     _set_initial(setup, data, q0, h7, o7, sp)
     start = read_contacts(data, _slots(setup))
     frames = []

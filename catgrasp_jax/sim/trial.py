@@ -96,6 +96,7 @@ __all__ = [
     "grasp_metrics",
     "hand_penetration",
     "initial_qpos",
+    "initial_qpos_rows",
     "lock_targets",
     "open_controls",
     "split_by_topology",
@@ -341,6 +342,23 @@ def initial_qpos(setup: TrialSetup, hand7: jax.Array, object7: jax.Array, spread
     qpos = qpos.at[setup.object_qpos : setup.object_qpos + 7].set(object7)
     preshape = jnp.reshape(jnp.asarray(spread, qpos.dtype), (1,))[: len(setup.hand.preshape_names)]
     return qpos.at[setup.finger_qpos].set(setup.hand.open_joints(preshape, jnp).astype(qpos.dtype))
+
+
+def initial_qpos_rows(setup: TrialSetup, hand7: np.ndarray, object7: np.ndarray, spread: np.ndarray) -> np.ndarray:
+    """``initial_qpos`` of each row in NumPy, for the C MuJoCo back end (nothing to compile per
+    setup model): hand7, object7 (n, 7), spread (n,) -> qpos (n, nq) float64.
+
+    The rows are assembled in float32, as the JAX program does by default (x64 off), then widened,
+    so that both back ends start every trial from the same bits."""
+    f32 = np.float32
+    hand7, object7 = np.asarray(hand7, f32).reshape(-1, 7), np.asarray(object7, f32).reshape(-1, 7)
+    n = len(hand7)
+    qpos = np.tile(np.asarray(setup.model.qpos0, f32), (n, 1))
+    qpos[:, setup.palm_qpos : setup.palm_qpos + 7] = hand7
+    qpos[:, setup.object_qpos : setup.object_qpos + 7] = object7
+    preshape = np.asarray(spread, f32).reshape(n, 1)[:, : len(setup.hand.preshape_names)]
+    qpos[:, np.asarray(setup.finger_qpos)] = np.asarray(setup.hand.open_joints(preshape, np), f32)
+    return qpos.astype(np.float64)
 
 
 class TrialResult(NamedTuple):
