@@ -263,7 +263,7 @@ def test_robot_grasp_is_the_table_frame_plan_mapped_to_1e6(mug_model, robot_plan
 def test_robot_grasp_json_mirrors_pose_stamped(robot_plan):
     data = json.loads(json.dumps(robot_plan.to_json()))
     assert data["status"] == "ok" and data["expected_stability"] >= 0.5
-    for key in ("grasp", "pre_grasp", "lift"):
+    for key in ("grasp", "pre_grasp", "lift", "tcp"):
         msg = data[key]
         assert msg["header"] == {"frame_id": "base"}
         assert set(msg["pose"]["position"]) == {"x", "y", "z"}
@@ -271,6 +271,10 @@ def test_robot_grasp_json_mirrors_pose_stamped(robot_plan):
         quat = np.array([msg["pose"]["orientation"][k] for k in "xyzw"])
         assert abs(np.linalg.norm(quat) - 1.0) < 1e-9
     assert data["hand"]["close_command"] == pytest.approx(np.deg2rad(144.0))
+    # the TCP: the hand's tcp_in_palm carried into the base frame by the grasp, same orientation
+    grasp, tcp = np.array(data["grasp"]["matrix"]), np.array(data["tcp"]["matrix"])
+    np.testing.assert_allclose(tcp[:3, 3], grasp[:3, :3] @ np.array(data["hand"]["tcp_in_palm"]) + grasp[:3, 3])
+    np.testing.assert_array_equal(tcp[:3, :3], grasp[:3, :3])
     assert data["spread"] == data["hand"]["spread"] and 0.0 <= data["spread"] <= np.pi
     assert {"decode", "segment", "registration", "validation", "total"} <= set(data["timings"])
 

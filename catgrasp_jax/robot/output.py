@@ -8,6 +8,8 @@ From a table-frame ``planner.Plan`` and the ``Observation`` that made its cloud:
   direction), the same orientation: move there first, then straight in;
 * ``lift``: the grasp raised ``lift_height`` (default the validation trial's 0.10 m) along the
   table's normal: where the trial carried the object;
+* ``tcp``: the hand's tool centre point at the grasp (``Hand.tcp`` in the palm frame), for
+  controllers that command the TCP rather than the palm;
 * the hand's command (``Hand.command``; the model's hand): the pre-shape before the approach (the
   Barrett BH8-282's spread [rad]), then the closing command (the Barrett: 144 deg on each proximal
   joint; the fingers stop where they meet the object, as the breakaway does) with its force limit.
@@ -102,6 +104,16 @@ class RobotGrasp:
     arm: ArmPath | None = None
     hand: Hand = field(default_factory=lambda: get_hand(None))
 
+    @property
+    def tcp(self) -> StampedPose | None:
+        """The hand's tool centre point at the grasp: ``grasp`` moved by ``hand.tcp`` in the palm frame
+        (the pose a controller that commands its TCP goes to; None when refused)."""
+        if self.grasp is None:
+            return None
+        matrix = self.grasp.matrix.copy()
+        matrix[:3, 3] = self.grasp.matrix[:3, :3] @ np.asarray(self.hand.tcp, dtype=float) + self.grasp.matrix[:3, 3]
+        return StampedPose(self.grasp.frame_id, matrix)
+
     def to_json(self) -> dict:
         """The answer of ``POST /plan`` and ``catgrasp plan --json`` on robot inputs."""
         stability = self.expected_stability
@@ -119,7 +131,7 @@ class RobotGrasp:
             "table_frame_pose": [float(x) for x in self.plan.pose],
             "timings": {k: round(float(v), 4) for k, v in self.timings.items()},
         }
-        for name in ("grasp", "pre_grasp", "lift"):
+        for name in ("grasp", "pre_grasp", "lift", "tcp"):
             pose = getattr(self, name)
             if pose is not None:
                 out[name] = pose.to_json()
