@@ -1,5 +1,6 @@
 """Category model files: exact round trips, atomic replacement, clear errors on bad stores."""
 
+import dataclasses
 import json
 import zipfile
 
@@ -192,4 +193,35 @@ def test_bad_stores_fail_clearly(tmp_path):
     path = save_model(_model(), tmp_path / "m4")
     (path / "arrays.npz").unlink()
     with pytest.raises(CatgraspInputError, match="incomplete"):
+        load_model(path)
+
+
+def test_the_store_names_the_hands_preshape_and_version_one_stores_still_load(tmp_path):
+    """Schema 2 writes each demonstration's pre-shape under the hand's DOF names (the Barrett's
+    ``spread``; nothing for a gripper); a version-1 store (``"spread"``) loads to the same model, and a
+    store whose names are not its hand's is refused."""
+    model = _model()
+    path = save_model(model, tmp_path / "v2")
+    meta = json.loads((path / "model.json").read_text())
+    assert meta["schema_version"] == SCHEMA_VERSION == 2 and meta["preshape"] == ["spread"]
+    assert [d["preshape"] for d in meta["demonstrations"]] == [{"spread": 0.0}, {"spread": 0.5}]
+    # the same store as version 1 wrote it
+    old = dict(meta, schema_version=1)
+    del old["preshape"]
+    old["demonstrations"] = [
+        {**{k: v for k, v in d.items() if k != "preshape"}, "spread": d["preshape"]["spread"]}
+        for d in meta["demonstrations"]
+    ]
+    (path / "model.json").write_text(json.dumps(old))
+    _assert_same(model, load_model(path))
+    # a gripper's store names no pre-shape DOF, and its demonstrations' spread reads back as 0
+    demos = tuple(dataclasses.replace(d, spread=0.0) for d in model.demonstrations)
+    gripper = dataclasses.replace(model, hand="franka", demonstrations=demos)
+    path = save_model(gripper, tmp_path / "franka")
+    meta = json.loads((path / "model.json").read_text())
+    assert meta["preshape"] == [] and all(d["preshape"] == {} for d in meta["demonstrations"])
+    _assert_same(gripper, load_model(path))
+    meta["preshape"] = ["spread"]
+    (path / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(CatgraspInputError, match="pre-shape DOFs"):
         load_model(path)

@@ -44,7 +44,10 @@ __all__ = [
     "update_info",
 ]
 
-SCHEMA_VERSION = 1
+#: 2: each demonstration's pre-shape by the hand's DOF names (``"preshape": {"spread": x}`` for the
+#: Barrett, ``{}`` for a gripper) and the store's ``"preshape"`` list of them; 1 wrote ``"spread"``
+#: (still read: a version-1 store is a Barrett's).
+SCHEMA_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -53,7 +56,9 @@ class Demonstration:
 
     Attributes:
       object_index: which training object. task: the task label.
-      theta: (6,) palm pose in the object frame. spread: finger spread [rad].
+      theta: (6,) palm pose in the object frame. spread: the hand's one pre-shape DOF (the Barrett's
+        finger spread [rad]); 0 for a hand without one (a parallel gripper). On disk it is named by
+        the hand (``to_json``'s ``preshape``).
       quality: q_ik, the grasp's epsilon (> 0 for a stable grasp). outcome: its trial outcome code.
       sigma: (6,) per-DOF standard deviations of Eq. 6 (Sigma_ik = diag(sigma^2)); NaN until explored.
       resolution: (6,) the width of the bracket left per DOF (Eq. 6's edge search) (same units as theta).
@@ -70,12 +75,14 @@ class Demonstration:
     resolution: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
     source: str = "search"
 
-    def to_json(self) -> dict:
+    def to_json(self, preshape_names: Sequence[str] = ("spread",)) -> dict:
+        """The record of ``model.json``; the pre-shape under ``preshape_names`` (the hand's; none for
+        a gripper, whose ``spread`` is 0)."""
         return {
             "object_index": int(self.object_index),
             "task": self.task,
             "theta": [float(x) for x in self.theta],
-            "spread": float(self.spread),
+            "preshape": {name: float(self.spread) for name in preshape_names[:1]},
             "quality": float(self.quality),
             "outcome": int(self.outcome),
             "sigma": [float(x) for x in self.sigma],
@@ -84,12 +91,18 @@ class Demonstration:
         }
 
     @classmethod
-    def from_json(cls, d: dict) -> Demonstration:
+    def from_json(cls, d: dict, preshape_names: Sequence[str] = ("spread",)) -> Demonstration:
+        """``to_json``'s record, or a version-1 one (``"spread"``)."""
+        if "preshape" in d:
+            values = dict(d["preshape"])
+            spread = float(values[preshape_names[0]]) if preshape_names else 0.0
+        else:
+            spread = float(d["spread"])
         return cls(
             object_index=int(d["object_index"]),
             task=str(d["task"]),
             theta=np.asarray(d["theta"], dtype=float),
-            spread=float(d["spread"]),
+            spread=spread,
             quality=float(d["quality"]),
             outcome=int(d["outcome"]),
             sigma=np.asarray(d["sigma"], dtype=float),
@@ -199,17 +212,19 @@ def save_model(model: CategoryModel, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays: dict[str, np.ndarray] = {}
     objects = [_object_json(o, k, arrays) for k, o in enumerate(model.objects)]
+    preshape = _hand_of(model.hand).preshape_names
     for k, cloud in enumerate(model.clouds):
         arrays[f"cloud{k}"] = np.asarray(cloud, dtype=np.float64)
     meta = {
         "schema_version": SCHEMA_VERSION,
         "category": model.category,
         "hand": model.hand,
+        "preshape": list(preshape),
         "tasks": list(model.tasks),
         "objective": model.objective,
         "info": model.info,
         "objects": objects,
-        "demonstrations": [d.to_json() for d in model.demonstrations],
+        "demonstrations": [d.to_json(preshape) for d in model.demonstrations],
     }
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:
@@ -255,6 +270,13 @@ def _known_hand(name: str, where: str) -> str:
     except CatgraspInputError as err:
         raise CatgraspInputError(f"{where}: {err}") from None
     return name
+
+
+def _hand_of(name: str):
+    """The registered ``Hand`` of a model's hand name."""
+    from catgrasp_jax.hand.registry import get_hand
+
+    return get_hand(name)
 
 
 def _need(d: dict, key: str, where: str):
@@ -342,7 +364,17 @@ def load_model(path: str | Path) -> CategoryModel:
             )
         )
     clouds = tuple(array(f"cloud{k}") for k in range(len(objects)))
-    demos = tuple(Demonstration.from_json(d) for d in _need(meta, "demonstrations", str(meta_path)))
+    hand = _known_hand(meta.get("hand", "barrett_bh8_282"), str(meta_path))
+    names = _hand_of(hand).preshape_names
+    if version >= 2 and _need(meta, "preshape", str(meta_path)) != list(names):
+        raise CatgraspInputError(
+            f"{meta_path}: the demonstrations' pre-shape DOFs {meta['preshape']} are not the {hand} hand's "
+            f"{list(names)}; the store is corrupted"
+        )
+    try:
+        demos = tuple(Demonstration.from_json(d, names) for d in _need(meta, "demonstrations", str(meta_path)))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CatgraspInputError(f"{meta_path}: a demonstration is incomplete ({exc!r}); corrupted") from exc
     for d in demos:
         if not 0 <= d.object_index < len(objects):
             raise CatgraspInputError(
@@ -354,7 +386,7 @@ def load_model(path: str | Path) -> CategoryModel:
         clouds=clouds,
         demonstrations=demos,
         objective=dict(_need(meta, "objective", str(meta_path))),
-        hand=_known_hand(meta.get("hand", "barrett_bh8_282"), str(meta_path)),
+        hand=hand,
         tasks=tuple(meta.get("tasks", [])),
         info=dict(meta.get("info", {})),
     )
