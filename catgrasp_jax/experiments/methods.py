@@ -74,7 +74,7 @@ def run_methods(
                 p = plans[method][k]
                 rows.append((case, method, p.pose, p.spread, p, seconds[method]))
     scores = score_grasps(
-        [r[0] for r in rows], np.stack([r[2] for r in rows]), np.array([r[3] for r in rows]), trial, backend
+        [r[0] for r in rows], np.stack([r[2] for r in rows]), np.array([r[3] for r in rows]), trial, backend, model.hand
     )
     return [
         MethodRun(s, m, pose, spread, sc, p, sec) for (s, m, pose, spread, p, sec), sc in zip(rows, scores, strict=True)

@@ -289,7 +289,9 @@ def paper_placements(
     truth_cases = [cases[k].case for k, _ in keys]
     commanded = [executed(p, cases[k].draw) for p, (k, _) in zip(poses, keys, strict=True)]
     perfect = [perfect_calibration(p, cases[k].draw) for p, (k, _) in zip(poses, keys, strict=True)]
-    both = score_grasps(truth_cases * 2, np.stack(commanded + perfect), np.concatenate([spreads, spreads]), trial)
+    both = score_grasps(
+        truth_cases * 2, np.stack(commanded + perfect), np.concatenate([spreads, spreads]), trial, hand=model.hand
+    )
     actual, ideal = both[: len(keys)], both[len(keys) :]
     jobs = [(n, int(i)) for n, (k, m) in enumerate(keys) for i in grasps[m][k][2]]
     sim = simulated(model)

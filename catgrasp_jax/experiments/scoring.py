@@ -56,8 +56,11 @@ def score_grasps(
     spreads: np.ndarray,
     trial: TrialConfig = TrialConfig(),
     backend: str = "auto",
+    hand: str | None = None,
 ) -> list[Score]:
-    """Trial every grasp (N, 6) on its case's true object at its true pose."""
+    """Trial every grasp (N, 6) on its case's true object at its true pose, with ``hand`` (a
+    registered hand's name; default the Barrett): the hand of the model that planned them
+    (``CategoryModel.hand``), or the score is another hand's."""
     if len(cases) == 0:
         return []
     objects, index = [], []
@@ -69,7 +72,7 @@ def score_grasps(
         else:
             objects.append(s.obj)
             index.append(len(objects) - 1)
-    built = [build_setup(o) for o in objects]
+    built = [build_setup(o, hand=hand) for o in objects]
     res = run_trials(
         built,
         np.asarray(poses, float),
