@@ -32,6 +32,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         solver=args.solver,
         quick=args.quick,
         progress=not args.no_progress,
+        hand=args.hand,
     )
     print(result.text)
     print("\nwrote " + ", ".join(str(f) for f in result.files))
@@ -279,14 +280,16 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from .hand import get_hand
     from .objects import make_object
     from .progress import stage
     from .sim.render import render_hand, render_trial
     from .sim.setup import build_setup
     from .sim.trial import TrialConfig
 
+    hand = get_hand(args.hand)
     if args.hand_only:
-        path = render_hand(args.out, spread=args.spread)
+        path = render_hand(args.out, spread=args.spread, hand=hand)
         print(f"wrote {path}")
         return 0
     if args.mesh:
@@ -299,12 +302,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
     if args.pose is None:
         lo, hi = obj.mesh.bounds
         r = 0.5 * min(hi[0] - lo[0], hi[1] - lo[1])
-        pose = np.array([-(r + 0.025), 0.0, 0.55 * hi[2], 0.0, np.pi / 2, 0.0])  # a side grasp
+        # a side grasp: the Barrett's palm 25 mm off the object, a gripper's pads (its TCP) on the axis
+        standoff = float(hand.tcp[2]) if hand.finger_length > 0 else r + 0.025
+        pose = np.array([-standoff, 0.0, 0.55 * hi[2], 0.0, np.pi / 2, 0.0])
     else:
         pose = np.asarray(args.pose, dtype=float)
     config = TrialConfig.quick() if args.quick else TrialConfig()
     with stage(f"{obj.name}: building the trial scene"):
-        scene = build_setup(obj)
+        scene = build_setup(obj, hand=hand)
     with stage(f"{obj.name}: grasp trial ({'short' if args.quick else 'full'} schedule) and picture"):
         path = render_trial(scene, pose, args.out, spread=args.spread, config=config)
     print(f"{obj.name}: pose {np.round(pose, 4).tolist()} spread {args.spread:.3f} rad")
@@ -444,6 +449,18 @@ def _add_common_options(
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+#: The registered hands' names (``hand.registry.HANDS``; spelled out so that ``--help`` imports no
+#: physics; a test holds the two equal) and the default, the paper's BH8-282.
+HAND_CHOICES = ("barrett", "franka", "robotiq_2f85")
+
+
+def _add_hand_option(p: argparse.ArgumentParser, what: str) -> None:
+    """``--hand NAME``, one of the registered hands, default the Barrett."""
+    p.add_argument(
+        "--hand", default="barrett", choices=HAND_CHOICES, help=f"{what} (default: barrett, the paper's BH8-282)"
+    )
+
+
 def _add_planner_arguments(p: argparse.ArgumentParser) -> None:
     """The options ``plan`` and ``batch`` share: model, task, density, solver, table removal, validation."""
     p.add_argument("--model", required=True, help="a category model directory (`catgrasp train`)")
@@ -470,6 +487,7 @@ def _demo_parser(sub) -> None:
     )
     demo.add_argument("--density", default="laplace", choices=DENSITIES)
     demo.add_argument("--solver", default="lbfgs", choices=SOLVERS)
+    _add_hand_option(demo, "the hand: its shipped mug model plans, the trial scores with it")
     _add_common_options(
         demo, ("out/demo", "output folder"), "which novel mug and placement", "short trial schedule for the evaluation"
     )
@@ -702,9 +720,9 @@ def _render_parser(sub) -> None:
     render = sub.add_parser(
         "render",
         help="run one grasp trial (C MuJoCo) and write a PNG of its start, grasp and end",
-        description="Place the Barrett hand at a palm pose X = [x y z ax ay az] (m, rad; world = table frame, "
-        "the object upright at the origin), run the grasp trial and draw the hand, object and contacts. "
-        "Without --pose: a side grasp. --hand-only draws the hand alone.",
+        description="Place a hand (default the Barrett BH8-282) at a palm pose X = [x y z ax ay az] (m, rad; "
+        "world = table frame, the object upright at the origin), run the grasp trial and draw the hand, object "
+        "and contacts. Without --pose: a side grasp. --hand-only draws the hand alone, closing.",
     )
     render.add_argument("--category", default="mug", help="procedural category (default: mug)")
     render.add_argument("--mesh", help="an OBJ/STL/PLY file to grasp instead (metres, or give --scale)")
@@ -713,7 +731,8 @@ def _render_parser(sub) -> None:
     render.add_argument("--mass", type=float, help="the mesh object's mass, kg (default: from 700 kg/m^3)")
     render.add_argument("--pose", type=float, nargs=6, metavar=("X", "Y", "Z", "AX", "AY", "AZ"), help="palm pose")
     render.add_argument("--spread", type=float, default=0.0, help="finger spread, rad in [0, pi] (default: 0)")
-    render.add_argument("--hand-only", action="store_true", help="draw the hand alone (open and closed)")
+    render.add_argument("--hand-only", action="store_true", help="draw the hand alone (open and closing)")
+    _add_hand_option(render, "the hand placed")
     _add_common_options(render, ("out/render.png", "PNG path"), "object seed", "short trial schedule", progress=False)
     render.set_defaults(func=_cmd_render)
 
@@ -738,12 +757,7 @@ def _train_parser(sub) -> None:
     train.add_argument("--demos", help="JSON file of demonstrations to use instead of the search")
     train.add_argument("--samples", type=int, default=32, help="trials per task in the search (default: 32)")
     train.add_argument("--backend", default="auto", choices=BACKENDS, help="trial back end")
-    train.add_argument(
-        "--hand",
-        default="barrett",
-        choices=("barrett", "franka", "robotiq_2f85"),
-        help="the hand whose grasps are demonstrated and planned (default: barrett, the paper's BH8-282)",
-    )
+    _add_hand_option(train, "the hand whose grasps are demonstrated and planned")
     _add_common_options(
         train,
         (None, "output directory"),

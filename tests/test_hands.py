@@ -12,7 +12,15 @@ from catgrasp_jax.hand import DEFAULT_HAND, HANDS, Hand, get_hand
 from catgrasp_jax.objects.base import Part, Primitive, build_object
 from catgrasp_jax.sim.api import run_trials
 from catgrasp_jax.sim.setup import build_setup
-from catgrasp_jax.sim.trial import COLLISION, FAILURE, SUCCESS, TrialConfig, initial_qpos, initial_qpos_rows, open_controls
+from catgrasp_jax.sim.trial import (
+    COLLISION,
+    FAILURE,
+    SUCCESS,
+    TrialConfig,
+    initial_qpos,
+    initial_qpos_rows,
+    open_controls,
+)
 
 #: How far each hand's palm stands from the box's face in a side grasp [m] (a new hand adds its line):
 #: the Barrett's fingers wrap the box from a palm 25 mm off it; the Franka Hand's pads (45 mm out)
@@ -152,9 +160,37 @@ def test_a_model_names_its_hand_and_an_unknown_one_is_refused_on_load(tmp_path):
 
 
 def test_the_command_line_offers_every_registered_hand():
-    from catgrasp_jax.cli import build_parser
+    from catgrasp_jax.cli import HAND_CHOICES, build_parser
 
+    assert sorted(HAND_CHOICES) == sorted(HANDS)  # the parser's spelled-out names are the registry's
     args = build_parser().parse_args(["train", "--out", "x", "--hand", "robotiq_2f85"])
     assert args.hand == "robotiq_2f85"
-    train = next(a for a in build_parser()._subparsers._group_actions[0].choices["train"]._actions if a.dest == "hand")
-    assert sorted(train.choices) == sorted(HANDS)
+    commands = build_parser()._subparsers._group_actions[0].choices
+    for command in ("train", "demo", "render"):
+        option = next(a for a in commands[command]._actions if a.dest == "hand")
+        assert sorted(option.choices) == sorted(HANDS) and option.default == DEFAULT_HAND.name
+
+
+def test_every_hand_draws_alone_and_its_fingers_close(hand_setup, tmp_path):
+    from catgrasp_jax.sim.render import render_hand
+
+    path = render_hand(tmp_path / f"{hand_setup.hand.name}.png", hand=hand_setup.hand, seconds=0.3)
+    assert path.exists() and path.stat().st_size > 10_000
+
+
+def test_scores_use_the_planning_hand(monkeypatch, box):
+    """``score_grasps`` builds its trial scenes with the hand it is given (the model's), not the Barrett."""
+    from catgrasp_jax.experiments import scoring
+
+    built = []
+
+    def setup(obj, hand=None):
+        built.append(get_hand(hand).name)
+        raise RuntimeError("stop after the scene")
+
+    monkeypatch.setattr(scoring, "build_setup", setup)
+    case = type("Case", (), {"obj": box, "pose": np.zeros(6)})()
+    for name in sorted(HANDS):
+        with pytest.raises(RuntimeError, match="stop after"):
+            scoring.score_grasps([case], np.zeros((1, 6)), np.zeros(1), hand=name)
+    assert built == sorted(HANDS)

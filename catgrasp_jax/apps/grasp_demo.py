@@ -56,14 +56,16 @@ def run_grasp_demo(
     solver: str = "lbfgs",
     quick: bool = False,
     progress: bool = True,
+    hand: str | None = None,
 ) -> DemoResult:
-    """Run the demo (module docstring); ``quick`` uses the short trial schedule for the evaluation."""
+    """Run the demo (module docstring); ``quick`` uses the short trial schedule for the evaluation;
+    ``hand``: the shipped mug model of that hand (default the Barrett's), which plans and scores."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     trial = TrialConfig.quick() if quick else TrialConfig()
     bar = tqdm(total=5, desc="demo", disable=not progress, unit="stage")
     t0 = time.perf_counter()
-    model = default_model("mug")
+    model = default_model("mug", hand)
     mug = make_object("mug", 200 + int(seed))
     scene = make_case(mug, seed=int(seed), name=mug.name)
     bar.update(1)
@@ -72,12 +74,16 @@ def run_grasp_demo(
     bar.update(1)
     bar.set_postfix_str("scoring on the true mug")
     chosen, single = score_grasps(
-        [scene, scene], np.stack([p.pose, p.best_single.pose]), np.array([p.spread, p.best_single.spread]), trial
+        [scene, scene],
+        np.stack([p.pose, p.best_single.pose]),
+        np.array([p.spread, p.best_single.spread]),
+        trial,
+        hand=model.hand,
     )
     bar.update(1)
     files = [plot_plan(p, scene.cloud, model, out / "plan.png")]
     bar.update(1)
-    true_scene = build_setup(mug)
+    true_scene = build_setup(mug, hand=model.hand)
     files.append(render_trial(true_scene, p.pose, out / "grasp.png", p.spread, scene.pose, trial))
     files.append(
         render_trial(true_scene, p.best_single.pose, out / "best_single.png", p.best_single.spread, scene.pose, trial)

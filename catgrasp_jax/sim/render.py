@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-from catgrasp_jax.hand import barrett_spec, coupled_distal
+from catgrasp_jax.hand import Hand, get_hand
 from catgrasp_jax.plots.files import new_figure, save_figure
 from catgrasp_jax.sim.mujoco_backend import run_trial_steps
 from catgrasp_jax.sim.setup import TrialSetup
@@ -143,20 +143,35 @@ def render_trial(
     return save_figure(fig, path)
 
 
-def render_hand(path: str | Path, spread: float = 0.0, flexions: tuple[float, ...] = (0.0, 1.2, 2.2)) -> Path:
-    """Draw the Barrett hand alone at several flexions (deg: 0, ~70, ~125) to check its kinematics."""
-    spec, names = barrett_spec()
+def render_hand(
+    path: str | Path,
+    spread: float = 0.0,
+    closings: tuple[float, ...] = (0.0, 0.5, 0.9),
+    hand: str | Hand | None = None,
+    seconds: float = 0.6,
+) -> Path:
+    """Draw a registered hand alone (default the Barrett) at several closings, to check its kinematics.
+
+    Each panel starts the hand open at the pre-shape ``spread`` (the Barrett's finger spread [rad];
+    ignored by a hand without a pre-shape DOF) and runs its closing program (``Hand.drive``) to
+    ``closing x close_max`` for ``seconds`` of MuJoCo with nothing to grasp, so the picture shows the
+    fingers where the hand's own actuators take them (the Barrett's breakaway coupling, the 2F-85's
+    linkage)."""
+    hand = get_hand(hand) if not isinstance(hand, Hand) else hand
+    spec, names = hand.spec()
     m = spec.compile()
     d = mujoco.MjData(m)
-    fig = new_figure(figsize=(4.2 * len(flexions), 4.4))
-    for k, flex in enumerate(flexions):
-        d.qpos[:] = m.qpos0
-        for j in names.spread_joints:
-            d.qpos[m.jnt_qposadr[m.joint(j).id]] = spread
-        for p, dj in zip(names.proximal_joints, names.distal_joints, strict=True):
-            d.qpos[m.jnt_qposadr[m.joint(p).id]] = flex
-            d.qpos[m.jnt_qposadr[m.joint(dj).id]] = coupled_distal(flex)
-        mujoco.mj_forward(m, d)
+    preshape = np.full(len(hand.preshape_names), spread)
+    joints = [int(m.joint(j).qposadr[0]) for j in names.joints]
+    pre = len(hand.preshape_names)
+    fig = new_figure(figsize=(4.2 * len(closings), 4.4))
+    for k, closing in enumerate(closings):
+        mujoco.mj_resetData(m, d)
+        d.qpos[joints] = hand.open_joints(preshape)
+        d.ctrl[:pre] = hand.preshape_controls(preshape)
+        d.ctrl[pre:] = hand.drive(np.float64(closing * hand.close_max), None)
+        for _ in range(int(round(seconds / m.opt.timestep))):
+            mujoco.mj_step(m, d)
         quads = []
         for gid in range(m.ngeom):
             c, r, size = d.geom_xpos[gid], d.geom_xmat[gid].reshape(3, 3), m.geom_size[gid]
@@ -165,7 +180,7 @@ def render_hand(path: str | Path, spread: float = 0.0, flexions: tuple[float, ..
                 quads += _capsule_mesh(c - half, c + half, size[0])
             elif m.geom_type[gid] == mujoco.mjtGeom.mjGEOM_BOX:
                 quads += _box_faces(c, r, size)
-        ax = fig.add_subplot(1, len(flexions), k + 1, projection="3d")
+        ax = fig.add_subplot(1, len(closings), k + 1, projection="3d")
         ax.add_collection3d(Poly3DCollection(quads, facecolor=(0.4, 0.45, 0.55, 0.85), edgecolor=(0.2, 0.2, 0.2, 0.3)))
         ax.quiver(0, 0, 0, 0, 0, 0.05, color="crimson")
         lim = 0.19
@@ -174,6 +189,9 @@ def render_hand(path: str | Path, spread: float = 0.0, flexions: tuple[float, ..
         ax.set_zlim(-0.1, 0.2)
         ax.set_box_aspect((2 * lim, 2 * lim, 0.3))  # the spans' ratio: equal axes
         ax.view_init(22, -55)
-        ax.set_title(f"flexion {np.rad2deg(flex):.0f} deg, spread {np.rad2deg(spread):.0f} deg", fontsize=9)
-    fig.suptitle("Barrett BH8-282 (collision geometry; red arrow: approach +z)")
+        title = f"closing {100 * closing:.0f} %"
+        if pre:
+            title += f", {hand.preshape_names[0]} {np.rad2deg(spread):.0f} deg"
+        ax.set_title(title, fontsize=9)
+    fig.suptitle(f"{hand.name} (collision geometry; red arrow: approach +z)")
     return save_figure(fig, path)
