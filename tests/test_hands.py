@@ -179,18 +179,21 @@ def test_every_hand_draws_alone_and_its_fingers_close(hand_setup, tmp_path):
 
 
 def test_scores_use_the_planning_hand(monkeypatch, box):
-    """``score_grasps`` builds its trial scenes with the hand it is given (the model's), not the Barrett."""
+    """``score_grasps`` builds its trial scenes with the hand and the physics it is given (the model's),
+    not the Barrett's in the defaults."""
     from catgrasp_jax.experiments import scoring
+    from catgrasp_jax.physics import PhysicsConfig
 
     built = []
+    physics = PhysicsConfig(iterations=7)
 
-    def setup(obj, hand=None):
-        built.append(get_hand(hand).name)
+    def setup(obj, given=PhysicsConfig(), hand=None):
+        built.append((get_hand(hand).name, given))
         raise RuntimeError("stop after the scene")
 
     monkeypatch.setattr(scoring, "build_setup", setup)
     case = type("Case", (), {"obj": box, "pose": np.zeros(6)})()
     for name in sorted(HANDS):
         with pytest.raises(RuntimeError, match="stop after"):
-            scoring.score_grasps([case], np.zeros((1, 6)), np.zeros(1), hand=name)
-    assert built == sorted(HANDS)
+            scoring.score_grasps([case], np.zeros((1, 6)), np.zeros(1), hand=name, physics=physics)
+    assert built == [(name, physics) for name in sorted(HANDS)]

@@ -10,6 +10,7 @@ import pytest
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import make_object
 from catgrasp_jax.objects.mesh_import import import_mesh
+from catgrasp_jax.physics import PhysicsConfig, describe_physics
 from catgrasp_jax.training import SCHEMA_VERSION, CategoryModel, Demonstration, load_model, save_model
 
 
@@ -43,6 +44,7 @@ def _model(objects=None):
 
 def _assert_same(a: CategoryModel, b: CategoryModel):
     assert (a.category, a.hand, a.tasks, a.objective, a.info) == (b.category, b.hand, b.tasks, b.objective, b.info)
+    assert a.physics == b.physics
     for oa, ob in zip(a.objects, b.objects, strict=True):
         assert (oa.name, oa.category, oa.params, oa.mass, oa.topology) == (
             ob.name,
@@ -207,7 +209,7 @@ def test_the_store_names_the_hands_preshape_and_version_one_stores_still_load(tm
     assert [d["preshape"] for d in meta["demonstrations"]] == [{"spread": 0.0}, {"spread": 0.5}]
     # the same store as version 1 wrote it
     old = dict(meta, schema_version=1)
-    del old["preshape"]
+    del old["preshape"], old["physics"]
     old["demonstrations"] = [
         {**{k: v for k, v in d.items() if k != "preshape"}, "spread": d["preshape"]["spread"]}
         for d in meta["demonstrations"]
@@ -225,3 +227,63 @@ def test_the_store_names_the_hands_preshape_and_version_one_stores_still_load(tm
     (path / "model.json").write_text(json.dumps(meta))
     with pytest.raises(CatgraspInputError, match="pre-shape DOFs"):
         load_model(path)
+
+
+def test_the_store_records_the_physics_and_older_stores_get_the_one_they_name(tmp_path):
+    """A model's physics goes into its store and comes back equal; a store written before the physics
+    was recorded gets the settings of its ``info["physics"]`` line (the defaults otherwise); an
+    unknown or ill-typed setting is refused with the store's path."""
+    physics = PhysicsConfig(iterations=5, ls_iterations=5, impratio=1.0, hand_friction=0.8, hand_solref=(0.01, 1.0))
+    model = dataclasses.replace(_model(), physics=physics, info={"physics": describe_physics(physics)})
+    path = save_model(model, tmp_path / "m")
+    assert load_model(path).physics == physics
+    meta = json.loads((path / "model.json").read_text())
+    assert meta["physics"]["hand_solref"] == [0.01, 1.0] and meta["physics"]["table_z"] is None
+    del meta["physics"]  # as an older store: only the one-line description
+    (path / "model.json").write_text(json.dumps(meta))
+    assert load_model(path).physics == PhysicsConfig(iterations=5, ls_iterations=5, impratio=1.0)
+    del meta["info"]["physics"]
+    (path / "model.json").write_text(json.dumps(meta))
+    assert load_model(path).physics == PhysicsConfig()
+    for bad, match in (
+        ({"gravity": 3}, "unknown physics settings"),
+        ({"iterations": 2.5}, "invalid value"),
+        ({"iterations": True}, "invalid value"),
+        ({"hand_solref": [0.01]}, "invalid value"),
+        ({"timestep": None}, "invalid value"),
+        ([1, 2], "an object of settings"),
+    ):
+        (path / "model.json").write_text(json.dumps(dict(meta, physics=bad)))
+        with pytest.raises(CatgraspInputError, match=match) as err:
+            load_model(path)
+        assert "model.json" in str(err.value)
+    (path / "model.json").write_text(json.dumps(dict(meta, info={"physics": "Newton, some"})))
+    with pytest.raises(CatgraspInputError, match="unreadable physics description"):
+        load_model(path)
+
+
+def test_the_category_model_sits_below_sim_and_training():
+    """``CategoryModel`` and ``PhysicsConfig`` are plain data: importing them loads no physics engine,
+    no trial code and no training code."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; import catgrasp_jax.category_model, catgrasp_jax.physics; "
+        "print(sorted(m for m in ('mujoco', 'catgrasp_jax.sim', 'catgrasp_jax.training') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_a_models_scenes_are_built_in_its_physics_with_its_hand():
+    """``sim.category.simulated`` builds every training object's scene with the model's hand and in
+    the physics its demonstrations were found in (the store's record), not the defaults."""
+    from catgrasp_jax.sim.category import simulated
+
+    physics = PhysicsConfig(iterations=5, ls_iterations=5, hand_friction=0.6)
+    scenes = simulated(dataclasses.replace(_model(), physics=physics)).setups
+    assert [s.physics for s in scenes] == [physics, physics] and scenes[0].hand_friction == 0.6
+    assert scenes[0].model.opt.iterations == 5 and scenes[0].hand.name == "barrett"
+    gripper = simulated(dataclasses.replace(_model(), hand="franka")).setups
+    assert gripper[0].hand.name == "franka" and gripper[0].physics == PhysicsConfig()

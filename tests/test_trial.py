@@ -401,6 +401,40 @@ def test_epsilon_of_simulated_contacts_matches_qhull(mug_scene):
     assert checked >= 1
 
 
+def test_friction_has_one_source_the_contacts_and_the_epsilon_share_it(mug_scene, monkeypatch):
+    """The hand-object friction is the hand's pad friction unless the physics sets another; the contact
+    pairs are simulated with it and the epsilon's cones are built with it (a setup at 0.7 scores its
+    grasps as qhull does at mu 0.7, not at 1.0); one trial call refuses setups of different physics."""
+    from catgrasp_jax.physics import PhysicsConfig
+    from catgrasp_jax.sim import mujoco_backend
+    from catgrasp_jax.sim.quality import QualityOptions, epsilon_qhull
+    from catgrasp_jax.sim.trial import setup_quality
+
+    obj = mug_scene.obj
+    assert mug_scene.hand_friction == mug_scene.hand.pad_friction == 1.0
+    slippery = build_setup(obj, PhysicsConfig(hand_friction=0.7))
+    pairs = slippery.model.pair_friction[np.isin(slippery.model.pair_geom1, slippery.hand_geoms)]
+    assert len(pairs) and np.all(pairs[:, :2] == 0.7)
+    assert setup_quality(slippery, QualityOptions()).mu == 0.7
+    assert setup_quality(slippery, QualityOptions(friction=0.3)).mu == 0.3  # a caller's own value stays
+    checked = 0
+    for pose in (side_pose(obj), side_pose(obj, gap=0.015, height=0.65), side_pose(obj, gap=0.035, height=0.5)):
+        res, traj = run_trial_steps(slippery, np.array(pose), spread=0.0, config=TrialConfig.quick())
+        pos, inward = touching_hand_object(slippery, traj)
+        ref = epsilon_qhull(pos, inward, traj.grasp_com, slippery.max_radius, mu=0.7)
+        if ref > 0:
+            assert float(res.epsilon) == pytest.approx(ref, rel=0.05)
+            assert ref < epsilon_qhull(pos, inward, traj.grasp_com, slippery.max_radius, mu=1.0)
+            checked += 1
+    assert checked >= 2
+    seen = []
+    monkeypatch.setattr(mujoco_backend, "run_batch_mujoco", lambda batch, config, quality, **kw: seen.append(quality))
+    run_trials(slippery, np.array(side_pose(obj)), backend="mujoco")
+    assert seen[0].mu == 0.7
+    with pytest.raises(CatgraspInputError, match="share their hand and their physics"):
+        run_trials([mug_scene, slippery], np.zeros((2, 6)), object_index=np.array([0, 1]), backend="mujoco")
+
+
 def test_small_epsilon_of_a_tool_grasp_is_qhulls_exact_value():
     """The shipped hammer grasp of the smallest epsilon (about 0.05: a thin wrench space, where the JAX
     search alone can land above the nearest facet) reads out qhull's exact value; the search alone is

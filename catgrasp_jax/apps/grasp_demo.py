@@ -79,11 +79,12 @@ def run_grasp_demo(
         np.array([p.spread, p.best_single.spread]),
         trial,
         hand=model.hand,
+        physics=model.physics,
     )
     bar.update(1)
     files = [plot_plan(p, scene.cloud, model, out / "plan.png")]
     bar.update(1)
-    true_scene = build_setup(mug, hand=model.hand)
+    true_scene = build_setup(mug, model.physics, hand=model.hand)
     files.append(render_trial(true_scene, p.pose, out / "grasp.png", p.spread, scene.pose, trial))
     files.append(
         render_trial(true_scene, p.best_single.pose, out / "best_single.png", p.best_single.spread, scene.pose, trial)

@@ -14,12 +14,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.experiments.cases import ExperimentCase
 from catgrasp_jax.experiments.scoring import Score, score_grasps
 from catgrasp_jax.names import DENSITIES
 from catgrasp_jax.planner import Plan, PlannerConfig, best_single, plan_batch, register_many
 from catgrasp_jax.sim.trial import TrialConfig
-from catgrasp_jax.training.store import CategoryModel
 
 __all__ = ["DENSITY_METHODS", "METHODS", "MethodRun", "run_methods"]
 
@@ -74,7 +74,13 @@ def run_methods(
                 p = plans[method][k]
                 rows.append((case, method, p.pose, p.spread, p, seconds[method]))
     scores = score_grasps(
-        [r[0] for r in rows], np.stack([r[2] for r in rows]), np.array([r[3] for r in rows]), trial, backend, model.hand
+        [r[0] for r in rows],
+        np.stack([r[2] for r in rows]),
+        np.array([r[3] for r in rows]),
+        trial,
+        backend,
+        model.hand,
+        model.physics,
     )
     return [
         MethodRun(s, m, pose, spread, sc, p, sec) for (s, m, pose, spread, p, sec), sc in zip(rows, scores, strict=True)

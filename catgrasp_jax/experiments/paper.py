@@ -290,7 +290,12 @@ def paper_placements(
     commanded = [executed(p, cases[k].draw) for p, (k, _) in zip(poses, keys, strict=True)]
     perfect = [perfect_calibration(p, cases[k].draw) for p, (k, _) in zip(poses, keys, strict=True)]
     both = score_grasps(
-        truth_cases * 2, np.stack(commanded + perfect), np.concatenate([spreads, spreads]), trial, hand=model.hand
+        truth_cases * 2,
+        np.stack(commanded + perfect),
+        np.concatenate([spreads, spreads]),
+        trial,
+        hand=model.hand,
+        physics=model.physics,
     )
     actual, ideal = both[: len(keys)], both[len(keys) :]
     jobs = [(n, int(i)) for n, (k, m) in enumerate(keys) for i in grasps[m][k][2]]

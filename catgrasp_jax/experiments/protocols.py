@@ -311,7 +311,9 @@ def solver_comparison(quick: bool = False, seed: int = 0, config: PlannerConfig 
                 t1 = time.perf_counter()
                 p = plan_batch([case.cloud], sub, task, cfg, fits=fits)[0]
                 wall = time.perf_counter() - t1
-                score = score_grasps([case], p.pose[None], np.array([p.spread]), _trial(quick), hand=sub.hand)[0]
+                score = score_grasps(
+                    [case], p.pose[None], np.array([p.spread]), _trial(quick), hand=sub.hand, physics=sub.physics
+                )[0]
                 rows.append(
                     {
                         "case": case.name,

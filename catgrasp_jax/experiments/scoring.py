@@ -26,6 +26,7 @@ import numpy as np
 
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.experiments.cases import ExperimentCase
+from catgrasp_jax.physics import PhysicsConfig
 from catgrasp_jax.sim import run_trials
 from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import COLLISION, FAILURE, PARTIAL, SUCCESS, TrialConfig
@@ -57,10 +58,11 @@ def score_grasps(
     trial: TrialConfig = TrialConfig(),
     backend: str = "auto",
     hand: str | None = None,
+    physics: PhysicsConfig = PhysicsConfig(),
 ) -> list[Score]:
     """Trial every grasp (N, 6) on its case's true object at its true pose, with ``hand`` (a
-    registered hand's name; default the Barrett): the hand of the model that planned them
-    (``CategoryModel.hand``), or the score is another hand's."""
+    registered hand's name; default the Barrett) in ``physics``: the hand and the physics of the model
+    that planned them (``CategoryModel.hand``, ``.physics``), or the score is another hand's."""
     if len(cases) == 0:
         return []
     objects, index = [], []
@@ -72,7 +74,7 @@ def score_grasps(
         else:
             objects.append(s.obj)
             index.append(len(objects) - 1)
-    built = [build_setup(o, hand=hand) for o in objects]
+    built = [build_setup(o, physics, hand=hand) for o in objects]
     res = run_trials(
         built,
         np.asarray(poses, float),

@@ -31,7 +31,7 @@ from catgrasp_jax.perception.registration import Fit, RegistrationParams, regist
 from catgrasp_jax.processes import caller_script_hidden
 
 if TYPE_CHECKING:
-    from catgrasp_jax.training.store import CategoryModel
+    from catgrasp_jax.category_model import CategoryModel
 
 __all__ = [
     "REGISTRATION_DEVICES",

@@ -6,10 +6,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.geometry import compose_poses
 from catgrasp_jax.perception.registration import Fit
 from catgrasp_jax.planner.config import check_task
-from catgrasp_jax.training.store import CategoryModel
 
 __all__ = ["BestSingle", "best_single", "best_singles"]
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.perception.membership import membership_score, side_roundness
 from catgrasp_jax.perception.registration import Fit
 from catgrasp_jax.planner.candidates import Candidate
 from catgrasp_jax.planner.config import PlannerConfig
-from catgrasp_jax.training.store import CategoryModel
 
 __all__ = [
     "RULES",

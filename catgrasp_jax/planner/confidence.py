@@ -31,8 +31,8 @@ import numpy as np
 from catgrasp_jax.errors import CatgraspInputError
 
 if TYPE_CHECKING:
+    from catgrasp_jax.category_model import CategoryModel
     from catgrasp_jax.planner.record import Plan
-    from catgrasp_jax.training.store import CategoryModel
 
 __all__ = [
     "FEATURES",

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objective import ObjectiveConfig
 from catgrasp_jax.optimize import SolverOptions
 from catgrasp_jax.perception.registration import RegistrationParams
 from catgrasp_jax.sim.trial import TrialConfig
-from catgrasp_jax.training.store import CategoryModel
 from catgrasp_jax.workspace import Workspace
 
 __all__ = [

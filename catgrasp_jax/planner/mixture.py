@@ -14,11 +14,11 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import compose_poses, euler_to_matrix
 from catgrasp_jax.objective import ObjectiveConfig, Scene, log_phi, make_scene
 from catgrasp_jax.perception.registration import Fit
-from catgrasp_jax.training.store import CategoryModel
 
 __all__ = ["Mixtures", "build_mixtures", "build_scene_for", "build_scenes_for", "fit_weights"]
 

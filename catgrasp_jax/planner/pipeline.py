@@ -10,6 +10,7 @@ from contextlib import closing
 import jax
 import numpy as np
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.optimize import BOUNDS_FIELDS, Bounds, MultistartResult, solve
 from catgrasp_jax.perception.cloud_io import frame_hints
@@ -45,7 +46,6 @@ from catgrasp_jax.planner.record import Plan
 from catgrasp_jax.progress import stage
 from catgrasp_jax.sharding import pad_leading, scene_mesh
 from catgrasp_jax.sim.category import SimulatedCategory, simulated
-from catgrasp_jax.training.store import CategoryModel
 from catgrasp_jax.workspace import Workspace
 
 __all__ = ["plan", "plan_batch"]

@@ -17,12 +17,12 @@ from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.geometry import euler_to_matrix, pose_to_matrix, transform_points
 from catgrasp_jax.planner import Plan
 from catgrasp_jax.plots.files import new_figure, save_figure
 from catgrasp_jax.plots.hand_outline import draw_open_hand
 from catgrasp_jax.sim.category import simulated
-from catgrasp_jax.training.store import CategoryModel
 
 __all__ = ["plan_figure", "plot_plan"]
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from catgrasp_jax.arm import get_arm
 from catgrasp_jax.arm.reach import ArmLimits, Mount, reach_refusal
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import inverse
 from catgrasp_jax.hand.registry import get_hand
@@ -23,7 +24,6 @@ from catgrasp_jax.planner import PlannerConfig, plan
 from catgrasp_jax.robot.observation import Observation, observe_cloud, observe_depth
 from catgrasp_jax.robot.output import APPROACH_DISTANCE, RobotGrasp, robot_grasp
 from catgrasp_jax.sim.trial import TrialConfig
-from catgrasp_jax.training.store import CategoryModel
 from catgrasp_jax.workspace import Workspace
 
 __all__ = ["MAX_APPROACH_DISTANCE", "observe", "plan_robot"]

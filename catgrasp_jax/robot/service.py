@@ -52,6 +52,7 @@ from fastapi.responses import JSONResponse, Response
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.errors import CatgraspError, CatgraspInputError
 from catgrasp_jax.geometry import inverse, transform_points
 from catgrasp_jax.perception.camera import kinect_camera
@@ -59,7 +60,7 @@ from catgrasp_jax.planner import PlannerConfig
 from catgrasp_jax.progress import current_stage
 from catgrasp_jax.robot.planning import plan_robot
 from catgrasp_jax.robot.request import parse_request
-from catgrasp_jax.training.store import CategoryModel, load_model
+from catgrasp_jax.training.store import load_model
 
 __all__ = [
     "DEFAULT_MAX_QUEUE",

@@ -12,7 +12,15 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.names import BACKENDS
 from catgrasp_jax.sim.quality import QualityOptions
 from catgrasp_jax.sim.setup import TrialSetup
-from catgrasp_jax.sim.trial import TrialBatch, TrialConfig, TrialResult, merge_results, split_by_topology, trial_batch
+from catgrasp_jax.sim.trial import (
+    TrialBatch,
+    TrialConfig,
+    TrialResult,
+    merge_results,
+    setup_quality,
+    split_by_topology,
+    trial_batch,
+)
 
 __all__ = ["BACKEND_OPTIONS", "SMALL_BATCH", "available_backends", "resolve_backend", "run_trials"]
 
@@ -92,7 +100,8 @@ def run_trials(
         fingers side by side). config: the trial's schedule. backend: ``resolve_backend``'s choices.
       mesh: a ``sharding.scene_mesh``: MJX's batch split over its devices (ignored by the C and Warp
         back ends, which run on one).
-      quality: the epsilon settings. fingers: (N, 3) or (3,) share of the closing command per finger
+      quality: the epsilon settings (its friction: the setup's, ``trial.setup_quality``).
+      fingers: (N, 3) or (3,) share of the closing command per finger
         (default all 1; 0 keeps a finger open: the negative controls).
       options: the back end's own: ``max_batch``, ``fixed_batch`` (MJX, Warp: the largest batch
         compiled; every call in chunks of exactly this size, ``trial.batch_chunks``),
@@ -108,6 +117,7 @@ def run_trials(
     """
     resolve_backend(backend)  # an unknown back end is refused before the inputs are checked
     batch = trial_batch(setup, poses, object_poses, spread, config, fingers, object_index)
+    quality = setup_quality(batch.setups[0], quality)
     # A back end's own options name it; without them "auto" also weighs the call's size.
     which = resolve_backend(backend, None if options else batch.hand7.shape[0], config.disturbances)
     if unknown := sorted(set(options) - set(BACKEND_OPTIONS[which])):

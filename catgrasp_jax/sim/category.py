@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.sim.api import run_trials
 from catgrasp_jax.sim.clearance import HandShape, hand_shape
 from catgrasp_jax.sim.quality import QualityOptions
 from catgrasp_jax.sim.setup import TrialSetup, build_setup
 from catgrasp_jax.sim.trial import TrialConfig, TrialResult
-from catgrasp_jax.training.store import CategoryModel
 
 __all__ = ["SimulatedCategory", "simulated"]
 
@@ -61,8 +61,9 @@ class SimulatedCategory:
 
 
 def simulated(model: CategoryModel) -> SimulatedCategory:
-    """``model``'s ``SimulatedCategory`` (its objects with the model's hand), built on first use and
-    kept in ``model.compiled``."""
+    """``model``'s ``SimulatedCategory`` (its objects with the model's hand, in the model's physics),
+    built on first use and kept in ``model.compiled``."""
     return model.compiled.get_or_build(
-        "simulated", lambda: SimulatedCategory(tuple(build_setup(o, hand=model.hand) for o in model.objects))
+        "simulated",
+        lambda: SimulatedCategory(tuple(build_setup(o, model.physics, hand=model.hand) for o in model.objects)),
     )

@@ -43,6 +43,7 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     open_controls,
     padded_batch_size,
+    setup_quality,
     step_controls,
     worst_of_worlds,
 )
@@ -414,6 +415,7 @@ def run_trial_steps(
     but its result is ``trial.collision_result``'s, as in the batched back ends.
     """
     hand7, obj7, sp, fg = batch_inputs(setup, pose, object_pose, spread, config, fingers)
+    quality = setup_quality(setup, quality)
     h7, o7, sp, fg = hand7[0], obj7[0], float(sp[0]), fg[0]
     sched = make_schedule(setup, config)
     m = setup.model

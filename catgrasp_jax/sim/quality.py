@@ -12,8 +12,9 @@ of the largest ball about the origin inside the GWS, i.e. the distance from the 
 facet; -1 where the origin is not strictly inside (no force closure) or there are fewer than two
 contacts.
 
-Friction: mu = 1.0, the physics' hand-object friction (``PhysicsConfig.hand_friction``), so the
-epsilon judges the same contact the simulation holds.
+Friction: mu is the setup's hand-object friction (``TrialSetup.hand_friction``: the hand's pad friction,
+1.0 for every hand here, unless the physics sets another); ``sim.run_trials`` puts it in
+``QualityOptions.friction``, so the epsilon judges the same contact the simulation holds.
 
 JAX path (no convex hull in JAX): epsilon = min over unit u of the support function
 h(u) = max_cj u . w_cj, because the ball of radius r fits inside iff h(u) >= r for every u, and each
@@ -65,7 +66,7 @@ class QualityOptions(NamedTuple):
     """Settings of the JAX epsilon search (hashable, static under jit).
 
     ``exact_below``: search values in (0, exact_below) are replaced on the host by qhull's exact
-    value (``exact_small_epsilon``; 0 turns that off).
+    value (``exact_small_epsilon``; 0 turns that off). ``friction``: the cones' mu (``mu``).
     """
 
     edges: int = 8
@@ -73,6 +74,13 @@ class QualityOptions(NamedTuple):
     iterations: int = 120
     seed: int = 0
     exact_below: float = 0.1
+    #: The cones' friction coefficient; None: ``EPSILON_FRICTION`` (a trial sets its setup's).
+    friction: float | None = None
+
+    @property
+    def mu(self) -> float:
+        """The friction coefficient the cone edges are built with."""
+        return EPSILON_FRICTION if self.friction is None else float(self.friction)
 
 
 def tangent_frame(normal: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -160,7 +168,7 @@ def epsilon_quality(
     mask: jax.Array,
     com: jax.Array,
     max_radius: float | jax.Array,
-    mu: float = EPSILON_FRICTION,
+    mu: float | None = None,
     options: QualityOptions = QualityOptions(),
 ) -> jax.Array:
     """Epsilon quality of one contact set; vmap it for batches.
@@ -168,13 +176,14 @@ def epsilon_quality(
     Args:
       pos: (K, 3) contact points [m], world frame. normal: (K, 3) unit normals pointing into the
         object. mask: (K,) which of the K slots are real contacts. com: (3,) object centre of mass [m].
-      max_radius: torque scale rho [m]. mu: friction coefficient of the cone edges.
+      max_radius: torque scale rho [m]. mu: friction coefficient of the cone edges (default
+        ``options.mu``).
 
     Returns:
       Scalar epsilon (dimensionless: unit normal forces, torques divided by rho); -1 without force
       closure or with fewer than two contacts.
     """
-    w = wrenches(pos, normal, com, max_radius, mu, options.edges)
+    w = wrenches(pos, normal, com, max_radius, options.mu if mu is None else mu, options.edges)
     valid = jnp.repeat(mask, options.edges)
     eps = _epsilon_from_wrenches(w, valid, options)
     ok = (jnp.sum(mask) >= 2) & (eps > 1e-5)
@@ -213,7 +222,7 @@ def exact_small_epsilon(
     com: np.ndarray,
     max_radius: float | np.ndarray,
     options: QualityOptions = QualityOptions(),
-    mu: float = EPSILON_FRICTION,
+    mu: float | None = None,
     threads: int | None = None,
 ) -> np.ndarray:
     """The search's epsilons (N,) with every value in (0, ``options.exact_below``) replaced by qhull's.
@@ -221,7 +230,7 @@ def exact_small_epsilon(
     Args:
       epsilon: (N,) values of ``epsilon_quality`` on the same sets. pos, normal: (N, K, 3) contact
         points [m] and inward unit normals; mask: (N, K) real contacts; com: (N, 3) [m];
-        max_radius: torque scale rho [m], scalar or (N,).
+        max_radius: torque scale rho [m], scalar or (N,). mu: the cones' friction (default ``options.mu``).
       threads: qhull calls run in a thread pool of this size (default: up to 8, the cores there are).
 
     Returns:
@@ -235,6 +244,7 @@ def exact_small_epsilon(
     pos, normal, mask = np.asarray(pos), np.asarray(normal), np.asarray(mask, dtype=bool)
     com = np.broadcast_to(np.asarray(com, dtype=np.float64), (len(eps), 3))
     rho = np.broadcast_to(np.asarray(max_radius, dtype=np.float64), (len(eps),))
+    mu = options.mu if mu is None else mu
 
     def one(i: int) -> float:
         m = mask[i]

@@ -30,7 +30,9 @@ prototype of docs/design.md found the same):
   top grasp in the disturbances (mug top 0.26 -> 0.81 success with the stiffer contact, the same poses).
   condim 4 (torsional friction) was measured against condim 3 on 56 poses per mug task: no gain
   (top 0.73 vs 0.77, side 0.41 vs 0.39, handle 0.36 vs 0.36), so condim 3 stays.
-* friction: hand-object 1.0 (rubber finger pads on ceramic/plastic; GraspIt's rubber-plastic value),
+* friction: hand-object the hand's pad friction (``Hand.pad_friction``: 1.0 for every hand here, rubber
+  finger pads on ceramic/plastic, GraspIt's rubber-plastic value) unless ``PhysicsConfig.hand_friction``
+  sets another; the epsilon's friction cones use the same (``TrialSetup.hand_friction``);
   object-table and hand-table 0.5 (a wooden or laminate table).
 * tools (hammer, knife) lie on a narrow rest, not on the table: the table plane is ``TOOL_REST_HEIGHT``
   (0.15 m) below the object frame's z = 0 (``PhysicsConfig.table_z``). A Barrett cannot close on a
@@ -56,6 +58,7 @@ from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.hand.base import Hand, HandNames
 from catgrasp_jax.hand.registry import get_hand
 from catgrasp_jax.objects.base import GraspObject
+from catgrasp_jax.physics import PhysicsConfig, describe_physics
 
 __all__ = [
     "TOOL_REST_HEIGHT",
@@ -63,38 +66,10 @@ __all__ = [
     "TrialSetup",
     "build_setup",
     "describe_physics",
+    "pair_friction",
     "setup_spec",
     "table_height",
 ]
-
-
-@dataclass(frozen=True)
-class PhysicsConfig:
-    """Solver and contact settings of the grasp setup (see the module docstring for the reasons)."""
-
-    timestep: float = 0.002
-    iterations: int = 10
-    ls_iterations: int = 10
-    hand_friction: float = 1.0
-    table_friction: float = 0.5
-    impratio: float = 10.0
-    hand_condim: int = 3  # condim 4 (torsional friction) measured: no gain (module docstring)
-    torsional_friction: float = 0.005
-    hand_solref: tuple[float, float] = (0.005, 1.0)
-    hand_solimp: tuple[float, float, float, float, float] = (0.9, 0.95, 0.001, 0.5, 2.0)
-    max_geom_pairs: int = 64
-    max_contact_points: int = 48
-    table_size: float = 1.0
-    table_z: float | None = None  # the table plane's height [m]; None: ``table_height`` of the object
-
-
-def describe_physics(physics: PhysicsConfig = PhysicsConfig()) -> str:
-    """The settings that move a trial's verdict, in one line (a category model states the physics its
-    demonstrations were found stable in: ``info["physics"]``)."""
-    return (
-        f"timestep {physics.timestep:g} s, Newton {physics.iterations} iterations, "
-        f"{physics.ls_iterations} line-search, impratio {physics.impratio:g}"
-    )
 
 
 @dataclass(frozen=True)
@@ -134,6 +109,16 @@ class TrialSetup:
     finger_qpos: np.ndarray
     max_radius: float
     compiled: Compiled = field(default_factory=Compiled, init=False, compare=False, repr=False)
+
+    @property
+    def hand_friction(self) -> float:
+        """The hand-object friction its contacts are simulated with and its epsilon is scored with."""
+        return pair_friction(self.physics, self.hand)
+
+
+def pair_friction(physics: PhysicsConfig, hand: Hand) -> float:
+    """Hand-object friction: ``physics.hand_friction``, or the hand's pad friction where that is None."""
+    return float(hand.pad_friction if physics.hand_friction is None else physics.hand_friction)
 
 
 #: How far below the object frame's z = 0 the table lies under a tool on its rest [m].
@@ -220,7 +205,7 @@ def setup_spec(
     description = get_hand(hand)
     hand = description.add_to(spec)
     object_geoms = _add_object(spec, obj)
-    mu_h, mu_t = physics.hand_friction, physics.table_friction
+    mu_h, mu_t = pair_friction(physics, description), physics.table_friction
     condim, tors = description.soft_pads or (physics.hand_condim, physics.torsional_friction)
     for g in hand.collision_geoms:
         for o in object_geoms:

@@ -99,6 +99,7 @@ __all__ = [
     "initial_qpos_rows",
     "lock_targets",
     "open_controls",
+    "setup_quality",
     "split_by_topology",
     "step_controls",
     "make_schedule",
@@ -632,10 +633,14 @@ def trial_batch(
     spread and finger shares.
 
     Raises:
-      CatgraspInputError: bad poses (``batch_inputs``), or ``object_index`` not N integers in
-        [0, number of setups).
+      CatgraspInputError: no setups, setups of different hands or physics, bad poses (``batch_inputs``),
+        or ``object_index`` not N integers in [0, number of setups).
     """
     setups = [setup] if isinstance(setup, TrialSetup) else list(setup)
+    if not setups:
+        raise CatgraspInputError("no trial setups given")
+    if any(sc.hand != setups[0].hand or sc.physics != setups[0].physics for sc in setups[1:]):
+        raise CatgraspInputError("the setups of one trial call must share their hand and their physics")
     hand7, obj7, spread, fingers = batch_inputs(setups[0], poses, object_poses, spread, config, fingers)
     n = hand7.shape[0]
     if object_index is None:
@@ -645,6 +650,13 @@ def trial_batch(
     if index.shape != (n,) or not whole or np.any(index < 0) or np.any(index >= len(setups)):
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(setups)})")
     return TrialBatch(setups, index.astype(np.int32), hand7, obj7, spread, fingers)
+
+
+def setup_quality(setup: TrialSetup, quality: QualityOptions) -> QualityOptions:
+    """``quality`` with the epsilon's friction cones at ``setup``'s hand-object friction
+    (``TrialSetup.hand_friction``) unless it names its own (``QualityOptions.friction``): every back end
+    scores the contact its simulation holds."""
+    return quality if quality.friction is not None else quality._replace(friction=setup.hand_friction)
 
 
 def split_by_topology(batch: TrialBatch) -> list[tuple[np.ndarray, TrialBatch]]:

@@ -28,12 +28,12 @@ from dataclasses import dataclass, replace
 import jax
 import numpy as np
 
+from catgrasp_jax.category_model import Demonstration
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.geometry import wrap_angle
 from catgrasp_jax.sim import resolve_backend, run_trials
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
-from catgrasp_jax.training.store import Demonstration
 from catgrasp_jax.training.tasks import TaskRule
 
 __all__ = ["TRAINING_BATCH", "ExplorationConfig", "category_trials", "explore_covariance", "find_demonstrations"]

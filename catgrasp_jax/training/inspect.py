@@ -7,11 +7,11 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
+from catgrasp_jax.category_model import CategoryModel
 from catgrasp_jax.plots.files import new_figure
 from catgrasp_jax.sim.render import draw_state
 from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import initial_qpos, pose_to_qpos7
-from catgrasp_jax.training.store import CategoryModel
 
 __all__ = ["summary_table", "task_tightness", "tightness_table", "write_pictures"]
 
@@ -92,7 +92,7 @@ def write_pictures(model: CategoryModel, out: str | Path) -> list[Path]:
         demos = [d for d in model.demonstrations if d.object_index == k]
         if not demos:
             continue
-        setup = build_setup(obj)
+        setup = build_setup(obj, model.physics, hand=model.hand)
         fig = new_figure(figsize=(4.2 * len(demos), 4.4))
         for j, d in enumerate(demos):
             hand7 = pose_to_qpos7(jnp.asarray(d.theta, jnp.float32))

@@ -1,13 +1,15 @@
 """Category model files: what training produces and the planner loads.
 
-A ``CategoryModel`` holds, per training object, its registration cloud (sampled from its mesh), its
-mesh and collision primitives (for validating candidates in physics), its mass properties, and its
-demonstrated task grasps (theta_ik in the object frame, quality q_ik, per-DOF sigma of Eq. 6, task);
-plus the psi/phi parameters used. On disk it is one directory:
+A ``CategoryModel`` (``catgrasp_jax.category_model``) holds, per training object, its registration
+cloud (sampled from its mesh), its mesh and collision primitives (for validating candidates in
+physics), its mass properties, and its demonstrated task grasps (theta_ik in the object frame,
+quality q_ik, per-DOF sigma of Eq. 6, task); plus the psi/phi parameters used. On disk it is one directory:
 
-* ``model.json``: schema version, category, hand, objective parameters, objects (names, params,
-  primitives, mass properties), demonstrations, and ``arrays_sha256``, the digest of the arrays it
-  goes with (another store's ``arrays.npz`` copied beside it loaded as a wrong model before);
+* ``model.json``: schema version, category, hand, objective parameters, the trial physics
+  (``physics.PhysicsConfig``; a store without it has the defaults with the settings of its
+  ``info["physics"]`` line), objects (names, params, primitives, mass properties), demonstrations,
+  and ``arrays_sha256``, the digest of the arrays it goes with (another store's ``arrays.npz``
+  copied beside it loaded as a wrong model before);
 * ``arrays.npz``: the registration clouds, mesh vertices and faces, mesh-primitive vertices.
 
 Both are written to a temporary directory next to the target and renamed into place (atomic on one
@@ -23,16 +25,15 @@ import os
 import shutil
 import tempfile
 import zipfile
-from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from catgrasp_jax.compiled import Compiled
+from catgrasp_jax.category_model import CategoryModel, Demonstration
 from catgrasp_jax.errors import CatgraspFileNotFoundError, CatgraspInputError
 from catgrasp_jax.objects.base import GraspObject, Part, Primitive
+from catgrasp_jax.physics import physics_from_json, physics_to_json
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -48,103 +49,6 @@ __all__ = [
 #: Barrett, ``{}`` for a gripper) and the store's ``"preshape"`` list of them; 1 wrote ``"spread"``
 #: (still read: a version-1 store is a Barrett's).
 SCHEMA_VERSION = 2
-
-
-@dataclass(frozen=True)
-class Demonstration:
-    """One demonstrated task grasp of one training object (object frame; metres, radians).
-
-    Attributes:
-      object_index: which training object. task: the task label.
-      theta: (6,) palm pose in the object frame. spread: the hand's one pre-shape DOF (the Barrett's
-        finger spread [rad]); 0 for a hand without one (a parallel gripper). On disk it is named by
-        the hand (``to_json``'s ``preshape``).
-      quality: q_ik, the grasp's epsilon (> 0 for a stable grasp). outcome: its trial outcome code.
-      sigma: (6,) per-DOF standard deviations of Eq. 6 (Sigma_ik = diag(sigma^2)); NaN until explored.
-      resolution: (6,) the width of the bracket left per DOF (Eq. 6's edge search) (same units as theta).
-      source: "search" (found automatically) or "file" (a user's demonstration).
-    """
-
-    object_index: int
-    task: str
-    theta: np.ndarray
-    spread: float
-    quality: float
-    outcome: int
-    sigma: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
-    resolution: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
-    source: str = "search"
-
-    def to_json(self, preshape_names: Sequence[str] = ("spread",)) -> dict:
-        """The record of ``model.json``; the pre-shape under ``preshape_names`` (the hand's; none for
-        a gripper, whose ``spread`` is 0)."""
-        return {
-            "object_index": int(self.object_index),
-            "task": self.task,
-            "theta": [float(x) for x in self.theta],
-            "preshape": {name: float(self.spread) for name in preshape_names[:1]},
-            "quality": float(self.quality),
-            "outcome": int(self.outcome),
-            "sigma": [float(x) for x in self.sigma],
-            "resolution": [float(x) for x in self.resolution],
-            "source": self.source,
-        }
-
-    @classmethod
-    def from_json(cls, d: dict, preshape_names: Sequence[str] = ("spread",)) -> Demonstration:
-        """``to_json``'s record, or a version-1 one (``"spread"``)."""
-        if "preshape" in d:
-            values = dict(d["preshape"])
-            spread = float(values[preshape_names[0]]) if preshape_names else 0.0
-        else:
-            spread = float(d["spread"])
-        return cls(
-            object_index=int(d["object_index"]),
-            task=str(d["task"]),
-            theta=np.asarray(d["theta"], dtype=float),
-            spread=spread,
-            quality=float(d["quality"]),
-            outcome=int(d["outcome"]),
-            sigma=np.asarray(d["sigma"], dtype=float),
-            resolution=np.asarray(d["resolution"], dtype=float),
-            source=str(d.get("source", "search")),
-        )
-
-
-@dataclass(frozen=True)
-class CategoryModel:
-    """A trained category: training objects, their registration clouds and demonstrations."""
-
-    category: str
-    objects: tuple[GraspObject, ...]
-    clouds: tuple[np.ndarray, ...]
-    demonstrations: tuple[Demonstration, ...]
-    objective: dict[str, float | str]
-    hand: str = "barrett_bh8_282"
-    tasks: tuple[str, ...] = ()
-    info: dict[str, str | float] = field(default_factory=dict)
-    #: What was built for this model to run (its trial scenes, ``sim.category.simulated``), kept with
-    #: it; not compared, not saved, and new for every ``replace``/``subset``.
-    compiled: Compiled = field(default_factory=Compiled, init=False, compare=False, repr=False)
-
-    def demos_for(self, task: str) -> list[Demonstration]:
-        return [d for d in self.demonstrations if d.task == task]
-
-    def subset(self, keep: Sequence[int]) -> CategoryModel:
-        """The model of the training objects ``keep`` only (e.g. leave-one-out), demonstrations re-indexed."""
-        keep = [int(i) for i in keep]
-        if not keep or any(not 0 <= i < len(self.objects) for i in keep) or len(set(keep)) != len(keep):
-            raise CatgraspInputError(f"keep must be distinct indices in [0, {len(self.objects)}), got {keep}")
-        new = {old: k for k, old in enumerate(keep)}
-        demos = tuple(
-            replace(d, object_index=new[d.object_index]) for d in self.demonstrations if d.object_index in new
-        )
-        return replace(
-            self,
-            objects=tuple(self.objects[i] for i in keep),
-            clouds=tuple(self.clouds[i] for i in keep),
-            demonstrations=demos,
-        )
 
 
 def _object_json(obj: GraspObject, k: int, arrays: dict[str, np.ndarray]) -> dict:
@@ -223,6 +127,7 @@ def save_model(model: CategoryModel, path: str | Path) -> Path:
         "tasks": list(model.tasks),
         "objective": model.objective,
         "info": model.info,
+        "physics": physics_to_json(model.physics),
         "objects": objects,
         "demonstrations": [d.to_json(preshape) for d in model.demonstrations],
     }
@@ -380,6 +285,11 @@ def load_model(path: str | Path) -> CategoryModel:
             raise CatgraspInputError(
                 f"{meta_path}: a demonstration refers to object {d.object_index} of {len(objects)}"
             )
+    info = dict(meta.get("info", {}))
+    try:  # a store written before the physics was recorded: the one its info line names
+        physics = physics_from_json(meta.get("physics"), info.get("physics"))
+    except CatgraspInputError as exc:
+        raise CatgraspInputError(f"{meta_path}: {exc}") from None
     return CategoryModel(
         category=_need(meta, "category", str(meta_path)),
         objects=tuple(objects),
@@ -388,5 +298,6 @@ def load_model(path: str | Path) -> CategoryModel:
         objective=dict(_need(meta, "objective", str(meta_path))),
         hand=hand,
         tasks=tuple(meta.get("tasks", [])),
-        info=dict(meta.get("info", {})),
+        info=info,
+        physics=physics,
     )

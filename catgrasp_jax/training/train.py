@@ -16,13 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
+from catgrasp_jax.category_model import CategoryModel, Demonstration
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.json_file import read_json
 from catgrasp_jax.objective import ObjectiveConfig
 from catgrasp_jax.objects import default_set
 from catgrasp_jax.objects.base import GraspObject
 from catgrasp_jax.objects.categories import CLOSED_CATEGORIES
-from catgrasp_jax.sim.setup import build_setup, describe_physics
+from catgrasp_jax.physics import PhysicsConfig, describe_physics
+from catgrasp_jax.sim.setup import build_setup
 from catgrasp_jax.sim.trial import SUCCESS, TrialConfig
 from catgrasp_jax.training.demonstrations import (
     ExplorationConfig,
@@ -30,7 +32,6 @@ from catgrasp_jax.training.demonstrations import (
     explore_covariance,
     find_demonstrations,
 )
-from catgrasp_jax.training.store import CategoryModel, Demonstration
 from catgrasp_jax.training.tasks import CATEGORY_TASKS, TaskRule, hand_tasks
 
 __all__ = ["CLOUD_POINTS", "load_demonstrations", "train_category"]
@@ -82,6 +83,7 @@ def train_category(
     report: list[str] | None = None,
     tasks: dict[str, TaskRule] | None = None,
     hand: str | None = None,
+    physics: PhysicsConfig = PhysicsConfig(),
 ) -> CategoryModel:
     """The category model of ``category`` trained on ``objects`` (default: its embedded default set).
 
@@ -95,6 +97,8 @@ def train_category(
         ``objects`` (e.g. ``objects.import_mesh`` of each mesh); default: the built-in rules of ``hand``.
       hand: a registered hand's name (default the Barrett): the demonstrations are its grasps, the
         model names it (``CategoryModel.hand``) and plans with it.
+      physics: the trial physics the demonstrations are searched and explored in; the model records
+        it (``CategoryModel.physics``) and its scenes are built with it.
     """
     from catgrasp_jax.hand.registry import get_hand
 
@@ -121,7 +125,7 @@ def train_category(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=4, desc=f"training {category}", unit="phase")
-    setups = [build_setup(obj, hand=hand_name) for obj in objects]
+    setups = [build_setup(obj, physics, hand=hand_name) for obj in objects]
     pairs = [(k, task) for k in range(len(objects)) for task in tasks]
     found: dict[tuple[int, str], Demonstration] = {}
     # 1. User demonstrations: replayed all at once, kept only if stable.
@@ -183,12 +187,20 @@ def train_category(
         "samples": samples,
         "refine": refine,
         "skipped": " | ".join(report),
-        "physics": describe_physics(),
+        "physics": describe_physics(physics),
         "see_through": category in CLOSED_CATEGORIES,
     }
     stored = "barrett_bh8_282" if hand_name == "barrett" else hand_name  # the Barrett's name in the files before
     model = CategoryModel(
-        category, tuple(objects), clouds, tuple(demos), objective, hand=stored, tasks=tuple(tasks), info=info
+        category,
+        tuple(objects),
+        clouds,
+        tuple(demos),
+        objective,
+        hand=stored,
+        tasks=tuple(tasks),
+        info=info,
+        physics=physics,
     )
     from catgrasp_jax.planner.choice import round_model  # the planner's rule; imported here: planner imports training
 
