@@ -679,3 +679,46 @@ def test_mjx_calls_on_the_cpu_stay_under_the_deadlock_size(mug_scene, monkeypatc
     with pytest.raises(Stop):
         run_trials(mug_scene, poses, config=TrialConfig(disturbances="parallel"), backend="mjx", max_batch=4096)
     assert seen == [(200, 64, None), (200, 64, 64), (200, 8, None)]
+
+
+def test_one_driver_screens_runs_the_rest_scores_small_epsilons_exactly_and_merges(monkeypatch):
+    """``trial.screened_trials``, the call every back end makes: the trials that collide at placement
+    stop there (COLLISION, never run), the others run once, in order; where the back end hands back the
+    closed contacts, the search's epsilons in (0, ``exact_below``) become qhull's (on that trial's
+    torque scale) and larger ones stay; the results come back in trial order."""
+    from catgrasp_jax.sim import trial
+    from catgrasp_jax.sim.quality import QualityOptions
+
+    config = TrialConfig()
+    depth = np.array([0.0, 1.0, 0.0, 0.0, 1.0])  # trials 1 and 4 collide
+    ran = []
+
+    def run(live):
+        ran.append(live.copy())
+        m = len(live)
+        res = trial.collision_result(np.zeros(m))._replace(
+            outcome=np.full(m, SUCCESS, np.int32), epsilon=np.array([0.05, 0.5, 0.02], np.float32)
+        )
+        k = np.zeros((m, 2, 3))
+        return res, trial.ClosedContacts(k, k, np.ones((m, 2), bool), np.zeros((m, 3)))
+
+    calls = []
+
+    def exact(eps, pos, normal, mask, com, rho, quality):
+        calls.append((np.asarray(eps).copy(), np.asarray(rho).copy()))
+        return np.where((eps > 0) & (eps < quality.exact_below), 0.01, eps).astype(np.float32)
+
+    monkeypatch.setattr(trial, "exact_small_epsilon", exact)
+    rho = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
+    res = trial.screened_trials(5, lambda: depth, run, config, QualityOptions(), rho)
+    assert [r.tolist() for r in ran] == [[0, 2, 3]]
+    assert res.outcome.tolist() == [SUCCESS, COLLISION, SUCCESS, SUCCESS, COLLISION]
+    np.testing.assert_allclose(res.epsilon, [0.01, -1.0, 0.5, 0.01, -1.0])
+    np.testing.assert_array_equal(calls[0][1], [0.1, 0.3, 0.4])
+    # a back end that scored exactly already (C MuJoCo) hands back no contacts: nothing replaced
+    res = trial.screened_trials(5, lambda: depth, lambda live: (run(live)[0], None), config, QualityOptions())
+    np.testing.assert_allclose(res.epsilon, [0.05, -1.0, 0.5, 0.02, -1.0])
+    assert len(calls) == 1
+    # every trial colliding: nothing runs
+    res = trial.screened_trials(2, lambda: np.ones(2), run, config, QualityOptions(), rho[:2])
+    assert res.outcome.tolist() == [COLLISION, COLLISION] and len(ran) == 2

@@ -29,9 +29,10 @@ import numpy as np
 with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back end prints when absent
     from mujoco import mjx
 
-from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
+from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
+    ClosedContacts,
     ContactSet,
     StepControls,
     TrialBatch,
@@ -40,13 +41,12 @@ from catgrasp_jax.sim.trial import (
     batch_chunks,
     check_one_topology,
     classify,
-    collision_result,
     contact_readout,
     initial_qpos,
     lock_targets,
     make_schedule,
-    merge_results,
     open_controls,
+    screened_trials,
     step_controls,
     worst_of_worlds,
 )
@@ -300,30 +300,27 @@ def run_batch_mjx(
 
         fields = jax.device_put(fields, NamedSharding(mesh, P()))
     # Step 1 for all trials in one cheap call (one forward each); the colliding ones stop there and
-    # only the rest run the full trial (``trial.collision_result``).
+    # only the rest run the full trial (``trial.screened_trials``).
     t0 = time.perf_counter()
-    screen = screen_function(base)
-    depth0 = np.concatenate(
-        [
-            np.asarray(out)[:m]
-            for m, out in _dispatch(screen, (hand7, obj7, spread, index), fields, max_batch, mesh, fixed_batch)
-        ]
-    )
-    live = np.flatnonzero(depth0 <= config.collision_depth)
-    dead = np.flatnonzero(depth0 > config.collision_depth)
-    _log.info("MJX placement check of %d trials: %d collide (%.2f s)", n, len(dead), time.perf_counter() - t0)
-    parts = [(dead, collision_result(depth0[dead]))]
-    if len(live):
+
+    def screen() -> np.ndarray:
+        fn = screen_function(base)
+        pending = _dispatch(fn, (hand7, obj7, spread, index), fields, max_batch, mesh, fixed_batch)
+        depth0 = np.concatenate([np.asarray(out)[:m] for m, out in pending])
+        _log.info("MJX placement check of %d trials (%.2f s)", n, time.perf_counter() - t0)
+        return depth0
+
+    def run(live: np.ndarray) -> tuple[TrialResult, ClosedContacts]:
         fn = trial_function(base, config, quality)
         arrays = (hand7[live], obj7[live], spread[live], fingers[live], index[live])
         pending = _dispatch(fn, arrays, fields, max_batch, mesh, fixed_batch)
         results = [jax.tree_util.tree_map(lambda a, m=m: np.asarray(a)[:m], res) for m, res in pending]
         _log.info("MJX %d trials in %d chunk(s): %.2f s", len(live), len(results), time.perf_counter() - t0)
-        res, (pos, inward, mask, com) = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
-        rho = np.asarray(fields["max_radius"])[index[live]]
-        res = res._replace(epsilon=exact_small_epsilon(res.epsilon, pos, inward, mask, com, rho, quality))
-        parts.append((live, res))
-    return merge_results(n, parts)
+        res, closed = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *results)
+        return res, ClosedContacts(*closed)
+
+    rho = np.asarray(fields["max_radius"])[index]
+    return screened_trials(n, screen, run, config, quality, rho)
 
 
 def _dispatch(fn, arrays: tuple, fields, max_batch, mesh, fixed_batch=None) -> list[tuple[int, object]]:

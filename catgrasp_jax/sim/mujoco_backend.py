@@ -43,6 +43,7 @@ from catgrasp_jax.sim.trial import (
     merge_results,
     open_controls,
     padded_batch_size,
+    screened_trials,
     setup_quality,
     step_controls,
     worst_of_worlds,
@@ -305,82 +306,112 @@ def _run_setup(
     probe = mujoco.MjData(m)
     nstate = mujoco.mj_stateSize(m, _STATE_SPEC)
     total = hand7.shape[0]
-    # Step 1 for every trial: the initial state and its penetration; colliding trials stop here.
+    # Step 1 for every trial: the initial state and its penetration; colliding trials stop here
+    # (``trial.screened_trials``).
     q0 = np.empty((total, m.nq))
     state0 = np.empty((total, nstate))
     depth0 = np.empty(total)
-    for lo in range(0, total, chunk):
-        hi = min(lo + chunk, total)
-        q0[lo:hi] = initial_qpos_rows(setup, hand7[lo:hi], obj7[lo:hi], spread[lo:hi])
-        start_contacts = []
-        for i in range(lo, hi):
-            _set_initial(setup, probe, q0[i], hand7[i], obj7[i], spread[i])
-            start_contacts.append(read_contacts(probe, _slots(setup)))
-            mujoco.mj_getState(m, probe, state0[i], _STATE_SPEC)
-        # Padded to a bucket size (8, 16, 32 ... chunk; repeating the first) so that the jitted
-        # read-out compiles once per bucket, not once per batch size.
-        size = min(chunk, padded_batch_size(hi - lo))
-        depth0[lo:hi] = _penetration(setup, start_contacts + [start_contacts[0]] * (size - (hi - lo)))[: hi - lo]
-    live = np.flatnonzero(depth0 <= config.collision_depth)
-    dead = np.flatnonzero(depth0 > config.collision_depth)
-    parts = [(dead, collision_result(depth0[dead]))]
-    datas = [mujoco.MjData(m) for _ in range(nthread)]
-    chunks = range(0, len(live), chunk)
-    if progress:
-        chunks = tqdm(chunks, desc="trials (C MuJoCo)", unit="chunk")
-    with rollout.Rollout(nthread=nthread) as runner:
-        for lo in chunks:
-            sel = live[lo : lo + chunk]
-            h7, o7, sp, fg = hand7[sel], obj7[sel], spread[sel], fingers[sel]
-            n = len(sel)
-            ctrl_a = _controls(setup, sched, h7, o7, sp, 0, sched.close_steps, fingers=fg)
-            states_a, _ = runner.rollout(m, datas, state0[sel], ctrl_a, control_spec=_CONTROL_SPEC)
-            state_grasp = states_a[:, -1]
-            grasp_contacts, warm, com = [], np.empty((n, m.nv)), np.empty((n, 3))
-            for i in range(n):
-                mujoco.mj_setState(m, probe, state_grasp[i], _STATE_SPEC)
-                mujoco.mj_setState(m, probe, ctrl_a[i, -1], _CONTROL_SPEC)
-                mujoco.mj_forward(m, probe)
-                grasp_contacts.append(read_contacts(probe, _slots(setup)))
-                warm[i] = probe.qacc
-                com[i] = probe.xipos[setup.object_body]
-            carried = sched.close_steps + sched.lift_steps
-            lock = lock_targets(setup, state_grasp[:, 1 : 1 + m.nq], fg)
-            ctrl_b = _controls(setup, sched, h7, o7, sp, sched.close_steps, carried, lock)
-            states_b, _ = runner.rollout(
-                m, datas, state_grasp, ctrl_b, control_spec=_CONTROL_SPEC, initial_warmstart=warm
-            )
-            # The disturbances: W worlds per trial from its lifted state (rows trial-major).
-            w = sched.worlds
-            rep = functools.partial(np.repeat, repeats=w, axis=0)
-            world = np.tile(sched.world_accel, (n, 1))
-            ctrl_c = _controls(setup, sched, rep(h7), rep(o7), rep(sp), carried, sched.steps, rep(lock), world=world)
-            states_c, _ = runner.rollout(m, datas, rep(states_b[:, -1]), ctrl_c, control_spec=_CONTROL_SPEC)
-            qpos_carried = states_b[:, -1, 1 : 1 + m.nq]
-            qpos_end = states_c[:, -1, 1 : 1 + m.nq]
-            finite = np.all(np.isfinite(states_a), axis=(1, 2)) & np.all(np.isfinite(states_b), axis=(1, 2))
-            finite = rep(finite) & np.all(np.isfinite(states_c), axis=(1, 2))
-            # The classification compiles once per bucket size too; the epsilon search, the costly
-            # read-out, picks its own shapes (``_quality_batch``).
-            rows = n * w
-            size = min(chunk * w, padded_batch_size(rows))
-            pad = list(range(rows)) + [0] * (size - rows)
-            eps, count = _quality_batch(setup, grasp_contacts, com, quality)
-            per_world = _classify(
-                setup,
-                config,
-                rep(q0[sel])[pad],
-                rep(qpos_carried)[pad],
-                qpos_end[pad],
-                rep(depth0[sel])[pad],
-                rep(eps)[pad],
-                rep(count)[pad],
-                finite[pad],
-            )
-            shape = (n, w)
-            per_world = jax.tree_util.tree_map(lambda a, s=shape: np.asarray(a)[: s[0] * s[1]].reshape(s), per_world)
-            parts.append((sel, worst_of_worlds(per_world, xp=np)))
-    return merge_results(total, parts)
+
+    def screen() -> np.ndarray:
+        for lo in range(0, total, chunk):
+            hi = min(lo + chunk, total)
+            q0[lo:hi] = initial_qpos_rows(setup, hand7[lo:hi], obj7[lo:hi], spread[lo:hi])
+            start_contacts = []
+            for i in range(lo, hi):
+                _set_initial(setup, probe, q0[i], hand7[i], obj7[i], spread[i])
+                start_contacts.append(read_contacts(probe, _slots(setup)))
+                mujoco.mj_getState(m, probe, state0[i], _STATE_SPEC)
+            # Padded to a bucket size (8, 16, 32 ... chunk; repeating the first) so that the jitted
+            # read-out compiles once per bucket, not once per batch size.
+            size = min(chunk, padded_batch_size(hi - lo))
+            depth0[lo:hi] = _penetration(setup, start_contacts + [start_contacts[0]] * (size - (hi - lo)))[: hi - lo]
+        return depth0
+
+    def run(live: np.ndarray) -> tuple[TrialResult, None]:
+        # The epsilons are qhull's exact values already: C MuJoCo classifies on the host.
+        parts = []
+        datas = [mujoco.MjData(m) for _ in range(nthread)]
+        chunks = range(0, len(live), chunk)
+        if progress:
+            chunks = tqdm(chunks, desc="trials (C MuJoCo)", unit="chunk")
+        with rollout.Rollout(nthread=nthread) as runner:
+            for lo in chunks:
+                sel = live[lo : lo + chunk]
+                inputs = (hand7[sel], obj7[sel], spread[sel], fingers[sel], q0[sel], state0[sel], depth0[sel])
+                res = _full_trials(setup, sched, config, quality, runner, datas, probe, chunk, *inputs)
+                parts.append((np.arange(lo, lo + len(sel)), res))
+        return merge_results(len(live), parts), None
+
+    return screened_trials(total, screen, run, config, quality)
+
+
+def _full_trials(
+    setup: TrialSetup,
+    sched: Schedule,
+    config: TrialConfig,
+    quality: QualityOptions,
+    runner: rollout.Rollout,
+    datas: list[mujoco.MjData],
+    probe: mujoco.MjData,
+    chunk: int,
+    h7: np.ndarray,
+    o7: np.ndarray,
+    sp: np.ndarray,
+    fg: np.ndarray,
+    q0: np.ndarray,
+    state0: np.ndarray,
+    depth0: np.ndarray,
+) -> TrialResult:
+    """One rollout chunk of placed trials (n of them: hand and object qpos7, spread, finger shares,
+    initial qpos and state, placement penetration): close, lock, lift, the disturbance worlds,
+    epsilon and classification; the worst world's result per trial."""
+    m = setup.model
+    n = len(h7)
+    ctrl_a = _controls(setup, sched, h7, o7, sp, 0, sched.close_steps, fingers=fg)
+    states_a, _ = runner.rollout(m, datas, state0, ctrl_a, control_spec=_CONTROL_SPEC)
+    state_grasp = states_a[:, -1]
+    grasp_contacts, warm, com = [], np.empty((n, m.nv)), np.empty((n, 3))
+    for i in range(n):
+        mujoco.mj_setState(m, probe, state_grasp[i], _STATE_SPEC)
+        mujoco.mj_setState(m, probe, ctrl_a[i, -1], _CONTROL_SPEC)
+        mujoco.mj_forward(m, probe)
+        grasp_contacts.append(read_contacts(probe, _slots(setup)))
+        warm[i] = probe.qacc
+        com[i] = probe.xipos[setup.object_body]
+    carried = sched.close_steps + sched.lift_steps
+    lock = lock_targets(setup, state_grasp[:, 1 : 1 + m.nq], fg)
+    ctrl_b = _controls(setup, sched, h7, o7, sp, sched.close_steps, carried, lock)
+    states_b, _ = runner.rollout(m, datas, state_grasp, ctrl_b, control_spec=_CONTROL_SPEC, initial_warmstart=warm)
+    # The disturbances: W worlds per trial from its lifted state (rows trial-major).
+    w = sched.worlds
+    rep = functools.partial(np.repeat, repeats=w, axis=0)
+    world = np.tile(sched.world_accel, (n, 1))
+    ctrl_c = _controls(setup, sched, rep(h7), rep(o7), rep(sp), carried, sched.steps, rep(lock), world=world)
+    states_c, _ = runner.rollout(m, datas, rep(states_b[:, -1]), ctrl_c, control_spec=_CONTROL_SPEC)
+    qpos_carried = states_b[:, -1, 1 : 1 + m.nq]
+    qpos_end = states_c[:, -1, 1 : 1 + m.nq]
+    finite = np.all(np.isfinite(states_a), axis=(1, 2)) & np.all(np.isfinite(states_b), axis=(1, 2))
+    finite = rep(finite) & np.all(np.isfinite(states_c), axis=(1, 2))
+    # The classification compiles once per bucket size too; the epsilon search, the costly
+    # read-out, picks its own shapes (``_quality_batch``).
+    rows = n * w
+    size = min(chunk * w, padded_batch_size(rows))
+    pad = list(range(rows)) + [0] * (size - rows)
+    eps, count = _quality_batch(setup, grasp_contacts, com, quality)
+    per_world = _classify(
+        setup,
+        config,
+        rep(q0)[pad],
+        rep(qpos_carried)[pad],
+        qpos_end[pad],
+        rep(depth0)[pad],
+        rep(eps)[pad],
+        rep(count)[pad],
+        finite[pad],
+    )
+    shape = (n, w)
+    per_world = jax.tree_util.tree_map(lambda a, s=shape: np.asarray(a)[: s[0] * s[1]].reshape(s), per_world)
+    return worst_of_worlds(per_world, xp=np)
 
 
 class Trajectory(NamedTuple):

@@ -52,7 +52,7 @@ Units: metres, radians, seconds, newtons.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -68,10 +68,11 @@ from catgrasp_jax.geometry import (
     quaternion_multiply,
     quaternion_rotate,
 )
-from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
+from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
 from catgrasp_jax.sim.setup import TrialSetup
 
 __all__ = [
+    "ClosedContacts",
     "ContactSet",
     "TrialBatch",
     "COLLISION",
@@ -99,6 +100,7 @@ __all__ = [
     "initial_qpos_rows",
     "lock_targets",
     "open_controls",
+    "screened_trials",
     "setup_quality",
     "split_by_topology",
     "step_controls",
@@ -650,6 +652,49 @@ def trial_batch(
     if index.shape != (n,) or not whole or np.any(index < 0) or np.any(index >= len(setups)):
         raise CatgraspInputError(f"object_index must be (N,) = ({n},) integers in [0, {len(setups)})")
     return TrialBatch(setups, index.astype(np.int32), hand7, obj7, spread, fingers)
+
+
+class ClosedContacts(NamedTuple):
+    """The closed grasp's hand-object contacts of M trials, for the exact epsilons on the host:
+    pos (M, K, 3) [m], inward unit normals (M, K, 3), mask (M, K) real contacts, com (M, 3) [m]."""
+
+    pos: np.ndarray
+    inward: np.ndarray
+    mask: np.ndarray
+    com: np.ndarray
+
+
+def screened_trials(
+    n: int,
+    screen: Callable[[], np.ndarray],
+    run: Callable[[np.ndarray], tuple[TrialResult, ClosedContacts | None]],
+    config: TrialConfig,
+    quality: QualityOptions,
+    max_radius: np.ndarray | None = None,
+) -> TrialResult:
+    """A trial call of ``n`` trials as every back end makes it, from the back end's own primitives.
+
+    1. ``screen()``: the hand-object penetration (n,) [m] of every trial at placement (step 1);
+    2. the trials deeper than ``config.collision_depth`` stop there (``collision_result``);
+    3. ``run(live)``: the full trial of the others (``live``: their indices, ascending) -> their
+       ``TrialResult`` and the closed grasps' contacts, or None where the back end scored them exactly
+       already (C MuJoCo classifies on the host with qhull's values);
+    4. the search's epsilons in (0, ``quality.exact_below``) replaced by qhull's
+       (``quality.exact_small_epsilon``; ``max_radius`` (n,): each trial's torque scale [m]);
+    5. the parts merged into trial order (``merge_results``).
+    """
+    depth0 = np.asarray(screen())
+    hit = depth0 > config.collision_depth
+    dead, live = np.flatnonzero(hit), np.flatnonzero(~hit)
+    parts = [(dead, collision_result(depth0[dead]))]
+    if len(live):
+        res, closed = run(live)
+        if closed is not None:
+            rho = np.asarray(max_radius)[live]
+            eps = exact_small_epsilon(res.epsilon, closed.pos, closed.inward, closed.mask, closed.com, rho, quality)
+            res = res._replace(epsilon=eps)
+        parts.append((live, res))
+    return merge_results(n, parts)
 
 
 def setup_quality(setup: TrialSetup, quality: QualityOptions) -> QualityOptions:

@@ -48,20 +48,20 @@ with contextlib.redirect_stdout(io.StringIO()):  # mujoco's optional Warp back e
 from catgrasp_jax.device_lock import DEVICE_LOCK
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.sim.mjx_backend import OBJECT_FIELDS, object_fields, open_hand_data, trial_fields, with_controls
-from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality, exact_small_epsilon
+from catgrasp_jax.sim.quality import QualityOptions, epsilon_quality
 from catgrasp_jax.sim.setup import TrialSetup
 from catgrasp_jax.sim.trial import (
+    ClosedContacts,
     ContactSet,
     TrialBatch,
     TrialConfig,
     TrialResult,
     batch_chunks,
     classify,
-    collision_result,
     contact_readout,
     lock_targets,
     make_schedule,
-    merge_results,
+    screened_trials,
     step_controls,
 )
 
@@ -361,18 +361,17 @@ def _run_locked(
             )
         return tuple(res)
 
+    def screen() -> np.ndarray:
+        return run(0, np.arange(n), hand7, obj7, spread)[0]
+
+    def trials(live: np.ndarray) -> tuple[TrialResult, ClosedContacts]:
+        res, closed = run(1, live, hand7, obj7, spread, fingers)
+        return res, ClosedContacts(*closed)
+
     t0 = time.perf_counter()
-    (depth0,) = run(0, np.arange(n), hand7, obj7, spread)
-    hit = depth0 > config.collision_depth
-    dead, live = np.flatnonzero(hit), np.flatnonzero(~hit)
-    parts = [(dead, collision_result(depth0[hit]))]
-    if len(live):
-        res, (pos, inward, mask, com) = run(1, live, hand7, obj7, spread, fingers)
-        rho = np.asarray(objects["max_radius"])[index[live]]
-        res = res._replace(epsilon=exact_small_epsilon(res.epsilon, pos, inward, mask, com, rho, quality))
-        parts.append((live, res))
+    res = screened_trials(n, screen, trials, config, quality, np.asarray(objects["max_radius"])[index])
     _log.info("Warp: %d trials in %.2f s", n, time.perf_counter() - t0)
-    return merge_results(n, parts)
+    return res
 
 
 def _chunks(n: int, max_batch: int | None, fixed_batch: int | None = None):
