@@ -1,27 +1,31 @@
-"""The four shipped default models: they load, match the current schema, and every stored
-demonstration is stable again in the C MuJoCo reference trial."""
+"""The shipped default models (four categories per shipped hand): they load, match the current schema,
+and every stored demonstration is stable again in the C MuJoCo reference trial, in the model's physics."""
 
 import json
 
 import numpy as np
 import pytest
 
-from catgrasp_jax.data import DEFAULT_MODELS, default_model, default_model_path
+from catgrasp_jax.data import DEFAULT_MODELS, SHIPPED_HANDS, default_model, default_model_path
 from catgrasp_jax.errors import CatgraspInputError
 from catgrasp_jax.objects import default_set
+from catgrasp_jax.physics import PhysicsConfig, describe_physics
 from catgrasp_jax.sim import run_trials
-from catgrasp_jax.sim.setup import PhysicsConfig, build_setup, describe_physics
+from catgrasp_jax.sim.category import simulated
 from catgrasp_jax.sim.trial import SUCCESS
 from catgrasp_jax.training.store import SCHEMA_VERSION
-from catgrasp_jax.training.tasks import CATEGORY_TASKS
+from catgrasp_jax.training.tasks import hand_tasks
+
+SHIPPED = [(hand, category) for hand in SHIPPED_HANDS for category in DEFAULT_MODELS]
 
 
-@pytest.mark.parametrize("category", DEFAULT_MODELS)
-def test_default_model_loads_with_the_current_schema(category):
-    meta = json.loads((default_model_path(category) / "model.json").read_text())
-    assert meta["schema_version"] == SCHEMA_VERSION
-    model = default_model(category)
-    assert model.category == category and model.tasks == tuple(CATEGORY_TASKS[category])
+@pytest.mark.parametrize(("hand", "category"), SHIPPED)
+def test_default_model_loads_with_the_current_schema(hand, category):
+    meta = json.loads((default_model_path(category, hand) / "model.json").read_text())
+    assert meta["schema_version"] == SCHEMA_VERSION and "physics" in meta
+    model = default_model(category, hand)
+    assert model.category == category and model.tasks == tuple(hand_tasks(hand)[category])
+    assert model.physics == PhysicsConfig() and model.info["physics"] == describe_physics(model.physics)
     # The stored objects are the embedded default set (same names and masses).
     ref = default_set(category)
     assert [o.name for o in model.objects] == [o.name for o in ref]
@@ -33,9 +37,9 @@ def test_default_model_loads_with_the_current_schema(category):
 
 @pytest.mark.slow
 @pytest.mark.timeout(900)
-@pytest.mark.parametrize("category", DEFAULT_MODELS)
-def test_every_shipped_demonstration_is_stable_in_the_reference(category):
-    model = default_model(category)
+@pytest.mark.parametrize(("hand", "category"), SHIPPED)
+def test_every_shipped_demonstration_is_stable_in_the_reference(hand, category):
+    model = default_model(category, hand)
     # Every (object, task) pair without a stored demonstration is reported in the model's info.
     have = {(d.object_index, d.task) for d in model.demonstrations}
     for k, obj in enumerate(model.objects):
@@ -44,14 +48,12 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(category):
                 assert f"{obj.name} / {task}" in model.info["skipped"]
     if not model.demonstrations:
         return
-    # Replayed in the physics the model states it was trained in (every shipped model: the default):
+    # Replayed with the model's hand in the physics it records (every shipped model: the default):
     # the same verdicts and qualities.
-    assert model.info["physics"] == describe_physics(PhysicsConfig())
     demos = model.demonstrations
     stored = np.array([d.quality for d in demos])
-    scenes = [build_setup(o, PhysicsConfig()) for o in model.objects]
     res = run_trials(
-        scenes,
+        list(simulated(model).setups),
         np.stack([d.theta for d in demos]),
         spread=np.array([d.spread for d in demos]),
         backend="mujoco",
