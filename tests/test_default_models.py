@@ -64,9 +64,10 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(hand, category):
     ]
     # The stored q is the epsilon of the same trial. Above ``QualityOptions.exact_below`` it is the
     # annealed JAX search's (float32, in a padded batch: a different batch size moves it by up to
-    # ~1 %, 2.7 % once among the 12-mug model's demonstrations); below, qhull's exact value in both
-    # runs (the tools' grasps, 0.05-0.08).
-    np.testing.assert_allclose(res.epsilon, stored, rtol=0.03, atol=1e-4)
+    # ~1 %, 2.7 % once among the 12-mug model's demonstrations, 3.4 % once at 0.11 among the Franka
+    # mug model's; ``sim.quality`` bounds the search at 4.4 % above qhull there); below, qhull's exact
+    # value in both runs (the tools' grasps, 0.05-0.08).
+    np.testing.assert_allclose(res.epsilon, stored, rtol=0.045, atol=1e-4)
     assert np.all(res.epsilon > 0)
 
 
