@@ -17,7 +17,13 @@ two servos per finger, each a force-limited position servo:
   spring link's);
 * a servo on the fixed tendon ``d + (1 + k) p`` drives it to ``k m`` (``k`` = ``curl``): while ``p``
   follows ``m`` the pad's angle is ``d = -p`` (parallel); once ``p`` stalls at ``s``, ``d = -s + k (m - s)``:
-  the pad curls in by ``k`` times the command the stalled phalanx misses (encompassing).
+  the pad curls in by ``k`` times the command the stalled phalanx misses (encompassing);
+* a limited fixed tendon ``p + d >= 0`` is the linkage's stop: the pad never turns outward past
+  parallel. Without it the squeeze on a wide body (a 63-79 mm bottle) turned the pads 0.2 rad
+  outward about their hinges (the contact force above the hinge beat the curl servo), the pads
+  opened into a V toward the fingertips and pressed the object out of the hand: bottle side grasps
+  held 0.00 of 304 sampled poses, 0.23 with the stop (mug top 0.93 -> 0.94, handle 0.41 -> 0.44;
+  ``python benchmarks/bench_hand.py --hand robotiq_2f85``).
 
 Frames: the palm frame on the coupling's face at the fingers' base plane between the fingers, +z
 the approach, the fingers closing along its y; ``palm_in_flange`` puts it on the flange (the

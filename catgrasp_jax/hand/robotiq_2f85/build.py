@@ -140,6 +140,10 @@ def add_robotiq_2f85(spec: mujoco.MjSpec, prefix: str = "hand/", dims: Robotiq2F
         act.forcerange, act.forcelimited = [-dims.torque, dims.torque], True
         actuators.append(name)
     for index, (joint, pad_joint) in enumerate(zip(proximal, distal, strict=True), start=1):
+        # The linkage's stop: the pad never tilts outward past parallel (pad angle p + d >= 0).
+        level = spec.add_tendon(name=f"{prefix}level{index}", limited=True, range=[0.0, 2.4])
+        level.wrap_joint(pad_joint, 1.0)
+        level.wrap_joint(joint, 1.0)
         tendon = spec.add_tendon(name=f"{prefix}curl{index}")
         tendon.wrap_joint(pad_joint, 1.0)
         tendon.wrap_joint(joint, 1.0 + dims.curl)
