@@ -253,6 +253,11 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     if args.name == "paper":
         from .experiments.paper_report import write_paper
 
+        if args.hand != "barrett":
+            from .errors import CatgraspInputError
+
+            raise CatgraspInputError("experiment paper runs the paper's hand, the Barrett; --hand is for the others")
+
         command = (
             "catgrasp experiment paper"
             + (" --quick" if args.quick else "")
@@ -266,9 +271,10 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         return 0
     names = list(EXPERIMENTS) if args.name == "all" else [args.name]
     for name in names:
-        result = run_experiment(name, quick=args.quick, seed=args.seed, progress=not args.no_progress)
+        result = run_experiment(name, quick=args.quick, seed=args.seed, progress=not args.no_progress, hand=args.hand)
         command = (
             f"catgrasp experiment {name}"
+            + (f" --hand {args.hand}" if args.hand != "barrett" else "")
             + (" --quick" if args.quick else "")
             + (f" --seed {args.seed}" if args.seed else "")
         )
@@ -707,6 +713,7 @@ def _experiment_parser(sub) -> None:
         help="paper only: the arm behind the table in the placement studies (Table 2's reachability, the reach "
         "term in the objective; default: none)",
     )
+    _add_hand_option(exp, "the hand whose shipped default models plan and are scored (not with paper)")
     _add_common_options(
         exp,
         (EXPERIMENT_OUT, "output folder"),

@@ -62,6 +62,38 @@ def test_tool_transfer_quick_report(tmp_path):
     assert "Table 1" in paths[1].read_text()
 
 
+def test_experiments_run_with_another_hands_models_under_their_own_name(monkeypatch, capsys):
+    """``run_experiment(hand=)`` hands the hand to its protocol (which loads that hand's default
+    models); the report's files are named for another hand than the Barrett, beside the Barrett's;
+    the paper's §6 stays the Barrett's."""
+    from catgrasp_jax.experiments import protocols
+
+    given = []
+
+    def tools(quick=False, seed=0, hand=None):
+        given.append(hand)
+        return {"experiment": "tool_transfer", "hand": hand or "barrett"}
+
+    monkeypatch.setattr(protocols, "tool_transfer", tools)
+    assert run_experiment("tools", hand="franka") == {"experiment": "tool_transfer", "hand": "franka"}
+    assert run_experiment("tools") == run_experiment("tools", hand="barrett")
+    assert given == ["franka", None, "barrett"]
+    assert main(["experiment", "paper", "--hand", "franka"]) == 2
+    assert "the Barrett" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_the_franka_hands_models_plan_and_score_the_tool_transfer(tmp_path):
+    result = run_experiment("tools", quick=True, progress=False, hand="franka")
+    assert result["experiment"] == "tool_transfer" and result["hand"] == "franka"
+    assert len(result["rows"]) == 2 * len(METHODS)
+    assert all(r["outcome"] in ("success", "partial", "failure", "collision") for r in result["rows"])
+    paths = write_report(result, tmp_path, "catgrasp experiment tools --hand franka --quick")
+    assert [p.name for p in paths] == [f"tool_transfer_franka{s}" for s in (".json", ".md", ".png")]
+    assert paths[1].read_text().startswith("# tool_transfer (franka)") and "Table 1" in paths[1].read_text()
+
+
 def test_unknown_experiment_fails_clearly(capsys):
     with pytest.raises(CatgraspInputError, match="unknown experiment"):
         run_experiment("fig7")

@@ -34,6 +34,7 @@ from catgrasp_jax.data import default_model
 from catgrasp_jax.experiments.cases import ExperimentCase, make_case
 from catgrasp_jax.experiments.methods import DENSITY_METHODS, METHODS, MethodRun, run_methods
 from catgrasp_jax.experiments.scoring import CAUSES, compare, failure_cause, outcome_code, score_grasps, sign_test
+from catgrasp_jax.hand.registry import get_hand
 from catgrasp_jax.objects import default_set, make_object
 from catgrasp_jax.perception.evaluation import pose_error
 from catgrasp_jax.planner import PlannerConfig, plan_batch, register_many
@@ -114,9 +115,10 @@ def leave_one_out(
     seed: int = 0,
     progress: bool = True,
     config: PlannerConfig = PlannerConfig(),
+    hand: str | None = None,
 ) -> dict:
-    """§4: leave-one-out over the default model of ``category`` (module docstring)."""
-    model = default_model(category)
+    """§4: leave-one-out over the default model of ``category`` for ``hand`` (module docstring)."""
+    model = default_model(category, hand)
     n = len(model.objects)
     held = range(min(n, 3)) if quick else range(n)
     tasks = list(model.tasks)[:1] if quick else list(model.tasks)
@@ -142,6 +144,7 @@ def leave_one_out(
     summary["seconds"] = time.perf_counter() - t0
     return {
         "experiment": f"leave_one_out_{category}",
+        "hand": get_hand(model.hand).name,
         "category": category,
         "tasks": tasks,
         "quick": quick,
@@ -157,12 +160,14 @@ def novel_families(
     seed: int = 0,
     progress: bool = True,
     config: PlannerConfig = PlannerConfig(),
+    hand: str | None = None,
 ) -> dict:
-    """Every method on ``category``'s novel families, per task (module docstring)."""
+    """Every method on ``category``'s novel families, per task, with the default model of ``hand``
+    (module docstring)."""
     from catgrasp_jax.objects.families import BENCH_MODELS, FAMILIES, family_object
 
     model_name, tasks = BENCH_MODELS[category]
-    model = default_model(model_name)
+    model = default_model(model_name, hand)
     names = list(FAMILIES[category])[:2] if quick else list(FAMILIES[category])
     views = 1 if quick else views
     tasks = tasks[:1] if quick else tasks
@@ -206,6 +211,7 @@ def novel_families(
     summary["seconds"] = time.perf_counter() - t0
     return {
         "experiment": f"novel_families_{category}",
+        "hand": get_hand(model.hand).name,
         "category": category,
         "families": names,
         "tasks": list(tasks),
@@ -216,9 +222,11 @@ def novel_families(
     }
 
 
-def tool_transfer(quick: bool = False, seed: int = 0, config: PlannerConfig = PlannerConfig()) -> dict:
-    """§5: the hammer model plans "use" grasps for the knives (Table 1)."""
-    model = default_model("hammer")
+def tool_transfer(
+    quick: bool = False, seed: int = 0, config: PlannerConfig = PlannerConfig(), hand: str | None = None
+) -> dict:
+    """§5: the hammer model (``hand``'s) plans "use" grasps for the knives (Table 1)."""
+    model = default_model("hammer", hand)
     knives = default_set("knife")
     cases = [make_case(k, seed=500 + 1000 * seed + j, name=k.name) for j, k in enumerate(knives)]
     t0 = time.perf_counter()
@@ -228,7 +236,8 @@ def tool_transfer(quick: bool = False, seed: int = 0, config: PlannerConfig = Pl
     summary = _summary({"use": runs})
     summary["table1"] = table
     summary["seconds"] = time.perf_counter() - t0
-    return {"experiment": "tool_transfer", "rows": rows, "summary": summary, "quick": quick}
+    hand_name = get_hand(model.hand).name
+    return {"experiment": "tool_transfer", "hand": hand_name, "rows": rows, "summary": summary, "quick": quick}
 
 
 def novel_mugs() -> list:
@@ -246,10 +255,15 @@ def placement_poses(count: int, seed: int) -> np.ndarray:
 
 
 def placements(
-    quick: bool = False, seed: int = 0, progress: bool = True, config: PlannerConfig = PlannerConfig()
+    quick: bool = False,
+    seed: int = 0,
+    progress: bool = True,
+    config: PlannerConfig = PlannerConfig(),
+    hand: str | None = None,
 ) -> dict:
-    """§6: novel mugs x placements, top task, sensor noise; outcomes and Table-2 causes per method."""
-    model = default_model("mug")
+    """§6: novel mugs x placements, top task, sensor noise; outcomes and Table-2 causes per method
+    (the mug model of ``hand``)."""
+    model = default_model("mug", hand)
     mugs = novel_mugs()
     if quick:
         mugs = mugs[:1] + mugs[-1:]
@@ -287,12 +301,16 @@ def placements(
         counts[m]["failure_rate"] = float(np.mean([row["outcome"] in ("failure", "collision") for row in mine]))
         counts[m]["not_success_rate"] = float(np.mean([row["outcome"] != "success" for row in mine]))
     summary = {"counts": counts, "scenes": len(cases), "seconds": time.perf_counter() - t0}
-    return {"experiment": "placements", "rows": rows, "summary": summary, "quick": quick}
+    hand_name = get_hand(model.hand).name
+    return {"experiment": "placements", "hand": hand_name, "rows": rows, "summary": summary, "quick": quick}
 
 
-def solver_comparison(quick: bool = False, seed: int = 0, config: PlannerConfig = PlannerConfig()) -> dict:
-    """L-BFGS vs Nelder-Mead (Laplace) on the leave-one-out mug cases (module docstring)."""
-    model = default_model("mug")
+def solver_comparison(
+    quick: bool = False, seed: int = 0, config: PlannerConfig = PlannerConfig(), hand: str | None = None
+) -> dict:
+    """L-BFGS vs Nelder-Mead (Laplace) on the leave-one-out mug cases (module docstring), the mug
+    model of ``hand``."""
+    model = default_model("mug", hand)
     n = len(model.objects)
     held = range(min(n, 2)) if quick else range(n)
     tasks = ["top"] if quick else list(model.tasks)
@@ -347,4 +365,5 @@ def solver_comparison(quick: bool = False, seed: int = 0, config: PlannerConfig 
     }
     summary["same_outcome"] = float(np.mean([a["outcome"] == b["outcome"] for a, b in zip(lb, nm, strict=True)]))
     summary["seconds"] = time.perf_counter() - t0
-    return {"experiment": "solver_comparison", "rows": rows, "summary": summary, "quick": quick}
+    hand_name = get_hand(model.hand).name
+    return {"experiment": "solver_comparison", "hand": hand_name, "rows": rows, "summary": summary, "quick": quick}

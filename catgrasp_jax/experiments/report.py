@@ -40,8 +40,9 @@ def markdown(result: dict, command: str) -> str:
     """The result as a markdown page (headline tables, then every row)."""
     name = result["experiment"]
     s = result["summary"]
+    hand = result.get("hand", "barrett")
     lines = [
-        f"# {name}",
+        f"# {name}" + (f" ({hand})" if hand != "barrett" else ""),
         "",
         f"Regenerate: `{command}`",
         "",
@@ -204,10 +205,11 @@ def _plot(result: dict, path: Path) -> None:
 
 
 def write_report(result: dict, out_dir: str | Path, command: str) -> list[Path]:
-    """Write ``<name>.json``, ``<name>.md`` and ``<name>.png`` into ``out_dir``; return the paths."""
+    """Write ``<name>.json``, ``<name>.md`` and ``<name>.png`` into ``out_dir`` (``<name>_<hand>`` for
+    another hand than the Barrett: ``result["hand"]``); return the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    name = result["experiment"]
+    name = result["experiment"] + (f"_{result['hand']}" if result.get("hand", "barrett") != "barrett" else "")
     paths = [out / f"{name}.json", out / f"{name}.md", out / f"{name}.png"]
     paths[0].write_text(json.dumps({**result, "command": command}, indent=1, default=float))
     paths[1].write_text(markdown(result, command))
