@@ -3,6 +3,7 @@
     python benchmarks/bench_hand.py                      # every default category and task (C MuJoCo)
     python benchmarks/bench_hand.py --per-object 8 --categories mug --json out.json   # a quick look
     python benchmarks/bench_hand.py --hand franka        # another registered hand, its own task rules
+    python benchmarks/bench_hand.py --hand franka --parity 16   # and 16 poses per region on MJX too
 
 For every (category, task) of the hand's rules (``training.tasks.hand_tasks``: the Barrett's
 ``CATEGORY_TASKS``, a gripper's ``GRIPPER_TASKS``) it draws poses uniformly in the task's
@@ -16,7 +17,9 @@ the object.
 Writes ``benchmarks/results/hand_<device>.json`` + ``.md`` (e.g. ``hand_cpu_x86_64_2_cores``; another hand
 than the Barrett: ``hand_<name>_<device>``) (and ``--json PATH``): ``{"hand", "regions": {"mug/top": {"n",
 "success", "partial", "failure", "collision", "epsilon_pos"}, ...}, "negative_controls": {"n", "success",
-"cases": [...]}, "seconds", "command"}``.
+"cases": [...]}, "seconds", "command"}``, with ``--parity N`` also ``"parity": {backend: {"n", "agreement",
+"success_agreement", "regions": {...}}}``: the first N poses of each region (spread over the objects)
+on C MuJoCo and on MJX (``--parity-backend mjx warp``), outcome by outcome.
 """
 
 from __future__ import annotations
@@ -80,6 +83,33 @@ def region_trials(category: str, rule: TaskRule, per_object: int, seed: int, con
     return np.concatenate(outcomes), np.concatenate(eps)
 
 
+def parity_trials(category: str, rule: TaskRule, count: int, seed: int, config: TrialConfig, backend: str) -> dict:
+    """The region's first poses (``region_trials``' draws, about ``count`` spread over the objects) on C
+    MuJoCo and on ``backend``: how many outcomes (success / partial / failure / collision) agree."""
+    task_index = list(hand_tasks(rule.hand)[category]).index(rule.task)
+    objects = default_set(category)
+    each = max(1, -(-count // len(objects)))
+    setups, poses, spreads, index = [], [], [], []
+    for k, obj in enumerate(objects):
+        rng = np.random.default_rng([seed, k, task_index])
+        p, sp = rule.sample(obj, max(each, 1), rng)
+        setups.append(build_setup(obj, hand=rule.hand))
+        poses.append(p[:each])
+        spreads.append(sp[:each])
+        index += [k] * len(p[:each])
+    poses, spreads, index = np.concatenate(poses)[:count], np.concatenate(spreads)[:count], np.array(index[:count])
+    ref = run_trials(setups, poses, spread=spreads, config=config, backend="mujoco", object_index=index)
+    other = run_trials(setups, poses, spread=spreads, config=config, backend=backend, object_index=index)
+    agree = ref.outcome == other.outcome
+    return {
+        "n": int(len(agree)),
+        "agreement": round(float(np.mean(agree)), 4),
+        "success_agreement": round(float(np.mean((ref.outcome == SUCCESS) == (other.outcome == SUCCESS))), 4),
+        "outcomes_c": ref.outcome.tolist(),
+        f"outcomes_{backend}": other.outcome.tolist(),
+    }
+
+
 def markdown(report: dict) -> str:
     lines = [
         f"# The simulated {report['hand']} hand on the default sets ({report['device']})",
@@ -99,6 +129,12 @@ def markdown(report: dict) -> str:
     lines += ["| control | n | success | outcomes (s/p/f/c) |", "|---|---:|---:|---|"]
     for case in nc["cases"]:
         lines.append(f"| {case['name']} | {case['n']} | {case['success']} | {case['counts']} |")
+    for backend, par in report.get("parity", {}).items():
+        lines += ["", f"Outcome parity, {backend} against C MuJoCo (the regions' first poses, the full trial):", ""]
+        lines += ["| region | n | outcome agreement | success agreement |", "|---|---:|---:|---:|"]
+        for key, r in par["regions"].items():
+            lines.append(f"| {key} | {r['n']} | {r['agreement']:.2f} | {r['success_agreement']:.2f} |")
+        lines.append(f"| all | {par['n']} | {par['agreement']:.3f} | {par['success_agreement']:.3f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -110,6 +146,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--hand", default="barrett", choices=sorted(HANDS), help="a registered hand (default: barrett)")
     ap.add_argument("--json", type=Path, help="also write the results here")
+    ap.add_argument("--parity", type=int, default=0, help="per task region, this many poses also on --parity-backend")
+    ap.add_argument("--parity-backend", nargs="*", default=["mjx"], choices=("mjx", "warp"), help="default: mjx")
     ap.add_argument("--no-save", action="store_true", help="do not write benchmarks/results/")
     args = ap.parse_args(argv)
     config = TrialConfig()
@@ -134,6 +172,21 @@ def main(argv=None) -> int:
             counts = [int(np.sum(res.outcome == c)) for c in (SUCCESS, PARTIAL, FAILURE, COLLISION)]
             cases.append({"name": case.name, "n": len(case.poses), "success": counts[0], "counts": counts})
             print(f"negative control {case.name}: {counts}", flush=True)
+    parity: dict[str, dict] = {}
+    for backend in args.parity_backend if args.parity > 0 else ():
+        per_region = {}
+        for category in args.categories:
+            for task, rule in hand_tasks(args.hand)[category].items():
+                key = f"{category}/{task}"
+                per_region[key] = parity_trials(category, rule, args.parity, args.seed, config, backend)
+                print(f"parity {backend} {key}: {per_region[key]['agreement']}", flush=True)
+        n = sum(r["n"] for r in per_region.values())
+        parity[backend] = {
+            "n": n,
+            "agreement": round(sum(r["agreement"] * r["n"] for r in per_region.values()) / n, 4),
+            "success_agreement": round(sum(r["success_agreement"] * r["n"] for r in per_region.values()) / n, 4),
+            "regions": per_region,
+        }
     report = {
         "hand": args.hand,
         "device": device_name(),
@@ -147,6 +200,8 @@ def main(argv=None) -> int:
         },
         "seconds": time.perf_counter() - t0,
     }
+    if parity:
+        report["parity"] = parity
     text = markdown(report)
     print(text)
     if not args.no_save:
