@@ -115,6 +115,12 @@ def main(argv=None) -> int:
         "candidate per scene each, on any back end; off: every candidate's trials in one round)",
     )
     ap.add_argument(
+        "--lazy-rounds",
+        type=int,
+        default=None,
+        help="PlannerConfig.lazy_rounds: with --lazy-validation on, after this many rounds the rest at once",
+    )
+    ap.add_argument(
         "--registration-device",
         default="auto",
         choices=["auto", "jax", "numpy"],
@@ -168,6 +174,7 @@ def main(argv=None) -> int:
         trial_batch=args.trial_batch,
         registration_device=args.registration_device,
         lazy_validation={"auto": None, "on": True, "off": False}[args.lazy_validation],
+        lazy_rounds=args.lazy_rounds,
     )
     clouds = load_scenes(args.scenes, path=args.views)
     # One scene, after a warm-up (skipped with --repeats 0).
@@ -219,6 +226,7 @@ def main(argv=None) -> int:
         "chunk": args.chunk,
         "trial_batch": args.trial_batch,
         "lazy_validation": args.lazy_validation,
+        "lazy_rounds": args.lazy_rounds,
         "registration_device": args.registration_device,
         "single_registration_device": args.single_registration_device,
         "kept_pool": args.keep_pool,

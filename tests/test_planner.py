@@ -394,6 +394,51 @@ def test_lazy_validation_by_default_only_where_rounds_save_time(monkeypatch):
     assert candidates.lazy_by_default("mujoco", 3)  # this project's 2-core CI machine: lazy, as before
 
 
+def test_lazy_validation_makes_eager_validations_choices_in_fewer_trials(mug_model, monkeypatch):
+    """Lazy rounds, with or without a last round that takes the rest at once (``lazy_rounds``), choose
+    what validating every candidate chooses (candidate, rule, pose, its stability) in no more trials:
+    at the default threshold (each scene's best candidate holds: one round) and at one no candidate
+    can pass (every unrejected candidate validated: rounds until done, or one round and the rest in a
+    second call)."""
+    from catgrasp_jax.sim.category import SimulatedCategory
+
+    calls = []
+    real = SimulatedCategory.run_trials
+
+    def counted(self, poses, *args, **kwargs):
+        calls.append(len(poses))
+        return real(self, poses, *args, **kwargs)
+
+    monkeypatch.setattr(SimulatedCategory, "run_trials", counted)
+    clouds = [make_case(make_object("mug", 230 + k), seed=30 + k).cloud for k in range(3)]
+    ways = {
+        "eager": dict(lazy_validation=False),
+        "lazy": dict(lazy_validation=True),
+        "one round": dict(lazy_validation=True, lazy_rounds=1),
+    }
+    for threshold in (0.5, 1.01):
+        settings = dict(backend="mujoco", trial=TrialConfig.quick(), workers=1, stability_threshold=threshold)
+        plans, trials, rounds = {}, {}, {}
+        for name, lazy in ways.items():
+            calls.clear()
+            plans[name] = plan_batch(clouds, mug_model, "side", **settings, **lazy)
+            trials[name], rounds[name] = sum(calls), len(calls)
+        for name in ("lazy", "one round"):
+            for a, b in zip(plans["eager"], plans[name], strict=True):
+                assert (b.chosen, b.rule, b.status) == (a.chosen, a.rule, a.status)
+                np.testing.assert_allclose(b.pose, a.pose)
+                assert b.candidates[b.chosen].stability == a.candidates[a.chosen].stability
+            assert trials[name] <= trials["eager"]
+        assert rounds["eager"] == 1 and rounds["one round"] <= 2
+        if threshold > 1:
+            assert all(p.rule == "most stable (none passed the threshold)" for p in plans["eager"])
+            assert rounds["lazy"] > 2 and rounds["one round"] == 2
+        else:
+            assert trials["lazy"] < trials["eager"]
+    with pytest.raises(CatgraspInputError, match="lazy_rounds"):
+        PlannerConfig(lazy_rounds=0)
+
+
 def test_trial_batch_reaches_the_batched_back_end_only(monkeypatch):
     """``PlannerConfig.trial_batch`` is ``max_batch`` of an MJX or Warp validation call, absent for C
     MuJoCo (which has no such option); a bad value is refused when the config is made."""

@@ -245,7 +245,8 @@ def validate(
     Eager (``PlannerConfig.lazy_validation`` off; the default with MJX): every trial of every scene in
     one batched call. Lazy: in rounds, one candidate per scene per round, best objective first
     (unrejected before rejected), a scene stopping at its first unrejected candidate that passes the
-    threshold; candidates never reached keep NaN stability and no outcomes.
+    threshold; after ``PlannerConfig.lazy_rounds`` rounds the candidates left of the undecided scenes
+    in one call; candidates never reached keep NaN stability and no outcomes.
     """
     offsets = JITTER * config.validation_jitter if config.validation_jitter > 0 else JITTER[:1]
     jobs = [
@@ -307,7 +308,13 @@ def validate(
             for s, rows in enumerate(checked)
         }
         queue = {s: q for s, q in queue.items() if q}
+        rounds = 0
         while queue:
+            if config.lazy_rounds is not None and rounds == config.lazy_rounds:
+                # the rest of the undecided scenes at once: validated as fully as without rounds
+                run([job for job in jobs if job[1] in queue.get(job[0], ())])
+                break
+            rounds += 1
             batch = {s: q.pop(0) for s, q in queue.items()}
             run([job for job in jobs if batch.get(job[0]) == job[1]])
             for s, c in batch.items():

@@ -85,6 +85,11 @@ class PlannerConfig:
         a trial per thread (a bottle, whose symmetric starts end at 3-8 distinct yaws, validated 9-24
         trials a scene instead of about 3; ``candidates.lazy_by_default``), all at once with fewer
         trials (one round) and with MJX or Warp, where one batched call beats sequential rounds.
+      lazy_rounds: with lazy validation, after this many rounds the candidates left of the scenes
+        still undecided run in one call (the same choice again: those scenes are validated as fully
+        as without lazy validation); None: rounds until every scene is decided. On a batched back end
+        one round then the rest bounds the calls at two and saves the trials of every scene whose
+        best candidate holds.
       min_membership: the least membership score (``perception.membership``) of a cloud the plan is
         not refused for; None: the model's calibrated threshold (``info["min_membership"]``, written
         by ``benchmarks/bench_membership.py --write-models``), else ``DEFAULT_MIN_MEMBERSHIP``; 0: never
@@ -120,10 +125,15 @@ class PlannerConfig:
     workspace: Workspace | None = None
     approach_distance: float = 0.0
     lazy_validation: bool | None = None
+    lazy_rounds: int | None = None
     min_membership: float | None = None
     membership_band: float | None = None
 
     def __post_init__(self) -> None:
+        if self.lazy_rounds is not None and (
+            isinstance(self.lazy_rounds, bool) or not isinstance(self.lazy_rounds, int) or self.lazy_rounds < 1
+        ):
+            raise CatgraspInputError(f"lazy_rounds must be a whole number >= 1 or None, got {self.lazy_rounds!r}")
         if self.objective is not None:
             if not isinstance(self.objective, ObjectiveConfig):
                 raise CatgraspInputError(f"objective must be an ObjectiveConfig, got {type(self.objective).__name__}")
