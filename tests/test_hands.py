@@ -86,6 +86,11 @@ def test_every_registered_hand_is_described_consistently(hand_setup):
     command = hand.command(np.zeros(max(pre, 1)))  # the robot answer's hand command
     assert command["name"] == hand.name and command["fingers"] == hand.fingers
     assert command["close_command"] == hand.close_max and command["force_limit"] == hand.force_limit
+    if hand.fingers == 2:  # a gripper's driver takes a width: the open pads' full stroke
+        assert command["open_width"] == pytest.approx(2 * hand.half_stroke, abs=1e-6)
+        assert 0.07 < command["open_width"] < 0.09  # the Franka Hand's 80 mm, the 2F-85's 85 mm
+    else:
+        assert "open_width" not in command
     assert set(hand.preshape_names) <= set(command)
 
 

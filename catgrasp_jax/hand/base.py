@@ -231,6 +231,12 @@ class ParallelGripper(Hand):
     def preshape_range(self) -> tuple[tuple[float, float], ...]:
         return ()
 
+    def command(self, preshape: np.ndarray) -> dict:
+        """``Hand.command`` and the width a gripper's driver takes: open to ``open_width`` [m] (the
+        full stroke) before the approach, then grasp (close until the pads stop on the object) at
+        ``force_limit``."""
+        return {**super().command(preshape), "open_width": round(2.0 * self.half_stroke, 6)}
+
 
 def add_welded_palm(spec: mujoco.MjSpec, prefix: str, mass: float, inertia: list[float]) -> mujoco.MjsBody:
     """The mocap target and the free palm body (gravity-compensated, ``mass`` [kg], diagonal
