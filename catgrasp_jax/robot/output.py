@@ -12,7 +12,8 @@ From a table-frame ``planner.Plan`` and the ``Observation`` that made its cloud:
   controllers that command the TCP rather than the palm;
 * the hand's command (``Hand.command``; the model's hand): the pre-shape before the approach (the
   Barrett BH8-282's spread [rad]), then the closing command (the Barrett: 144 deg on each proximal
-  joint; the fingers stop where they meet the object, as the breakaway does) with its force limit.
+  joint; the fingers stop where they meet the object, as the breakaway does) with its force limit;
+  a gripper's opens to ``open_width`` [m] first, then grasps at its force limit.
 
 The JSON mirrors ``PoseStamped`` field names (``header.frame_id``, ``pose.position.{x,y,z}``,
 ``pose.orientation.{x,y,z,w}``) with no dependency on ROS; every pose also carries its 4x4 matrix.
