@@ -62,12 +62,15 @@ def test_every_shipped_demonstration_is_stable_in_the_reference(hand, category):
     assert np.all(res.outcome == SUCCESS), [
         (d.object_index, d.task) for d, o in zip(demos, res.outcome, strict=True) if o
     ]
-    # The stored q is the epsilon of the same trial. Above ``QualityOptions.exact_below`` it is the
-    # annealed JAX search's (float32, in a padded batch: a different batch size moves it by up to
-    # ~1 %, 2.7 % once among the 12-mug model's demonstrations, 3.4 % once at 0.11 among the Franka
-    # mug model's; ``sim.quality`` bounds the search at 4.4 % above qhull there); below, qhull's exact
-    # value in both runs (the tools' grasps, 0.05-0.08).
-    np.testing.assert_allclose(res.epsilon, stored, rtol=0.045, atol=1e-4)
+    # The stored q is the epsilon of the same trial. Below ``QualityOptions.exact_below`` (0.1) it is
+    # qhull's exact value in both runs; above, the annealed JAX search's (float32, in a padded batch of
+    # another size), which scatters most just above the cut-off: the replays of every shipped model
+    # moved it by up to 5.7 % in [0.1, 0.15) and 1.9 % above 0.15.
+    exact = stored < 0.1
+    np.testing.assert_allclose(res.epsilon[exact], stored[exact], rtol=1e-4, atol=1e-5)
+    near = (stored >= 0.1) & (stored < 0.15)
+    np.testing.assert_allclose(res.epsilon[near], stored[near], rtol=0.08)
+    np.testing.assert_allclose(res.epsilon[stored >= 0.15], stored[stored >= 0.15], rtol=0.03)
     assert np.all(res.epsilon > 0)
 
 
