@@ -248,7 +248,7 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     """Parity: >= 90 % equal outcomes on 32 good and bad probe poses (short schedule), batched in
     MJX over poses and over two mugs of the category at once (swapped geom sizes and masses), in
     chunks of 16 (a large call's chunks are put back in the order of the trials)."""
-    from catgrasp_jax.sim import mjx_backend
+    from catgrasp_jax.sim import trial as driver
     from catgrasp_jax.sim.quality import epsilon_qhull
 
     setups = mug_pair
@@ -257,8 +257,8 @@ def test_mjx_matches_c_mujoco_on_probe_poses(mug_scene, mug_pair, monkeypatch):
     config = TrialConfig.quick()
     ref = run_trials(setups, poses, spread=spreads, config=config, backend="mujoco", object_index=index)
     seen = []
-    exact = mjx_backend.exact_small_epsilon
-    monkeypatch.setattr(mjx_backend, "exact_small_epsilon", lambda *a: seen.append(a) or exact(*a))
+    exact = driver.exact_small_epsilon  # the trial driver's (``trial.screened_trials``)
+    monkeypatch.setattr(driver, "exact_small_epsilon", lambda *a: seen.append(a) or exact(*a))
     mjx = run_trials(setups, poses, spread=spreads, config=config, backend="mjx", object_index=index, max_batch=16)
     monkeypatch.undo()
     # The contacts that come back with the MJX trials are each trial's counted hand-object set, and
