@@ -92,11 +92,11 @@ def parity_trials(category: str, rule: TaskRule, count: int, seed: int, config: 
     setups, poses, spreads, index = [], [], [], []
     for k, obj in enumerate(objects):
         rng = np.random.default_rng([seed, k, task_index])
-        p, sp = rule.sample(obj, max(each, 1), rng)
+        p, sp = rule.sample(obj, each, rng)
         setups.append(build_setup(obj, hand=rule.hand))
-        poses.append(p[:each])
-        spreads.append(sp[:each])
-        index += [k] * len(p[:each])
+        poses.append(p)
+        spreads.append(sp)
+        index += [k] * each
     poses, spreads, index = np.concatenate(poses)[:count], np.concatenate(spreads)[:count], np.array(index[:count])
     ref = run_trials(setups, poses, spread=spreads, config=config, backend="mujoco", object_index=index)
     other = run_trials(setups, poses, spread=spreads, config=config, backend=backend, object_index=index)

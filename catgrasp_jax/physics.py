@@ -100,22 +100,33 @@ def physics_from_json(record: dict | None, description: str | None = None) -> Ph
     default = PhysicsConfig()
     values = {}
     for name, value in record.items():
-        kind = type(getattr(default, name))
         try:
-            if isinstance(getattr(default, name), tuple):
-                values[name] = tuple(float(x) for x in value)
-                if len(values[name]) != len(getattr(default, name)):
-                    raise ValueError
-            elif value is None:
-                if name not in ("hand_friction", "table_z"):
-                    raise ValueError
-                values[name] = None
-            elif name in ("hand_friction", "table_z"):
-                values[name] = float(value)
-            else:
-                if isinstance(value, bool) or (kind is int and float(value) != int(value)):
-                    raise ValueError
-                values[name] = kind(value)
+            values[name] = _setting(value, getattr(default, name))
         except (TypeError, ValueError):
             raise CatgraspInputError(f"physics setting {name!r} has an invalid value {value!r}") from None
     return PhysicsConfig(**values)
+
+
+def _setting(value, default):
+    """``value`` as the kind of ``default``: a tuple of as many numbers, an integer, a number, or None
+    where the default is None (an optional setting). ``ValueError`` for anything else."""
+    if isinstance(default, tuple):
+        out = tuple(float(_number(x)) for x in value)
+        if len(out) != len(default):
+            raise ValueError
+        return out
+    if value is None and default is None:
+        return None
+    number = _number(value)
+    if isinstance(default, int):
+        if number != int(number):
+            raise ValueError
+        return int(number)
+    return float(number)
+
+
+def _number(value) -> float | int:
+    """A JSON number (not a bool, a string or None), else ``ValueError``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError
+    return value

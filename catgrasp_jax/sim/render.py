@@ -157,7 +157,7 @@ def render_hand(
     ``closing x close_max`` for ``seconds`` of MuJoCo with nothing to grasp, so the picture shows the
     fingers where the hand's own actuators take them (the Barrett's breakaway coupling, the 2F-85's
     linkage)."""
-    hand = get_hand(hand) if not isinstance(hand, Hand) else hand
+    hand = get_hand(hand)
     spec, names = hand.spec()
     m = spec.compile()
     d = mujoco.MjData(m)
